@@ -232,10 +232,11 @@ const _: () = {
         pub const QP_VARIABLES: usize = 2usize;
         /// General rows of the condensed QP: the soft rows, then the increment rows.
         pub const QP_ROWS: usize = 0usize;
-        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
         #[inline]
         pub fn penalty0<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize], [S; 3usize]) {
@@ -287,6 +288,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
             e: &[S; 3usize],
         ) -> S {
@@ -306,6 +308,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize]) {
@@ -459,7 +462,12 @@ const _: () = {
                     soft: None,
                 },
             ],
-            penalties: &[Some(0usize)],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: Some(0usize),
+                    once_per_move: false,
+                },
+            ],
             arrays: &[("obstacles", 16usize, &["ox", "oy", "radius"])],
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 50usize,
@@ -487,15 +495,18 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
             match j {
                 0usize => {
                     AsrReplanner::penalty0(
                             &x,
+                            &u,
                             &p,
                             &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
                         )
@@ -590,7 +601,7 @@ const _: () = {
                 let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
                 let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    let (value, grad, hess) = AsrReplanner::penalty0(&next, &p, &e);
+                    let (value, grad, hess) = AsrReplanner::penalty0(&next, &u, &p, &e);
                     cost += value;
                     for i in 0..3usize {
                         h[i] += hess[i];
@@ -1249,7 +1260,12 @@ const _: () = {
                 self.obs_jac[k] = obs_jac;
                 let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    let (value, grad) = AsrReplanner::penalty0_gradient(&next, &p, &e);
+                    let (value, grad) = AsrReplanner::penalty0_gradient(
+                        &next,
+                        &moves[k.min(1)],
+                        &p,
+                        &e,
+                    );
                     cost += value;
                     for i in 0..2usize {
                         g[i] += grad[i];
@@ -1379,7 +1395,7 @@ const _: () = {
                 let e = obs[2usize] - reference.track[k][2usize];
                 cost += T::constant(0.5) * e * e;
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    cost += AsrReplanner::penalty0_value(&x, &p, &e);
+                    cost += AsrReplanner::penalty0_value(&x, &moves[k.min(1)], &p, &e);
                 }
             }
             for j in 0..2usize {

@@ -371,10 +371,12 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             panic!("{} has no penalty {j}", "CartpoleLqr")
         }

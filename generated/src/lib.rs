@@ -15,6 +15,11 @@
 //!   upright equilibrium;
 //! - [`cartpole_lqr`]: TinyMPC's cart-pole linearised upright: a full stage weight matrix,
 //!   `terminal lqr`, the exact zero-order hold (`discretize zoh`);
+//! - [`heating`]: a heated room, mode `qp`: an economic cost on the input at every stage (a
+//!   run-time price), a least-squares penalty on a state and the input together;
+//! - [`economic_unicycle`]: penalties of a state and an input, of the inputs alone once per
+//!   move and per stage, mode `rti` with explicit blocks; also looped, and as mode `sqp`
+//!   with the exact Hessian;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -40,6 +45,10 @@ pub mod cstr;
 pub mod diff_drive;
 #[rustfmt::skip]
 pub mod double_integrator;
+#[rustfmt::skip]
+pub mod economic_unicycle;
+#[rustfmt::skip]
+pub mod heating;
 #[rustfmt::skip]
 pub mod mass_spring;
 #[rustfmt::skip]

@@ -219,10 +219,11 @@ const _: () = {
         pub const QP_VARIABLES: usize = 6usize;
         /// General rows of the condensed QP: the soft rows, then the increment rows.
         pub const QP_ROWS: usize = 0usize;
-        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
         #[inline]
         pub fn penalty0<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize], [S; 3usize]) {
@@ -273,6 +274,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> S {
@@ -291,6 +293,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize]) {
@@ -533,7 +536,12 @@ const _: () = {
                     soft: None,
                 },
             ],
-            penalties: &[Some(0usize)],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: Some(0usize),
+                    once_per_move: false,
+                },
+            ],
             arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 200usize,
@@ -561,15 +569,18 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             match j {
                 0usize => {
                     ObstacleUnicycle::penalty0(
                             &x,
+                            &u,
                             &p,
                             &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
                         )
@@ -661,7 +672,12 @@ const _: () = {
                 let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
                 let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    let (value, grad, hess) = ObstacleUnicycle::penalty0(&next, &p, &e);
+                    let (value, grad, hess) = ObstacleUnicycle::penalty0(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
                     cost += value;
                     let hess = ::mpc_runtime::__private::clip_psd::<
                         T,
@@ -1823,6 +1839,7 @@ const _: () = {
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                     let (value, grad) = ObstacleUnicycle::penalty0_gradient(
                         &next,
+                        &moves[k.min(2)],
                         &p,
                         &e,
                     );
@@ -1976,7 +1993,13 @@ const _: () = {
                 let e = obs[1usize] - reference.track[k][1usize];
                 cost += T::constant(5.0) * e * e;
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    cost += ObstacleUnicycle::penalty0_value(&x, &p, &e);
+                    cost
+                        += ObstacleUnicycle::penalty0_value(
+                            &x,
+                            &moves[k.min(2)],
+                            &p,
+                            &e,
+                        );
                 }
             }
             for j in 0..3usize {
@@ -2472,10 +2495,11 @@ const _: () = {
         pub const QP_VARIABLES: usize = 6usize;
         /// General rows of the condensed QP: the soft rows, then the increment rows.
         pub const QP_ROWS: usize = 0usize;
-        ///Penalty 0 at a state (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
         #[inline]
         pub fn penalty0<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize], [S; 3usize]) {
@@ -2526,6 +2550,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> S {
@@ -2544,6 +2569,7 @@ const _: () = {
         #[inline]
         pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
             e: &[S; 3usize],
         ) -> (S, [S; 2usize]) {
@@ -2860,7 +2886,12 @@ const _: () = {
                     soft: None,
                 },
             ],
-            penalties: &[Some(0usize)],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: Some(0usize),
+                    once_per_move: false,
+                },
+            ],
             arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
             mode: ::mpc_runtime::mpc::Mode::Sqp {
                 max_iter: 200usize,
@@ -2888,15 +2919,18 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             match j {
                 0usize => {
                     ObstacleUnicycleExact::penalty0(
                             &x,
+                            &u,
                             &p,
                             &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
                         )
@@ -2999,6 +3033,7 @@ const _: () = {
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                     let (value, grad, hess) = ObstacleUnicycleExact::penalty0(
                         &next,
+                        &u,
                         &p,
                         &e,
                     );
@@ -3947,6 +3982,7 @@ const _: () = {
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
                     let (value, grad) = ObstacleUnicycleExact::penalty0_gradient(
                         &next,
+                        &moves[k.min(2)],
                         &p,
                         &e,
                     );
@@ -4100,7 +4136,13 @@ const _: () = {
                 let e = obs[1usize] - reference.track[k][1usize];
                 cost += T::constant(5.0) * e * e;
                 for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
-                    cost += ObstacleUnicycleExact::penalty0_value(&x, &p, &e);
+                    cost
+                        += ObstacleUnicycleExact::penalty0_value(
+                            &x,
+                            &moves[k.min(2)],
+                            &p,
+                            &e,
+                        );
                 }
             }
             for j in 0..3usize {

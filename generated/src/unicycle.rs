@@ -433,10 +433,12 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             panic!("{} has no penalty {j}", "Unicycle")
         }
@@ -2316,10 +2318,12 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             panic!("{} has no penalty {j}", "UnicycleLooped")
         }
@@ -3743,10 +3747,12 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             panic!("{} has no penalty {j}", "UnicycleBlocked")
         }
@@ -5951,10 +5957,12 @@ const _: () = {
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
             x: &[S],
+            u: &[S],
             p: &[S],
             entry: &[S],
         ) -> S {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             panic!("{} has no penalty {j}", "UnicycleBlockedLooped")
         }

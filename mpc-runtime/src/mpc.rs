@@ -10,6 +10,7 @@
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
 //!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
+//!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p)                    penalties
 //! subject to x_{k+1} = F(x_k, u_{m(k)}, p),  m(k) the block of stage k    move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
 //!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
@@ -23,6 +24,12 @@
 //! model with `Nc = Np` wherever no bound binds. The model `F` is the declared discrete map, an
 //! explicit integration of the continuous one, or its exact zero-order hold
 //! ([`Description::zero_order_hold`]).
+//!
+//! A penalty `phi_j` pairs each stage's input with the state it produces (`u_{m(k)}` with
+//! `x_{k+1}`), so one of the states alone is taken at `x_1 .. x_Np` as before. One of the
+//! inputs alone (an economic cost on an input) counts once per move, at its block's first
+//! stage, as the input weights do, or at every stage with `per stage`
+//! ([`Penalty::once_per_move`]). A penalty over a run-time array sums over its entries.
 //!
 //! Slacks are ordered bound by bound (in declaration order, one bound per quantity), then
 //! side (lower, then upper, where the side exists), then stage `k = 1..Np`. A linear model
@@ -203,6 +210,16 @@ pub struct Bound {
 /// diagonal and each nonzero entry off it, both `(a, b)` and `(b, a)`.
 pub type Weighted = (Quantity, Quantity, f64);
 
+/// A stage penalty: the run-time array it sums over, and the stages it is taken at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Penalty {
+    /// The run-time array it sums over (its index in [`Description::arrays`]), if any.
+    pub array: Option<usize>,
+    /// A function of the inputs alone, taken once per move (at each block's first stage)
+    /// rather than at every stage.
+    pub once_per_move: bool,
+}
+
 /// Where the LQR terminal cost is linearised: the model's Jacobians and the tracked
 /// quantities' gradients are taken there (for a linear model, anywhere: zeros).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -351,9 +368,8 @@ pub struct Description {
     pub input_rate_between_moves: bool,
     /// Bounds, in declaration order.
     pub bounds: &'static [Bound],
-    /// Stage penalties (on `x_1..x_Np`), in declaration order: the run-time array each sums
-    /// over (its index in [`Description::arrays`]), if any.
-    pub penalties: &'static [Option<usize>],
+    /// Stage penalties, in declaration order.
+    pub penalties: &'static [Penalty],
     /// Run-time arrays: name, capacity, field names.
     pub arrays: &'static [(&'static str, usize, &'static [&'static str])],
     /// The solver mode and its settings.
@@ -371,6 +387,16 @@ impl Description {
             }
         }
         self.control - 1
+    }
+
+    /// The first stage of move `j`.
+    pub fn first_stage(&self, j: usize) -> usize {
+        self.blocks[..j].iter().sum()
+    }
+
+    /// Whether penalty `j` is taken at stage `k` (at `(x_{k+1}, u_{m(k)})`).
+    pub fn penalty_at(&self, j: usize, k: usize) -> bool {
+        !self.penalties[j].once_per_move || k == self.first_stage(self.move_of(k))
     }
 
     /// The weight of input `i`'s term at move `j`: its input weight, times the block's length
@@ -409,8 +435,9 @@ pub trait Model {
     fn step_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]);
     /// The declared outputs at `x`.
     fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
-    /// Penalty `j` at `x` for one entry of its array (`entry` empty for a penalty without).
-    fn penalty<S: crate::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S;
+    /// Penalty `j` at `(x, u)` for one entry of its array (`entry` empty for a penalty
+    /// without).
+    fn penalty<S: crate::Scalar>(j: usize, x: &[S], u: &[S], p: &[S], entry: &[S]) -> S;
     /// The continuous dynamics `dx = f(x, u, p)` of a model discretised by zero-order hold
     /// ([`Description::zero_order_hold`]), from which the generic path holds the model over
     /// the sample its own way. Other models do not define it, and it fills `dx` with NaN.

@@ -81,6 +81,39 @@ pub(crate) struct Tally {
     pub(crate) worst: f64,
 }
 
+/// A kind of bound the witness finds active.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Active {
+    Input,
+    Rate,
+    Soft,
+}
+
+impl Tally {
+    /// Each kind of bound in `kinds` is active in at least a quarter of the cases, and at
+    /// least a twentieth have none active: the comparison covered both sides of each.
+    pub(crate) fn assert_shares(&self, kinds: &[Active]) {
+        for kind in kinds {
+            let active = match kind {
+                Active::Input => self.input_active,
+                Active::Rate => self.rate_active,
+                Active::Soft => self.soft_active,
+            };
+            assert!(
+                active * 4 >= self.cases,
+                "{kind:?} bounds active in {active} of {} cases",
+                self.cases
+            );
+        }
+        assert!(
+            self.none_active * 20 >= self.cases,
+            "no bound active in only {} of {} cases",
+            self.none_active,
+            self.cases
+        );
+    }
+}
+
 /// Runs `cases` random steps through `solve` (the generated controller, which answers the
 /// decision vector: moves then slacks) and the witness; asserts agreement to 1e-6 relative
 /// to `max(1, |z|)` and returns the tally.
@@ -192,7 +225,7 @@ fn unicycle_rhs(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
     [u[0] * x[2].cos(), u[0] * x[2].sin(), u[1]]
 }
 
-fn unicycle(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
+pub(crate) fn unicycle(x: &[f64; 3], u: &[f64; 2]) -> [f64; 3] {
     mpc_tests::rk4(|x| unicycle_rhs(x, u), x, 0.1, 2)
 }
 
@@ -249,14 +282,7 @@ fn double_integrator_agrees_with_the_witness() {
             arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
-    assert!(
-        t.input_active * 4 >= t.cases,
-        "input bounds active in too few cases"
-    );
-    assert!(
-        t.none_active * 20 >= t.cases,
-        "too few cases without an active bound"
-    );
+    t.assert_shares(&[Active::Input]);
 }
 
 #[test]
@@ -279,18 +305,7 @@ fn mass_spring_agrees_with_the_witness() {
             arrays: vec![],
         });
     let t = agree(200, strategy, &mut *c);
-    assert!(
-        t.soft_active * 4 >= t.cases,
-        "soft bounds active in too few cases"
-    );
-    assert!(
-        t.input_active * 4 >= t.cases,
-        "input bounds active in too few cases"
-    );
-    assert!(
-        t.none_active * 20 >= t.cases,
-        "too few cases without an active bound"
-    );
+    t.assert_shares(&[Active::Soft, Active::Input]);
 }
 
 /// A unicycle near the origin and a reference moving along a line at a random speed.
@@ -319,18 +334,19 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
         )
 }
 
+/// [`unicycle_cases`] with four start moves, for `control = [1, 2, 4, 8]`.
+pub(crate) fn four_move_unicycle_cases() -> impl Strategy<Value = Case> {
+    unicycle_cases().prop_map(|mut case| {
+        case.start_moves.push(case.start_moves[2].clone());
+        case
+    })
+}
+
 #[test]
 fn unicycle_agrees_with_the_witness() {
     let mut c = Box::new(Unicycle::new());
     let t = agree(200, unicycle_cases(), &mut *c);
-    assert!(
-        t.input_active * 4 >= t.cases,
-        "input bounds active in too few cases"
-    );
-    assert!(
-        t.none_active * 20 >= t.cases,
-        "too few cases without an active bound"
-    );
+    t.assert_shares(&[Active::Input]);
 }
 
 /// Explicit blocks (`control = [1, 2, 4, 8]`), unrolled and looped, with input weights per
@@ -367,32 +383,19 @@ fn blocked_unicycles_agree_with_the_witness() {
         x = unicycle(&x, &step.moves[m].to_array());
         assert!(close(&step.states[k].to_array(), &x), "stage {}", k + 1);
     }
-    let four_moves = || {
-        unicycle_cases().prop_map(|mut case| {
-            case.start_moves.push(case.start_moves[2].clone());
-            case
-        })
-    };
     for t in [
-        agree(100, four_moves(), &mut *Box::new(UnicycleBlocked::new())),
         agree(
             100,
-            four_moves(),
+            four_move_unicycle_cases(),
+            &mut *Box::new(UnicycleBlocked::new()),
+        ),
+        agree(
+            100,
+            four_move_unicycle_cases(),
             &mut *Box::new(UnicycleBlockedLooped::new()),
         ),
     ] {
-        assert!(
-            t.input_active * 4 >= t.cases,
-            "input bounds active in too few cases"
-        );
-        assert!(
-            t.rate_active * 4 >= t.cases,
-            "increment bounds active in too few cases"
-        );
-        assert!(
-            t.none_active * 20 >= t.cases,
-            "too few cases without an active bound"
-        );
+        t.assert_shares(&[Active::Input, Active::Rate]);
     }
 }
 
@@ -420,10 +423,7 @@ fn rate_limited_agrees_with_the_witness() {
         t.rate_active * 2 >= t.cases,
         "increment bounds active in too few cases"
     );
-    assert!(
-        t.none_active * 20 >= t.cases,
-        "too few cases without an active bound"
-    );
+    t.assert_shares(&[]);
 }
 
 /// The largest gap between two vectors, relative to `max(1, |y_i|)`.

@@ -13,7 +13,7 @@ use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
 use crate::config;
-use crate::controllers::{Case, agree, in_box, reference_rows, solve};
+use crate::controllers::{Active, Case, agree, in_box, reference_rows, solve};
 use crate::nonlinear::sqp_agree;
 
 const CARTPOLE: (f64, f64, f64, f64) = (1.0, 0.1, 0.5, 9.81);
@@ -167,14 +167,7 @@ fn cartpole_lqr_agrees_with_the_witness() {
         "the reference columns are the tracked quantities, then the terminal ones"
     );
     let t = agree(200, cartpole_cases(0.6), &mut *Box::new(CartpoleLqr::new()));
-    assert!(
-        t.input_active * 4 >= t.cases,
-        "input bounds active in too few cases"
-    );
-    assert!(
-        t.none_active * 20 >= t.cases,
-        "too few cases without an active bound"
-    );
+    t.assert_shares(&[Active::Input]);
 }
 
 /// Without an active bound, the first move is the infinite-horizon LQR feedback `-K x0`: the

@@ -4,6 +4,7 @@ mod asr;
 mod config;
 mod contract;
 mod controllers;
+mod economic;
 mod emit;
 mod generated;
 mod language;

@@ -56,7 +56,7 @@ proptest! {
         o in prop::array::uniform3(-2.0..2.0f64),
     ) {
         let o = [o[0], o[1], o[2].abs() * 0.5];
-        let (v, ..) = ObstacleUnicycle::penalty0(&[x[0], x[1], x[2]], &[], &o);
+        let (v, ..) = ObstacleUnicycle::penalty0(&[x[0], x[1], x[2]], &[0.0; 2], &[], &o);
         prop_assert!(close(v, obstacle_penalty(x[0], x[1], &o)), "{v} vs {}", obstacle_penalty(x[0], x[1], &o));
         let p = [o[0], o[1], 0.3];
         let d2 = SoftCircle::outputs(&[x[0], x[1]], &p)[0];
@@ -76,7 +76,7 @@ proptest! {
 #[test]
 fn penalty_gradients_are_finite_everywhere() {
     let o = [1.0, 2.0, 0.4];
-    let at = |x: f64, y: f64| ObstacleUnicycle::penalty0(&[x, y, 0.3], &[], &o);
+    let at = |x: f64, y: f64| ObstacleUnicycle::penalty0(&[x, y, 0.3], &[0.0; 2], &[], &o);
     let (v, g, h) = at(1.0, 2.0);
     assert!(v.is_finite() && g.iter().chain(&h).all(|x| x.is_finite()));
     assert_eq!(g, [0.0, 0.0], "the centre is a maximum of the penalty");
@@ -262,7 +262,7 @@ fn obstacle_unicycle_agrees<M: Model + Controller<f64>>(c: &mut M) -> SqpTally {
             let m = &moves[k.min(2)];
             x = ObstacleUnicycle::step(&x, &[m[0], m[1]], &[]);
             for o in &case.arrays[0] {
-                penalty += ObstacleUnicycle::penalty0(&x, &[], &[o[0], o[1], o[2]]).0;
+                penalty += ObstacleUnicycle::penalty0(&x, &[0.0; 2], &[], &[o[0], o[1], o[2]]).0;
             }
         }
         penalty >= 0.01 * total

@@ -16,6 +16,8 @@ use mpc_generated::cartpole::Cartpole;
 use mpc_generated::cartpole_lqr::CartpoleLqr;
 use mpc_generated::diff_drive::DiffDrive;
 use mpc_generated::double_integrator::DoubleIntegrator;
+use mpc_generated::economic_unicycle::EconomicUnicycleLooped;
+use mpc_generated::heating::Heating;
 use mpc_generated::mass_spring::MassSpring;
 use mpc_generated::mass_spring_damper::MassSpringDamper;
 use mpc_generated::obstacle_unicycle::ObstacleUnicycle;
@@ -457,6 +459,8 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, DiffDrive>("diff_drive"),
         of::<f32, DiffDrive<f32>>("diff_drive_f32"),
         of::<f64, DoubleIntegrator>("double_integrator"),
+        of::<f64, EconomicUnicycleLooped>("economic_unicycle_looped"),
+        of::<f64, Heating>("heating"),
         of::<f64, MassSpring>("mass_spring"),
         of::<f64, MassSpringDamper>("mass_spring_damper"),
         of::<f64, ObstacleUnicycle>("obstacle_unicycle"),

@@ -190,18 +190,14 @@ struct Layout {
     np: usize,
     nc: usize,
     nslack: usize,
-    /// The stages each move is held.
-    blocks: &'static [usize],
+    /// The problem (the stages each move is held).
+    description: Description,
 }
 
 impl Layout {
-    /// The first stage of move `j`.
-    fn first_stage(&self, j: usize) -> usize {
-        self.blocks[..j].iter().sum()
-    }
     /// Input `i` of move `j`: the variable of its block's first stage.
     fn mi(&self, j: usize, i: usize) -> usize {
-        self.ui(self.first_stage(j), i)
+        self.ui(self.description.first_stage(j), i)
     }
     /// State `i` of `x_k`, `k = 1..Np`.
     fn xi(&self, k: usize, i: usize) -> usize {
@@ -217,14 +213,15 @@ impl Layout {
     }
 }
 
-/// Penalty `j`'s value and gradient in `x` (dual numbers) for one entry.
-fn penalty_gradient<M: Model>(j: usize, x: &[f64], p: &[f64], entry: &[f64]) -> (f64, Vec<f64>) {
+/// Penalty `j`'s value and gradient in `z = (x, u)` (dual numbers) for one entry.
+fn penalty_gradient<M: Model>(j: usize, z: &[f64], p: &[f64], entry: &[f64]) -> (f64, Vec<f64>) {
+    let ns = M::DESCRIPTION.states.len();
     let pd: Vec<Dual<f64>> = p.iter().map(|v| Dual::constant(*v)).collect();
     let ed: Vec<Dual<f64>> = entry.iter().map(|v| Dual::constant(*v)).collect();
-    let value = M::penalty(j, x, p, entry);
-    let grad = (0..x.len())
+    let value = M::penalty(j, &z[..ns], &z[ns..], p, entry);
+    let grad = (0..z.len())
         .map(|seed| {
-            let xd: Vec<Dual<f64>> = x
+            let zd: Vec<Dual<f64>> = z
                 .iter()
                 .enumerate()
                 .map(|(i, v)| {
@@ -235,7 +232,7 @@ fn penalty_gradient<M: Model>(j: usize, x: &[f64], p: &[f64], entry: &[f64]) -> 
                     }
                 })
                 .collect();
-            M::penalty(j, &xd, &pd, &ed).eps
+            M::penalty(j, &zd[..ns], &zd[ns..], &pd, &ed).eps
         })
         .collect();
     (value, grad)
@@ -243,35 +240,36 @@ fn penalty_gradient<M: Model>(j: usize, x: &[f64], p: &[f64], entry: &[f64]) -> 
 
 /// The entries a penalty sums over (one empty entry for a penalty without an array).
 fn entries<'a>(d: &Description, data: &'a StepData, j: usize) -> Vec<&'a [f64]> {
-    match d.penalties[j] {
+    match d.penalties[j].array {
         Some(a) => data.arrays[a].iter().map(|e| e.as_slice()).collect(),
         None => vec![&[]],
     }
 }
 
-/// The penalties at `x`: value, gradient, and the positive semidefinite part of the Hessian
-/// (central differences of the exact gradient, then a symmetric eigendecomposition).
-fn penalties_at<M: Model>(data: &StepData, x: &[f64]) -> (f64, Vec<f64>, Vec<Vec<f64>>) {
+/// The penalties taken at stage `k`, at `z = (x_{k+1}, u_k)`: value, gradient in `z`, and
+/// the positive semidefinite part of the Hessian (central differences of the exact
+/// gradient, then a symmetric eigendecomposition).
+fn penalties_at<M: Model>(data: &StepData, k: usize, z: &[f64]) -> (f64, Vec<f64>, Vec<Vec<f64>>) {
     let d = M::DESCRIPTION;
-    let ns = x.len();
+    let nz = z.len();
     let p = &data.params;
-    let (mut value, mut grad) = (0.0, vec![0.0; ns]);
-    let mut hess = nalgebra::DMatrix::<f64>::zeros(ns, ns);
-    for j in 0..d.penalties.len() {
+    let (mut value, mut grad) = (0.0, vec![0.0; nz]);
+    let mut hess = nalgebra::DMatrix::<f64>::zeros(nz, nz);
+    for j in (0..d.penalties.len()).filter(|j| d.penalty_at(*j, k)) {
         for e in entries(&d, data, j) {
-            let (v, g) = penalty_gradient::<M>(j, x, p, e);
+            let (v, g) = penalty_gradient::<M>(j, z, p, e);
             value += v;
-            let mut h = nalgebra::DMatrix::<f64>::zeros(ns, ns);
-            for c in 0..ns {
-                let step = 1e-5 * x[c].abs().max(1.0);
-                let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-                xp[c] += step;
-                xm[c] -= step;
+            let mut h = nalgebra::DMatrix::<f64>::zeros(nz, nz);
+            for c in 0..nz {
+                let step = 1e-5 * z[c].abs().max(1.0);
+                let (mut zp, mut zm) = (z.to_vec(), z.to_vec());
+                zp[c] += step;
+                zm[c] -= step;
                 let (gp, gm) = (
-                    penalty_gradient::<M>(j, &xp, p, e).1,
-                    penalty_gradient::<M>(j, &xm, p, e).1,
+                    penalty_gradient::<M>(j, &zp, p, e).1,
+                    penalty_gradient::<M>(j, &zm, p, e).1,
                 );
-                for r in 0..ns {
+                for r in 0..nz {
                     h[(r, c)] = (gp[r] - gm[r]) / (2.0 * step);
                 }
             }
@@ -281,13 +279,13 @@ fn penalties_at<M: Model>(data: &StepData, x: &[f64]) -> (f64, Vec<f64>, Vec<Vec
             hess += &eig.eigenvectors
                 * nalgebra::DMatrix::from_diagonal(&clipped)
                 * eig.eigenvectors.transpose();
-            for i in 0..ns {
+            for i in 0..nz {
                 grad[i] += g[i];
             }
         }
     }
-    let hess = (0..ns)
-        .map(|r| (0..ns).map(|c| hess[(r, c)]).collect())
+    let hess = (0..nz)
+        .map(|r| (0..nz).map(|c| hess[(r, c)]).collect())
         .collect();
     (value, grad, hess)
 }
@@ -313,7 +311,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         np,
         nc,
         nslack,
-        blocks: d.blocks,
+        description: d,
     };
     let xi = |k: usize, i: usize| layout.xi(k, i);
     let ui = |k: usize, i: usize| layout.ui(k, i);
@@ -359,18 +357,20 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             }
         }
     }
-    // Penalties, by generalised Gauss-Newton at xbar_k: phi + q'(x - xbar) + 1/2 (x -
-    // xbar)' P (x - xbar), P the positive semidefinite part of the Hessian.
+    // Penalties, by generalised Gauss-Newton at zbar = (xbar_{k+1}, ubar_k): phi + q'(z -
+    // zbar) + 1/2 (z - zbar)' P (z - zbar), P the positive semidefinite part of the Hessian.
     if !d.penalties.is_empty() {
-        for k in 1..=np {
-            let (_, q, hp) = penalties_at::<M>(data, &xbar[k]);
-            for i in 0..ns {
-                let mut px = 0.0;
-                for j in 0..ns {
-                    h[xi(k, i)][xi(k, j)] += hp[i][j];
-                    px += hp[i][j] * xbar[k][j];
+        for k in 0..np {
+            let zbar: Vec<f64> = xbar[k + 1].iter().chain(stage_input(k)).copied().collect();
+            let (_, q, hp) = penalties_at::<M>(data, k, &zbar);
+            let var = |a: usize| if a < ns { xi(k + 1, a) } else { ui(k, a - ns) };
+            for a in 0..ns + nu {
+                let mut pz = 0.0;
+                for b in 0..ns + nu {
+                    h[var(a)][var(b)] += hp[a][b];
+                    pz += hp[a][b] * zbar[b];
                 }
-                g[xi(k, i)] += q[i] - px;
+                g[var(a)] += q[a] - pz;
             }
         }
     }
@@ -417,7 +417,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     }
     // Move blocking: each stage's input is its block's first.
     for k in 0..np {
-        let first = layout.first_stage(d.move_of(k));
+        let first = d.first_stage(d.move_of(k));
         if k == first {
             continue;
         }
@@ -593,9 +593,10 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
                 }
             }
         }
-        for j in 0..d.penalties.len() {
+        let u = &moves[d.move_of(k - 1)];
+        for j in (0..d.penalties.len()).filter(|j| d.penalty_at(*j, k - 1)) {
             for e in entries(&d, data, j) {
-                cost += M::penalty(j, &x, p, e);
+                cost += M::penalty(j, &x, u, p, e);
             }
         }
     }

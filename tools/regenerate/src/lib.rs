@@ -42,6 +42,16 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
     ),
     ("asr_tracker", "AsrTrackerUnrolled", "unroll always;"),
     (
+        "economic_unicycle",
+        "EconomicUnicycleLooped",
+        "unroll never;",
+    ),
+    (
+        "economic_unicycle",
+        "EconomicUnicycleSqp",
+        "solver sqp(max_iter = 100, tol = 1e-9, hessian = exact);",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

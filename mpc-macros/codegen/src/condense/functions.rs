@@ -5,7 +5,8 @@
 use crate::model::{Lowered, Model};
 use crate::symbolic::{Graph, Id, Node, Schedule};
 
-use super::{Entry, Jacobians, classify};
+use super::{Entry, Jacobians, classify, lower_index};
+use crate::linalg::{Matrix, symmetric_eigenvalues};
 
 /// A function's outputs, and a constant entry map beside the non-constant ones it returns.
 pub type EntryMap = (Vec<Entry>, Vec<Id>);
@@ -52,8 +53,13 @@ pub struct ModelFunctions {
 pub struct PenaltyFunction {
     /// Value, gradient and packed Hessian, in that order.
     pub code: Vec<Id>,
-    /// The states it depends on.
+    /// The variables it depends on: states by index, then inputs from `ns`.
     pub args: Vec<usize>,
+    /// Its packed Hessian, when that is a constant positive semidefinite matrix (a convex
+    /// quadratic or linear penalty): folded into the condensing, not computed per stage.
+    pub constant_hessian: Option<Vec<f64>>,
+    /// Taken once per move (a penalty of the inputs alone), at each block's first stage.
+    pub once_per_move: bool,
     /// The run-time array it sums over (its index among the arrays and its field name).
     pub array: Option<(usize, syn::Ident)>,
     /// Fields of an entry.
@@ -72,6 +78,24 @@ impl PenaltyFunction {
     pub fn gradient(&self) -> &[Id] {
         &self.code[..1 + self.args.len()]
     }
+
+    /// The packed Hessian's entries.
+    pub fn hessian_entries(&self) -> usize {
+        let na = self.args.len();
+        na * (na + 1) / 2
+    }
+}
+
+/// The packed Hessian `hess` of `n` arguments, when its entries are constants and it is
+/// positive semidefinite (to `-1e-12` of its largest entry).
+fn constant_semidefinite(g: &Graph, hess: &[Id], n: usize) -> Option<Vec<f64>> {
+    let values: Vec<f64> = hess
+        .iter()
+        .map(|h| g.as_constant(*h))
+        .collect::<Option<_>>()?;
+    let m = Matrix::from_fn(n, n, |i, j| values[lower_index(i.max(j), i.min(j))]);
+    let lowest = symmetric_eigenvalues(&m).first().copied().unwrap_or(0.0);
+    (lowest >= -1e-12 * m.max_abs()).then_some(values)
 }
 
 impl ModelFunctions {
@@ -106,6 +130,8 @@ impl ModelFunctions {
                     .chain(d.hess.iter().copied())
                     .collect(),
                 args: d.args.clone(),
+                constant_hessian: constant_semidefinite(g, &d.hess, d.args.len()),
+                once_per_move: p.once_per_move,
                 array: p.over.clone(),
                 fields: d.fields.len(),
                 first_field: d.fields.first().map_or(0, |f| match g.node(*f) {
@@ -143,6 +169,11 @@ impl ModelFunctions {
     /// curvature's.
     pub fn observe_entries(&self) -> usize {
         self.observe_jacobian.1.len() + self.observe_curvature.1.len()
+    }
+
+    /// Whether every node of `ids` is a constant.
+    pub fn graph_constants(&self, ids: &[Id]) -> bool {
+        ids.iter().all(|id| self.graph.as_constant(*id).is_some())
     }
 
     /// The arithmetic operations computing `outputs`.

@@ -39,16 +39,17 @@ fn packed_hessians(g: &mut Graph, rows: &[Vec<Id>], vars: &[Id]) -> Vec<Id> {
     out
 }
 
-/// A penalty's value, gradient and Hessian in its arguments: the states it depends on.
+/// A penalty's value, gradient and Hessian in its arguments: the states and inputs it
+/// depends on.
 #[derive(Clone, Debug)]
 pub struct PenaltyDerivatives {
     /// The value.
     pub value: Id,
-    /// The states it depends on (by index), in order.
+    /// The variables it depends on, in order: states by index, then inputs from `ns`.
     pub args: Vec<usize>,
-    /// `d phi / d x_args`.
+    /// `d phi / d z_args`, `z = (x, u)`.
     pub grad: Vec<Id>,
-    /// `d2 phi / d x_args2`, packed lower triangle.
+    /// `d2 phi / d z_args2`, packed lower triangle.
     pub hess: Vec<Id>,
     /// The graph inputs of its array entry's fields.
     pub fields: Vec<Id>,
@@ -86,11 +87,11 @@ impl Jacobians {
             .penalties
             .iter()
             .map(|(value, fields)| {
-                let all: Vec<Id> = g.jacobian(&[*value], &lowered.states).remove(0);
-                let args: Vec<usize> = (0..ns)
+                let all: Vec<Id> = g.jacobian(&[*value], &vars).remove(0);
+                let args: Vec<usize> = (0..vars.len())
                     .filter(|i| g.as_constant(all[*i]) != Some(0.0))
                     .collect();
-                let arg_nodes: Vec<Id> = args.iter().map(|i| lowered.states[*i]).collect();
+                let arg_nodes: Vec<Id> = args.iter().map(|i| vars[*i]).collect();
                 let (grad, hess) = match g.dominator(*value, &arg_nodes) {
                     // phi = f(u): grad = f' grad u, Hess = f'' grad u grad u' + f' Hess u.
                     Some(u) => {

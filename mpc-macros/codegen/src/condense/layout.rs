@@ -230,6 +230,12 @@ impl Layout {
         self.stage_move[k]
     }
 
+    /// Whether stage `k` is its block's first (where a penalty of the inputs alone is
+    /// taken once per move).
+    pub fn starts_block(&self, k: usize) -> bool {
+        k == 0 || self.stage_move[k] != self.stage_move[k - 1]
+    }
+
     /// Whether the blocks are those of `control = Nc`: one stage per move but the last,
     /// held to the end (stage `k` applies move `min(k, Nc - 1)`).
     pub fn last_held(&self) -> bool {

@@ -91,6 +91,9 @@ impl Condensed {
                  use `solver ltv;`",
             ));
         }
+        if qp_mode {
+            qp_penalties_are_quadratic(model, &functions)?;
+        }
         let (ns, nuc, no) = (layout.ns, layout.nuc, layout.observed.len());
         let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
         let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);
@@ -150,6 +153,32 @@ impl OperationCounts {
     }
 }
 
+/// Mode `qp` solves one convex QP: each penalty's Hessian is a constant positive
+/// semidefinite matrix (a convex quadratic or linear function of the states and inputs).
+fn qp_penalties_are_quadratic(model: &Model, f: &ModelFunctions) -> syn::Result<()> {
+    let mut errors: Option<syn::Error> = None;
+    for (p, pf) in model.penalties.iter().zip(&f.penalties) {
+        if pf.constant_hessian.is_some() {
+            continue;
+        }
+        let constant = f.graph_constants(&pf.code[1 + pf.args.len()..]);
+        let message = if constant {
+            "`qp` solves a convex QP, but this penalty's Hessian is constant and not positive \
+             semidefinite: make it convex, or use `solver sqp(max_iter = .., tol = ..);`"
+        } else {
+            "`qp` takes only terms whose Hessian is constant, but this penalty's depends on the \
+             states, inputs or run-time parameters: use `solver sqp(max_iter = .., tol = ..);` \
+             or `solver rti;`"
+        };
+        let e = syn::Error::new(p.span, message);
+        match &mut errors {
+            Some(all) => all.combine(e),
+            None => errors = Some(e),
+        }
+    }
+    errors.map_or(Ok(()), Err)
+}
+
 /// The rows of `L^-1` of mode `qp`'s constant Hessian (the moves' block and the slacks'
 /// diagonal), or the error that it is not positive definite.
 fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Result<Vec<Vec<f64>>> {
@@ -171,7 +200,8 @@ fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Resu
             model.mode_span,
             "the condensed QP Hessian is not positive definite, so the minimiser is not \
              unique: give every input a weight (`input weight ...;`) or track enough \
-             quantities",
+             quantities (a linear penalty, such as an economic cost on an input, adds no \
+             curvature)",
         )
     })
 }

@@ -44,6 +44,8 @@ pub enum Source {
     G(usize),
     /// 1 when the loop's stage applies move `j`, else 0.
     Applies(usize),
+    /// 1 when the loop's stage is its block's first, else 0.
+    StartsBlock,
     /// Penalty `j`'s clipped Hessian entry at a stage.
     PenH(Stage, usize, usize),
     /// Penalty `j`'s gradient entry at a stage.
@@ -279,21 +281,7 @@ impl<'a> Builder<'a> {
             .iter()
             .map(|e| self.entry(e, |i| Source::ObsJac(stage, noj + i)))
             .collect();
-        let penalties = f
-            .penalties
-            .iter()
-            .enumerate()
-            .map(|(j, pf)| {
-                let na = pf.args.len();
-                let hess = (0..na * (na + 1) / 2)
-                    .map(|i| self.input(Source::PenH(stage, j, i)))
-                    .collect();
-                let grad = (0..na)
-                    .map(|i| self.input(Source::PenG(stage, j, i)))
-                    .collect();
-                (pf.args.clone(), hess, grad)
-            })
-            .collect();
+        let penalties = self.stage_penalties(f, stage);
         StageInputs {
             dynamics,
             observed,
@@ -306,7 +294,45 @@ impl<'a> Builder<'a> {
             observed_hess,
         }
     }
+
+    /// The penalties taken at `stage`: a penalty of the inputs alone only at its blocks'
+    /// first stages (in the loop, its constant Hessian times the loop's indicator; its
+    /// gradient, and a Hessian computed per stage, are zero elsewhere).
+    fn stage_penalties(&mut self, f: &ModelFunctions, stage: Stage) -> Vec<StagePenalty> {
+        let l = self.c.layout;
+        let mut penalties = Vec::new();
+        for (j, pf) in f.penalties.iter().enumerate() {
+            let taken = match stage {
+                Stage::At(k) if pf.once_per_move && !l.starts_block(k) => continue,
+                Stage::Loop if pf.once_per_move => Some(self.input(Source::StartsBlock)),
+                _ => None,
+            };
+            let hess = match &pf.constant_hessian {
+                Some(values) => values
+                    .iter()
+                    .map(|v| {
+                        let c = self.c.graph.constant(*v);
+                        match taken {
+                            Some(t) => self.c.graph.mul(c, t),
+                            None => c,
+                        }
+                    })
+                    .collect(),
+                None => (0..pf.hessian_entries())
+                    .map(|i| self.input(Source::PenH(stage, j, i)))
+                    .collect(),
+            };
+            let grad = (0..pf.args.len())
+                .map(|i| self.input(Source::PenG(stage, j, i)))
+                .collect();
+            penalties.push((pf.args.clone(), hess, grad));
+        }
+        penalties
+    }
 }
+
+/// A penalty at a stage: its arguments, Hessian and gradient ([`StageInputs::penalties`]).
+type StagePenalty = (Vec<usize>, Vec<Id>, Vec<Id>);
 
 /// Stores for the Hessian's move block (with `with_h`), the gradient, the soft rows.
 fn qp_stores(

@@ -20,9 +20,10 @@ pub struct StageInputs {
     pub applies: Vec<Id>,
     /// Whether this is the last stage (the terminal terms apply).
     pub terminal: bool,
-    /// Per penalty: its arguments (state indices), its Hessian (packed; clipped to its
-    /// semidefinite part unless the Hessian is exact) and its gradient at `xbar_{k+1}`,
-    /// summed over the array's entries.
+    /// Per penalty taken at this stage: its arguments (states by index, then inputs from
+    /// `ns`), its Hessian (packed; clipped to its semidefinite part unless the Hessian is
+    /// exact) and its gradient at `(xbar_{k+1}, ubar_{m(k)})`, summed over the array's
+    /// entries.
     pub penalties: Vec<(Vec<usize>, Vec<Id>, Vec<Id>)>,
     /// With the exact Hessian: [`Jacobians::dynamics_hess`](super::Jacobians::dynamics_hess) at `(xbar_k, ubar_k)`.
     pub dynamics_hess: Vec<Id>,
@@ -208,13 +209,27 @@ impl<'a> Condenser<'a> {
                 }
             }
         }
-        // Penalties, by generalised Gauss-Newton: with G = d x_args / d U = the rows of S
-        // for the arguments, P = [Hess phi]_+ and the gradient q, phi adds G'PG to H and
-        // G'q to the gradient.
+        // Penalties, by generalised Gauss-Newton: with G = d z_args / d U (the rows of S
+        // for the states, of E_m for the inputs), P = [Hess phi]_+ and the gradient q, phi
+        // adds G'PG to H and G'q to the gradient.
         for (args, hess, q) in &input.penalties {
             let na = args.len();
             let p = |i: usize, j: usize| hess[lower_index(i.max(j), i.min(j))];
-            let rows_a: Vec<&[Id]> = args.iter().map(|i| &sens[i * nuc..(i + 1) * nuc]).collect();
+            let rows_a: Vec<Vec<Id>> = args
+                .iter()
+                .map(|v| match v.checked_sub(ns) {
+                    None => sens[v * nuc..(v + 1) * nuc].to_vec(),
+                    Some(i) => (0..nuc)
+                        .map(|c| {
+                            if c % nu == i {
+                                input.applies[c / nu]
+                            } else {
+                                g.constant(0.0)
+                            }
+                        })
+                        .collect(),
+                })
+                .collect();
             // PG, column by column.
             let pg: Vec<Vec<Id>> = (0..na)
                 .map(|i| {
@@ -358,8 +373,8 @@ impl<'a> Condenser<'a> {
             }
         }
         for (args, _, q) in &input.penalties {
-            for (i, s) in args.iter().enumerate() {
-                gamma[*s] = g.add(gamma[*s], q[i]);
+            for (i, v) in args.iter().enumerate().filter(|(_, v)| **v < ns) {
+                gamma[*v] = g.add(gamma[*v], q[i]);
             }
         }
         // C, added to H.

@@ -170,6 +170,17 @@ pub(super) fn stage_move(layout: &Layout) -> TokenStream {
     quote!([ #( #table ),* ][k])
 }
 
+/// Whether stage `k` is its block's first, as an expression of `k`: `k < Nc` when the last
+/// move is held, else a look-up in the block table.
+pub(super) fn starts_block(layout: &Layout) -> TokenStream {
+    if layout.last_held() {
+        let nc = index(layout.nc);
+        return quote!(k < #nc);
+    }
+    let table = (0..layout.np).map(|k| layout.starts_block(k));
+    quote!([ #( #table ),* ][k])
+}
+
 /// The Rust expression of a placeholder.
 fn source(layout: &Layout, s: Source) -> TokenStream {
     let one = quote!(<T as ::mpc_runtime::Real>::ONE);
@@ -224,6 +235,10 @@ fn source(layout: &Layout, s: Source) -> TokenStream {
             let j = index(j);
             let m = stage_move(layout);
             quote!(if #m == #j { #one } else { #zero })
+        }
+        Source::StartsBlock => {
+            let starts = starts_block(layout);
+            quote!(if #starts { #one } else { #zero })
         }
         Source::PenH(s, j, i) => {
             let (f, i) = (format_ident!("pen{}_h", j), index(i));

@@ -123,10 +123,14 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         let b = &all.body;
         let v = &all.values;
         let (value, grad, hess) = (&v[0], &v[1..1 + na], &v[1 + na..]);
-        let args: Vec<String> = pf.args.iter().map(|i| model.states[*i].to_string()).collect();
+        let args: Vec<String> = pf
+            .args
+            .iter()
+            .map(|v| model.states.get(*v).unwrap_or_else(|| &model.inputs[v - ns]).to_string())
+            .collect();
         let doc = format!(
-            "Penalty {j} at a state (and an entry of its array): its value, its gradient in \
-             its arguments `({})` and their Hessian (packed lower triangle).",
+            "Penalty {j} at a state and an input (and an entry of its array): its value, its \
+             gradient in its arguments `({})` and their Hessian (packed lower triangle).",
             args.join(", ")
         );
         let vname = format_ident!("penalty{}_value", j);
@@ -138,21 +142,21 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         quote! {
             #[doc = #doc]
             #inline
-            pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
+            pub fn #fname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na], [S; #nh]) {
                 #b
                 (#value, [ #( #grad ),* ], [ #( #hess ),* ])
             }
 
             #[doc = #vdoc]
             #inline
-            pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> S {
+            pub fn #vname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np], e: &[S; #nf]) -> S {
                 #vb
                 #vv
             }
 
             #[doc = #gdoc]
             #inline
-            pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
+            pub fn #gname<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np], e: &[S; #nf]) -> (S, [S; #na]) {
                 #gb
                 (#gv0, [ #( #gvr ),* ])
             }

@@ -7,7 +7,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use super::code::constant;
-use super::condensing::{CondensingCode, stage_move};
+use super::condensing::{CondensingCode, stage_move, starts_block};
 use super::costs::Costs;
 use super::solver::Names;
 use crate::condense::{Entry, Layout, ModelFunctions, PenaltyFunction};
@@ -119,10 +119,13 @@ impl KernelCode<'_> {
         };
         for (j, pf) in f.penalties.iter().enumerate() {
             let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
-            let na = pf.args.len();
-            let nh = na * (na + 1) / 2;
-            fields.extend(quote!(#fh: [[T; #nh]; #np], #fg: [[T; #na]; #np],));
-            defaults.extend(quote!(#fh: [[#zero; #nh]; #np], #fg: [[#zero; #na]; #np],));
+            let (na, nh) = (pf.args.len(), pf.hessian_entries());
+            if pf.constant_hessian.is_none() {
+                fields.extend(quote!(#fh: [[T; #nh]; #np],));
+                defaults.extend(quote!(#fh: [[#zero; #nh]; #np],));
+            }
+            fields.extend(quote!(#fg: [[T; #na]; #np],));
+            defaults.extend(quote!(#fg: [[#zero; #na]; #np],));
         }
         let nsoft = layout.slacks();
         if nsoft > 0 {
@@ -222,11 +225,9 @@ impl KernelCode<'_> {
     /// of `moves` from the values it makes anyway (the line search needs no other pass at a
     /// point the SQP linearises).
     fn linearize(&self) -> TokenStream {
-        let (model, layout, f, x) = (self.model, self.layout, self.f, self.x);
+        let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (np, stage_move) = (x.np, stage_move(self.layout));
-        let real = quote!(::mpc_runtime::Real);
-        let zero = quote!(<T as #real>::ZERO);
         let simulate = if model.mode == Mode::Qp {
             quote!(let next = #name::step(&self.xbar[k], &u, &p);)
         } else {
@@ -238,29 +239,7 @@ impl KernelCode<'_> {
         };
         let mut penalties = TokenStream::new();
         for (j, pf) in f.penalties.iter().enumerate() {
-            let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
-            let fname = format_ident!("penalty{}", j);
-            let na = pf.args.len();
-            let nh = na * (na + 1) / 2;
-            let entries = penalty_entries(model, pf);
-            // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
-            let clip = (!layout.exact_hessian).then(
-                || quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);),
-            );
-            penalties.extend(quote! {
-                let mut h = [#zero; #nh];
-                let mut g = [#zero; #na];
-                for e in #entries {
-                    let (value, grad, hess) = #name::#fname(&next, &p, &e);
-                    cost += value;
-                    #clip
-                    for i in 0..#nh { h[i] += hess[i]; }
-                    for i in 0..#na { g[i] += grad[i]; }
-                }
-                finite_model = finite_model & finite(&h) & finite(&g);
-                self.#fh[k] = h;
-                self.#fg[k] = g;
-            });
+            penalties.extend(self.penalty_derivatives(j, pf));
         }
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
@@ -287,6 +266,60 @@ impl KernelCode<'_> {
                 }
                 Ok(cost)
             }
+        }
+    }
+
+    /// Penalty `j`'s derivatives at stage `k` of `linearize`, summed over its array's
+    /// entries and stored: its gradient, and its Hessian unless that is a constant (clipped
+    /// to its semidefinite part unless the Hessian is exact). A penalty taken once per move
+    /// stores zeros at the other stages.
+    fn penalty_derivatives(&self, j: usize, pf: &PenaltyFunction) -> TokenStream {
+        let (model, layout, name) = (self.model, self.layout, &self.x.name);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
+        let (na, nh) = (pf.args.len(), pf.hessian_entries());
+        let entries = penalty_entries(model, pf);
+        let sum = if pf.constant_hessian.is_some() {
+            let gname = format_ident!("penalty{}_gradient", j);
+            quote! {
+                for e in #entries {
+                    let (value, grad) = #name::#gname(&next, &u, &p, &e);
+                    cost += value;
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+            }
+        } else {
+            let fname = format_ident!("penalty{}", j);
+            // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
+            let clip = (!layout.exact_hessian).then(
+                || quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);),
+            );
+            quote! {
+                for e in #entries {
+                    let (value, grad, hess) = #name::#fname(&next, &u, &p, &e);
+                    cost += value;
+                    #clip
+                    for i in 0..#nh { h[i] += hess[i]; }
+                    for i in 0..#na { g[i] += grad[i]; }
+                }
+            }
+        };
+        let sum = taken_only(layout, pf, sum);
+        match pf.constant_hessian {
+            Some(_) => quote! {
+                let mut g = [#zero; #na];
+                #sum
+                finite_model = finite_model & finite(&g);
+                self.#fg[k] = g;
+            },
+            None => quote! {
+                let mut h = [#zero; #nh];
+                let mut g = [#zero; #na];
+                #sum
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.#fh[k] = h;
+                self.#fg[k] = g;
+            },
         }
     }
 
@@ -324,9 +357,11 @@ impl KernelCode<'_> {
             body.extend(quote!(for i in #obs_from..#noj { self.obs_jac[k][i] = #zero; }));
         }
         for (j, pf) in f.penalties.iter().enumerate() {
+            if pf.constant_hessian.is_some() {
+                continue;
+            }
             let fh = format_ident!("pen{}_h", j);
-            let na = pf.args.len();
-            let nh = na * (na + 1) / 2;
+            let (na, nh) = (pf.args.len(), pf.hessian_entries());
             body.extend(quote!(self.#fh[k] = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);));
         }
         Some(quote! {
@@ -455,22 +490,42 @@ impl KernelCode<'_> {
             let gname = format_ident!("penalty{}_gradient", j);
             let na = pf.args.len();
             let entries = penalty_entries(model, pf);
+            let sum = taken_only(
+                self.layout,
+                pf,
+                quote! {
+                    for e in #entries {
+                        let (value, grad) = #name::#gname(&next, &moves[#stage_move], &p, &e);
+                        cost += value;
+                        for i in 0..#na { g[i] += grad[i]; }
+                    }
+                },
+            );
             forward.extend(quote! {
                 let mut g = [#zero; #na];
-                for e in #entries {
-                    let (value, grad) = #name::#gname(&next, &p, &e);
-                    cost += value;
-                    for i in 0..#na { g[i] += grad[i]; }
-                }
+                #sum
                 finite_model = finite_model & finite(&g);
                 self.#fg[k] = g;
             });
-            let args = &pf.args;
-            backward.extend(quote! {
-                for (i, s) in [ #( #args ),* ].iter().enumerate() {
-                    lambda[*s] += self.#fg[k][i];
-                }
-            });
+            // A state argument's gradient enters the costate, an input's the move's (the
+            // states come first among the arguments).
+            let (states, inputs): (Vec<usize>, Vec<usize>) = pf.args.iter().partition(|v| **v < ns);
+            if !states.is_empty() {
+                backward.extend(quote! {
+                    for (i, s) in [ #( #states ),* ].iter().enumerate() {
+                        lambda[*s] += self.#fg[k][i];
+                    }
+                });
+            }
+            if !inputs.is_empty() {
+                let first = states.len();
+                let inputs = inputs.iter().map(|v| v - ns);
+                backward.extend(quote! {
+                    for (i, v) in [ #( #inputs ),* ].iter().enumerate() {
+                        grad[#stage_move * #nu + *v] += self.#fg[k][#first + i];
+                    }
+                });
+            }
         }
         let costs = self.costs;
         let (stage, stage_derivative, moves, moves_gradient) = (
@@ -573,11 +628,12 @@ impl KernelCode<'_> {
             .map(|(j, pf)| {
                 let vname = format_ident!("penalty{}_value", j);
                 let entries = penalty_entries(model, pf);
-                quote! {
+                let sum = quote! {
                     for e in #entries {
-                        cost += #name::#vname(&x, &p, &e);
+                        cost += #name::#vname(&x, &moves[#stage_move], &p, &e);
                     }
-                }
+                };
+                taken_only(self.layout, pf, sum)
             })
             .collect();
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
@@ -620,6 +676,16 @@ fn pass_prologue() -> TokenStream {
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
     }
+}
+
+/// `code` where a penalty is taken: for one taken once per move, guarded by stage `k`
+/// starting its block.
+fn taken_only(layout: &Layout, pf: &PenaltyFunction, code: TokenStream) -> TokenStream {
+    if !pf.once_per_move {
+        return code;
+    }
+    let starts = starts_block(layout);
+    quote!(if #starts { #code })
 }
 
 /// The name of run-time array `k` (among the arrays): its field in the params record.

@@ -40,7 +40,7 @@ pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
         .map(|(j, pf)| {
             let f = format_ident!("penalty{}", j);
             let nf = pf.fields;
-            quote!(#j => #name::#f(&x, &p, &::core::array::from_fn::<S, #nf, _>(|i| entry[i])).0,)
+            quote!(#j => #name::#f(&x, &u, &p, &::core::array::from_fn::<S, #nf, _>(|i| entry[i])).0,)
         })
         .collect();
     let penalty_body = if npen == 0 {
@@ -133,8 +133,9 @@ pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
 
             #derivative
 
-            fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], p: &[S], entry: &[S]) -> S {
+            fn penalty<S: ::mpc_runtime::Scalar>(j: usize, x: &[S], u: &[S], p: &[S], entry: &[S]) -> S {
                 let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let u: [S; #nu] = ::core::array::from_fn(|i| u[i]);
                 let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
                 #penalty_body
             }
@@ -207,9 +208,13 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         _ => quote!(None),
     };
     let (iw, rw) = (&layout.input_weight, &layout.rate_weight);
-    let penalties = model.penalties.iter().map(|p| match &p.over {
-        Some((k, _)) => quote!(Some(#k)),
-        None => quote!(None),
+    let penalties = model.penalties.iter().map(|p| {
+        let array = match &p.over {
+            Some((k, _)) => quote!(Some(#k)),
+            None => quote!(None),
+        };
+        let once_per_move = p.once_per_move;
+        quote!(#rt::Penalty { array: #array, once_per_move: #once_per_move })
     });
     let arrays = model.arrays().map(|(name, capacity, fields)| {
         let (name, fields) = (name.to_string(), fields.iter().map(|f| f.to_string()));

@@ -6,7 +6,7 @@
 use proc_macro2::Span;
 use syn::Ident;
 
-use super::{Errors, Expr, Mode, Model, Quantity, Symbol};
+use super::{Errors, Expr, Model, Quantity, Symbol};
 
 /// Functions expressions may call, with their number of arguments.
 pub const FUNCTIONS: [(&str, usize); 11] = [
@@ -143,10 +143,28 @@ pub(super) fn output_without_inputs(model: &Model, name: &Ident, e: &Expr, error
     }
 }
 
-/// A penalty is a function of the states, not of the inputs.
-pub(super) fn penalty_without_inputs(model: &Model, e: &Expr, errors: &mut Errors) {
-    if let Some(input) = model.input_in(e) {
-        errors.push(input.span(), format!("a penalty is a function of the states: `{input}` is an input (weight inputs with `input weight`)"));
+/// Whether a penalty is taken once per move: of the inputs alone, without `per stage`
+/// (which only such a penalty takes).
+pub(super) fn penalty_once_per_move(
+    model: &Model,
+    p: &crate::parse::Penalty,
+    errors: &mut Errors,
+) -> bool {
+    let inputs_alone = model.state_in(&p.expr).is_none() && model.input_in(&p.expr).is_some();
+    match &p.scope {
+        None => inputs_alone,
+        Some((first, _)) if first != "per" => {
+            errors.push(
+                first.span(),
+                "a penalty's scope is `per stage`, for a penalty of the inputs alone",
+            );
+            inputs_alone
+        }
+        Some((first, _)) if !inputs_alone => {
+            errors.push(first.span(), "a penalty of the states is taken at every stage already: `per stage` is for a penalty of the inputs alone, which is otherwise taken once per move");
+            false
+        }
+        Some(_) => false,
     }
 }
 
@@ -313,23 +331,5 @@ pub(super) fn softness(quantity: Quantity, soft: bool, span: Span, errors: &mut 
     }
     if !predicted && soft {
         errors.push(span, "input bounds are hard: remove `soft(...)`");
-    }
-}
-
-/// The rules that relate sections, on the built model.
-pub(super) fn model(model: &Model, errors: &mut Errors) {
-    qp_without_penalties(model, errors);
-}
-
-/// Mode `qp` solves a quadratic program exactly: a penalty would make it nonlinear.
-fn qp_without_penalties(model: &Model, errors: &mut Errors) {
-    if model.mode == Mode::Qp
-        && let Some(p) = model.penalties.first()
-    {
-        errors.push(
-            p.span,
-            "a penalty makes the problem nonlinear: use `solver sqp(max_iter = .., tol = ..);` \
-             or `solver rti;`",
-        );
     }
 }

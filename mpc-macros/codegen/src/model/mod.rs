@@ -131,14 +131,16 @@ pub enum Runtime {
     },
 }
 
-/// A stage penalty: `expr` at `x_1 .. x_Np`, summed over the entries of a run-time array
-/// when it is declared `for o in array:`.
+/// A stage penalty: `expr` at `(x_{k+1}, u_k)`, summed over the entries of a run-time
+/// array when it is declared `for o in array:`.
 #[derive(Clone, Debug)]
 pub struct Penalty {
     /// The array (its index among the run-time arrays) and the entry's name.
     pub over: Option<(usize, Ident)>,
     /// The penalty's value.
     pub expr: Expr,
+    /// Of the inputs alone and not `per stage`: taken at each block's first stage only.
+    pub once_per_move: bool,
     /// Where it was declared.
     pub span: Span,
 }
@@ -356,7 +358,6 @@ impl Model {
                 ),
             }
         }
-        check::model(&model, &mut errors);
         errors.finish(model)
     }
 
@@ -386,16 +387,29 @@ impl Model {
 
     /// The first input `e` uses, directly or through a `let`.
     pub(super) fn input_in<'a>(&'a self, e: &'a Expr) -> Option<&'a Ident> {
+        self.first_use(e, &|s| matches!(s, Symbol::Input(_)))
+    }
+
+    /// The first state `e` uses, directly or through a `let`.
+    pub(super) fn state_in<'a>(&'a self, e: &'a Expr) -> Option<&'a Ident> {
+        self.first_use(e, &|s| matches!(s, Symbol::State(_)))
+    }
+
+    /// The first name `e` uses, directly or through a `let`, that resolves to a symbol
+    /// `wanted` accepts (through a `let`, the `let`'s name).
+    fn first_use<'a>(&'a self, e: &'a Expr, wanted: &dyn Fn(Symbol) -> bool) -> Option<&'a Ident> {
         match e {
             Expr::Number(..) => None,
             Expr::Name(n) => match self.resolve(n) {
-                Some(Symbol::Input(_)) => Some(n),
-                Some(Symbol::Let(k)) => self.input_in(&self.lets[k].1).map(|_| n),
+                Some(Symbol::Let(k)) => self.first_use(&self.lets[k].1, wanted).map(|_| n),
+                Some(s) if wanted(s) => Some(n),
                 _ => None,
             },
-            Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.input_in(a),
-            Expr::Binary(_, a, b, _) => self.input_in(a).or_else(|| self.input_in(b)),
-            Expr::Call(_, args) => args.iter().find_map(|a| self.input_in(a)),
+            Expr::Neg(a, _) | Expr::Pow(a, _, _) => self.first_use(a, wanted),
+            Expr::Binary(_, a, b, _) => self
+                .first_use(a, wanted)
+                .or_else(|| self.first_use(b, wanted)),
+            Expr::Call(_, args) => args.iter().find_map(|a| self.first_use(a, wanted)),
             Expr::Field(..) => None,
         }
     }

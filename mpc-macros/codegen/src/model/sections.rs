@@ -406,10 +406,11 @@ impl Model {
             // The array is unknown (reported): its entry's fields cannot be checked.
             (None, Some(_)) => {}
         }
-        check::penalty_without_inputs(self, &p.expr, errors);
+        let once_per_move = check::penalty_once_per_move(self, &p, errors);
         self.penalties.push(Penalty {
             over: over.map(|(k, entry, _)| (k, entry)),
             expr: p.expr,
+            once_per_move,
             span: p.keyword.span(),
         });
     }

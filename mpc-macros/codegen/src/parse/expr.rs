@@ -52,10 +52,13 @@ impl Expr {
         }
     }
 
-    /// Parses an expression; it must end at a `,`, a `;` or the end of its group.
+    /// Parses an expression; it must end at a `,`, a `;`, a penalty's scope (`per stage`) or the
+    /// end of its group.
     pub fn parse(input: ParseStream) -> syn::Result<Expr> {
         let e = parse_sum(input)?;
-        if !input.is_empty() && !input.peek(Token![,]) && !input.peek(Token![;]) {
+        let at_scope = input.peek2(Ident)
+            && (input.fork().parse::<Ident>()).is_ok_and(|i| i == "per" || i == "between");
+        if !input.is_empty() && !input.peek(Token![,]) && !input.peek(Token![;]) && !at_scope {
             return Err(input.error(
                 "unsupported expression: use numbers, names, `+ - * /`, integer powers `^` and function calls",
             ));

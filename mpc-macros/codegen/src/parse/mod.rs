@@ -28,13 +28,15 @@
 //! term        = Ident [ "[" names "]" ] "weight" weights [ scope ] ";"   (track, input, ...)
 //!             | "terminal" "lqr" [ "(" Ident "=" number { "," Ident "=" number } ")" ] ";"
 //!                           (the LQR cost beyond the horizon, at an operating point)
-//!             | "penalty" [ "for" Ident "in" Ident ] ":" expr ";"
-//!                           (a stage penalty on x_1..x_Np, summed over an array's entries)
+//!             | "penalty" [ "for" Ident "in" Ident ] ":" expr [ scope ] ";"
+//!                           (a stage penalty at (x_{k+1}, u_k), summed over an array's
+//!                           entries; of the inputs alone, once per move unless per stage)
 //! weights     = "diag" "(" number { "," number } ")" | number
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
 //! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" ] ";"
-//! scope       = "per" "stage"        (input weights: each move's term times its block length)
+//! scope       = "per" "stage"        (input weights and penalties of the inputs alone: at
+//!                                     every stage, not once per move)
 //!             | "between" "moves"    (increments: not the first, against the previous input)
 //! operands    = operand { "," operand }
 //! operand     = number | [ "-" ] Ident | Ident "(" names ")"    (e.g. rate(f1, f2))
@@ -139,6 +141,8 @@ pub struct Penalty {
     pub over: Option<(Ident, Ident)>,
     /// The penalty's value at a stage.
     pub expr: Expr,
+    /// `per stage` after the expression: the words, as written.
+    pub scope: Option<(Ident, Ident)>,
 }
 
 /// Weights: a diagonal, one number for all, a full matrix, or the LQR cost.
@@ -535,11 +539,13 @@ fn parse_penalty(input: ParseStream) -> syn::Result<Penalty> {
         None
     };
     let expr = Expr::parse(input)?;
+    let scope = parse_scope(input)?;
     input.parse::<Token![;]>()?;
     Ok(Penalty {
         keyword,
         over,
         expr,
+        scope,
     })
 }
 

@@ -9,7 +9,7 @@ mpc_macros::mpc! {
         cost {
             track [x, y] weight 1.0;
             input weight 0.1;
-            penalty for o in obstacles: vx^2 / ((x - o.ox)^2 + 0.1);
+            penalty for o in obstacles: 1 / ((x - o.ox)^2 + 0.1) per stage;
         }
         constraints { -1 <= vx, vy <= 1; }
         solver sqp(max_iter = 20, tol = 1e-8);
