@@ -218,6 +218,8 @@ const _: () = {
         pub const INPUTS: usize = 1usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 4usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -421,6 +423,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["r"],
             params: &["u0", "s_obs", "cx", "cy"],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 2usize,

@@ -224,6 +224,8 @@ const _: () = {
         pub const INPUTS: usize = 4usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 1usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -2538,6 +2540,7 @@ const _: () = {
             states: &["x", "y", "theta", "u", "r"],
             inputs: &["f1", "f2", "f3", "f4"],
             params: &["u_max"],
+            stage_params: &[],
             outputs: &["heading"],
             prediction: 20usize,
             control: 2usize,
@@ -4621,6 +4624,8 @@ const _: () = {
         pub const INPUTS: usize = 4usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 1usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -6935,6 +6940,7 @@ const _: () = {
             states: &["x", "y", "theta", "u", "r"],
             inputs: &["f1", "f2", "f3", "f4"],
             params: &["u_max"],
+            stage_params: &[],
             outputs: &["heading"],
             prediction: 20usize,
             control: 2usize,

@@ -193,6 +193,8 @@ const _: () = {
         pub const INPUTS: usize = 4usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 4usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -2549,6 +2551,7 @@ const _: () = {
             states: &["x", "y", "theta", "u", "r"],
             inputs: &["f1", "f2", "f3", "f4"],
             params: &["u_max", "r_max", "cx", "cy"],
+            stage_params: &[],
             outputs: &[],
             prediction: 20usize,
             control: 2usize,

@@ -166,6 +166,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -496,6 +498,7 @@ const _: () = {
             states: &["x", "y", "psi", "v"],
             inputs: &["a", "delta"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 3usize,

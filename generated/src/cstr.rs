@@ -171,6 +171,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -1587,6 +1589,7 @@ const _: () = {
             states: &["c_a", "c_b", "t_r", "t_k"],
             inputs: &["f", "q_dot"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 20usize,
             control: 20usize,

@@ -156,6 +156,8 @@ const _: () = {
         pub const INPUTS: usize = 1usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -246,6 +248,7 @@ const _: () = {
             states: &["p", "v"],
             inputs: &["a"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 20usize,
             control: 4usize,

@@ -168,6 +168,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -494,6 +496,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 4usize,
@@ -2536,6 +2539,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -2862,6 +2867,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 4usize,
@@ -4512,6 +4518,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -4912,6 +4920,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 4usize,

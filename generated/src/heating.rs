@@ -157,6 +157,8 @@ const _: () = {
         pub const INPUTS: usize = 1usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 1usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 24usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -347,6 +349,7 @@ const _: () = {
             states: &["room", "wall"],
             inputs: &["heat"],
             params: &["price"],
+            stage_params: &[],
             outputs: &[],
             prediction: 24usize,
             control: 6usize,

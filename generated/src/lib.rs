@@ -20,6 +20,10 @@
 //! - [`economic_unicycle`]: penalties of a state and an input, of the inputs alone once per
 //!   move and per stage, mode `rti` with explicit blocks; also looped, and as mode `sqp`
 //!   with the exact Hessian;
+//! - [`windy_cart`]: a wind forecast per stage entering a linear model additively, mode
+//!   `qp`;
+//! - [`drifting_unicycle`]: a current forecast and a scheduled steering gain per stage (the
+//!   gain multiplies an input), mode `rti`;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -46,6 +50,8 @@ pub mod diff_drive;
 #[rustfmt::skip]
 pub mod double_integrator;
 #[rustfmt::skip]
+pub mod drifting_unicycle;
+#[rustfmt::skip]
 pub mod economic_unicycle;
 #[rustfmt::skip]
 pub mod heating;
@@ -65,3 +71,5 @@ pub mod soft_circle;
 pub mod unicycle;
 #[rustfmt::skip]
 pub mod vessel;
+#[rustfmt::skip]
+pub mod windy_cart;

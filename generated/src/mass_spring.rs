@@ -163,6 +163,8 @@ const _: () = {
         pub const INPUTS: usize = 1usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 2usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -265,6 +267,7 @@ const _: () = {
             states: &["x", "v"],
             inputs: &["f"],
             params: &["f_max", "v_max"],
+            stage_params: &[],
             outputs: &["spring"],
             prediction: 15usize,
             control: 3usize,

@@ -157,6 +157,8 @@ const _: () = {
         pub const INPUTS: usize = 1usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 30usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -272,6 +274,7 @@ const _: () = {
             states: &["p", "v"],
             inputs: &["f"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 30usize,
             control: 4usize,

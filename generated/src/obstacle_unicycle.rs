@@ -205,6 +205,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -495,6 +497,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 3usize,
@@ -2481,6 +2484,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -2845,6 +2850,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 15usize,
             control: 3usize,

@@ -176,6 +176,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 20usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -685,6 +687,7 @@ const _: () = {
             states: &["py", "pz", "phi", "vy", "vz", "omega"],
             inputs: &["t1", "t2"],
             params: &[],
+            stage_params: &[],
             outputs: &[],
             prediction: 20usize,
             control: 3usize,

@@ -159,6 +159,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 1usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 12usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -254,6 +256,7 @@ const _: () = {
             states: &["h1", "h2"],
             inputs: &["q1", "q2"],
             params: &["dq_max"],
+            stage_params: &[],
             outputs: &[],
             prediction: 12usize,
             control: 4usize,

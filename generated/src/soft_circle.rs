@@ -171,6 +171,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 3usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 12usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -263,6 +265,7 @@ const _: () = {
             states: &["x", "y"],
             inputs: &["vx", "vy"],
             params: &["cx", "cy", "r2"],
+            stage_params: &[],
             outputs: &["d2"],
             prediction: 12usize,
             control: 3usize,

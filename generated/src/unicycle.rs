@@ -163,6 +163,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -361,6 +363,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 3usize,
@@ -2048,6 +2051,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -2246,6 +2251,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 3usize,
@@ -3465,6 +3471,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -3663,6 +3671,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 4usize,
@@ -5675,6 +5684,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 15usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -5873,6 +5884,7 @@ const _: () = {
             states: &["x", "y", "theta"],
             inputs: &["v", "w"],
             params: &[],
+            stage_params: &[],
             outputs: &["px", "py"],
             prediction: 15usize,
             control: 4usize,

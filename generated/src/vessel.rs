@@ -183,6 +183,8 @@ const _: () = {
         pub const INPUTS: usize = 2usize;
         /// Number of scalar run-time parameters.
         pub const PARAMS: usize = 2usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
         /// Prediction horizon `Np`.
         pub const HORIZON: usize = 25usize;
         /// Control moves `Nc` (the last one held to `Np`).
@@ -1284,6 +1286,7 @@ const _: () = {
             states: &["x", "y", "psi", "u", "v", "r"],
             inputs: &["tau_u", "tau_r"],
             params: &["cx", "cy"],
+            stage_params: &[],
             outputs: &[],
             prediction: 25usize,
             control: 3usize,

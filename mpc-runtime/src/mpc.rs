@@ -10,8 +10,8 @@
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
 //!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
-//!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p)                    penalties
-//! subject to x_{k+1} = F(x_k, u_{m(k)}, p),  m(k) the block of stage k    move blocking
+//!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p_k)                  penalties
+//! subject to x_{k+1} = F(x_k, u_{m(k)}, p_k),  m(k) the block of stage k  move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
 //!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
 //! ```
@@ -25,7 +25,9 @@
 //! explicit integration of the continuous one, or its exact zero-order hold
 //! ([`Description::zero_order_hold`]).
 //!
-//! A penalty `phi_j` pairs each stage's input with the state it produces (`u_{m(k)}` with
+//! `p_k` is the scalar run-time parameters and stage `k`'s row of the values given per stage
+//! ([`Description::stage_params`]); the outputs at `x_{k+1}` (tracked or bounded) see `p_k`
+//! too. A penalty `phi_j` pairs each stage's input with the state it produces (`u_{m(k)}` with
 //! `x_{k+1}`), so one of the states alone is taken at `x_1 .. x_Np` as before. One of the
 //! inputs alone (an economic cost on an input) counts once per move, at its block's first
 //! stage, as the input weights do, or at every stage with `per stage`
@@ -334,6 +336,10 @@ pub struct Description {
     pub inputs: &'static [&'static str],
     /// Scalar run-time parameter names, in order.
     pub params: &'static [&'static str],
+    /// The names of the run-time values given per stage (`runtime { d per stage }`), in
+    /// order: stage `k`'s model (its step, and the outputs and penalties at the state it
+    /// makes) takes the `k`-th of each after the scalars.
+    pub stage_params: &'static [&'static str],
     /// Output names, in order.
     pub outputs: &'static [&'static str],
     /// Prediction horizon `Np`.
@@ -415,6 +421,11 @@ impl Description {
         self.reference.iter().position(|r| *r == q)
     }
 
+    /// The number of flat run-time parameters: the scalars and a row per stage.
+    pub fn flat_params(&self) -> usize {
+        self.params.len() + self.prediction * self.stage_params.len()
+    }
+
     /// The number of slacks: one per soft bound, existing side and stage.
     pub fn slacks(&self) -> usize {
         self.bounds
@@ -458,7 +469,8 @@ pub struct Arguments<'a, T> {
     pub input_reference: &'a [T],
     /// The input applied before this step (`INPUTS` values).
     pub previous_input: &'a [T],
-    /// The scalar run-time parameters (`PARAMS` values).
+    /// The scalar run-time parameters (`PARAMS` values), then the values per stage, stage by
+    /// stage (`HORIZON` rows of `STAGE_PARAMS` values).
     pub params: &'a [T],
     /// Per run-time array, the entries in use, their fields one after the other.
     pub arrays: &'a [&'a [T]],

@@ -14,6 +14,7 @@ mod nonlinear;
 mod parse;
 mod qp;
 mod scenario_file;
+mod staged;
 mod symbolic;
 mod ui;
 mod vehicles;

@@ -16,6 +16,7 @@ use mpc_generated::cartpole::Cartpole;
 use mpc_generated::cartpole_lqr::CartpoleLqr;
 use mpc_generated::diff_drive::DiffDrive;
 use mpc_generated::double_integrator::DoubleIntegrator;
+use mpc_generated::drifting_unicycle::DriftingUnicycle;
 use mpc_generated::economic_unicycle::EconomicUnicycleLooped;
 use mpc_generated::heating::Heating;
 use mpc_generated::mass_spring::MassSpring;
@@ -26,6 +27,7 @@ use mpc_generated::rate_limited::RateLimited;
 use mpc_generated::soft_circle::SoftCircle;
 use mpc_generated::unicycle::{Unicycle, UnicycleBlocked, UnicycleLooped};
 use mpc_generated::vessel::Vessel;
+use mpc_generated::windy_cart::WindyCart;
 use mpc_runtime::Real;
 use mpc_runtime::mpc::{
     Arguments, Controller, Description, Limit, Model, Outcome, Quantity, SolveError,
@@ -64,7 +66,7 @@ impl Shape {
             states: d.states.len(),
             track: d.prediction * d.reference.len(),
             inputs: d.inputs.len(),
-            params: d.params.len(),
+            params: d.flat_params(),
             arrays: d.arrays.iter().map(|a| (a.1, a.2.len())).collect(),
             moves: d.control,
             decision: d.control * d.inputs.len() + d.slacks(),
@@ -459,6 +461,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, DiffDrive>("diff_drive"),
         of::<f32, DiffDrive<f32>>("diff_drive_f32"),
         of::<f64, DoubleIntegrator>("double_integrator"),
+        of::<f64, DriftingUnicycle>("drifting_unicycle"),
         of::<f64, EconomicUnicycleLooped>("economic_unicycle_looped"),
         of::<f64, Heating>("heating"),
         of::<f64, MassSpring>("mass_spring"),
@@ -471,6 +474,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, UnicycleLooped>("unicycle_looped"),
         of::<f64, UnicycleBlocked>("unicycle_blocked"),
         of::<f64, Vessel>("vessel"),
+        of::<f64, WindyCart>("windy_cart"),
     ]
 }
 

@@ -31,7 +31,8 @@ pub struct StepData {
     pub input_reference: Vec<f64>,
     /// The input applied before this step.
     pub previous_input: Vec<f64>,
-    /// Scalar run-time parameters.
+    /// The scalar run-time parameters, then the values per stage, stage by stage
+    /// ([`Arguments::params`](crate::mpc::Arguments::params)'s layout).
     pub params: Vec<f64>,
     /// The moves the solve starts from: the one-iteration modes' linearisation point and the
     /// SQP's first iterate (a controller's `start_moves`, or what its `set_moves` set).
@@ -213,6 +214,14 @@ impl Layout {
     }
 }
 
+/// The parameters stage `k`'s model takes (its step, and the outputs and penalties at the
+/// state it makes): the scalars, then row `k` of the values per stage.
+pub(super) fn at_stage(d: &Description, params: &[f64], k: usize) -> Vec<f64> {
+    let (scalars, n) = (d.params.len(), d.stage_params.len());
+    let row = &params[scalars + k * n..scalars + (k + 1) * n];
+    params[..scalars].iter().chain(row).copied().collect()
+}
+
 /// Penalty `j`'s value and gradient in `z = (x, u)` (dual numbers) for one entry.
 fn penalty_gradient<M: Model>(j: usize, z: &[f64], p: &[f64], entry: &[f64]) -> (f64, Vec<f64>) {
     let ns = M::DESCRIPTION.states.len();
@@ -252,7 +261,7 @@ fn entries<'a>(d: &Description, data: &'a StepData, j: usize) -> Vec<&'a [f64]> 
 fn penalties_at<M: Model>(data: &StepData, k: usize, z: &[f64]) -> (f64, Vec<f64>, Vec<Vec<f64>>) {
     let d = M::DESCRIPTION;
     let nz = z.len();
-    let p = &data.params;
+    let p = &at_stage(&d, &data.params, k);
     let (mut value, mut grad) = (0.0, vec![0.0; nz]);
     let mut hess = nalgebra::DMatrix::<f64>::zeros(nz, nz);
     for j in (0..d.penalties.len()).filter(|j| d.penalty_at(*j, k)) {
@@ -295,11 +304,13 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     let d: Description = M::DESCRIPTION;
     let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
     let p = &data.params;
+    // Stage k's parameters, which x_{k+1} and what is taken there see.
+    let at: Vec<Vec<f64>> = (0..np).map(|k| at_stage(&d, p, k)).collect();
     let stage_input = |k: usize| &moves[d.move_of(k)];
     let mut xbar = vec![data.state.clone()];
     let mut jac = Vec::with_capacity(np);
     for k in 0..np {
-        let (next, a, b) = linearize::<M>(&xbar[k], stage_input(k), p);
+        let (next, a, b) = linearize::<M>(&xbar[k], stage_input(k), &at[k]);
         jac.push((a, b));
         xbar.push(next);
     }
@@ -333,14 +344,14 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     // Tracking, linearised for outputs: y = c x + (ybar - c xbar), so the residual is
     // c x + e0; the entry w e_a e_b adds w (c_a c_b' + c_b c_a') to H and w (e0_b c_a + e0_a
     // c_b) to g.
-    let terminal = terminal_weights::<M>(p);
+    let terminal = terminal_weights::<M>(&at[np - 1]);
     for k in 1..=np {
         let terms = d
             .track
             .iter()
             .chain(if k == np { &terminal[..] } else { &[] });
         let residual = |q: Quantity| {
-            let (ybar, c) = quantity::<M>(q, &xbar[k], p);
+            let (ybar, c) = quantity::<M>(q, &xbar[k], &at[k - 1]);
             let col = d
                 .reference_column(q)
                 .expect("tracked quantities have a column");
@@ -457,7 +468,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                 for (upper, limit) in [(false, lo), (true, hi)] {
                     let Some(limit) = limit else { continue };
                     for k in 1..=np {
-                        let (ybar, c) = quantity::<M>(b.quantity, &xbar[k], p);
+                        let (ybar, c) = quantity::<M>(b.quantity, &xbar[k], &at[k - 1]);
                         let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
                         let y0 = ybar - cx;
                         let mut entries: Vec<(usize, f64)> =
@@ -557,11 +568,12 @@ fn value_of<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> f64 {
 pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let d = M::DESCRIPTION;
     let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
-    let p = &data.params;
     let mut x = data.state.clone();
     let mut cost = 0.0;
-    let terminal = terminal_weights::<M>(p);
+    let terminal = terminal_weights::<M>(&at_stage(&d, &data.params, np - 1));
     for k in 1..=np {
+        // Stage k - 1's parameters, which make x_k.
+        let p = &at_stage(&d, &data.params, k - 1);
         let mut next = vec![0.0; ns];
         step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
         x = next;
@@ -631,7 +643,8 @@ fn qp_at<M: Model>(
             z0[l.ui(k, i)] = u[i];
         }
         let mut next = vec![0.0; l.ns];
-        step::<M, _>(&x, u, &data.params, &mut next);
+        let p = at_stage(&M::DESCRIPTION, &data.params, k);
+        step::<M, _>(&x, u, &p, &mut next);
         x = next;
         for i in 0..l.ns {
             z0[l.xi(k + 1, i)] = x[i];

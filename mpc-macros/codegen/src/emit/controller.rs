@@ -5,7 +5,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use super::solver::Names;
-use crate::condense::{Layout, ModelFunctions};
+use crate::condense::Layout;
 use crate::model::{Mode, Model, WarmStart};
 
 /// The controller's methods: each hands its work to the runtime's driver or to the
@@ -180,12 +180,7 @@ impl Docs {
 }
 
 /// `impl Controller`: the controller on flat slices.
-pub(super) fn flat_impl(
-    model: &Model,
-    layout: &Layout,
-    f: &ModelFunctions,
-    x: &Names,
-) -> TokenStream {
+pub(super) fn flat_impl(model: &Model, layout: &Layout, x: &Names) -> TokenStream {
     let rt = quote!(::mpc_runtime);
     let real = quote!(::mpc_runtime::Real);
     let name = &x.name;
@@ -202,11 +197,6 @@ pub(super) fn flat_impl(
         quote!(if !a.arrays.is_empty() { return Err(#rt::mpc::SolveError::Dimensions); })
     } else {
         quote!(if a.arrays.len() != #narrays { return Err(#rt::mpc::SolveError::Dimensions); })
-    };
-    let params_mut = if narrays > 0 {
-        quote!(mut)
-    } else {
-        TokenStream::new()
     };
     let fill_arrays: TokenStream = array_list
         .iter()
@@ -227,7 +217,19 @@ pub(super) fn flat_impl(
             }
         })
         .collect();
-    let npar = f.params;
+    // The flat parameters: the scalars, then the values per stage, stage by stage.
+    let nscalar = model.scalars().count();
+    let staged: Vec<&syn::Ident> = model.staged().collect();
+    let npar = nscalar + np * staged.len();
+    let fill_staged = staged.iter().enumerate().map(|(s, name)| {
+        let n = staged.len();
+        quote!(params.#name = ::core::array::from_fn(|k| a.params[#nscalar + k * #n + #s]);)
+    });
+    let params_mut = if narrays > 0 || !staged.is_empty() {
+        quote!(mut)
+    } else {
+        TokenStream::new()
+    };
     let flat = quote! {
         impl<T: #real + #rt::Scalar> #rt::mpc::Controller<T> for #name<T> {
             fn solve_flat(
@@ -253,6 +255,7 @@ pub(super) fn flat_impl(
                 };
                 let state = #state::from_array(::core::array::from_fn(|i| a.state[i]));
                 let #params_mut params = #params::from_scalars(::core::array::from_fn(|i| a.params[i]));
+                #( #fill_staged )*
                 #arrays_len_check
                 #fill_arrays
                 let step = self.solve(&state, &reference, &params)?;

@@ -225,6 +225,7 @@ impl KernelCode<'_> {
     /// of `moves` from the values it makes anyway (the line search needs no other pass at a
     /// point the SQP linearises).
     fn linearize(&self) -> TokenStream {
+        let at_stage = at_stage(self.model);
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (np, stage_move) = (x.np, stage_move(self.layout));
@@ -249,6 +250,7 @@ impl KernelCode<'_> {
             fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 #prologue
                 for k in 0..#np {
+                    #at_stage
                     let u = moves[#stage_move];
                     #simulate
                     let (obs, obs_jac) = #name::observe(&next, &p);
@@ -458,6 +460,7 @@ impl KernelCode<'_> {
     /// `lambda = d cost / d x_{k+1}` swept back (`lambda_k = A_k' lambda_{k+1}` plus stage
     /// k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
     fn gradient(&self) -> TokenStream {
+        let at_stage = at_stage(self.model);
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (ns, nu, np, nuc) = (x.ns, x.nu, x.np, x.nuc);
@@ -541,6 +544,7 @@ impl KernelCode<'_> {
             fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
                 #prologue
                 for k in 0..#np {
+                    #at_stage
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
                     self.jac[k] = jac;
                     let (obs, obs_jac) = #name::observe(&next, &p);
@@ -617,6 +621,7 @@ impl KernelCode<'_> {
     /// arrays' entries, and the states it simulated (inlined, so that the objective alone
     /// stores none).
     fn predict(&self) -> TokenStream {
+        let at_stage = at_stage(self.model);
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (ns, np, stage_move) = (x.ns, x.np, stage_move(self.layout));
@@ -648,6 +653,7 @@ impl KernelCode<'_> {
                 let mut x = state.to_array();
                 let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {
+                    #at_stage
                     x = #name::step(&x, &moves[#stage_move], &p);
                     states[k] = x;
                     let obs = #name::observed(&x, &p);
@@ -660,6 +666,12 @@ impl KernelCode<'_> {
             }
         }
     }
+}
+
+/// Where the model takes values per stage, the line that gives stage `k` its parameters
+/// (the scalars, then each value's `k`-th) in place of the scalars alone.
+fn at_stage(model: &Model) -> Option<TokenStream> {
+    (model.staged().next().is_some()).then(|| quote!(let p = params.at(k);))
 }
 
 /// What a pass along the horizon starts with: the finiteness test, the run-time values, the

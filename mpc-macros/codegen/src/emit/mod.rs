@@ -155,6 +155,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         quote!(&[ #( #s ),* ])
     };
     let scalars: Vec<syn::Ident> = model.scalars().cloned().collect();
+    let staged: Vec<syn::Ident> = model.staged().cloned().collect();
     let outputs: Vec<syn::Ident> = model.outputs.iter().map(|(n, _)| n.clone()).collect();
     let quantity = |q: &Quantity| match *q {
         Quantity::State(k) => quote!(#rt::Quantity::State(#k)),
@@ -192,6 +193,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     let mode = mode(&model.mode);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));
     let (params, outputs) = (strings(&scalars), strings(&outputs));
+    let stage_params = strings(&staged);
     let track = weighted(&layout.track);
     // The witness computes its own LQR weight from the operating point.
     let (terminal, terminal_lqr) = match &model.cost.terminal_lqr {
@@ -229,6 +231,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             states: #states,
             inputs: #inputs,
             params: #params,
+            stage_params: #stage_params,
             outputs: #outputs,
             prediction: #np,
             control: #nc,

@@ -107,6 +107,8 @@ pub struct Shapes {
     pub inputs: Vec<Ident>,
     /// Scalar run-time parameter names.
     pub scalars: Vec<Ident>,
+    /// The names of the run-time values given per stage.
+    pub staged: Vec<Ident>,
     /// Run-time arrays: name, capacity and field names.
     pub arrays: Vec<(Ident, usize, Vec<Ident>)>,
     /// The reference window's column names.
@@ -131,6 +133,7 @@ impl Shapes {
             states: model.states.clone(),
             inputs: model.inputs.clone(),
             scalars: model.scalars().cloned().collect(),
+            staged: model.staged().cloned().collect(),
             arrays: model
                 .arrays()
                 .map(|(n, c, f)| (n.clone(), c, f.to_vec()))
@@ -151,6 +154,7 @@ impl Shapes {
     pub fn dimensions(&self) -> TokenStream {
         let (ns, nu, np) = (self.states.len(), self.inputs.len(), self.scalars.len());
         let (horizon, moves, nr) = (self.prediction, self.control, self.columns.len());
+        let staged = self.staged.len();
         quote! {
             /// Number of states.
             pub const STATES: usize = #ns;
@@ -158,6 +162,8 @@ impl Shapes {
             pub const INPUTS: usize = #nu;
             /// Number of scalar run-time parameters.
             pub const PARAMS: usize = #np;
+            /// Number of run-time values given per stage (each `HORIZON` of them).
+            pub const STAGE_PARAMS: usize = #staged;
             /// Prediction horizon `Np`.
             pub const HORIZON: usize = #horizon;
             /// Control moves `Nc` (the last one held to `Np`).
@@ -214,7 +220,10 @@ pub fn records(shapes: &Shapes) -> Records {
         let doc = format!("Up to {c} entries, the first `len()` in use.");
         quote!(#[doc = #doc] pub #a: ::mpc_runtime::mpc::Slots<#e<S>, #c>,)
     });
-    let marker = (scalars.is_empty() && arrays.is_empty()).then(|| {
+    let staged = &shapes.staged;
+    let horizon = shapes.prediction;
+    let nothing = scalars.is_empty() && staged.is_empty() && arrays.is_empty();
+    let marker = nothing.then(|| {
         quote! {
             #[doc(hidden)]
             pub _scalar: ::core::marker::PhantomData<S>,
@@ -224,17 +233,39 @@ pub fn records(shapes: &Shapes) -> Records {
         quote!(self.#a.as_slice().iter().all(|e| e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))))
     });
     let scalar_index = 0..np;
-    let rest = (!arrays.is_empty() || scalars.is_empty()).then(|| quote!(..Default::default()));
+    let rest = (!arrays.is_empty() || !staged.is_empty() || scalars.is_empty())
+        .then(|| quote!(..Default::default()));
     let array_names: Vec<&Ident> = arrays.iter().map(|(a, _, _)| a).collect();
-    let marker_default = (scalars.is_empty() && arrays.is_empty())
-        .then(|| quote!(_scalar: ::core::marker::PhantomData,));
+    let marker_default = nothing.then(|| quote!(_scalar: ::core::marker::PhantomData,));
     let params_doc = format!("The run-time parameters of [`{name}`], given at each solve.");
     let scalar_docs = scalars.iter().map(|f| format!("Run-time parameter `{f}`."));
+    let staged_docs = staged.iter().map(|f| {
+        format!("Run-time value `{f}` per stage: `{f}[k]` for stage `k` (`x_k` to `x_{{k+1}}`).")
+    });
+    let from_scalars_doc = if staged.is_empty() {
+        " Parameters with these scalars (in declaration order) and empty arrays."
+    } else {
+        " Parameters with these scalars (in declaration order), the values per stage at zero \
+         and the arrays empty."
+    };
+    let staged_at = (!staged.is_empty()).then(|| {
+        let n = np + staged.len();
+        quote! {
+            impl<S: Copy> #params<S> {
+                /// The parameters stage `k` takes: the scalars, then each value per stage at
+                /// `k`.
+                pub fn at(&self, k: usize) -> [S; #n] {
+                    [ #( self.#scalars, )* #( self.#staged[k] ),* ]
+                }
+            }
+        }
+    });
     out.types.extend(quote! {
         #[doc = #params_doc]
         #[derive(Clone, Copy, Debug, PartialEq)]
         #vis struct #params<S = f64> {
             #( #[doc = #scalar_docs] pub #scalars: S, )*
+            #( #[doc = #staged_docs] pub #staged: [S; #horizon], )*
             #( #array_fields )*
             #marker
         }
@@ -244,6 +275,7 @@ pub fn records(shapes: &Shapes) -> Records {
             fn default() -> Self {
                 Self {
                     #( #scalars: S::default(), )*
+                    #( #staged: [S::default(); #horizon], )*
                     #( #array_names: Default::default(), )*
                     #marker_default
                 }
@@ -258,7 +290,7 @@ pub fn records(shapes: &Shapes) -> Records {
         }
 
         impl<S: Copy + Default> #params<S> {
-            /// Parameters with these scalars (in declaration order) and empty arrays.
+            #[doc = #from_scalars_doc]
             pub fn from_scalars(values: [S; #np]) -> Self {
                 Self { #( #scalars: values[#scalar_index], )* #rest }
             }
@@ -268,9 +300,12 @@ pub fn records(shapes: &Shapes) -> Records {
             /// Whether every scalar and every entry in use is finite.
             pub fn is_finite(&self) -> bool {
                 self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                    #( && self.#staged.iter().all(|v| ::mpc_runtime::Real::is_finite(*v)) )*
                     #( && #array_checks )*
             }
         }
+
+        #staged_at
     });
     // Reference: the window over stages 1..Np, the input reference, the previous input.
     let columns = &shapes.columns;

@@ -109,7 +109,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
     let (types, kernel_items) = kernels.emit();
     let constants = controller_constants(model, c);
     let methods = controller_methods(model, layout, &x, c.condensing.is_unrolled());
-    let flat = flat_impl(model, layout, f, &x);
+    let flat = flat_impl(model, layout, &x);
     let items = quote! {
         #kernel_items
         #constants

@@ -104,6 +104,7 @@ fn shapes(spec: &Spec) -> Shapes {
         states: Vec::new(),
         inputs: Vec::new(),
         scalars: Vec::new(),
+        staged: Vec::new(),
         arrays: Vec::new(),
         columns: Vec::new(),
         columns_span: spec.name.span(),
@@ -118,6 +119,7 @@ fn shapes(spec: &Spec) -> Shapes {
             Section::Runtime(_, params) => {
                 for p in params {
                     match &p.array {
+                        None if p.scope.is_some() => shapes.staged.push(p.name.clone()),
                         None => shapes.scalars.push(p.name.clone()),
                         Some((capacity, fields)) => shapes.arrays.push((
                             p.name.clone(),

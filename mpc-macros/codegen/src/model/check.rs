@@ -117,7 +117,7 @@ pub(super) fn expression_resolves(
         Expr::Name(n) => match model.resolve(n) {
             Some(Symbol::Output(_)) => errors.push(n.span(), format!("`{n}` is an output: outputs can be tracked and bounded, not used in equations")),
             Some(_) => {}
-            None if model.is_array(n) => errors.push(n.span(), format!("`{n}` is a run-time array: arrays enter penalties, not equations")),
+            None if model.is_array(n) => errors.push(n.span(), format!("`{n}` is a run-time array: arrays enter penalties, not equations (a value per stage is `runtime {{ {n} per stage }}`)")),
             None => errors.push(n.span(), format!("unknown name `{n}`: declare it as a state, input, parameter, run-time parameter or `let` (before its use)")),
         },
         Expr::Neg(a, _) | Expr::Pow(a, _, _) => recurse(a, errors),

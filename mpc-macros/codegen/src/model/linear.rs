@@ -27,7 +27,7 @@ impl Model {
         let mut g = Graph::new();
         let x: Vec<Id> = self.states.iter().map(|_| g.input()).collect();
         let u: Vec<Id> = self.inputs.iter().map(|_| g.input()).collect();
-        let p: Vec<Id> = self.scalars().map(|_| g.input()).collect();
+        let p: Vec<Id> = self.parameters().map(|_| g.input()).collect();
         let rhs = self.right_hand_side(&mut g, &x, &u, &p);
         let vars: Vec<Id> = x.iter().chain(&u).copied().collect();
         let jac = g.jacobian(&rhs, &vars);

@@ -38,14 +38,14 @@ impl Lowered {
 }
 
 impl Model {
-    /// Builds the graph: inputs are the states, then the inputs, then the scalar run-time
-    /// parameters, in declaration order, then each penalty's entry fields.
+    /// Builds the graph: inputs are the states, then the inputs, then the run-time
+    /// parameters ([`Model::parameters`]: the scalars, then the values per stage), then each
+    /// penalty's entry fields.
     pub fn lower(&self) -> Lowered {
         let mut g = Graph::new();
         let states: Vec<Id> = self.states.iter().map(|_| g.input()).collect();
         let inputs: Vec<Id> = self.inputs.iter().map(|_| g.input()).collect();
-        let scalars = self.scalars().count();
-        let runtime: Vec<Id> = (0..scalars).map(|_| g.input()).collect();
+        let runtime: Vec<Id> = self.parameters().map(|_| g.input()).collect();
         let rhs = self.right_hand_side(&mut g, &states, &inputs, &runtime);
         let f = |g: &mut Graph, x: &[Id], u: &[Id]| self.right_hand_side(g, x, u, &runtime);
         let next = match &self.discretization {

@@ -35,7 +35,8 @@ pub enum Symbol {
     Input(usize),
     /// A compile-time parameter, folded to its value.
     Constant(f64),
-    /// Scalar run-time parameter `k`.
+    /// Run-time parameter `k` of the model's functions: the scalars, then the values per
+    /// stage ([`Model::parameters`]).
     Runtime(usize),
     /// `let` number `k` (an intermediate expression).
     Let(usize),
@@ -120,6 +121,9 @@ pub struct Cost {
 pub enum Runtime {
     /// One value.
     Scalar(Ident),
+    /// One value per stage `k = 0..Np-1` (`per stage`): stage `k`'s dynamics, and what is
+    /// taken at the state it makes, read the `k`-th.
+    Staged(Ident),
     /// A fixed-capacity array of records with an active count.
     Array {
         /// Its name.
@@ -373,7 +377,7 @@ impl Model {
         if let Some((_, v)) = self.params.iter().find(|(n, _)| n == name) {
             return Some(Symbol::Constant(*v));
         }
-        if let Some(k) = self.scalars().position(|n| n == name) {
+        if let Some(k) = self.parameters().position(|n| n == name) {
             return Some(Symbol::Runtime(k));
         }
         if let Some(k) = self.lets.iter().position(|(n, _)| n == name) {
@@ -427,12 +431,27 @@ impl Model {
         }
     }
 
-    /// The scalar run-time parameters, in declaration order (`Symbol::Runtime` numbering).
+    /// The scalar run-time parameters, in declaration order (the first of the
+    /// `Symbol::Runtime` numbering).
     pub fn scalars(&self) -> impl Iterator<Item = &Ident> {
         self.runtime.iter().filter_map(|r| match r {
             Runtime::Scalar(n) => Some(n),
-            Runtime::Array { .. } => None,
+            _ => None,
         })
+    }
+
+    /// The run-time values given per stage, in declaration order.
+    pub fn staged(&self) -> impl Iterator<Item = &Ident> {
+        self.runtime.iter().filter_map(|r| match r {
+            Runtime::Staged(n) => Some(n),
+            _ => None,
+        })
+    }
+
+    /// The parameters of the model's functions (`Symbol::Runtime` numbering): the scalars,
+    /// then the values per stage, which stage `k` takes at `k`.
+    pub fn parameters(&self) -> impl Iterator<Item = &Ident> {
+        self.scalars().chain(self.staged())
     }
 
     /// The run-time arrays, in declaration order: name, capacity and field names.
@@ -443,7 +462,7 @@ impl Model {
                 capacity,
                 fields,
             } => Some((name, *capacity, fields.as_slice())),
-            Runtime::Scalar(_) => None,
+            _ => None,
         })
     }
 

@@ -19,10 +19,27 @@ pub(super) fn held_last(nc: usize, np: usize) -> Vec<usize> {
 }
 
 impl Model {
-    /// A run-time parameter: a scalar, or an array with a positive capacity.
+    /// A run-time parameter: a scalar, a value per stage, or an array with a positive
+    /// capacity.
     pub(super) fn read_runtime(&self, r: parse::RuntimeParam, errors: &mut Errors) -> Runtime {
+        let staged = match &r.scope {
+            Some((first, _)) if first == "per" && r.array.is_none() => true,
+            Some((first, _)) if r.array.is_some() => {
+                errors.push(first.span(), "an array of records is not given per stage: declare a value per stage on its own, `runtime { d per stage }`");
+                false
+            }
+            Some((first, _)) => {
+                errors.push(first.span(), "a run-time value's scope is `per stage` (one value per stage): `runtime { d per stage }`");
+                false
+            }
+            None => false,
+        };
         let Some((capacity, fields)) = r.array else {
-            return Runtime::Scalar(r.name);
+            return if staged {
+                Runtime::Staged(r.name)
+            } else {
+                Runtime::Scalar(r.name)
+            };
         };
         let capacity = match capacity.base10_parse::<usize>() {
             Ok(n) if n > 0 => n,
@@ -420,10 +437,16 @@ impl Model {
             Operand::Number(n) => Some(Limit::Constant(n.value)),
             Operand::Name { name, negated } => match self.resolve(name) {
                 Some(Symbol::Constant(v)) => Some(Limit::Constant(if *negated { -v } else { v })),
-                Some(Symbol::Runtime(index)) => Some(Limit::Runtime {
-                    index,
-                    negated: *negated,
-                }),
+                Some(Symbol::Runtime(index)) if index < self.scalars().count() => {
+                    Some(Limit::Runtime {
+                        index,
+                        negated: *negated,
+                    })
+                }
+                Some(Symbol::Runtime(_)) => {
+                    errors.push(name.span(), format!("`{name}` is given per stage: a bound's limit is one number, parameter or scalar run-time parameter for the whole horizon"));
+                    None
+                }
                 _ => {
                     errors.push(name.span(), format!("`{name}` cannot be a bound: use a number, a parameter or a run-time parameter"));
                     None

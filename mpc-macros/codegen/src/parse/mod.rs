@@ -21,7 +21,8 @@
 //!             | "constraints" "{" { constraint } "}"
 //!             | "solver" Ident [ "(" option { "," option } ")" ] ";"
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
-//! runtime     = Ident [ "[" int "]" "{" names "}" ]       (a value, or an array of records)
+//! runtime     = Ident [ "[" int "]" "{" names "}" ] [ scope ]
+//!                           (a value, an array of records, or `per stage` a value per stage)
 //! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
 //!             | "control" "=" "[" int { "," int } "]"   (block lengths, summing to prediction)
 //!             | "warm_start" "=" ( "shift" | "previous" )                     (ltv, rti, sqp)
@@ -36,7 +37,8 @@
 //! row         = "[" number { "," number } "]"
 //! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" ] ";"
 //! scope       = "per" "stage"        (input weights and penalties of the inputs alone: at
-//!                                     every stage, not once per move)
+//!                                     every stage, not once per move; a run-time value:
+//!                                     one per stage)
 //!             | "between" "moves"    (increments: not the first, against the previous input)
 //! operands    = operand { "," operand }
 //! operand     = number | [ "-" ] Ident | Ident "(" names ")"    (e.g. rate(f1, f2))
@@ -106,6 +108,8 @@ pub struct RuntimeParam {
     pub name: Ident,
     /// Capacity and field names, for an array.
     pub array: Option<(LitInt, Vec<Ident>)>,
+    /// `per stage` after a value's name: one value per stage.
+    pub scope: Option<(Ident, Ident)>,
 }
 
 /// `name = expr`.
@@ -496,7 +500,8 @@ fn parse_runtime(input: ParseStream) -> syn::Result<RuntimeParam> {
     } else {
         None
     };
-    Ok(RuntimeParam { name, array })
+    let scope = parse_scope(input)?;
+    Ok(RuntimeParam { name, array, scope })
 }
 
 fn parse_equation(input: ParseStream) -> syn::Result<Equation> {
