@@ -24,6 +24,9 @@
 //!   `qp`;
 //! - [`drifting_unicycle`]: a current forecast and a scheduled steering gain per stage (the
 //!   gain multiplies an input), mode `rti`;
+//! - [`fenced_cart`]: hard bounds on states, mode `qp` (`Err(Infeasible)` when they cannot
+//!   be kept);
+//! - [`fenced_unicycle`]: a hard bound on a nonlinear output, mode `rti`;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -53,6 +56,10 @@ pub mod double_integrator;
 pub mod drifting_unicycle;
 #[rustfmt::skip]
 pub mod economic_unicycle;
+#[rustfmt::skip]
+pub mod fenced_cart;
+#[rustfmt::skip]
+pub mod fenced_unicycle;
 #[rustfmt::skip]
 pub mod heating;
 #[rustfmt::skip]

@@ -14,7 +14,15 @@
 //! subject to x_{k+1} = F(x_k, u_{m(k)}, p_k),  m(k) the block of stage k  move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
 //!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
+//!            lo <= y(x_k) <= hi, k = 1..Np                                hard bounds
 //! ```
+//!
+//! A hard bound on a state or output is a row of the QP: a solve whose QP it makes
+//! infeasible is `Err(Infeasible)`, the controller unchanged. Modes `ltv` and `rti` hold its
+//! linearisation along the start moves' trajectory, which can be infeasible where the
+//! nonlinear problem is not (or feasible where it is not); a caller that must keep going
+//! falls back (its previous plan shifted, as the ASR loop does) or declares the bound soft
+//! with a large weight.
 //!
 //! `W` and `Wf` are symmetric positive semidefinite matrices over their quantities
 //! (diagonal for `diag(..)` or a number; see [`Weighted`]). `terminal lqr` makes `Wf = P -

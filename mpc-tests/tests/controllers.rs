@@ -309,7 +309,7 @@ fn mass_spring_agrees_with_the_witness() {
 }
 
 /// A unicycle near the origin and a reference moving along a line at a random speed.
-fn unicycle_cases() -> impl Strategy<Value = Case> {
+pub(crate) fn unicycle_cases() -> impl Strategy<Value = Case> {
     (
         in_box(vec![-0.3, -0.3, -0.5], vec![0.3, 0.3, 0.5]),
         (0.05..0.9f64, -0.6..0.6f64, -0.3..0.3f64),
@@ -332,6 +332,14 @@ fn unicycle_cases() -> impl Strategy<Value = Case> {
                 arrays: vec![],
             },
         )
+}
+
+/// `case` tracking the position alone: its reference rows cut to `(x, y)`.
+pub(crate) fn position_only(mut case: Case) -> Case {
+    for row in &mut case.track {
+        row.truncate(2);
+    }
+    case
 }
 
 /// [`unicycle_cases`] with four start moves, for `control = [1, 2, 4, 8]`.

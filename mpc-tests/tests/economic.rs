@@ -11,7 +11,9 @@ use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
 use crate::config;
-use crate::controllers::{Active, Case, agree, four_move_unicycle_cases, in_box, solve, unicycle};
+use crate::controllers::{
+    Active, Case, agree, four_move_unicycle_cases, in_box, position_only, solve, unicycle,
+};
 use crate::nonlinear::sqp_agree;
 
 /// A room between cool and warm, its wall colder, a reference near 21, a price from free to
@@ -131,12 +133,7 @@ fn penalties_pair_each_input_with_the_state_it_makes() {
 
 /// [`four_move_unicycle_cases`] tracking the position alone.
 fn economic_unicycle_cases() -> impl Strategy<Value = Case> {
-    four_move_unicycle_cases().prop_map(|mut case| {
-        for row in &mut case.track {
-            row.truncate(2);
-        }
-        case
-    })
+    four_move_unicycle_cases().prop_map(position_only)
 }
 
 #[test]

@@ -7,6 +7,7 @@ mod controllers;
 mod economic;
 mod emit;
 mod generated;
+mod hard;
 mod language;
 mod linalg;
 mod model;

@@ -190,7 +190,7 @@ fn mistakes_are_reported_with_our_messages() {
         ("non-positive step", "dt = 0.05", "dt = 0"),
         ("wrong arity", "abs(u)", "abs(u, r)"),
         (
-            "hard state bound",
+            "state bound without softness",
             "- 2 <= r <= 2 soft(1e3);",
             "- 2 <= r <= 2;",
         ),
@@ -211,7 +211,7 @@ fn mistakes_are_reported_with_our_messages() {
         "missing section `horizon`",
         "the step `dt` must be positive",
         "`abs` takes 1 argument, not 2",
-        "bounds on states and outputs must be soft",
+        "a bound on a state or output is `soft(w)`",
         "`solver` appears twice",
         "unknown solver `fast`",
     ];

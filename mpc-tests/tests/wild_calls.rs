@@ -18,6 +18,8 @@ use mpc_generated::diff_drive::DiffDrive;
 use mpc_generated::double_integrator::DoubleIntegrator;
 use mpc_generated::drifting_unicycle::DriftingUnicycle;
 use mpc_generated::economic_unicycle::EconomicUnicycleLooped;
+use mpc_generated::fenced_cart::FencedCart;
+use mpc_generated::fenced_unicycle::FencedUnicycle;
 use mpc_generated::heating::Heating;
 use mpc_generated::mass_spring::MassSpring;
 use mpc_generated::mass_spring_damper::MassSpringDamper;
@@ -463,6 +465,8 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, DoubleIntegrator>("double_integrator"),
         of::<f64, DriftingUnicycle>("drifting_unicycle"),
         of::<f64, EconomicUnicycleLooped>("economic_unicycle_looped"),
+        of::<f64, FencedCart>("fenced_cart"),
+        of::<f64, FencedUnicycle>("fenced_unicycle"),
         of::<f64, Heating>("heating"),
         of::<f64, MassSpring>("mass_spring"),
         of::<f64, MassSpringDamper>("mass_spring_damper"),

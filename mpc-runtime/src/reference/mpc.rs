@@ -68,6 +68,8 @@ pub struct ActiveCounts {
     pub rate: usize,
     /// Soft bounds at or beyond their limit.
     pub soft: usize,
+    /// Hard bounds on states and outputs at their limit.
+    pub hard: usize,
 }
 
 /// Value and gradient (in `x`) of quantity `q` at `x`.
@@ -464,7 +466,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                 }
             }
             Quantity::State(_) | Quantity::Output(_) => {
-                let weight = b.soft.expect("state bounds are soft");
+                // A soft side's rows each have a slack; a hard side's rows hold as they are.
                 for (upper, limit) in [(false, lo), (true, hi)] {
                     let Some(limit) = limit else { continue };
                     for k in 1..=np {
@@ -473,16 +475,18 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                         let y0 = ybar - cx;
                         let mut entries: Vec<(usize, f64)> =
                             (0..ns).map(|i| (xi(k, i), c[i])).collect();
-                        entries.push((si(s), if upper { -1.0 } else { 1.0 }));
+                        if let Some(weight) = b.soft {
+                            entries.push((si(s), if upper { -1.0 } else { 1.0 }));
+                            g[si(s)] += weight;
+                            h[si(s)][si(s)] += 2.0 * weight * SOFT_L2_PER_L1;
+                            lb[si(s)] = 0.0;
+                            s += 1;
+                        }
                         if upper {
                             row(&entries, f64::NEG_INFINITY, limit - y0);
                         } else {
                             row(&entries, limit - y0, f64::INFINITY);
                         }
-                        g[si(s)] += weight;
-                        h[si(s)][si(s)] += 2.0 * weight * SOFT_L2_PER_L1;
-                        lb[si(s)] = 0.0;
-                        s += 1;
                     }
                 }
             }
@@ -537,7 +541,11 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
                 for _ in 0..sides * np {
                     let v = dot(&qp.a[r]);
                     if near(v, qp.lba[r]) || near(v, qp.uba[r]) {
-                        counts.soft += 1;
+                        if b.soft.is_some() {
+                            counts.soft += 1;
+                        } else {
+                            counts.hard += 1;
+                        }
                     }
                     r += 1;
                 }

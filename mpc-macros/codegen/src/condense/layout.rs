@@ -5,7 +5,8 @@ use mpc_runtime::mpc::{Limit, Quantity};
 
 use crate::model::Model;
 
-/// One side of a soft bound: a slack per stage, and a row per slack.
+/// One side of a bound on a state or output: a row per stage, and for a soft bound a slack
+/// per row.
 #[derive(Clone, Copy, Debug)]
 pub struct SoftSide {
     /// Index into the observed quantities.
@@ -14,7 +15,7 @@ pub struct SoftSide {
     pub upper: bool,
     /// The limit.
     pub limit: Limit,
-    /// The slack's l1 weight.
+    /// The slack's l1 weight (0 for a hard side, which has none).
     pub weight: f64,
 }
 
@@ -73,6 +74,8 @@ pub struct Layout {
     pub rate_from_previous: bool,
     /// The soft sides, in slack order.
     pub soft: Vec<SoftSide>,
+    /// The hard sides of the bounds on states and outputs, whose rows follow the soft ones.
+    pub hard: Vec<SoftSide>,
     /// Increment bounds: input, lower, upper, and whether the first is against the previous
     /// input (else between moves only).
     pub rate: Vec<(usize, Limit, Limit, bool)>,
@@ -134,7 +137,7 @@ impl Layout {
         };
         let track = terms(&model.cost.track, &mut observe);
         let terminal = terms(&model.cost.terminal, &mut observe);
-        let mut soft = Vec::new();
+        let (mut soft, mut hard) = (Vec::new(), Vec::new());
         let mut rate = Vec::new();
         let mut input_bounds = Vec::new();
         for b in &model.bounds {
@@ -142,9 +145,14 @@ impl Layout {
                 Quantity::State(_) | Quantity::Output(_) => {
                     let o = observe(b.quantity);
                     let weight = b.soft.unwrap_or(0.0);
+                    let sides = if b.soft.is_some() {
+                        &mut soft
+                    } else {
+                        &mut hard
+                    };
                     for (upper, limit) in [(false, b.lower), (true, b.upper)] {
                         if limit != Limit::None {
-                            soft.push(SoftSide {
+                            sides.push(SoftSide {
                                 observed: o,
                                 upper,
                                 limit,
@@ -194,6 +202,7 @@ impl Layout {
                 .clone()
                 .unwrap_or_else(|| vec![0.0; nu]),
             soft,
+            hard,
             rate,
             input_bounds,
             exact_hessian: model.mode.exact_hessian(),
@@ -210,6 +219,17 @@ impl Layout {
         self.soft.len() * self.np
     }
 
+    /// The rows of the bounds on states and outputs: the soft sides' (one per slack), then
+    /// the hard sides', a row per side and stage.
+    pub fn predicted_rows(&self) -> usize {
+        (self.soft.len() + self.hard.len()) * self.np
+    }
+
+    /// The sides of the bounds on states and outputs in row order: soft, then hard.
+    pub fn sides(&self) -> impl Iterator<Item = &SoftSide> {
+        self.soft.iter().chain(&self.hard)
+    }
+
     /// Increment rows between consecutive moves.
     pub fn rate_rows(&self) -> usize {
         self.rate.len() * (self.nc - 1)
@@ -220,9 +240,9 @@ impl Layout {
         self.nuc + self.slacks()
     }
 
-    /// QP rows: the soft rows, then the increment rows.
+    /// QP rows: the soft rows, the hard rows on states and outputs, then the increment rows.
     pub fn m(&self) -> usize {
-        self.slacks() + self.rate_rows()
+        self.predicted_rows() + self.rate_rows()
     }
 
     /// The move stage `k` (0-based, producing `x_{k+1}`) applies.

@@ -141,7 +141,8 @@ impl<'a> Condenser<'a> {
     }
 
     /// Stage `k`'s share: `S_{k+1}`, the tracking terms at `x_{k+1}` added to the sums, and
-    /// the soft rows at `x_{k+1}` (one per soft side).
+    /// the rows of the bounds on states and outputs at `x_{k+1}` (one per side, soft then
+    /// hard).
     pub fn stage(&mut self, input: &StageInputs, run: &Running) -> (Running, Vec<SoftRow>) {
         let l = self.layout;
         let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
@@ -266,8 +267,7 @@ impl<'a> Condenser<'a> {
             Vec::new()
         };
         let rows = l
-            .soft
-            .iter()
+            .sides()
             .map(|s| SoftRow {
                 coeffs: coeffs[s.observed].clone(),
                 offset: offsets[s.observed],

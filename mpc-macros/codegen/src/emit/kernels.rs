@@ -127,10 +127,10 @@ impl KernelCode<'_> {
             fields.extend(quote!(#fg: [[T; #na]; #np],));
             defaults.extend(quote!(#fg: [[#zero; #na]; #np],));
         }
-        let nsoft = layout.slacks();
-        if nsoft > 0 {
-            fields.extend(quote!(offset: [T; #nsoft],));
-            defaults.extend(quote!(offset: [#zero; #nsoft],));
+        let nrows = layout.predicted_rows();
+        if nrows > 0 {
+            fields.extend(quote!(offset: [T; #nrows],));
+            defaults.extend(quote!(offset: [#zero; #nrows],));
         }
         if !self.cond.unrolled {
             fields.extend(quote!(sens: [[T; #nuc]; #ns],));
@@ -179,7 +179,7 @@ impl KernelCode<'_> {
                 }
             });
         }
-        let (rows, nrate) = (layout.slacks(), layout.rate.len());
+        let (rows, nrate) = (layout.predicted_rows(), layout.rate.len());
         for (t, (i, _, _, _)) in layout.rate.iter().enumerate() {
             init.extend(quote! {
                 for j in 1..#nc {
@@ -376,8 +376,8 @@ impl KernelCode<'_> {
     }
 
     /// The QP's bounds: the input box, within the increment limits from the previous input
-    /// for the first move; the increment rows' limits; the soft rows' limits less the
-    /// condensed offsets.
+    /// for the first move; the increment rows' limits; the limits of the rows of the bounds
+    /// on states and outputs (soft, then hard) less the condensed offsets.
     fn bounds(&self) -> TokenStream {
         let (layout, x) = (self.layout, self.x);
         let (nu, nc, np, n, m) = (x.nu, x.nc, x.np, x.n, x.m);
@@ -395,14 +395,14 @@ impl KernelCode<'_> {
                 }
             }
         };
-        let (nsoft, nrate) = (layout.slacks(), layout.rate.len());
+        let (nrows, nrate) = (layout.predicted_rows(), layout.rate.len());
         for (t, (i, lo, hi, from_previous)) in layout.rate.iter().enumerate() {
             if let Some(lo) = limit_expr(lo) {
                 if *from_previous {
                     body.extend(quote!(qp.lb[#i] = #real::max(qp.lb[#i], uprev[#i] + #lo);));
                 }
                 body.extend(
-                    quote!(for j in 1..#nc { qp.lba[#nsoft + (j - 1) * #nrate + #t] = #lo; }),
+                    quote!(for j in 1..#nc { qp.lba[#nrows + (j - 1) * #nrate + #t] = #lo; }),
                 );
             }
             if let Some(hi) = limit_expr(hi) {
@@ -410,11 +410,11 @@ impl KernelCode<'_> {
                     body.extend(quote!(qp.ub[#i] = #real::min(qp.ub[#i], uprev[#i] + #hi);));
                 }
                 body.extend(
-                    quote!(for j in 1..#nc { qp.uba[#nsoft + (j - 1) * #nrate + #t] = #hi; }),
+                    quote!(for j in 1..#nc { qp.uba[#nrows + (j - 1) * #nrate + #t] = #hi; }),
                 );
             }
         }
-        for (s, side) in layout.soft.iter().enumerate() {
+        for (s, side) in layout.sides().enumerate() {
             let base = s * np;
             let Some(limit) = limit_expr(&side.limit) else {
                 continue;

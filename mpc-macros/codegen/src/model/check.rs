@@ -322,12 +322,19 @@ pub(super) fn limits_ordered(
     }
 }
 
-/// Bounds on states and outputs are soft, so the QP stays feasible; bounds on inputs and
-/// increments are hard.
-pub(super) fn softness(quantity: Quantity, soft: bool, span: Span, errors: &mut Errors) {
+/// A bound on states and outputs says `soft(w)` (a slack per stage, so the QP stays
+/// feasible) or `hard` (a row of the QP, which can make it infeasible); a bound on inputs and
+/// increments is hard.
+pub(super) fn softness(
+    quantity: Quantity,
+    soft: bool,
+    hard: bool,
+    span: Span,
+    errors: &mut Errors,
+) {
     let predicted = matches!(quantity, Quantity::State(_) | Quantity::Output(_));
-    if predicted && !soft {
-        errors.push(span, "bounds on states and outputs must be soft, so the QP stays feasible: add `soft(weight)`");
+    if predicted && !soft && !hard {
+        errors.push(span, "a bound on a state or output is `soft(w)` (a slack per stage with the l1 weight w, so the QP stays feasible) or `hard` (held in the prediction, `Err(Infeasible)` when it cannot be): add one");
     }
     if !predicted && soft {
         errors.push(span, "input bounds are hard: remove `soft(...)`");

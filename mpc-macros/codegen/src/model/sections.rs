@@ -575,7 +575,13 @@ impl Model {
                         }
                     }
                 }
-                check::softness(quantity, soft.is_some(), c.span, errors);
+                check::softness(
+                    quantity,
+                    soft.is_some() || c.soft.is_some(),
+                    c.hard.is_some(),
+                    c.span,
+                    errors,
+                );
                 self.bounds.push(Bound {
                     quantity,
                     lower: lower.unwrap_or(Limit::None),

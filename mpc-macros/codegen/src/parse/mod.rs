@@ -35,7 +35,7 @@
 //! weights     = "diag" "(" number { "," number } ")" | number
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
-//! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" ] ";"
+//! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" | "hard" ] ";"
 //! scope       = "per" "stage"        (input weights and penalties of the inputs alone: at
 //!                                     every stage, not once per move; a run-time value:
 //!                                     one per stage)
@@ -186,6 +186,8 @@ pub struct Constraint {
     pub chain: Vec<Vec<Operand>>,
     /// `soft(w)`: the `soft` keyword and the weight.
     pub soft: Option<(Ident, Number)>,
+    /// `hard`: the keyword (a state or output bound held in the prediction as a QP row).
+    pub hard: Option<Ident>,
     /// `between moves` (increment bounds only): the words, as written.
     pub scope: Option<(Ident, Ident)>,
     /// Where the constraint starts.
@@ -692,35 +694,38 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
         break;
     }
     let scope = parse_scope(input)?;
-    let soft = if input.peek(Ident) {
+    let (mut soft, mut hard) = (None, None);
+    if input.peek(Ident) {
         let kw: Ident = input.parse()?;
-        if kw != "soft" {
+        if kw == "hard" {
+            hard = Some(kw);
+        } else if kw == "soft" {
+            let content;
+            parenthesized!(content in input);
+            let w = parse_number(&content)?;
+            if !content.is_empty() {
+                return Err(content.error("`soft` takes one weight: `soft(w)`, the l1 weight of a slack per stage (its l2 weight is 0.01 w)"));
+            }
+            soft = Some((kw, w));
+        } else {
             return Err(syn::Error::new(
                 kw.span(),
-                "expected `soft(weight)`, `between moves`, `<=` or `;`: a bound covers \
+                "expected `soft(weight)`, `hard`, `between moves`, `<=` or `;`: a bound covers \
                  stages 1..Np (for inputs, every move)",
             ));
         }
-        let content;
-        parenthesized!(content in input);
-        let w = parse_number(&content)?;
-        if !content.is_empty() {
-            return Err(content.error("`soft` takes one weight: `soft(w)`, the l1 weight of a slack per stage (its l2 weight is 0.01 w)"));
-        }
-        Some((kw, w))
-    } else {
-        None
-    };
+    }
     input.parse::<Token![;]>().map_err(|e| {
         syn::Error::new(
             e.span(),
             "expected `;` after the bound: a bound covers stages 1..Np (inputs: every move), \
-             and takes `between moves` (increments) or `soft(w)` (states and outputs)",
+             and takes `between moves` (increments), `soft(w)` or `hard` (states and outputs)",
         )
     })?;
     Ok(Constraint {
         chain,
         soft,
+        hard,
         scope,
         span,
     })

@@ -1,0 +1,184 @@
+//! Hard bounds on states and outputs (`lo <= q <= hi hard`): rows of the QP, so a step is
+//! `Err(Infeasible)` exactly when the witness (Clarabel on the uncondensed QP) certifies the
+//! step's QP infeasible, and otherwise the witness's answer.
+
+use std::cell::RefCell;
+
+use mpc_generated::fenced_cart::*;
+use mpc_generated::fenced_unicycle::*;
+use mpc_runtime::mpc::{Controller, Model, SolveError};
+use mpc_runtime::reference::mpc::solve as witness;
+use mpc_runtime::reference::qp::ReferenceStatus;
+use proptest::prelude::*;
+use proptest::test_runner::TestRunner;
+
+use crate::config;
+use crate::controllers::{Case, in_box, reference_rows, solve};
+
+/// What a comparison of verdicts found.
+#[derive(Default, Debug)]
+struct Verdicts {
+    cases: usize,
+    infeasible: usize,
+    hard_active: usize,
+    none_active: usize,
+    worst: f64,
+}
+
+/// `cases` random steps through the generated `solve` and the witness: `Err(Infeasible)`
+/// exactly where the witness finds the QP infeasible, else its answer to 1e-6 relative to
+/// `max(1, |z|)`.
+fn verdicts_agree<M: Model + Controller<f64>>(
+    cases: u32,
+    strategy: impl Strategy<Value = Case>,
+    controller: &mut M,
+) -> Verdicts {
+    let tally = RefCell::new(Verdicts::default());
+    let controller = RefCell::new(controller);
+    let mut runner = TestRunner::new(config::cases(cases));
+    let result = runner.run(&strategy, |case| {
+        let w = witness::<M>(&case.data());
+        let mine = solve(*controller.borrow_mut(), &case);
+        let mut t = tally.borrow_mut();
+        t.cases += 1;
+        match (&w.status, mine) {
+            (ReferenceStatus::Infeasible, Err(SolveError::Infeasible)) => t.infeasible += 1,
+            (ReferenceStatus::Solved, Ok(z)) => {
+                let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                let gap = z
+                    .iter()
+                    .zip(&w.z)
+                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+                    / scale;
+                prop_assert!(gap <= 1e-6, "gap {gap:e}");
+                t.worst = t.worst.max(gap);
+                t.hard_active += usize::from(w.active.hard > 0);
+                t.none_active += usize::from(w.active.input + w.active.rate + w.active.hard == 0);
+            }
+            (status, mine) => {
+                return Err(TestCaseError::fail(format!(
+                    "witness {status:?}, generated {mine:?}"
+                )));
+            }
+        }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{}: {e}", M::DESCRIPTION.name);
+    }
+    let t = tally.into_inner();
+    eprintln!(
+        "{}: {} cases, {} infeasible for both; of the others, hard bounds active in {}, no bound in {}; worst gap {:.1e}",
+        M::DESCRIPTION.name,
+        t.cases,
+        t.infeasible,
+        t.hard_active,
+        t.none_active,
+        t.worst
+    );
+    t
+}
+
+/// Both verdicts in at least a tenth of the cases; among the feasible ones, hard bounds
+/// active in a quarter and none in a twentieth.
+fn assert_both_verdicts(t: &Verdicts) {
+    let feasible = t.cases - t.infeasible;
+    assert!(
+        t.infeasible * 10 >= t.cases && feasible * 10 >= t.cases,
+        "{} infeasible of {}",
+        t.infeasible,
+        t.cases
+    );
+    assert!(
+        t.hard_active * 4 >= feasible,
+        "hard bounds active in {} of {feasible}",
+        t.hard_active
+    );
+    assert!(
+        t.none_active * 20 >= feasible,
+        "no bound active in {} of {feasible}",
+        t.none_active
+    );
+}
+
+/// The cart anywhere near the walls, at speeds up to beyond what the force can turn within
+/// a stage, aiming at targets beyond the walls at times.
+fn fenced_cart_cases() -> impl Strategy<Value = Case> {
+    (
+        in_box(vec![-1.0, -1.1], vec![1.0, 1.1]),
+        reference_rows(20, vec![-1.3], vec![1.3]),
+        -2.0..2.0f64,
+    )
+        .prop_map(|(state, track, uprev)| Case {
+            state,
+            track,
+            input_reference: vec![0.0],
+            previous_input: vec![uprev],
+            params: vec![],
+            start_moves: vec![vec![uprev]; 5],
+            arrays: vec![],
+        })
+}
+
+#[test]
+fn fenced_cart_verdicts_agree_with_the_witness() {
+    let t = verdicts_agree(200, fenced_cart_cases(), &mut *Box::new(FencedCart::new()));
+    assert_both_verdicts(&t);
+}
+
+/// A failed solve leaves the controller as it was: the next solve equals a fresh
+/// controller's, bit for bit.
+#[test]
+fn an_infeasible_solve_changes_nothing() {
+    let reference = FencedCartReference::constant([0.5]);
+    let params = FencedCartParams::default();
+    let good = FencedCartState { p: 0.2, v: 0.1 };
+    let fresh = FencedCart::new().solve(&good, &reference, &params).unwrap();
+    let mut c = FencedCart::new();
+    let too_fast = FencedCartState { p: 0.9, v: 1.1 };
+    assert_eq!(
+        c.solve(&too_fast, &reference, &params).map(|s| s.input),
+        Err(SolveError::Infeasible)
+    );
+    assert_eq!(c.solve(&good, &reference, &params).unwrap(), fresh);
+}
+
+/// The unicycle anywhere within the fence or just beyond it, heading anywhere, tracking a
+/// point that moves from it roughly along its heading at up to 1 m/s, often out through the
+/// fence.
+fn fenced_unicycle_cases() -> impl Strategy<Value = Case> {
+    (
+        (0.0..1.15f64, -3.2..3.2f64, -3.2..3.2f64),
+        (0.0..1.0f64, -0.5..0.5f64),
+        in_box(vec![0.0, -0.5], vec![0.5, 0.5]),
+        prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
+    )
+        .prop_map(|((r, phi, theta), (speed, turn), uprev, start_moves)| {
+            let (x, y) = (r * phi.cos(), r * phi.sin());
+            let heading = theta + turn;
+            Case {
+                state: vec![x, y, theta],
+                track: (1..=15)
+                    .map(|k| {
+                        let s = speed * 0.1 * k as f64;
+                        vec![x + s * heading.cos(), y + s * heading.sin()]
+                    })
+                    .collect(),
+                input_reference: vec![0.0, 0.0],
+                previous_input: uprev,
+                params: vec![],
+                start_moves,
+                arrays: vec![],
+            }
+        })
+}
+
+#[test]
+fn fenced_unicycle_verdicts_agree_with_the_witness() {
+    let t = verdicts_agree(
+        200,
+        fenced_unicycle_cases(),
+        &mut *Box::new(FencedUnicycle::new()),
+    );
+    assert_both_verdicts(&t);
+}
