@@ -1380,11 +1380,12 @@ const _: () = {
             state: &AsrReplannerState<T>,
             reference: &AsrReplannerReference<T>,
             params: &AsrReplannerParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -1407,7 +1408,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn gauss_newton(&mut self) {
             for k in 0..15usize {

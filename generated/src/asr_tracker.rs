@@ -4093,11 +4093,12 @@ const _: () = {
             state: &AsrTrackerState<T>,
             reference: &AsrTrackerReference<T>,
             params: &AsrTrackerParams<T>,
-        ) -> (T, [[T; 5usize]; 20usize]) {
+        ) -> (T, T, [[T; 5usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
@@ -4151,7 +4152,7 @@ const _: () = {
                     - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 5usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -10866,11 +10867,12 @@ const _: () = {
             state: &AsrTrackerUnrolledState<T>,
             reference: &AsrTrackerUnrolledReference<T>,
             params: &AsrTrackerUnrolledParams<T>,
-        ) -> (T, [[T; 5usize]; 20usize]) {
+        ) -> (T, T, [[T; 5usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
@@ -10924,7 +10926,7 @@ const _: () = {
                     - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.1) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 5usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -4048,11 +4048,12 @@ const _: () = {
             state: &AsrTrackerRtiState<T>,
             reference: &AsrTrackerRtiReference<T>,
             params: &AsrTrackerRtiParams<T>,
-        ) -> (T, [[T; 5usize]; 20usize]) {
+        ) -> (T, T, [[T; 5usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
@@ -4106,7 +4107,7 @@ const _: () = {
                     - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 5usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

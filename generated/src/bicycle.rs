@@ -2086,11 +2086,12 @@ const _: () = {
             state: &BicycleState<T>,
             reference: &BicycleReference<T>,
             params: &BicycleParams<T>,
-        ) -> (T, [[T; 4usize]; 15usize]) {
+        ) -> (T, T, [[T; 4usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize];
             for k in 0..15usize {
@@ -2118,7 +2119,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.5) * e * e + T::constant(0.1) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 4usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -1555,11 +1555,12 @@ const _: () = {
             state: &CartpoleState<T>,
             reference: &CartpoleReference<T>,
             params: &CartpoleParams<T>,
-        ) -> (T, [[T; 4usize]; 30usize]) {
+        ) -> (T, T, [[T; 4usize]; 30usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
             for k in 0..30usize {
@@ -1635,7 +1636,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 4usize]; 30usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

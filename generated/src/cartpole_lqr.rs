@@ -2815,11 +2815,12 @@ const _: () = {
             state: &CartpoleLqrState<T>,
             reference: &CartpoleLqrReference<T>,
             params: &CartpoleLqrParams<T>,
-        ) -> (T, [[T; 4usize]; 20usize]) {
+        ) -> (T, T, [[T; 4usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 20usize];
             for k in 0..20usize {
@@ -2901,7 +2902,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 20usize>> {
             Some(&self.factor)

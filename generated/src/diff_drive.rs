@@ -1871,11 +1871,12 @@ const _: () = {
             state: &DiffDriveState<T>,
             reference: &DiffDriveReference<T>,
             params: &DiffDriveParams<T>,
-        ) -> (T, [[T; 3usize]; 20usize]) {
+        ) -> (T, T, [[T; 3usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize];
             for k in 0..20usize {
@@ -1907,7 +1908,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.001) * e * e + T::constant(0.01) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

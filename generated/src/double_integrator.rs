@@ -758,11 +758,12 @@ const _: () = {
             state: &DoubleIntegratorState<T>,
             reference: &DoubleIntegratorReference<T>,
             params: &DoubleIntegratorParams<T>,
-        ) -> (T, [[T; 2usize]; 20usize]) {
+        ) -> (T, T, [[T; 2usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
             for k in 0..20usize {
@@ -784,7 +785,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 4usize>> {
             Some(&self.factor)

@@ -1675,11 +1675,12 @@ const _: () = {
             state: &DriftingUnicycleState<T>,
             reference: &DriftingUnicycleReference<T>,
             params: &DriftingUnicycleParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -1712,7 +1713,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -357,6 +357,7 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedCart::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 80usize;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 80usize>) {
             qp.h[0][0] = T::constant(5.430000000000005);
             qp.h[1][0] = T::constant(4.930500000000004);
@@ -1359,11 +1360,12 @@ const _: () = {
             state: &FencedCartState<T>,
             reference: &FencedCartReference<T>,
             params: &FencedCartParams<T>,
-        ) -> (T, [[T; 2usize]; 20usize]) {
+        ) -> (T, T, [[T; 2usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
             for k in 0..20usize {
@@ -1372,6 +1374,26 @@ const _: () = {
                 let obs = FencedCart::observed(&x, &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-1.0) - obs[0usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        obs[0usize] - T::constant(1.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-0.8) - obs[1usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        obs[1usize] - T::constant(0.8),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
             }
             for j in 0..5usize {
                 let e = moves[j][0usize] - uref[0usize];
@@ -1379,7 +1401,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 5usize>> {
             Some(&self.factor)

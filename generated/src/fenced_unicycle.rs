@@ -469,6 +469,7 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycle::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 15usize;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
             qp.a[0][2] = T::constant(0.0);
             qp.a[0][3] = T::constant(0.0);
@@ -1629,11 +1630,12 @@ const _: () = {
             state: &FencedUnicycleState<T>,
             reference: &FencedUnicycleReference<T>,
             params: &FencedUnicycleParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -1644,6 +1646,11 @@ const _: () = {
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
                 cost += T::constant(10.0) * e * e;
+                violation
+                    += ::mpc_runtime::Real::max(
+                        obs[2usize] - T::constant(1.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
             }
             for j in 0..3usize {
                 let e = moves[j][0usize] - uref[0usize];
@@ -1657,7 +1664,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -1891,6 +1898,1914 @@ const _: () = {
         }
         fn reset(&mut self) {
             FencedUnicycle::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path but stays within 1 m of the origin.
+///
+///The controller's workspace: its QP (6 variables, 15 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`FencedUnicycleSqp::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct FencedUnicycleSqp<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        FencedUnicycleSqpKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 15usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        15usize,
+    >,
+}
+///The states of [`FencedUnicycleSqp`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FencedUnicycleSqpState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`FencedUnicycleSqp`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FencedUnicycleSqpInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`FencedUnicycleSqp`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FencedUnicycleSqpParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`FencedUnicycleSqp`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FencedUnicycleSqpReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: FencedUnicycleSqpInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: FencedUnicycleSqpInput<S>,
+}
+///The answer of [`FencedUnicycleSqp::solve`].
+pub type FencedUnicycleSqpStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    FencedUnicycleSqpInput<T>,
+    [FencedUnicycleSqpState<T>; 15usize],
+    3usize,
+    0usize,
+>;
+///The kernels of [`FencedUnicycleSqp`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct FencedUnicycleSqpKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    offset: [T; 15usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> FencedUnicycleSqpState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize> for FencedUnicycleSqpState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            FencedUnicycleSqpState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            FencedUnicycleSqpState::from_array(values)
+        }
+    }
+    impl<S: Copy> FencedUnicycleSqpInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for FencedUnicycleSqpInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            FencedUnicycleSqpInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            FencedUnicycleSqpInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for FencedUnicycleSqpParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> FencedUnicycleSqpParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> FencedUnicycleSqpParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> FencedUnicycleSqpParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for FencedUnicycleSqpReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> FencedUnicycleSqpReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl FencedUnicycleSqp {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 15usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 1usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t96]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t102: S = -t18;
+            let t103: S = t3 * t102;
+            let t106: S = -t33;
+            let t113: S = -t57;
+            let t118: S = -t66;
+            let t119: S = t3 * t118;
+            let t126: S = -t79;
+            let t133: S = S::constant(0.008333333333333333)
+                * (t3 * t106 + (t3 * -t7 + S::constant(2.0) * (t103 + t103)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t126 + (t3 * t113 + S::constant(2.0) * (t119 + t119)));
+            let t134: S = t41 + t85;
+            let t168: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t174: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t176: S = t3 * (S::constant(0.025) * t102);
+            let t177: S = t3 * (S::constant(0.025) * t16);
+            let t207: S = t3 * (t118 * S::constant(0.07500000000000001));
+            let t209: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t228: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t106) + S::constant(2.0) * (t176 + t176))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t126 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t113)
+                            + S::constant(2.0) * (t207 + t207)));
+            let t234: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t177 + t177))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t209 + t209)));
+            ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            let t235: S = t0 * S::constant(2.0);
+            let t236: S = t1 * S::constant(2.0);
+            ([t0, t1, t96], [t235, t236])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t0, t1, t96]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for FencedUnicycleSqp<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "FencedUnicycleSqp",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &["r2"],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&FencedUnicycleSqp::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&FencedUnicycleSqp::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "FencedUnicycleSqp")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for FencedUnicycleSqpKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 15usize>
+    for FencedUnicycleSqpKernels<T> {
+        type State = FencedUnicycleSqpState<T>;
+        type Reference = FencedUnicycleSqpReference<T>;
+        type Params = FencedUnicycleSqpParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = FencedUnicycleSqp::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = FencedUnicycleSqp::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqp::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 15usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
+            qp.a[0][2] = T::constant(0.0);
+            qp.a[0][3] = T::constant(0.0);
+            qp.a[0][4] = T::constant(0.0);
+            qp.a[0][5] = T::constant(0.0);
+            qp.a[1][4] = T::constant(0.0);
+            qp.a[1][5] = T::constant(0.0);
+        }
+        fn check(
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = FencedUnicycleSqp::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = FencedUnicycleSqp::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c58: T = self.obs_jac[0][0];
+                let c59: T = self.obs_jac[0][1];
+                let c72: T = c50 * c58 + c52 * c59;
+                let c75: T = c51 * c58 + c53 * c59;
+                let c79: T = self.obs[0][2] - c0 * c72 - c1 * c75;
+                let c80: T = self.obs[0][0] - reference.track[0][0];
+                let c82: T = c50 * T::constant(20.0);
+                let c85: T = c50 * c82;
+                let c87: T = c51 * T::constant(20.0);
+                let c93: T = self.obs[0][1] - reference.track[0][1];
+                let c94: T = c52 * T::constant(20.0);
+                let c97: T = c52 * c94;
+                let c99: T = c53 * T::constant(20.0);
+                let c108: T = self.jac[1][2];
+                let c109: T = self.jac[1][3];
+                let c110: T = self.jac[1][4];
+                let c111: T = self.jac[1][5];
+                let c115: T = self.obs_jac[1][0];
+                let c116: T = self.obs_jac[1][1];
+                let c120: T = c51 + T::constant(0.1) * self.jac[1][0];
+                let c122: T = c53 + T::constant(0.1) * self.jac[1][1];
+                let c139: T = c50 * c115 + c52 * c116;
+                let c142: T = c115 * c120 + c116 * c122;
+                let c145: T = c108 * c115 + c110 * c116;
+                let c148: T = c109 * c115 + c111 * c116;
+                let c156: T = self.obs[1][2] - c0 * c139 - c1 * c142 - c2 * c145
+                    - c3 * c148;
+                let c157: T = self.obs[1][0] - reference.track[1][0];
+                let c161: T = T::constant(20.0) * c120;
+                let c168: T = T::constant(20.0) * c108;
+                let c171: T = c50 * c168;
+                let c174: T = c108 * c168;
+                let c176: T = T::constant(20.0) * c109;
+                let c185: T = self.obs[1][1] - reference.track[1][1];
+                let c189: T = T::constant(20.0) * c122;
+                let c196: T = T::constant(20.0) * c110;
+                let c199: T = c52 * c196;
+                let c203: T = c110 * c196;
+                let c205: T = T::constant(20.0) * c111;
+                let c218: T = self.jac[2][2];
+                let c219: T = self.jac[2][3];
+                let c220: T = self.jac[2][4];
+                let c221: T = self.jac[2][5];
+                let c225: T = self.obs_jac[2][0];
+                let c226: T = self.obs_jac[2][1];
+                let c229: T = T::constant(0.1) * self.jac[2][0];
+                let c230: T = c120 + c229;
+                let c231: T = c109 + c229;
+                let c232: T = T::constant(0.1) * self.jac[2][1];
+                let c233: T = c122 + c232;
+                let c234: T = c111 + c232;
+                let c257: T = c50 * c225 + c52 * c226;
+                let c260: T = c225 * c230 + c226 * c233;
+                let c263: T = c108 * c225 + c110 * c226;
+                let c266: T = c225 * c231 + c226 * c234;
+                let c269: T = c218 * c225 + c220 * c226;
+                let c272: T = c219 * c225 + c221 * c226;
+                let c284: T = self.obs[2][2] - c0 * c257 - c1 * c260 - c2 * c263
+                    - c3 * c266 - c4 * c269 - c5 * c272;
+                let c285: T = self.obs[2][0] - reference.track[2][0];
+                let c289: T = T::constant(20.0) * c230;
+                let c302: T = T::constant(20.0) * c231;
+                let c313: T = T::constant(20.0) * c218;
+                let c323: T = T::constant(20.0) * c219;
+                let c334: T = self.obs[2][1] - reference.track[2][1];
+                let c338: T = T::constant(20.0) * c233;
+                let c351: T = T::constant(20.0) * c234;
+                let c362: T = T::constant(20.0) * c220;
+                let c375: T = T::constant(20.0) * c221;
+                let c399: T = self.obs_jac[3][0];
+                let c400: T = self.obs_jac[3][1];
+                let c403: T = T::constant(0.1) * self.jac[3][0];
+                let c404: T = c230 + c403;
+                let c405: T = c231 + c403;
+                let c406: T = c218 + self.jac[3][2];
+                let c408: T = self.jac[3][3] + (c219 + c403);
+                let c409: T = T::constant(0.1) * self.jac[3][1];
+                let c410: T = c233 + c409;
+                let c411: T = c234 + c409;
+                let c412: T = c220 + self.jac[3][4];
+                let c414: T = self.jac[3][5] + (c221 + c409);
+                let c438: T = c50 * c399 + c52 * c400;
+                let c441: T = c399 * c404 + c400 * c410;
+                let c444: T = c108 * c399 + c110 * c400;
+                let c447: T = c399 * c405 + c400 * c411;
+                let c450: T = c399 * c406 + c400 * c412;
+                let c453: T = c399 * c408 + c400 * c414;
+                let c465: T = self.obs[3][2] - c0 * c438 - c1 * c441 - c2 * c444
+                    - c3 * c447 - c4 * c450 - c5 * c453;
+                let c466: T = self.obs[3][0] - reference.track[3][0];
+                let c470: T = T::constant(20.0) * c404;
+                let c483: T = T::constant(20.0) * c405;
+                let c494: T = T::constant(20.0) * c406;
+                let c507: T = T::constant(20.0) * c408;
+                let c522: T = self.obs[3][1] - reference.track[3][1];
+                let c526: T = T::constant(20.0) * c410;
+                let c539: T = T::constant(20.0) * c411;
+                let c550: T = T::constant(20.0) * c412;
+                let c563: T = T::constant(20.0) * c414;
+                let c578: T = self.jac[4][0];
+                let c579: T = self.jac[4][1];
+                let c587: T = self.obs_jac[4][0];
+                let c588: T = self.obs_jac[4][1];
+                let c591: T = T::constant(0.1) * c578;
+                let c592: T = c404 + c591;
+                let c593: T = c405 + c591;
+                let c594: T = c406 + self.jac[4][2];
+                let c597: T = self.jac[4][3] + (c408 + T::constant(0.2) * c578);
+                let c598: T = T::constant(0.1) * c579;
+                let c599: T = c410 + c598;
+                let c600: T = c411 + c598;
+                let c601: T = c412 + self.jac[4][4];
+                let c604: T = self.jac[4][5] + (c414 + T::constant(0.2) * c579);
+                let c627: T = c50 * c587 + c52 * c588;
+                let c630: T = c587 * c592 + c588 * c599;
+                let c633: T = c108 * c587 + c110 * c588;
+                let c636: T = c587 * c593 + c588 * c600;
+                let c639: T = c587 * c594 + c588 * c601;
+                let c642: T = c587 * c597 + c588 * c604;
+                let c654: T = self.obs[4][2] - c0 * c627 - c1 * c630 - c2 * c633
+                    - c3 * c636 - c4 * c639 - c5 * c642;
+                let c655: T = self.obs[4][0] - reference.track[4][0];
+                let c659: T = T::constant(20.0) * c592;
+                let c672: T = T::constant(20.0) * c593;
+                let c683: T = T::constant(20.0) * c594;
+                let c696: T = T::constant(20.0) * c597;
+                let c711: T = self.obs[4][1] - reference.track[4][1];
+                let c715: T = T::constant(20.0) * c599;
+                let c728: T = T::constant(20.0) * c600;
+                let c739: T = T::constant(20.0) * c601;
+                let c752: T = T::constant(20.0) * c604;
+                let c767: T = self.jac[5][0];
+                let c768: T = self.jac[5][1];
+                let c776: T = self.obs_jac[5][0];
+                let c777: T = self.obs_jac[5][1];
+                let c780: T = T::constant(0.1) * c767;
+                let c781: T = c592 + c780;
+                let c782: T = c593 + c780;
+                let c783: T = c594 + self.jac[5][2];
+                let c786: T = self.jac[5][3]
+                    + (c597 + T::constant(0.30000000000000004) * c767);
+                let c787: T = T::constant(0.1) * c768;
+                let c788: T = c599 + c787;
+                let c789: T = c600 + c787;
+                let c790: T = c601 + self.jac[5][4];
+                let c793: T = self.jac[5][5]
+                    + (c604 + T::constant(0.30000000000000004) * c768);
+                let c816: T = c50 * c776 + c52 * c777;
+                let c819: T = c776 * c781 + c777 * c788;
+                let c822: T = c108 * c776 + c110 * c777;
+                let c825: T = c776 * c782 + c777 * c789;
+                let c828: T = c776 * c783 + c777 * c790;
+                let c831: T = c776 * c786 + c777 * c793;
+                let c843: T = self.obs[5][2] - c0 * c816 - c1 * c819 - c2 * c822
+                    - c3 * c825 - c4 * c828 - c5 * c831;
+                let c844: T = self.obs[5][0] - reference.track[5][0];
+                let c848: T = T::constant(20.0) * c781;
+                let c861: T = T::constant(20.0) * c782;
+                let c872: T = T::constant(20.0) * c783;
+                let c885: T = T::constant(20.0) * c786;
+                let c900: T = self.obs[5][1] - reference.track[5][1];
+                let c904: T = T::constant(20.0) * c788;
+                let c917: T = T::constant(20.0) * c789;
+                let c928: T = T::constant(20.0) * c790;
+                let c941: T = T::constant(20.0) * c793;
+                let c956: T = self.jac[6][0];
+                let c957: T = self.jac[6][1];
+                let c965: T = self.obs_jac[6][0];
+                let c966: T = self.obs_jac[6][1];
+                let c969: T = T::constant(0.1) * c956;
+                let c970: T = c781 + c969;
+                let c971: T = c782 + c969;
+                let c972: T = c783 + self.jac[6][2];
+                let c975: T = self.jac[6][3] + (c786 + T::constant(0.4) * c956);
+                let c976: T = T::constant(0.1) * c957;
+                let c977: T = c788 + c976;
+                let c978: T = c789 + c976;
+                let c979: T = c790 + self.jac[6][4];
+                let c982: T = self.jac[6][5] + (c793 + T::constant(0.4) * c957);
+                let c1006: T = c50 * c965 + c52 * c966;
+                let c1009: T = c965 * c970 + c966 * c977;
+                let c1012: T = c108 * c965 + c110 * c966;
+                let c1015: T = c965 * c971 + c966 * c978;
+                let c1018: T = c965 * c972 + c966 * c979;
+                let c1021: T = c965 * c975 + c966 * c982;
+                let c1033: T = self.obs[6][2] - c0 * c1006 - c1 * c1009 - c2 * c1012
+                    - c3 * c1015 - c4 * c1018 - c5 * c1021;
+                let c1034: T = self.obs[6][0] - reference.track[6][0];
+                let c1038: T = T::constant(20.0) * c970;
+                let c1051: T = T::constant(20.0) * c971;
+                let c1062: T = T::constant(20.0) * c972;
+                let c1075: T = T::constant(20.0) * c975;
+                let c1090: T = self.obs[6][1] - reference.track[6][1];
+                let c1094: T = T::constant(20.0) * c977;
+                let c1107: T = T::constant(20.0) * c978;
+                let c1118: T = T::constant(20.0) * c979;
+                let c1131: T = T::constant(20.0) * c982;
+                let c1146: T = self.jac[7][0];
+                let c1147: T = self.jac[7][1];
+                let c1155: T = self.obs_jac[7][0];
+                let c1156: T = self.obs_jac[7][1];
+                let c1159: T = T::constant(0.1) * c1146;
+                let c1160: T = c970 + c1159;
+                let c1161: T = c971 + c1159;
+                let c1162: T = c972 + self.jac[7][2];
+                let c1165: T = self.jac[7][3] + (c975 + T::constant(0.5) * c1146);
+                let c1166: T = T::constant(0.1) * c1147;
+                let c1167: T = c977 + c1166;
+                let c1168: T = c978 + c1166;
+                let c1169: T = c979 + self.jac[7][4];
+                let c1172: T = self.jac[7][5] + (c982 + T::constant(0.5) * c1147);
+                let c1196: T = c50 * c1155 + c52 * c1156;
+                let c1199: T = c1155 * c1160 + c1156 * c1167;
+                let c1202: T = c108 * c1155 + c110 * c1156;
+                let c1205: T = c1155 * c1161 + c1156 * c1168;
+                let c1208: T = c1155 * c1162 + c1156 * c1169;
+                let c1211: T = c1155 * c1165 + c1156 * c1172;
+                let c1223: T = self.obs[7][2] - c0 * c1196 - c1 * c1199 - c2 * c1202
+                    - c3 * c1205 - c4 * c1208 - c5 * c1211;
+                let c1224: T = self.obs[7][0] - reference.track[7][0];
+                let c1228: T = T::constant(20.0) * c1160;
+                let c1241: T = T::constant(20.0) * c1161;
+                let c1252: T = T::constant(20.0) * c1162;
+                let c1265: T = T::constant(20.0) * c1165;
+                let c1280: T = self.obs[7][1] - reference.track[7][1];
+                let c1284: T = T::constant(20.0) * c1167;
+                let c1297: T = T::constant(20.0) * c1168;
+                let c1308: T = T::constant(20.0) * c1169;
+                let c1321: T = T::constant(20.0) * c1172;
+                let c1336: T = self.jac[8][0];
+                let c1337: T = self.jac[8][1];
+                let c1345: T = self.obs_jac[8][0];
+                let c1346: T = self.obs_jac[8][1];
+                let c1349: T = T::constant(0.1) * c1336;
+                let c1350: T = c1160 + c1349;
+                let c1351: T = c1161 + c1349;
+                let c1352: T = c1162 + self.jac[8][2];
+                let c1355: T = self.jac[8][3] + (c1165 + T::constant(0.6) * c1336);
+                let c1356: T = T::constant(0.1) * c1337;
+                let c1357: T = c1167 + c1356;
+                let c1358: T = c1168 + c1356;
+                let c1359: T = c1169 + self.jac[8][4];
+                let c1362: T = self.jac[8][5] + (c1172 + T::constant(0.6) * c1337);
+                let c1386: T = c50 * c1345 + c52 * c1346;
+                let c1389: T = c1345 * c1350 + c1346 * c1357;
+                let c1392: T = c108 * c1345 + c110 * c1346;
+                let c1395: T = c1345 * c1351 + c1346 * c1358;
+                let c1398: T = c1345 * c1352 + c1346 * c1359;
+                let c1401: T = c1345 * c1355 + c1346 * c1362;
+                let c1413: T = self.obs[8][2] - c0 * c1386 - c1 * c1389 - c2 * c1392
+                    - c3 * c1395 - c4 * c1398 - c5 * c1401;
+                let c1414: T = self.obs[8][0] - reference.track[8][0];
+                let c1418: T = T::constant(20.0) * c1350;
+                let c1431: T = T::constant(20.0) * c1351;
+                let c1442: T = T::constant(20.0) * c1352;
+                let c1455: T = T::constant(20.0) * c1355;
+                let c1470: T = self.obs[8][1] - reference.track[8][1];
+                let c1474: T = T::constant(20.0) * c1357;
+                let c1487: T = T::constant(20.0) * c1358;
+                let c1498: T = T::constant(20.0) * c1359;
+                let c1511: T = T::constant(20.0) * c1362;
+                let c1526: T = self.jac[9][0];
+                let c1527: T = self.jac[9][1];
+                let c1535: T = self.obs_jac[9][0];
+                let c1536: T = self.obs_jac[9][1];
+                let c1539: T = T::constant(0.1) * c1526;
+                let c1540: T = c1350 + c1539;
+                let c1541: T = c1351 + c1539;
+                let c1542: T = c1352 + self.jac[9][2];
+                let c1545: T = self.jac[9][3] + (c1355 + T::constant(0.7) * c1526);
+                let c1546: T = T::constant(0.1) * c1527;
+                let c1547: T = c1357 + c1546;
+                let c1548: T = c1358 + c1546;
+                let c1549: T = c1359 + self.jac[9][4];
+                let c1552: T = self.jac[9][5] + (c1362 + T::constant(0.7) * c1527);
+                let c1576: T = c50 * c1535 + c52 * c1536;
+                let c1579: T = c1535 * c1540 + c1536 * c1547;
+                let c1582: T = c108 * c1535 + c110 * c1536;
+                let c1585: T = c1535 * c1541 + c1536 * c1548;
+                let c1588: T = c1535 * c1542 + c1536 * c1549;
+                let c1591: T = c1535 * c1545 + c1536 * c1552;
+                let c1603: T = self.obs[9][2] - c0 * c1576 - c1 * c1579 - c2 * c1582
+                    - c3 * c1585 - c4 * c1588 - c5 * c1591;
+                let c1604: T = self.obs[9][0] - reference.track[9][0];
+                let c1608: T = T::constant(20.0) * c1540;
+                let c1621: T = T::constant(20.0) * c1541;
+                let c1632: T = T::constant(20.0) * c1542;
+                let c1645: T = T::constant(20.0) * c1545;
+                let c1660: T = self.obs[9][1] - reference.track[9][1];
+                let c1664: T = T::constant(20.0) * c1547;
+                let c1677: T = T::constant(20.0) * c1548;
+                let c1688: T = T::constant(20.0) * c1549;
+                let c1701: T = T::constant(20.0) * c1552;
+                let c1716: T = self.jac[10][0];
+                let c1717: T = self.jac[10][1];
+                let c1725: T = self.obs_jac[10][0];
+                let c1726: T = self.obs_jac[10][1];
+                let c1729: T = T::constant(0.1) * c1716;
+                let c1730: T = c1540 + c1729;
+                let c1731: T = c1541 + c1729;
+                let c1732: T = c1542 + self.jac[10][2];
+                let c1735: T = self.jac[10][3]
+                    + (c1545 + T::constant(0.7999999999999999) * c1716);
+                let c1736: T = T::constant(0.1) * c1717;
+                let c1737: T = c1547 + c1736;
+                let c1738: T = c1548 + c1736;
+                let c1739: T = c1549 + self.jac[10][4];
+                let c1742: T = self.jac[10][5]
+                    + (c1552 + T::constant(0.7999999999999999) * c1717);
+                let c1766: T = c50 * c1725 + c52 * c1726;
+                let c1769: T = c1725 * c1730 + c1726 * c1737;
+                let c1772: T = c108 * c1725 + c110 * c1726;
+                let c1775: T = c1725 * c1731 + c1726 * c1738;
+                let c1778: T = c1725 * c1732 + c1726 * c1739;
+                let c1781: T = c1725 * c1735 + c1726 * c1742;
+                let c1793: T = self.obs[10][2] - c0 * c1766 - c1 * c1769 - c2 * c1772
+                    - c3 * c1775 - c4 * c1778 - c5 * c1781;
+                let c1794: T = self.obs[10][0] - reference.track[10][0];
+                let c1798: T = T::constant(20.0) * c1730;
+                let c1811: T = T::constant(20.0) * c1731;
+                let c1822: T = T::constant(20.0) * c1732;
+                let c1835: T = T::constant(20.0) * c1735;
+                let c1850: T = self.obs[10][1] - reference.track[10][1];
+                let c1854: T = T::constant(20.0) * c1737;
+                let c1867: T = T::constant(20.0) * c1738;
+                let c1878: T = T::constant(20.0) * c1739;
+                let c1891: T = T::constant(20.0) * c1742;
+                let c1906: T = self.jac[11][0];
+                let c1907: T = self.jac[11][1];
+                let c1915: T = self.obs_jac[11][0];
+                let c1916: T = self.obs_jac[11][1];
+                let c1919: T = T::constant(0.1) * c1906;
+                let c1920: T = c1730 + c1919;
+                let c1921: T = c1731 + c1919;
+                let c1922: T = c1732 + self.jac[11][2];
+                let c1925: T = self.jac[11][3]
+                    + (c1735 + T::constant(0.8999999999999999) * c1906);
+                let c1926: T = T::constant(0.1) * c1907;
+                let c1927: T = c1737 + c1926;
+                let c1928: T = c1738 + c1926;
+                let c1929: T = c1739 + self.jac[11][4];
+                let c1932: T = self.jac[11][5]
+                    + (c1742 + T::constant(0.8999999999999999) * c1907);
+                let c1956: T = c50 * c1915 + c52 * c1916;
+                let c1959: T = c1915 * c1920 + c1916 * c1927;
+                let c1962: T = c108 * c1915 + c110 * c1916;
+                let c1965: T = c1915 * c1921 + c1916 * c1928;
+                let c1968: T = c1915 * c1922 + c1916 * c1929;
+                let c1971: T = c1915 * c1925 + c1916 * c1932;
+                let c1983: T = self.obs[11][2] - c0 * c1956 - c1 * c1959 - c2 * c1962
+                    - c3 * c1965 - c4 * c1968 - c5 * c1971;
+                let c1984: T = self.obs[11][0] - reference.track[11][0];
+                let c1988: T = T::constant(20.0) * c1920;
+                let c2001: T = T::constant(20.0) * c1921;
+                let c2012: T = T::constant(20.0) * c1922;
+                let c2025: T = T::constant(20.0) * c1925;
+                let c2040: T = self.obs[11][1] - reference.track[11][1];
+                let c2044: T = T::constant(20.0) * c1927;
+                let c2057: T = T::constant(20.0) * c1928;
+                let c2068: T = T::constant(20.0) * c1929;
+                let c2081: T = T::constant(20.0) * c1932;
+                let c2096: T = self.jac[12][0];
+                let c2097: T = self.jac[12][1];
+                let c2105: T = self.obs_jac[12][0];
+                let c2106: T = self.obs_jac[12][1];
+                let c2109: T = T::constant(0.1) * c2096;
+                let c2110: T = c1920 + c2109;
+                let c2111: T = c1921 + c2109;
+                let c2112: T = c1922 + self.jac[12][2];
+                let c2115: T = self.jac[12][3]
+                    + (c1925 + T::constant(0.9999999999999999) * c2096);
+                let c2116: T = T::constant(0.1) * c2097;
+                let c2117: T = c1927 + c2116;
+                let c2118: T = c1928 + c2116;
+                let c2119: T = c1929 + self.jac[12][4];
+                let c2122: T = self.jac[12][5]
+                    + (c1932 + T::constant(0.9999999999999999) * c2097);
+                let c2146: T = c50 * c2105 + c52 * c2106;
+                let c2149: T = c2105 * c2110 + c2106 * c2117;
+                let c2152: T = c108 * c2105 + c110 * c2106;
+                let c2155: T = c2105 * c2111 + c2106 * c2118;
+                let c2158: T = c2105 * c2112 + c2106 * c2119;
+                let c2161: T = c2105 * c2115 + c2106 * c2122;
+                let c2173: T = self.obs[12][2] - c0 * c2146 - c1 * c2149 - c2 * c2152
+                    - c3 * c2155 - c4 * c2158 - c5 * c2161;
+                let c2174: T = self.obs[12][0] - reference.track[12][0];
+                let c2178: T = T::constant(20.0) * c2110;
+                let c2191: T = T::constant(20.0) * c2111;
+                let c2202: T = T::constant(20.0) * c2112;
+                let c2215: T = T::constant(20.0) * c2115;
+                let c2230: T = self.obs[12][1] - reference.track[12][1];
+                let c2234: T = T::constant(20.0) * c2117;
+                let c2247: T = T::constant(20.0) * c2118;
+                let c2258: T = T::constant(20.0) * c2119;
+                let c2271: T = T::constant(20.0) * c2122;
+                let c2286: T = self.jac[13][0];
+                let c2287: T = self.jac[13][1];
+                let c2295: T = self.obs_jac[13][0];
+                let c2296: T = self.obs_jac[13][1];
+                let c2299: T = T::constant(0.1) * c2286;
+                let c2300: T = c2110 + c2299;
+                let c2301: T = c2111 + c2299;
+                let c2302: T = c2112 + self.jac[13][2];
+                let c2305: T = self.jac[13][3]
+                    + (c2115 + T::constant(1.0999999999999999) * c2286);
+                let c2306: T = T::constant(0.1) * c2287;
+                let c2307: T = c2117 + c2306;
+                let c2308: T = c2118 + c2306;
+                let c2309: T = c2119 + self.jac[13][4];
+                let c2312: T = self.jac[13][5]
+                    + (c2122 + T::constant(1.0999999999999999) * c2287);
+                let c2336: T = c50 * c2295 + c52 * c2296;
+                let c2339: T = c2295 * c2300 + c2296 * c2307;
+                let c2342: T = c108 * c2295 + c110 * c2296;
+                let c2345: T = c2295 * c2301 + c2296 * c2308;
+                let c2348: T = c2295 * c2302 + c2296 * c2309;
+                let c2351: T = c2295 * c2305 + c2296 * c2312;
+                let c2363: T = self.obs[13][2] - c0 * c2336 - c1 * c2339 - c2 * c2342
+                    - c3 * c2345 - c4 * c2348 - c5 * c2351;
+                let c2364: T = self.obs[13][0] - reference.track[13][0];
+                let c2368: T = T::constant(20.0) * c2300;
+                let c2381: T = T::constant(20.0) * c2301;
+                let c2392: T = T::constant(20.0) * c2302;
+                let c2405: T = T::constant(20.0) * c2305;
+                let c2420: T = self.obs[13][1] - reference.track[13][1];
+                let c2424: T = T::constant(20.0) * c2307;
+                let c2437: T = T::constant(20.0) * c2308;
+                let c2448: T = T::constant(20.0) * c2309;
+                let c2461: T = T::constant(20.0) * c2312;
+                let c2476: T = self.jac[14][0];
+                let c2477: T = self.jac[14][1];
+                let c2485: T = self.obs_jac[14][0];
+                let c2486: T = self.obs_jac[14][1];
+                let c2489: T = T::constant(0.1) * c2476;
+                let c2490: T = c2300 + c2489;
+                let c2491: T = c2301 + c2489;
+                let c2492: T = c2302 + self.jac[14][2];
+                let c2495: T = self.jac[14][3] + (c2305 + T::constant(1.2) * c2476);
+                let c2496: T = T::constant(0.1) * c2477;
+                let c2497: T = c2307 + c2496;
+                let c2498: T = c2308 + c2496;
+                let c2499: T = c2309 + self.jac[14][4];
+                let c2502: T = self.jac[14][5] + (c2312 + T::constant(1.2) * c2477);
+                let c2526: T = c50 * c2485 + c52 * c2486;
+                let c2529: T = c2485 * c2490 + c2486 * c2497;
+                let c2532: T = c108 * c2485 + c110 * c2486;
+                let c2535: T = c2485 * c2491 + c2486 * c2498;
+                let c2538: T = c2485 * c2492 + c2486 * c2499;
+                let c2541: T = c2485 * c2495 + c2486 * c2502;
+                let c2553: T = self.obs[14][2] - c0 * c2526 - c1 * c2529 - c2 * c2532
+                    - c3 * c2535 - c4 * c2538 - c5 * c2541;
+                let c2554: T = self.obs[14][0] - reference.track[14][0];
+                let c2558: T = T::constant(20.0) * c2490;
+                let c2571: T = T::constant(20.0) * c2491;
+                let c2582: T = T::constant(20.0) * c2492;
+                let c2595: T = T::constant(20.0) * c2495;
+                let c2610: T = self.obs[14][1] - reference.track[14][1];
+                let c2612: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c80 * c82 + c93 * c94 + c82 * c157 + c94 * c185 + c82 * c285
+                    + c94 * c334 + c82 * c466 + c94 * c522 + c82 * c655 + c94 * c711
+                    + c82 * c844 + c94 * c900 + c82 * c1034 + c94 * c1090 + c82 * c1224
+                    + c94 * c1280 + c82 * c1414 + c94 * c1470 + c82 * c1604 + c94 * c1660
+                    + c82 * c1794 + c94 * c1850 + c82 * c1984 + c94 * c2040 + c82 * c2174
+                    + c94 * c2230 + c82 * c2364 + c94 * c2420 + c82 * c2554
+                    + c94 * c2610;
+                let c2613: T = c97
+                    + (c85
+                        + (c97
+                            + (c85
+                                + (c97
+                                    + (c85
+                                        + (c97
+                                            + (c85
+                                                + (c97
+                                                    + (c85
+                                                        + (c97
+                                                            + (c85
+                                                                + (c97
+                                                                    + (c85
+                                                                        + (c97
+                                                                            + (c85
+                                                                                + (c97
+                                                                                    + (c85
+                                                                                        + (c97
+                                                                                            + (c85
+                                                                                                + (c97
+                                                                                                    + (c85
+                                                                                                        + (c97
+                                                                                                            + (c85
+                                                                                                                + (c97
+                                                                                                                    + (c85
+                                                                                                                        + (c97
+                                                                                                                            + (c85
+                                                                                                                                + (T::constant(0.4) + c85 + c97))))))))))))))))))))))))))));
+                let c2614: T = T::constant(20.0) * c2497;
+                let c2616: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c80 * c87 + c93 * c99 + c157 * c161 + c185 * c189
+                    + c285 * c289 + c334 * c338 + c466 * c470 + c522 * c526 + c655 * c659
+                    + c711 * c715 + c844 * c848 + c900 * c904 + c1034 * c1038
+                    + c1090 * c1094 + c1224 * c1228 + c1280 * c1284 + c1414 * c1418
+                    + c1470 * c1474 + c1604 * c1608 + c1660 * c1664 + c1794 * c1798
+                    + c1850 * c1854 + c1984 * c1988 + c2040 * c2044 + c2174 * c2178
+                    + c2230 * c2234 + c2364 * c2368 + c2420 * c2424 + c2554 * c2558
+                    + c2610 * c2614;
+                let c2618: T = c50 * c87 + c52 * c99 + c50 * c161 + c52 * c189
+                    + c50 * c289 + c52 * c338 + c50 * c470 + c52 * c526 + c50 * c659
+                    + c52 * c715 + c50 * c848 + c52 * c904 + c50 * c1038 + c52 * c1094
+                    + c50 * c1228 + c52 * c1284 + c50 * c1418 + c52 * c1474 + c50 * c1608
+                    + c52 * c1664 + c50 * c1798 + c52 * c1854 + c50 * c1988 + c52 * c2044
+                    + c50 * c2178 + c52 * c2234 + c50 * c2368 + c52 * c2424 + c50 * c2558
+                    + c52 * c2614;
+                let c2620: T = T::constant(0.4) + c51 * c87 + c53 * c99 + c120 * c161
+                    + c122 * c189 + c230 * c289 + c233 * c338 + c404 * c470 + c410 * c526
+                    + c592 * c659 + c599 * c715 + c781 * c848 + c788 * c904
+                    + c970 * c1038 + c977 * c1094 + c1160 * c1228 + c1167 * c1284
+                    + c1350 * c1418 + c1357 * c1474 + c1540 * c1608 + c1547 * c1664
+                    + c1730 * c1798 + c1737 * c1854 + c1920 * c1988 + c1927 * c2044
+                    + c2110 * c2178 + c2117 * c2234 + c2300 * c2368 + c2307 * c2424
+                    + c2490 * c2558 + c2497 * c2614;
+                let c2622: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c157 * c168 + c185 * c196 + c168 * c285
+                    + c196 * c334 + c168 * c466 + c196 * c522 + c168 * c655 + c196 * c711
+                    + c168 * c844 + c196 * c900 + c168 * c1034 + c196 * c1090
+                    + c168 * c1224 + c196 * c1280 + c168 * c1414 + c196 * c1470
+                    + c168 * c1604 + c196 * c1660 + c168 * c1794 + c196 * c1850
+                    + c168 * c1984 + c196 * c2040 + c168 * c2174 + c196 * c2230
+                    + c168 * c2364 + c196 * c2420 + c168 * c2554 + c196 * c2610;
+                let c2623: T = c199
+                    + (c171
+                        + (c199
+                            + (c171
+                                + (c199
+                                    + (c171
+                                        + (c199
+                                            + (c171
+                                                + (c199
+                                                    + (c171
+                                                        + (c199
+                                                            + (c171
+                                                                + (c199
+                                                                    + (c171
+                                                                        + (c199
+                                                                            + (c171
+                                                                                + (c199
+                                                                                    + (c171
+                                                                                        + (c199
+                                                                                            + (c171
+                                                                                                + (c199
+                                                                                                    + (c171
+                                                                                                        + (c199
+                                                                                                            + (c171
+                                                                                                                + (c199
+                                                                                                                    + (c171
+                                                                                                                        + (T::constant(-0.1) + c171
+                                                                                                                            + c199))))))))))))))))))))))))));
+                let c2625: T = c120 * c168 + c122 * c196 + c168 * c230 + c196 * c233
+                    + c168 * c404 + c196 * c410 + c168 * c592 + c196 * c599 + c168 * c781
+                    + c196 * c788 + c168 * c970 + c196 * c977 + c168 * c1160
+                    + c196 * c1167 + c168 * c1350 + c196 * c1357 + c168 * c1540
+                    + c196 * c1547 + c168 * c1730 + c196 * c1737 + c168 * c1920
+                    + c196 * c1927 + c168 * c2110 + c196 * c2117 + c168 * c2300
+                    + c196 * c2307 + c168 * c2490 + c196 * c2497;
+                let c2626: T = c203
+                    + (c174
+                        + (c203
+                            + (c174
+                                + (c203
+                                    + (c174
+                                        + (c203
+                                            + (c174
+                                                + (c203
+                                                    + (c174
+                                                        + (c203
+                                                            + (c174
+                                                                + (c203
+                                                                    + (c174
+                                                                        + (c203
+                                                                            + (c174
+                                                                                + (c203
+                                                                                    + (c174
+                                                                                        + (c203
+                                                                                            + (c174
+                                                                                                + (c203
+                                                                                                    + (c174
+                                                                                                        + (c203
+                                                                                                            + (c174
+                                                                                                                + (c203
+                                                                                                                    + (c174
+                                                                                                                        + (T::constant(0.4) + c174 + c203))))))))))))))))))))))))));
+                let c2627: T = T::constant(20.0) * c2498;
+                let c2629: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c157 * c176 + c185 * c205 + c285 * c302
+                    + c334 * c351 + c466 * c483 + c522 * c539 + c655 * c672 + c711 * c728
+                    + c844 * c861 + c900 * c917 + c1034 * c1051 + c1090 * c1107
+                    + c1224 * c1241 + c1280 * c1297 + c1414 * c1431 + c1470 * c1487
+                    + c1604 * c1621 + c1660 * c1677 + c1794 * c1811 + c1850 * c1867
+                    + c1984 * c2001 + c2040 * c2057 + c2174 * c2191 + c2230 * c2247
+                    + c2364 * c2381 + c2420 * c2437 + c2554 * c2571 + c2610 * c2627;
+                let c2631: T = c50 * c176 + c52 * c205 + c50 * c302 + c52 * c351
+                    + c50 * c483 + c52 * c539 + c50 * c672 + c52 * c728 + c50 * c861
+                    + c52 * c917 + c50 * c1051 + c52 * c1107 + c50 * c1241 + c52 * c1297
+                    + c50 * c1431 + c52 * c1487 + c50 * c1621 + c52 * c1677 + c50 * c1811
+                    + c52 * c1867 + c50 * c2001 + c52 * c2057 + c50 * c2191 + c52 * c2247
+                    + c50 * c2381 + c52 * c2437 + c50 * c2571 + c52 * c2627;
+                let c2633: T = T::constant(-0.1) + c120 * c176 + c122 * c205
+                    + c230 * c302 + c233 * c351 + c404 * c483 + c410 * c539 + c592 * c672
+                    + c599 * c728 + c781 * c861 + c788 * c917 + c970 * c1051
+                    + c977 * c1107 + c1160 * c1241 + c1167 * c1297 + c1350 * c1431
+                    + c1357 * c1487 + c1540 * c1621 + c1547 * c1677 + c1730 * c1811
+                    + c1737 * c1867 + c1920 * c2001 + c1927 * c2057 + c2110 * c2191
+                    + c2117 * c2247 + c2300 * c2381 + c2307 * c2437 + c2490 * c2571
+                    + c2497 * c2627;
+                let c2635: T = c108 * c176 + c110 * c205 + c108 * c302 + c110 * c351
+                    + c108 * c483 + c110 * c539 + c108 * c672 + c110 * c728 + c108 * c861
+                    + c110 * c917 + c108 * c1051 + c110 * c1107 + c108 * c1241
+                    + c110 * c1297 + c108 * c1431 + c110 * c1487 + c108 * c1621
+                    + c110 * c1677 + c108 * c1811 + c110 * c1867 + c108 * c2001
+                    + c110 * c2057 + c108 * c2191 + c110 * c2247 + c108 * c2381
+                    + c110 * c2437 + c108 * c2571 + c110 * c2627;
+                let c2637: T = T::constant(0.4) + c109 * c176 + c111 * c205 + c231 * c302
+                    + c234 * c351 + c405 * c483 + c411 * c539 + c593 * c672 + c600 * c728
+                    + c782 * c861 + c789 * c917 + c971 * c1051 + c978 * c1107
+                    + c1161 * c1241 + c1168 * c1297 + c1351 * c1431 + c1358 * c1487
+                    + c1541 * c1621 + c1548 * c1677 + c1731 * c1811 + c1738 * c1867
+                    + c1921 * c2001 + c1928 * c2057 + c2111 * c2191 + c2118 * c2247
+                    + c2301 * c2381 + c2308 * c2437 + c2491 * c2571 + c2498 * c2627;
+                let c2638: T = T::constant(20.0) * c2499;
+                let c2640: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c285 * c313 + c334 * c362 + c466 * c494 + c522 * c550 + c655 * c683
+                    + c711 * c739 + c844 * c872 + c900 * c928 + c1034 * c1062
+                    + c1090 * c1118 + c1224 * c1252 + c1280 * c1308 + c1414 * c1442
+                    + c1470 * c1498 + c1604 * c1632 + c1660 * c1688 + c1794 * c1822
+                    + c1850 * c1878 + c1984 * c2012 + c2040 * c2068 + c2174 * c2202
+                    + c2230 * c2258 + c2364 * c2392 + c2420 * c2448 + c2554 * c2582
+                    + c2610 * c2638;
+                let c2642: T = c50 * c313 + c52 * c362 + c50 * c494 + c52 * c550
+                    + c50 * c683 + c52 * c739 + c50 * c872 + c52 * c928 + c50 * c1062
+                    + c52 * c1118 + c50 * c1252 + c52 * c1308 + c50 * c1442 + c52 * c1498
+                    + c50 * c1632 + c52 * c1688 + c50 * c1822 + c52 * c1878 + c50 * c2012
+                    + c52 * c2068 + c50 * c2202 + c52 * c2258 + c50 * c2392 + c52 * c2448
+                    + c50 * c2582 + c52 * c2638;
+                let c2644: T = c230 * c313 + c233 * c362 + c404 * c494 + c410 * c550
+                    + c592 * c683 + c599 * c739 + c781 * c872 + c788 * c928
+                    + c970 * c1062 + c977 * c1118 + c1160 * c1252 + c1167 * c1308
+                    + c1350 * c1442 + c1357 * c1498 + c1540 * c1632 + c1547 * c1688
+                    + c1730 * c1822 + c1737 * c1878 + c1920 * c2012 + c1927 * c2068
+                    + c2110 * c2202 + c2117 * c2258 + c2300 * c2392 + c2307 * c2448
+                    + c2490 * c2582 + c2497 * c2638;
+                let c2646: T = T::constant(-0.1) + c108 * c313 + c110 * c362
+                    + c108 * c494 + c110 * c550 + c108 * c683 + c110 * c739 + c108 * c872
+                    + c110 * c928 + c108 * c1062 + c110 * c1118 + c108 * c1252
+                    + c110 * c1308 + c108 * c1442 + c110 * c1498 + c108 * c1632
+                    + c110 * c1688 + c108 * c1822 + c110 * c1878 + c108 * c2012
+                    + c110 * c2068 + c108 * c2202 + c110 * c2258 + c108 * c2392
+                    + c110 * c2448 + c108 * c2582 + c110 * c2638;
+                let c2648: T = c231 * c313 + c234 * c362 + c405 * c494 + c411 * c550
+                    + c593 * c683 + c600 * c739 + c782 * c872 + c789 * c928
+                    + c971 * c1062 + c978 * c1118 + c1161 * c1252 + c1168 * c1308
+                    + c1351 * c1442 + c1358 * c1498 + c1541 * c1632 + c1548 * c1688
+                    + c1731 * c1822 + c1738 * c1878 + c1921 * c2012 + c1928 * c2068
+                    + c2111 * c2202 + c2118 * c2258 + c2301 * c2392 + c2308 * c2448
+                    + c2491 * c2582 + c2498 * c2638;
+                let c2650: T = T::constant(0.30000000000000004) + c218 * c313
+                    + c220 * c362 + c406 * c494 + c412 * c550 + c594 * c683 + c601 * c739
+                    + c783 * c872 + c790 * c928 + c972 * c1062 + c979 * c1118
+                    + c1162 * c1252 + c1169 * c1308 + c1352 * c1442 + c1359 * c1498
+                    + c1542 * c1632 + c1549 * c1688 + c1732 * c1822 + c1739 * c1878
+                    + c1922 * c2012 + c1929 * c2068 + c2112 * c2202 + c2119 * c2258
+                    + c2302 * c2392 + c2309 * c2448 + c2492 * c2582 + c2499 * c2638;
+                let c2651: T = T::constant(20.0) * c2502;
+                let c2653: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c285 * c323 + c334 * c375 + c466 * c507 + c522 * c563 + c655 * c696
+                    + c711 * c752 + c844 * c885 + c900 * c941 + c1034 * c1075
+                    + c1090 * c1131 + c1224 * c1265 + c1280 * c1321 + c1414 * c1455
+                    + c1470 * c1511 + c1604 * c1645 + c1660 * c1701 + c1794 * c1835
+                    + c1850 * c1891 + c1984 * c2025 + c2040 * c2081 + c2174 * c2215
+                    + c2230 * c2271 + c2364 * c2405 + c2420 * c2461 + c2554 * c2595
+                    + c2610 * c2651;
+                let c2655: T = c50 * c323 + c52 * c375 + c50 * c507 + c52 * c563
+                    + c50 * c696 + c52 * c752 + c50 * c885 + c52 * c941 + c50 * c1075
+                    + c52 * c1131 + c50 * c1265 + c52 * c1321 + c50 * c1455 + c52 * c1511
+                    + c50 * c1645 + c52 * c1701 + c50 * c1835 + c52 * c1891 + c50 * c2025
+                    + c52 * c2081 + c50 * c2215 + c52 * c2271 + c50 * c2405 + c52 * c2461
+                    + c50 * c2595 + c52 * c2651;
+                let c2657: T = c230 * c323 + c233 * c375 + c404 * c507 + c410 * c563
+                    + c592 * c696 + c599 * c752 + c781 * c885 + c788 * c941
+                    + c970 * c1075 + c977 * c1131 + c1160 * c1265 + c1167 * c1321
+                    + c1350 * c1455 + c1357 * c1511 + c1540 * c1645 + c1547 * c1701
+                    + c1730 * c1835 + c1737 * c1891 + c1920 * c2025 + c1927 * c2081
+                    + c2110 * c2215 + c2117 * c2271 + c2300 * c2405 + c2307 * c2461
+                    + c2490 * c2595 + c2497 * c2651;
+                let c2659: T = c108 * c323 + c110 * c375 + c108 * c507 + c110 * c563
+                    + c108 * c696 + c110 * c752 + c108 * c885 + c110 * c941
+                    + c108 * c1075 + c110 * c1131 + c108 * c1265 + c110 * c1321
+                    + c108 * c1455 + c110 * c1511 + c108 * c1645 + c110 * c1701
+                    + c108 * c1835 + c110 * c1891 + c108 * c2025 + c110 * c2081
+                    + c108 * c2215 + c110 * c2271 + c108 * c2405 + c110 * c2461
+                    + c108 * c2595 + c110 * c2651;
+                let c2661: T = T::constant(-0.1) + c231 * c323 + c234 * c375
+                    + c405 * c507 + c411 * c563 + c593 * c696 + c600 * c752 + c782 * c885
+                    + c789 * c941 + c971 * c1075 + c978 * c1131 + c1161 * c1265
+                    + c1168 * c1321 + c1351 * c1455 + c1358 * c1511 + c1541 * c1645
+                    + c1548 * c1701 + c1731 * c1835 + c1738 * c1891 + c1921 * c2025
+                    + c1928 * c2081 + c2111 * c2215 + c2118 * c2271 + c2301 * c2405
+                    + c2308 * c2461 + c2491 * c2595 + c2498 * c2651;
+                let c2663: T = c218 * c323 + c220 * c375 + c406 * c507 + c412 * c563
+                    + c594 * c696 + c601 * c752 + c783 * c885 + c790 * c941
+                    + c972 * c1075 + c979 * c1131 + c1162 * c1265 + c1169 * c1321
+                    + c1352 * c1455 + c1359 * c1511 + c1542 * c1645 + c1549 * c1701
+                    + c1732 * c1835 + c1739 * c1891 + c1922 * c2025 + c1929 * c2081
+                    + c2112 * c2215 + c2119 * c2271 + c2302 * c2405 + c2309 * c2461
+                    + c2492 * c2595 + c2499 * c2651;
+                let c2665: T = T::constant(0.30000000000000004) + c219 * c323
+                    + c221 * c375 + c408 * c507 + c414 * c563 + c597 * c696 + c604 * c752
+                    + c786 * c885 + c793 * c941 + c975 * c1075 + c982 * c1131
+                    + c1165 * c1265 + c1172 * c1321 + c1355 * c1455 + c1362 * c1511
+                    + c1545 * c1645 + c1552 * c1701 + c1735 * c1835 + c1742 * c1891
+                    + c1925 * c2025 + c1932 * c2081 + c2115 * c2215 + c2122 * c2271
+                    + c2305 * c2405 + c2312 * c2461 + c2495 * c2595 + c2502 * c2651;
+                qp.h[0][0] = c2613;
+                qp.h[1][0] = c2618;
+                qp.h[0][1] = c2618;
+                qp.h[1][1] = c2620;
+                qp.h[2][0] = c2623;
+                qp.h[0][2] = c2623;
+                qp.h[2][1] = c2625;
+                qp.h[1][2] = c2625;
+                qp.h[2][2] = c2626;
+                qp.h[3][0] = c2631;
+                qp.h[0][3] = c2631;
+                qp.h[3][1] = c2633;
+                qp.h[1][3] = c2633;
+                qp.h[3][2] = c2635;
+                qp.h[2][3] = c2635;
+                qp.h[3][3] = c2637;
+                qp.h[4][0] = c2642;
+                qp.h[0][4] = c2642;
+                qp.h[4][1] = c2644;
+                qp.h[1][4] = c2644;
+                qp.h[4][2] = c2646;
+                qp.h[2][4] = c2646;
+                qp.h[4][3] = c2648;
+                qp.h[3][4] = c2648;
+                qp.h[4][4] = c2650;
+                qp.h[5][0] = c2655;
+                qp.h[0][5] = c2655;
+                qp.h[5][1] = c2657;
+                qp.h[1][5] = c2657;
+                qp.h[5][2] = c2659;
+                qp.h[2][5] = c2659;
+                qp.h[5][3] = c2661;
+                qp.h[3][5] = c2661;
+                qp.h[5][4] = c2663;
+                qp.h[4][5] = c2663;
+                qp.h[5][5] = c2665;
+                qp.g[0] = c2612;
+                qp.g[1] = c2616;
+                qp.g[2] = c2622;
+                qp.g[3] = c2629;
+                qp.g[4] = c2640;
+                qp.g[5] = c2653;
+                qp.a[0][0] = c72;
+                qp.a[0][1] = c75;
+                self.offset[0] = c79;
+                qp.a[1][0] = c139;
+                qp.a[1][1] = c142;
+                qp.a[1][2] = c145;
+                qp.a[1][3] = c148;
+                self.offset[1] = c156;
+                qp.a[2][0] = c257;
+                qp.a[2][1] = c260;
+                qp.a[2][2] = c263;
+                qp.a[2][3] = c266;
+                qp.a[2][4] = c269;
+                qp.a[2][5] = c272;
+                self.offset[2] = c284;
+                qp.a[3][0] = c438;
+                qp.a[3][1] = c441;
+                qp.a[3][2] = c444;
+                qp.a[3][3] = c447;
+                qp.a[3][4] = c450;
+                qp.a[3][5] = c453;
+                self.offset[3] = c465;
+                qp.a[4][0] = c627;
+                qp.a[4][1] = c630;
+                qp.a[4][2] = c633;
+                qp.a[4][3] = c636;
+                qp.a[4][4] = c639;
+                qp.a[4][5] = c642;
+                self.offset[4] = c654;
+                qp.a[5][0] = c816;
+                qp.a[5][1] = c819;
+                qp.a[5][2] = c822;
+                qp.a[5][3] = c825;
+                qp.a[5][4] = c828;
+                qp.a[5][5] = c831;
+                self.offset[5] = c843;
+                qp.a[6][0] = c1006;
+                qp.a[6][1] = c1009;
+                qp.a[6][2] = c1012;
+                qp.a[6][3] = c1015;
+                qp.a[6][4] = c1018;
+                qp.a[6][5] = c1021;
+                self.offset[6] = c1033;
+                qp.a[7][0] = c1196;
+                qp.a[7][1] = c1199;
+                qp.a[7][2] = c1202;
+                qp.a[7][3] = c1205;
+                qp.a[7][4] = c1208;
+                qp.a[7][5] = c1211;
+                self.offset[7] = c1223;
+                qp.a[8][0] = c1386;
+                qp.a[8][1] = c1389;
+                qp.a[8][2] = c1392;
+                qp.a[8][3] = c1395;
+                qp.a[8][4] = c1398;
+                qp.a[8][5] = c1401;
+                self.offset[8] = c1413;
+                qp.a[9][0] = c1576;
+                qp.a[9][1] = c1579;
+                qp.a[9][2] = c1582;
+                qp.a[9][3] = c1585;
+                qp.a[9][4] = c1588;
+                qp.a[9][5] = c1591;
+                self.offset[9] = c1603;
+                qp.a[10][0] = c1766;
+                qp.a[10][1] = c1769;
+                qp.a[10][2] = c1772;
+                qp.a[10][3] = c1775;
+                qp.a[10][4] = c1778;
+                qp.a[10][5] = c1781;
+                self.offset[10] = c1793;
+                qp.a[11][0] = c1956;
+                qp.a[11][1] = c1959;
+                qp.a[11][2] = c1962;
+                qp.a[11][3] = c1965;
+                qp.a[11][4] = c1968;
+                qp.a[11][5] = c1971;
+                self.offset[11] = c1983;
+                qp.a[12][0] = c2146;
+                qp.a[12][1] = c2149;
+                qp.a[12][2] = c2152;
+                qp.a[12][3] = c2155;
+                qp.a[12][4] = c2158;
+                qp.a[12][5] = c2161;
+                self.offset[12] = c2173;
+                qp.a[13][0] = c2336;
+                qp.a[13][1] = c2339;
+                qp.a[13][2] = c2342;
+                qp.a[13][3] = c2345;
+                qp.a[13][4] = c2348;
+                qp.a[13][5] = c2351;
+                self.offset[13] = c2363;
+                qp.a[14][0] = c2526;
+                qp.a[14][1] = c2529;
+                qp.a[14][2] = c2532;
+                qp.a[14][3] = c2535;
+                qp.a[14][4] = c2538;
+                qp.a[14][5] = c2541;
+                self.offset[14] = c2553;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for k in 0..15usize {
+                let r = 0usize + k;
+                qp.uba[r] = T::constant(1.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &FencedUnicycleSqpParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = FencedUnicycleSqp::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = FencedUnicycleSqp::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [self.obs_jac[k][0usize], self.obs_jac[k][1usize], T::constant(0.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = FencedUnicycleSqp::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = FencedUnicycleSqp::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                violation
+                    += ::mpc_runtime::Real::max(
+                        obs[2usize] - T::constant(1.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl FencedUnicycleSqp {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 4513usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3138usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1131usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for FencedUnicycleSqp<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    FencedUnicycleSqpKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqp<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [FencedUnicycleSqpInput<T>; 3usize] {
+            self.solver.moves().map(FencedUnicycleSqpInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [FencedUnicycleSqpInput<T>; 3usize] {
+            self.solver.start_moves().map(FencedUnicycleSqpInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[FencedUnicycleSqpInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 15usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &FencedUnicycleSqpState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &FencedUnicycleSqpState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> T {
+            <FencedUnicycleSqpKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &FencedUnicycleSqpState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <FencedUnicycleSqpKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <FencedUnicycleSqpKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &FencedUnicycleSqpState<T>,
+            reference: &FencedUnicycleSqpReference<T>,
+            params: &FencedUnicycleSqpParams<T>,
+        ) -> Result<FencedUnicycleSqpStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for FencedUnicycleSqp<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = FencedUnicycleSqpReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: FencedUnicycleSqpInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: FencedUnicycleSqpInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = FencedUnicycleSqpState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = FencedUnicycleSqpParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            FencedUnicycleSqp::reset(self)
         }
     }
 };

@@ -1662,11 +1662,12 @@ const _: () = {
             state: &HeatingState<T>,
             reference: &HeatingReference<T>,
             params: &HeatingParams<T>,
-        ) -> (T, [[T; 2usize]; 24usize]) {
+        ) -> (T, T, [[T; 2usize]; 24usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 24usize];
             for k in 0..24usize {
@@ -1725,7 +1726,7 @@ const _: () = {
                         T::constant(0.4),
                     ][j] * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 30usize>> {
             Some(&self.factor)

@@ -26,7 +26,8 @@
 //!   gain multiplies an input), mode `rti`;
 //! - [`fenced_cart`]: hard bounds on states, mode `qp` (`Err(Infeasible)` when they cannot
 //!   be kept);
-//! - [`fenced_unicycle`]: a hard bound on a nonlinear output, mode `rti`;
+//! - [`fenced_unicycle`]: a hard bound on a nonlinear output, mode `rti`; also as mode `sqp`,
+//!   whose line search weighs the bound's violation;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose

@@ -1022,11 +1022,12 @@ const _: () = {
             state: &MassSpringState<T>,
             reference: &MassSpringReference<T>,
             params: &MassSpringParams<T>,
-        ) -> (T, [[T; 2usize]; 15usize]) {
+        ) -> (T, T, [[T; 2usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
             for k in 0..15usize {
@@ -1054,7 +1055,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 48usize>> {
             Some(&self.factor)

@@ -1280,11 +1280,12 @@ const _: () = {
             state: &MassSpringDamperState<T>,
             reference: &MassSpringDamperReference<T>,
             params: &MassSpringDamperParams<T>,
-        ) -> (T, [[T; 2usize]; 30usize]) {
+        ) -> (T, T, [[T; 2usize]; 30usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize];
             for k in 0..30usize {
@@ -1314,7 +1315,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 64usize>> {
             Some(&self.factor)

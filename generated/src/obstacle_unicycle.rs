@@ -1980,11 +1980,12 @@ const _: () = {
             state: &ObstacleUnicycleState<T>,
             reference: &ObstacleUnicycleReference<T>,
             params: &ObstacleUnicycleParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -2017,7 +2018,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -4126,11 +4127,12 @@ const _: () = {
             state: &ObstacleUnicycleExactState<T>,
             reference: &ObstacleUnicycleExactReference<T>,
             params: &ObstacleUnicycleExactParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -4163,7 +4165,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn gauss_newton(&mut self) {
             for k in 0..15usize {

@@ -1873,11 +1873,12 @@ const _: () = {
             state: &QuadrotorState<T>,
             reference: &QuadrotorReference<T>,
             params: &QuadrotorParams<T>,
-        ) -> (T, [[T; 6usize]; 20usize]) {
+        ) -> (T, T, [[T; 6usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 20usize];
             for k in 0..20usize {
@@ -1919,7 +1920,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.05) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 6usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -936,11 +936,12 @@ const _: () = {
             state: &SoftCircleState<T>,
             reference: &SoftCircleReference<T>,
             params: &SoftCircleParams<T>,
-        ) -> (T, [[T; 2usize]; 12usize]) {
+        ) -> (T, T, [[T; 2usize]; 12usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
             for k in 0..12usize {
@@ -968,7 +969,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 2usize]; 12usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

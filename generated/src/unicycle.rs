@@ -1621,11 +1621,12 @@ const _: () = {
             state: &UnicycleState<T>,
             reference: &UnicycleReference<T>,
             params: &UnicycleParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -1651,7 +1652,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -3042,11 +3043,12 @@ const _: () = {
             state: &UnicycleLoopedState<T>,
             reference: &UnicycleLoopedReference<T>,
             params: &UnicycleLoopedParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -3072,7 +3074,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -5234,11 +5236,12 @@ const _: () = {
             state: &UnicycleBlockedState<T>,
             reference: &UnicycleBlockedReference<T>,
             params: &UnicycleBlockedParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -5280,7 +5283,7 @@ const _: () = {
                         T::constant(0.8),
                     ][j] * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -6961,11 +6964,12 @@ const _: () = {
             state: &UnicycleBlockedLoopedState<T>,
             reference: &UnicycleBlockedLoopedReference<T>,
             params: &UnicycleBlockedLoopedParams<T>,
-        ) -> (T, [[T; 3usize]; 15usize]) {
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
             for k in 0..15usize {
@@ -7007,7 +7011,7 @@ const _: () = {
                         T::constant(0.8),
                     ][j] * e * e + T::constant(0.05) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 3usize]; 15usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -2328,11 +2328,12 @@ const _: () = {
             state: &VesselState<T>,
             reference: &VesselReference<T>,
             params: &VesselParams<T>,
-        ) -> (T, [[T; 6usize]; 25usize]) {
+        ) -> (T, T, [[T; 6usize]; 25usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 25usize];
             for k in 0..25usize {
@@ -2364,7 +2365,7 @@ const _: () = {
                     - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
                 cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn states(&self) -> [[T; 6usize]; 25usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])

@@ -1136,11 +1136,12 @@ const _: () = {
             state: &WindyCartState<T>,
             reference: &WindyCartReference<T>,
             params: &WindyCartParams<T>,
-        ) -> (T, [[T; 2usize]; 20usize]) {
+        ) -> (T, T, [[T; 2usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
             let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
             for k in 0..20usize {
@@ -1165,7 +1166,7 @@ const _: () = {
                     - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
                 cost += T::constant(0.05) * e * e + T::constant(0.1) * d * d;
             }
-            (cost, states)
+            (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 45usize>> {
             Some(&self.factor)

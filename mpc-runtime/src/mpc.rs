@@ -22,7 +22,8 @@
 //! linearisation along the start moves' trajectory, which can be infeasible where the
 //! nonlinear problem is not (or feasible where it is not); a caller that must keep going
 //! falls back (its previous plan shifted, as the ASR loop does) or declares the bound soft
-//! with a large weight.
+//! with a large weight. Mode `sqp` treats it as a nonlinear constraint: its line search
+//! weighs the violation in an exact-penalty merit, and `Converged` holds it to `tol`.
 //!
 //! `W` and `Wf` are symmetric positive semidefinite matrices over their quantities
 //! (diagonal for `diag(..)` or a number; see [`Weighted`]). `terminal lqr` makes `Wf = P -

@@ -7,13 +7,14 @@ use std::cell::RefCell;
 use mpc_generated::fenced_cart::*;
 use mpc_generated::fenced_unicycle::*;
 use mpc_runtime::mpc::{Controller, Model, SolveError};
-use mpc_runtime::reference::mpc::solve as witness;
+use mpc_runtime::reference::mpc::{discrete_step, solve as witness};
 use mpc_runtime::reference::qp::ReferenceStatus;
 use proptest::prelude::*;
 use proptest::test_runner::TestRunner;
 
 use crate::config;
 use crate::controllers::{Case, in_box, reference_rows, solve};
+use crate::nonlinear::sqp_agree;
 
 /// What a comparison of verdicts found.
 #[derive(Default, Debug)]
@@ -143,12 +144,11 @@ fn an_infeasible_solve_changes_nothing() {
     assert_eq!(c.solve(&good, &reference, &params).unwrap(), fresh);
 }
 
-/// The unicycle anywhere within the fence or just beyond it, heading anywhere, tracking a
-/// point that moves from it roughly along its heading at up to 1 m/s, often out through the
-/// fence.
-fn fenced_unicycle_cases() -> impl Strategy<Value = Case> {
+/// The unicycle within `reach` of the fence's centre, heading anywhere, tracking a point that
+/// moves from it roughly along its heading at up to 1 m/s, often out through the fence.
+fn fenced_unicycle_cases(reach: f64) -> impl Strategy<Value = Case> {
     (
-        (0.0..1.15f64, -3.2..3.2f64, -3.2..3.2f64),
+        (0.0..reach, -3.2..3.2f64, -3.2..3.2f64),
         (0.0..1.0f64, -0.5..0.5f64),
         in_box(vec![0.0, -0.5], vec![0.5, 0.5]),
         prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
@@ -175,10 +175,44 @@ fn fenced_unicycle_cases() -> impl Strategy<Value = Case> {
 
 #[test]
 fn fenced_unicycle_verdicts_agree_with_the_witness() {
+    // Up to 0.15 m beyond the fence: some steps cannot get back within it.
     let t = verdicts_agree(
         200,
-        fenced_unicycle_cases(),
+        fenced_unicycle_cases(1.15),
         &mut *Box::new(FencedUnicycle::new()),
     );
     assert_both_verdicts(&t);
+}
+
+/// `sqp` with the fence hard, started inside it: optimal for the witness, whose own SQP
+/// weighs the violation in its merit the same way (as the other `sqp` instances: witness KKT
+/// residual, primal feasibility included, at most 1e-8 where converged).
+#[test]
+fn fenced_unicycle_sqp_is_optimal_for_the_witness() {
+    let on_fence = |case: &Case, z: &[f64]| {
+        let mut x = case.state.clone();
+        (0..15).any(|k| {
+            let m = (k as usize).min(2);
+            x = discrete_step::<FencedUnicycleSqp>(&x, &z[2 * m..2 * m + 2], &[]);
+            x[0] * x[0] + x[1] * x[1] >= 1.0 - 1e-6
+        })
+    };
+    let t = sqp_agree(
+        100,
+        fenced_unicycle_cases(0.9),
+        &mut *Box::new(FencedUnicycleSqp::new()),
+        &on_fence,
+    );
+    assert!(t.active * 4 >= t.cases, "the fence binds in too few cases");
+    assert!(
+        t.active * 20 <= t.cases * 19,
+        "too few cases where it does not bind"
+    );
+    assert!(
+        t.capped * 20 <= t.cases,
+        "{} of {} solves did not converge (worst witness KKT {:e})",
+        t.capped,
+        t.cases,
+        t.worst_capped_kkt
+    );
 }

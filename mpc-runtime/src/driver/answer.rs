@@ -8,8 +8,11 @@ use crate::real::Real;
 /// How a solve's iterations ended, before its answer is formed.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Run<T> {
-    /// The objective of `ubar` (the SQP's merit).
-    pub merit: T,
+    /// The objective of `ubar`.
+    pub objective: T,
+    /// The violation of the hard bounds on states and outputs at `ubar` (the SQP's merit
+    /// is the objective plus a multiple of it).
+    pub violation: T,
     /// QPs solved.
     pub iterations: usize,
     /// QP working-set changes.
@@ -29,10 +32,11 @@ pub(crate) struct Run<T> {
 }
 
 impl<T: Real> Run<T> {
-    /// A run whose first linearisation gave `merit` for `operations`.
-    pub fn new(merit: T, operations: usize) -> Self {
+    /// A run whose first linearisation gave `objective` and `violation` for `operations`.
+    pub fn new(objective: T, violation: T, operations: usize) -> Self {
         Run {
-            merit,
+            objective,
+            violation,
             iterations: 0,
             qp_iterations: 0,
             qp_operations: 0,
@@ -137,9 +141,10 @@ where
         };
         let (objective, states) = if bound_projection != T::ZERO || at == AnswerAt::QpSolution {
             run.operations += K::OBJECTIVE_OPERATIONS;
-            K::predict(&self.moves, state, reference, params)
+            let (objective, _, states) = K::predict(&self.moves, state, reference, params);
+            (objective, states)
         } else {
-            (run.merit, self.kernels.states())
+            (run.objective, self.kernels.states())
         };
         self.keep_start(warm_start);
         Step {

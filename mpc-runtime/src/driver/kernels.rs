@@ -28,6 +28,10 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     const GRADIENT_OPERATIONS: usize;
     /// Arithmetic operations of one objective.
     const OBJECTIVE_OPERATIONS: usize;
+    /// Rows of the hard bounds on states and outputs, after the soft rows (the slacks' rows
+    /// `0..N - NUC`): their linearisation moves with the point, and the SQP's merit weighs
+    /// their violation.
+    const HARD_ROWS: usize = 0;
     /// Whether [`Kernels::condense`] gives the exact Hessian of the objective, which may be
     /// indefinite, rather than a Gauss-Newton one, which is not.
     const EXACT_HESSIAN: bool = false;
@@ -101,13 +105,15 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// `kkt_residual_with`).
     fn move_terms_gradient(moves: &[[T; NU]; NC], reference: &Self::Reference) -> [[T; NU]; NC];
 
-    /// The objective of `moves` and the states it simulated.
+    /// The objective of `moves`, the violation of the hard bounds on states and outputs
+    /// along them (the sum over their rows of how far each lies outside), and the states it
+    /// simulated.
     fn predict(
         moves: &[[T; NU]; NC],
         state: &Self::State,
         reference: &Self::Reference,
         params: &Self::Params,
-    ) -> (T, Self::States);
+    ) -> (T, T, Self::States);
 
     /// The states of the last linearisation.
     fn states(&self) -> Self::States;

@@ -160,6 +160,21 @@ where
         Ok(cost)
     }
 
+    /// The violation of the hard bounds on states and outputs at `ubar`, from the current
+    /// linearisation's rows (exact at its own point): the sum over them of how far each lies
+    /// outside its limits.
+    fn hard_violation(&self) -> T {
+        if K::HARD_ROWS == 0 {
+            return T::ZERO;
+        }
+        let values = self.qp.rows_times(&self.nominal_point());
+        let first = N - NUC;
+        (first..first + K::HARD_ROWS).fold(T::ZERO, |sum, r| {
+            let v = values[r];
+            sum + (self.qp.lba[r] - v).max(v - self.qp.uba[r]).max(T::ZERO)
+        })
+    }
+
     /// The QP's point for the moves `ubar`: the moves and the smallest slacks that hold the
     /// soft rows (their violations).
     fn nominal_point(&self) -> [T; N] {
@@ -285,7 +300,13 @@ where
         self.ubar = self.start;
         let set = self.backend.working_set();
         match self.linearize_at(state, reference, params) {
-            Ok(merit) => Ok((Run::new(merit, K::LINEARIZATION_OPERATIONS), set)),
+            Ok(objective) => {
+                let violation = self.hard_violation();
+                Ok((
+                    Run::new(objective, violation, K::LINEARIZATION_OPERATIONS),
+                    set,
+                ))
+            }
             Err(e) => self.fail(&set, e),
         }
     }

@@ -1,8 +1,13 @@
 //! Sequential quadratic programming in the moves (single shooting): each iteration solves
-//! the QP of the current linearisation and backtracks along its step on the objective
-//! (Armijo), until the scaled KKT residual is below the tolerance, at the new iterate or, when
-//! the QP's step vanishes, at its start (the stopping test, see the driver's
-//! `kkt_residual_with`).
+//! the QP of the current linearisation and backtracks along its step on the merit (Armijo),
+//! until the scaled KKT residual is below the tolerance, at the new iterate or, when the QP's
+//! step vanishes, at its start (the stopping test, see the driver's `kkt_residual_with`,
+//! which holds the hard rows' violation to the tolerance too).
+//!
+//! The merit is the objective plus `mu` times the violation of the hard bounds on states and
+//! outputs (an exact penalty: `mu` is kept above twice the largest multiplier of their rows,
+//! raised as the QPs' multipliers grow), so that a step may trade objective for feasibility.
+//! Without hard bounds it is the objective.
 
 use super::answer::{Answer, AnswerAt, Run};
 use super::{Kernels, QpBackend, Solver};
@@ -71,6 +76,8 @@ where
         let mut hessian_reused = false;
         // The residual where the last QP's step vanished, if the last step did.
         let mut vanished_at: Option<T> = None;
+        // The merit's weight on the hard rows' violation.
+        let mut mu = T::ZERO;
         loop {
             if run.iterations > 0 && !hessian_reused {
                 run.kkt = self.kkt_residual(&self.nominal_point(), reference);
@@ -94,7 +101,8 @@ where
                 break;
             }
             run.iterations += 1;
-            let decrease = self.take_qp(&mut run, &solution);
+            mu = self.raised_penalty(mu, &solution);
+            let decrease = self.take_qp(&mut run, &solution, mu);
             if self.step_vanished(tol) {
                 // The QP's answer is its start, so its multipliers are the start's: the
                 // start has converged if its residual with them meets the test (a small step
@@ -116,9 +124,9 @@ where
             } else {
                 vanished_at = None;
             }
-            // Without soft rows the KKT residual needs only the objective's gradient (the
-            // box and the increment rows do not move with the linearisation).
-            if N == NUC {
+            // Without soft or hard rows the KKT residual needs only the objective's gradient
+            // (the box and the increment rows do not move with the linearisation).
+            if N == NUC && K::HARD_ROWS == 0 {
                 match self.gradient_first(
                     &mut run,
                     decrease,
@@ -136,7 +144,7 @@ where
                     Shortcut::None => {}
                 }
             }
-            if let Err(e) = self.line_search(&mut run, decrease, state, reference, params) {
+            if let Err(e) = self.line_search(&mut run, decrease, mu, state, reference, params) {
                 return self.fail(&set, e);
             }
             hessian_reused = false;
@@ -151,18 +159,33 @@ where
         ))
     }
 
-    /// Keeps the QP's answer and multipliers; the decrease its step must make.
-    fn take_qp(&mut self, run: &mut Run<T>, solution: &QpSolution<T, N, M>) -> Decrease<T> {
+    /// The merit's weight `mu` after a QP: at least twice its hard rows' largest multiplier
+    /// (doubled past it, so that it settles).
+    fn raised_penalty(&self, mu: T, solution: &QpSolution<T, N, M>) -> T {
+        let first = N - NUC;
+        let y = (first..first + K::HARD_ROWS).fold(T::ZERO, |m, r| m.max(solution.y_rows[r].abs()));
+        if T::from_f64(2.0) * y > mu {
+            T::from_f64(4.0) * y
+        } else {
+            mu
+        }
+    }
+
+    /// Keeps the QP's answer and multipliers; the decrease its step must make in the merit.
+    fn take_qp(&mut self, run: &mut Run<T>, solution: &QpSolution<T, N, M>, mu: T) -> Decrease<T> {
         run.max_row_violation = solution.max_row_violation;
         self.z = solution.z;
         self.y_bounds = solution.y_bounds;
         self.y_rows = solution.y_rows;
-        // The QP's model at the current point is the objective there.
-        let predicted = self.qp.objective(&self.nominal_point()) - solution.objective;
+        // The QP's model at the current point is the objective there; its answer holds the
+        // linearised hard rows, so the model of the violation falls to zero.
+        let predicted =
+            self.qp.objective(&self.nominal_point()) - solution.objective + mu * run.violation;
+        let merit = run.objective + mu * run.violation;
         Decrease {
-            merit: run.merit,
+            merit,
             predicted,
-            small: T::from_f64(1e-12) * (T::ONE + run.merit.abs()),
+            small: T::from_f64(1e-12) * (T::ONE + merit.abs()),
         }
     }
 
@@ -206,7 +229,7 @@ where
             return Shortcut::None;
         }
         self.ubar = trial;
-        run.merit = f;
+        run.objective = f;
         run.step_length = T::ONE;
         run.kkt = r;
         if r <= tol {
@@ -219,14 +242,16 @@ where
         Shortcut::Reuse
     }
 
-    /// Backtracking on the objective along the QP's step, 29 halvings at most; the full step
-    /// is linearised at once (its objective comes with the linearisation, which the next
-    /// iteration needs when the step is taken, the common case), a shorter one after it is
-    /// found. `Err` when the point's linearisation is lost.
+    /// Backtracking on the merit (weight `mu`) along the QP's step, 29 halvings at most; the
+    /// full step is linearised at once (its objective comes with the linearisation, and its
+    /// hard rows' violation with the QP, which the next iteration needs when the step is
+    /// taken, the common case), a shorter one after it is found. `Err` when the point's
+    /// linearisation is lost.
     fn line_search(
         &mut self,
         run: &mut Run<T>,
         decrease: Decrease<T>,
+        mu: T,
         state: &K::State,
         reference: &K::Reference,
         params: &K::Params,
@@ -238,9 +263,12 @@ where
         self.ubar = trial;
         let full = self.linearize_at(state, reference, params);
         run.operations += K::LINEARIZATION_OPERATIONS;
-        let mut trial_merit = full.unwrap_or(T::INFINITY);
         let mut linearised = full.is_ok();
-        if !decrease.enough(trial_merit, alpha) {
+        let (mut objective, mut violation) = match full {
+            Ok(f) => (f, self.hard_violation()),
+            Err(_) => (T::INFINITY, T::ZERO),
+        };
+        if !decrease.enough(objective + mu * violation, alpha) {
             linearised = false;
             for _ in 1..30 {
                 alpha *= T::from_f64(0.5);
@@ -249,16 +277,16 @@ where
                         trial[j][i] = start[j][i] + alpha * (target[j][i] - start[j][i]);
                     }
                 }
-                trial_merit = K::predict(&trial, state, reference, params).0;
+                (objective, violation, _) = K::predict(&trial, state, reference, params);
                 run.operations += K::OBJECTIVE_OPERATIONS;
-                if decrease.enough(trial_merit, alpha) {
+                if decrease.enough(objective + mu * violation, alpha) {
                     break;
                 }
             }
         }
         run.step_length = alpha;
         self.ubar = trial;
-        run.merit = trial_merit;
+        (run.objective, run.violation) = (objective, violation);
         if !linearised {
             run.operations += K::LINEARIZATION_OPERATIONS;
             self.linearize_at(state, reference, params)

@@ -123,9 +123,9 @@ impl<const EXACT: bool> Kernels<f64, 1, 2, 2, 0> for Valley<EXACT> {
         [[-2.0 * (a - moves[0][0])], [0.0]]
     }
 
-    fn predict(moves: &Moves, _: &f64, a: &f64, _: &()) -> (f64, [[f64; 2]; 1]) {
+    fn predict(moves: &Moves, _: &f64, a: &f64, _: &()) -> (f64, f64, [[f64; 2]; 1]) {
         let u = flat(moves);
-        (Self::value(*a, u), [u])
+        (Self::value(*a, u), 0.0, [u])
     }
 
     fn states(&self) -> [[f64; 2]; 1] {

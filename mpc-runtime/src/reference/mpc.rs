@@ -186,7 +186,7 @@ pub fn solve_at<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> StepSolution {
 }
 
 /// Where each variable sits in the uncondensed QP.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Layout {
     ns: usize,
     nu: usize,
@@ -195,6 +195,8 @@ struct Layout {
     nslack: usize,
     /// The problem (the stages each move is held).
     description: Description,
+    /// The rows of the hard bounds on states and outputs.
+    hard_rows: Vec<usize>,
 }
 
 impl Layout {
@@ -325,6 +327,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         nc,
         nslack,
         description: d,
+        hard_rows: Vec::new(),
     };
     let xi = |k: usize, i: usize| layout.xi(k, i);
     let ui = |k: usize, i: usize| layout.ui(k, i);
@@ -336,13 +339,16 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     let mut lb = vec![f64::NEG_INFINITY; n];
     let mut ub = vec![f64::INFINITY; n];
     let mut rows: Vec<(Vec<f64>, f64, f64)> = Vec::new();
+    // Adds a row; its index.
     let mut row = |entries: &[(usize, f64)], lo: f64, hi: f64| {
         let mut r = vec![0.0; n];
         for (j, v) in entries {
             r[*j] += v;
         }
         rows.push((r, lo, hi));
+        rows.len() - 1
     };
+    let mut hard_rows = Vec::new();
     // Tracking, linearised for outputs: y = c x + (ybar - c xbar), so the residual is
     // c x + e0; the entry w e_a e_b adds w (c_a c_b' + c_b c_a') to H and w (e0_b c_a + e0_a
     // c_b) to g.
@@ -482,10 +488,13 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                             lb[si(s)] = 0.0;
                             s += 1;
                         }
-                        if upper {
-                            row(&entries, f64::NEG_INFINITY, limit - y0);
+                        let r = if upper {
+                            row(&entries, f64::NEG_INFINITY, limit - y0)
                         } else {
-                            row(&entries, limit - y0, f64::INFINITY);
+                            row(&entries, limit - y0, f64::INFINITY)
+                        };
+                        if b.soft.is_none() {
+                            hard_rows.push(r);
                         }
                     }
                 }
@@ -493,6 +502,10 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         }
     }
     debug_assert_eq!(s, nslack);
+    let layout = Layout {
+        hard_rows,
+        ..layout
+    };
     let qp = DenseQpData {
         h,
         g,
@@ -740,7 +753,10 @@ pub fn sqp<M: Model>(
     tol: f64,
 ) -> SqpSolution {
     let mut moves = start.to_vec();
-    let mut merit = objective::<M>(data, &moves);
+    let mut value = objective::<M>(data, &moves);
+    let mut violation = hard_violation::<M>(data, &moves);
+    // The weight of the hard bounds' violation in the merit: above the QPs' multipliers.
+    let mut mu = 0.0f64;
     let mut kkt = f64::INFINITY;
     let mut iterations = 0;
     while iterations < max_iter {
@@ -749,10 +765,16 @@ pub fn sqp<M: Model>(
         if kkt <= tol || solution.status != ReferenceStatus::Solved {
             break;
         }
+        let largest = l
+            .hard_rows
+            .iter()
+            .fold(0.0f64, |m, r| m.max(solution.y_rows[*r].abs()));
+        mu = mu.max(2.0 * largest);
         let target: Vec<Vec<f64>> = (0..l.nc)
             .map(|j| (0..l.nu).map(|i| solution.z[l.mi(j, i)]).collect())
             .collect();
-        let predicted = qp.objective(&z0) - qp.objective(&solution.z);
+        let merit = value + mu * violation;
+        let predicted = qp.objective(&z0) - qp.objective(&solution.z) + mu * violation;
         let mut alpha = 1.0;
         loop {
             let trial: Vec<Vec<f64>> = moves
@@ -760,13 +782,16 @@ pub fn sqp<M: Model>(
                 .zip(&target)
                 .map(|(m, t)| m.iter().zip(t).map(|(a, b)| a + alpha * (b - a)).collect())
                 .collect();
-            let value = objective::<M>(data, &trial);
-            if value <= merit - 1e-4 * alpha * predicted
+            let (f, v) = (
+                objective::<M>(data, &trial),
+                hard_violation::<M>(data, &trial),
+            );
+            if f + mu * v <= merit - 1e-4 * alpha * predicted
                 || predicted <= 1e-13 * (1.0 + merit.abs())
                 || alpha < 1e-9
             {
                 moves = trial;
-                merit = value;
+                (value, violation) = (f, v);
                 break;
             }
             alpha *= 0.5;
@@ -778,10 +803,33 @@ pub fn sqp<M: Model>(
     }
     SqpSolution {
         moves,
-        objective: merit,
+        objective: value,
         iterations,
         kkt_residual: kkt,
     }
+}
+
+/// How far `moves` leave the hard bounds on states and outputs: the sum over bounds, sides
+/// and stages `1..Np` of the distance outside (the model simulated).
+pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
+    let d = M::DESCRIPTION;
+    let mut x = data.state.clone();
+    let mut total = 0.0;
+    for k in 1..=d.prediction {
+        let p = &at_stage(&d, &data.params, k - 1);
+        let mut next = vec![0.0; x.len()];
+        step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
+        x = next;
+        for b in d.bounds.iter().filter(|b| b.soft.is_none()) {
+            if !matches!(b.quantity, Quantity::State(_) | Quantity::Output(_)) {
+                continue;
+            }
+            let y = value_of::<M>(b.quantity, &x, p);
+            total += b.lower.value(p).map_or(0.0, |lo| (lo - y).max(0.0));
+            total += b.upper.value(p).map_or(0.0, |hi| (y - hi).max(0.0));
+        }
+    }
+    total
 }
 
 /// The witness's QP at `moves` seen in the condensed decision vector `z = [moves, slacks]`:

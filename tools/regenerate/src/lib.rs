@@ -52,6 +52,11 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "solver sqp(max_iter = 100, tol = 1e-9, hessian = exact);",
     ),
     (
+        "fenced_unicycle",
+        "FencedUnicycleSqp",
+        "solver sqp(max_iter = 50, tol = 1e-8);",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

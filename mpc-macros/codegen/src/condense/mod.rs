@@ -94,14 +94,6 @@ impl Condensed {
         if qp_mode {
             qp_penalties_are_quadratic(model, &functions)?;
         }
-        if matches!(model.mode, Mode::Sqp { .. }) && !layout.hard.is_empty() {
-            return Err(syn::Error::new(
-                model.mode_span,
-                "a `hard` bound on a state or output is held by `qp`, `ltv` and `rti`, whose one \
-                 QP has it as a row; `sqp` takes it once its line search weighs the violation \
-                 (not yet): use `soft(w)` with a large weight, or `solver rti;`",
-            ));
-        }
         let (ns, nuc, no) = (layout.ns, layout.nuc, layout.observed.len());
         let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
         let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);

@@ -24,6 +24,9 @@ pub(super) struct Costs {
     pub(super) moves: TokenStream,
     /// Their gradient in the moves, into the flat `grad`.
     pub(super) moves_gradient: TokenStream,
+    /// Stage `k`'s violation of the hard bounds on states and outputs, at `obs`, added to
+    /// `violation` (the SQP's merit weighs it).
+    pub(super) hard_violation: TokenStream,
 }
 
 impl Costs {
@@ -80,6 +83,19 @@ impl Costs {
                 }
             });
         }
+        let mut hard_violation = TokenStream::new();
+        for side in &layout.hard {
+            let o = side.observed;
+            let Some(limit) = limit_expr(&side.limit) else {
+                continue;
+            };
+            let viol = if side.upper {
+                quote!(obs[#o] - #limit)
+            } else {
+                quote!(#limit - obs[#o])
+            };
+            hard_violation.extend(quote!(violation += #real::max(#viol, #zero);));
+        }
         let (nu, nc) = (layout.nu, layout.nc);
         let mut moves = TokenStream::new();
         let mut moves_gradient = TokenStream::new();
@@ -129,6 +145,7 @@ impl Costs {
             terminal_derivative: present(terminal_derivative),
             moves,
             moves_gradient,
+            hard_violation,
         }
     }
 

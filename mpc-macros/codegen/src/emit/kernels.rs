@@ -39,6 +39,8 @@ impl KernelCode<'_> {
                 const EXACT_HESSIAN: bool = true;
             )
         });
+        let hard_rows = self.layout.hard.len() * np;
+        let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
         let factor = self.factor.then(|| {
             quote! {
                 fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
@@ -81,6 +83,7 @@ impl KernelCode<'_> {
                 const GRADIENT_OPERATIONS: usize = #name::GRADIENT_OPERATIONS;
                 const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
                 #exact
+                #hard_rows
 
                 #( #methods )*
                 #gauss_newton
@@ -618,8 +621,8 @@ impl KernelCode<'_> {
 
     /// The objective of `moves` from `state` with the model simulated, the soft bounds'
     /// slacks at their smallest (the violations) and the penalties summed over their
-    /// arrays' entries, and the states it simulated (inlined, so that the objective alone
-    /// stores none).
+    /// arrays' entries; the hard bounds' violation; the states it simulated (inlined, so
+    /// that the objective alone stores none).
     fn predict(&self) -> TokenStream {
         let at_stage = at_stage(self.model);
         let (model, f, x) = (self.model, self.f, self.x);
@@ -642,14 +645,16 @@ impl KernelCode<'_> {
             })
             .collect();
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let hard = &self.costs.hard_violation;
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
         quote! {
             #[inline(always)]
-            fn predict(moves: &#moves_ty, #args) -> (T, [[T; #ns]; #np]) {
+            fn predict(moves: &#moves_ty, #args) -> (T, T, [[T; #ns]; #np]) {
                 let p = params.scalars();
                 let uref = reference.input.to_array();
                 let uprev = reference.previous_input.to_array();
                 let mut cost = #zero;
+                let mut violation = #zero;
                 let mut x = state.to_array();
                 let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {
@@ -660,9 +665,10 @@ impl KernelCode<'_> {
                     #stage
                     #terminal
                     #penalties
+                    #hard
                 }
                 #moves
-                (cost, states)
+                (cost, violation, states)
             }
         }
     }
