@@ -172,21 +172,8 @@ fn economic_unicycles_agree_with_the_witness() {
         &mut *Box::new(EconomicUnicycleSqp::new()),
         &active,
     );
-    assert!(
-        t.active * 4 >= t.cases,
-        "input bounds bind in too few cases"
-    );
-    assert!(
-        t.active * 20 <= t.cases * 19,
-        "too few cases where no bound binds"
-    );
+    t.assert_active_share("input bounds bind");
     // A few solves end at the cap: with a speed at its lower bound the exact Hessian's
     // speed-heading block is indefinite, and the driver falls back to Gauss-Newton there.
-    assert!(
-        t.capped * 20 <= t.cases,
-        "{} of {} solves did not converge (worst witness KKT {:e})",
-        t.capped,
-        t.cases,
-        t.worst_capped_kkt
-    );
+    t.assert_mostly_converged();
 }

@@ -203,16 +203,6 @@ fn fenced_unicycle_sqp_is_optimal_for_the_witness() {
         &mut *Box::new(FencedUnicycleSqp::new()),
         &on_fence,
     );
-    assert!(t.active * 4 >= t.cases, "the fence binds in too few cases");
-    assert!(
-        t.active * 20 <= t.cases * 19,
-        "too few cases where it does not bind"
-    );
-    assert!(
-        t.capped * 20 <= t.cases,
-        "{} of {} solves did not converge (worst witness KKT {:e})",
-        t.capped,
-        t.cases,
-        t.worst_capped_kkt
-    );
+    t.assert_active_share("the fence binds");
+    t.assert_mostly_converged();
 }

@@ -233,14 +233,7 @@ fn cartpole_with_an_lqr_terminal_cost_is_optimal_for_the_witness() {
     // Active: a move at the force limit.
     let active = |_: &Case, z: &[f64]| z.iter().any(|f| (f.abs() - 10.0).abs() <= 1e-7);
     let t = sqp_agree(100, strategy, &mut *Box::new(Cartpole::new()), &active);
-    assert!(
-        t.active * 4 >= t.cases,
-        "the force limit binds in too few cases"
-    );
-    assert!(
-        t.active * 20 <= t.cases * 19,
-        "too few cases where it does not bind"
-    );
+    t.assert_active_share("the force limit binds");
     // Its terminal weight makes the gradients large, so an absolute 1e-8 is near rounding:
     // a solve that stalls there is at the witness's optimum all the same.
     assert!(

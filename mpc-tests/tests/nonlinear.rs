@@ -120,6 +120,36 @@ pub(crate) struct SqpTally {
     pub(crate) worst_capped_kkt: f64,
 }
 
+impl SqpTally {
+    /// What `active` says matters (`what`) does in at least a quarter of the cases and not
+    /// in at least a twentieth.
+    pub(crate) fn assert_active_share(&self, what: &str) {
+        assert!(
+            self.active * 4 >= self.cases,
+            "{what} in {} of {} cases",
+            self.active,
+            self.cases
+        );
+        assert!(
+            self.active * 20 <= self.cases * 19,
+            "{what} in all but {} of {} cases",
+            self.cases - self.active,
+            self.cases
+        );
+    }
+
+    /// At most a twentieth of the solves did not converge.
+    pub(crate) fn assert_mostly_converged(&self) {
+        assert!(
+            self.capped * 20 <= self.cases,
+            "{} of {} solves did not converge (worst witness KKT {:e})",
+            self.capped,
+            self.cases,
+            self.worst_capped_kkt
+        );
+    }
+}
+
 /// `cases` random steps: the generated `sqp` answer, checked by the witness. `active`
 /// says whether the penalty or the soft constraint matters at the answer.
 pub(crate) fn sqp_agree<M: Model + Controller<f64>>(
