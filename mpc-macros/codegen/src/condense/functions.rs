@@ -6,7 +6,7 @@ use crate::model::{Lowered, Model};
 use crate::symbolic::{Graph, Id, Node, Schedule};
 
 use super::{Entry, Jacobians, classify, lower_index};
-use crate::linalg::{Matrix, symmetric_eigenvalues};
+use crate::linalg::{Matrix, negative_eigenvalue};
 
 /// A function's outputs, and a constant entry map beside the non-constant ones it returns.
 pub type EntryMap = (Vec<Entry>, Vec<Id>);
@@ -94,8 +94,7 @@ fn constant_semidefinite(g: &Graph, hess: &[Id], n: usize) -> Option<Vec<f64>> {
         .map(|h| g.as_constant(*h))
         .collect::<Option<_>>()?;
     let m = Matrix::from_fn(n, n, |i, j| values[lower_index(i.max(j), i.min(j))]);
-    let lowest = symmetric_eigenvalues(&m).first().copied().unwrap_or(0.0);
-    (lowest >= -1e-12 * m.max_abs()).then_some(values)
+    negative_eigenvalue(&m).is_none().then_some(values)
 }
 
 impl ModelFunctions {

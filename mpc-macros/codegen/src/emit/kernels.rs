@@ -285,14 +285,7 @@ impl KernelCode<'_> {
         let (na, nh) = (pf.args.len(), pf.hessian_entries());
         let entries = penalty_entries(model, pf);
         let sum = if pf.constant_hessian.is_some() {
-            let gname = format_ident!("penalty{}_gradient", j);
-            quote! {
-                for e in #entries {
-                    let (value, grad) = #name::#gname(&next, &u, &p, &e);
-                    cost += value;
-                    for i in 0..#na { g[i] += grad[i]; }
-                }
-            }
+            gradient_sum(model, name, j, pf, &quote!(u))
         } else {
             let fname = format_ident!("penalty{}", j);
             // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
@@ -493,20 +486,9 @@ impl KernelCode<'_> {
         let mut backward = TokenStream::new();
         for (j, pf) in f.penalties.iter().enumerate() {
             let fg = format_ident!("pen{}_g", j);
-            let gname = format_ident!("penalty{}_gradient", j);
             let na = pf.args.len();
-            let entries = penalty_entries(model, pf);
-            let sum = taken_only(
-                self.layout,
-                pf,
-                quote! {
-                    for e in #entries {
-                        let (value, grad) = #name::#gname(&next, &moves[#stage_move], &p, &e);
-                        cost += value;
-                        for i in 0..#na { g[i] += grad[i]; }
-                    }
-                },
-            );
+            let input = quote!(moves[#stage_move]);
+            let sum = taken_only(self.layout, pf, gradient_sum(model, name, j, pf, &input));
             forward.extend(quote! {
                 let mut g = [#zero; #na];
                 #sum
@@ -693,6 +675,26 @@ fn pass_prologue() -> TokenStream {
         let mut cost = <T as #real>::ZERO;
         let mut finite_model = true;
         self.xbar[0] = state.to_array();
+    }
+}
+
+/// Penalty `j`'s value and gradient at `(next, input)`, summed over its array's entries into
+/// `cost` and `g`.
+fn gradient_sum(
+    model: &Model,
+    name: &syn::Ident,
+    j: usize,
+    pf: &PenaltyFunction,
+    input: &TokenStream,
+) -> TokenStream {
+    let gname = format_ident!("penalty{}_gradient", j);
+    let (na, entries) = (pf.args.len(), penalty_entries(model, pf));
+    quote! {
+        for e in #entries {
+            let (value, grad) = #name::#gname(&next, &#input, &p, &e);
+            cost += value;
+            for i in 0..#na { g[i] += grad[i]; }
+        }
     }
 }
 

@@ -219,6 +219,14 @@ pub fn symmetric_eigenvalues(m: &Matrix) -> Vec<f64> {
     d
 }
 
+/// The smallest eigenvalue of the symmetric `m` if it is below `-1e-12` of `m`'s largest
+/// entry (beyond the rounding of a semidefinite matrix typed in decimals): `None` when `m`
+/// is positive semidefinite.
+pub fn negative_eigenvalue(m: &Matrix) -> Option<f64> {
+    let lowest = symmetric_eigenvalues(m).first().copied().unwrap_or(0.0);
+    (lowest < -1e-12 * m.max_abs()).then_some(lowest)
+}
+
 /// Whether the spectral radius of `m` is below 1: some `|m^(2^j)|_inf < 1` proves it; norms
 /// that grow past 1e100, or neither within 60 squarings, say it is not.
 pub fn is_schur_stable(m: &Matrix) -> bool {

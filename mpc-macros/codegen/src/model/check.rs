@@ -294,8 +294,7 @@ pub(super) fn weight_matrix(
         }
     }
     let matrix = crate::linalg::Matrix::from_fn(n, n, |i, j| w[i][j]);
-    let lowest = crate::linalg::symmetric_eigenvalues(&matrix)[0];
-    if lowest < -1e-12 * largest {
+    if let Some(lowest) = crate::linalg::negative_eigenvalue(&matrix) {
         errors.push(
             span,
             format!(
