@@ -463,6 +463,10 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[

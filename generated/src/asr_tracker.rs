@@ -2580,24 +2580,40 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(3usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(3usize),
@@ -2610,24 +2626,40 @@ const _: () = {
                         negated: false,
                     },
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(4usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -3714,20 +3746,16 @@ const _: () = {
             for j in 1..2usize {
                 qp.uba[80usize + (j - 1) * 2usize + 1usize] = T::constant(0.5);
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = -p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 40usize + k;
+            for r in 40usize..60usize {
                 qp.lba[r] = T::constant(-2.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 60usize + k;
+            for r in 60usize..80usize {
                 qp.uba[r] = T::constant(2.0) - self.offset[r];
             }
         }
@@ -6981,24 +7009,40 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(3usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(3usize),
@@ -7011,24 +7055,40 @@ const _: () = {
                         negated: false,
                     },
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(4usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -10488,20 +10548,16 @@ const _: () = {
             for j in 1..2usize {
                 qp.uba[80usize + (j - 1) * 2usize + 1usize] = T::constant(0.5);
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = -p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 40usize + k;
+            for r in 40usize..60usize {
                 qp.lba[r] = T::constant(-2.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 60usize + k;
+            for r in 60usize..80usize {
                 qp.uba[r] = T::constant(2.0) - self.offset[r];
             }
         }

@@ -2591,24 +2591,40 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(3usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(3usize),
@@ -2621,6 +2637,10 @@ const _: () = {
                         negated: false,
                     },
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(4usize),
@@ -2633,6 +2653,10 @@ const _: () = {
                         negated: false,
                     },
                     soft: Some(1000f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -3669,20 +3693,16 @@ const _: () = {
                     qp.ub[j * 4usize + i] = hi[i];
                 }
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = -p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = p[0usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 40usize + k;
+            for r in 40usize..60usize {
                 qp.lba[r] = -p[1usize] - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 60usize + k;
+            for r in 60usize..80usize {
                 qp.uba[r] = p[1usize] - self.offset[r];
             }
         }

@@ -544,18 +544,30 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[],

@@ -538,6 +538,10 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
                 },
             ],
             penalties: &[],

@@ -1619,36 +1619,60 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(100f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-8500f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0.1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0.1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(50f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(135f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(3usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(50f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(140f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -8782,36 +8806,28 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = T::constant(0.1) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = T::constant(2.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 40usize + k;
+            for r in 40usize..60usize {
                 qp.lba[r] = T::constant(0.1) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 60usize + k;
+            for r in 60usize..80usize {
                 qp.uba[r] = T::constant(2.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 80usize + k;
+            for r in 80usize..100usize {
                 qp.lba[r] = T::constant(50.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 100usize + k;
+            for r in 100usize..120usize {
                 qp.uba[r] = T::constant(135.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 120usize + k;
+            for r in 120usize..140usize {
                 qp.lba[r] = T::constant(50.0) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 140usize + k;
+            for r in 140usize..160usize {
                 qp.uba[r] = T::constant(140.0) - self.offset[r];
             }
         }

@@ -439,24 +439,40 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-4f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],

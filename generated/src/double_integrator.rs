@@ -288,6 +288,10 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],

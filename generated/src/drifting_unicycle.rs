@@ -437,18 +437,30 @@ const _: () = {
                         negated: false,
                     },
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
                     soft: Some(20f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -1474,12 +1486,10 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..15usize {
-                let r = 0usize + k;
+            for r in 0usize..15usize {
                 qp.lba[r] = T::constant(-0.6) - self.offset[r];
             }
-            for k in 0..15usize {
-                let r = 15usize + k;
+            for r in 15usize..30usize {
                 qp.uba[r] = T::constant(0.6) - self.offset[r];
             }
         }

@@ -530,12 +530,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[
@@ -2902,12 +2910,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[
@@ -4956,12 +4972,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[

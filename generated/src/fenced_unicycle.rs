@@ -397,18 +397,30 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::None,
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -1454,8 +1466,7 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..15usize {
-                let r = 0usize + k;
+            for r in 0usize..15usize {
                 qp.uba[r] = T::constant(1.0) - self.offset[r];
             }
         }
@@ -2297,18 +2308,30 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::None,
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -3357,8 +3380,7 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..15usize {
-                let r = 0usize + k;
+            for r in 0usize..15usize {
                 qp.uba[r] = T::constant(1.0) - self.offset[r];
             }
         }

@@ -375,12 +375,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 24usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(19f64),
                     upper: ::mpc_runtime::mpc::Limit::None,
                     soft: Some(20f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 24usize,
+                    },
                 },
             ],
             penalties: &[
@@ -1439,8 +1447,7 @@ const _: () = {
                     qp.ub[j * 1usize + i] = hi[i];
                 }
             }
-            for k in 0..24usize {
-                let r = 0usize + k;
+            for r in 0usize..24usize {
                 qp.lba[r] = T::constant(19.0) - self.offset[r];
             }
         }

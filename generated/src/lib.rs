@@ -28,6 +28,11 @@
 //!   be kept);
 //! - [`fenced_unicycle`]: a hard bound on a nonlinear output, mode `rti`; also as mode `sqp`,
 //!   whose line search weighs the bound's violation;
+//! - [`docking_cart`]: bounds that hold at some predicted states: a hard terminal box, a
+//!   soft speed limit on the first stages, a hard wall from a stage on, mode `qp`; also
+//!   looped;
+//! - [`parking_unicycle`]: a hard nonlinear terminal inequality and soft bounds on stage
+//!   ranges, mode `rti`; also looped;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -52,6 +57,8 @@ pub mod cstr;
 #[rustfmt::skip]
 pub mod diff_drive;
 #[rustfmt::skip]
+pub mod docking_cart;
+#[rustfmt::skip]
 pub mod double_integrator;
 #[rustfmt::skip]
 pub mod drifting_unicycle;
@@ -69,6 +76,8 @@ pub mod mass_spring;
 pub mod mass_spring_damper;
 #[rustfmt::skip]
 pub mod obstacle_unicycle;
+#[rustfmt::skip]
+pub mod parking_unicycle;
 #[rustfmt::skip]
 pub mod quadrotor;
 #[rustfmt::skip]

@@ -299,6 +299,10 @@ const _: () = {
                         negated: false,
                     },
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
@@ -311,12 +315,20 @@ const _: () = {
                         negated: false,
                     },
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::None,
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
                     soft: Some(50f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -846,16 +858,13 @@ const _: () = {
                     qp.ub[j * 1usize + i] = hi[i];
                 }
             }
-            for k in 0..15usize {
-                let r = 0usize + k;
+            for r in 0usize..15usize {
                 qp.lba[r] = -p[1usize] - self.offset[r];
             }
-            for k in 0..15usize {
-                let r = 15usize + k;
+            for r in 15usize..30usize {
                 qp.uba[r] = p[1usize] - self.offset[r];
             }
-            for k in 0..15usize {
-                let r = 30usize + k;
+            for r in 30usize..45usize {
                 qp.uba[r] = T::constant(1.5) - self.offset[r];
             }
         }

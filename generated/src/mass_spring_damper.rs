@@ -314,12 +314,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
                     soft: Some(200f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -1105,12 +1113,10 @@ const _: () = {
                     qp.ub[j * 1usize + i] = hi[i];
                 }
             }
-            for k in 0..30usize {
-                let r = 0usize + k;
+            for r in 0usize..30usize {
                 qp.lba[r] = T::constant(-0.8) - self.offset[r];
             }
-            for k in 0..30usize {
-                let r = 30usize + k;
+            for r in 30usize..60usize {
                 qp.uba[r] = T::constant(0.8) - self.offset[r];
             }
         }

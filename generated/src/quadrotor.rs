@@ -746,18 +746,30 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -1558,12 +1570,10 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = T::constant(-0.6) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = T::constant(0.6) - self.offset[r];
             }
         }

@@ -290,12 +290,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(0usize),
@@ -308,6 +316,10 @@ const _: () = {
                         negated: false,
                     },
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::InputRate(1usize),
@@ -320,6 +332,10 @@ const _: () = {
                         negated: false,
                     },
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
             ],
             penalties: &[],

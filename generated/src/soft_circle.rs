@@ -299,12 +299,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
@@ -314,6 +322,10 @@ const _: () = {
                     },
                     upper: ::mpc_runtime::mpc::Limit::None,
                     soft: Some(20f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -752,8 +764,7 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..12usize {
-                let r = 0usize + k;
+            for r in 0usize..12usize {
                 qp.lba[r] = p[2usize] - self.offset[r];
             }
         }

@@ -1320,18 +1320,30 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 25usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 25usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(5usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.3f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.3f64),
                     soft: Some(100f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 25usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -2063,12 +2075,10 @@ const _: () = {
                     qp.ub[j * 2usize + i] = hi[i];
                 }
             }
-            for k in 0..25usize {
-                let r = 0usize + k;
+            for r in 0usize..25usize {
                 qp.lba[r] = T::constant(-0.3) - self.offset[r];
             }
-            for k in 0..25usize {
-                let r = 25usize + k;
+            for r in 25usize..50usize {
                 qp.uba[r] = T::constant(0.3) - self.offset[r];
             }
         }

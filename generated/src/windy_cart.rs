@@ -304,12 +304,20 @@ const _: () = {
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
                     soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
                 ::mpc_runtime::mpc::Bound {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
                     soft: Some(50f64),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
                 },
             ],
             penalties: &[],
@@ -974,12 +982,10 @@ const _: () = {
                     qp.ub[j * 1usize + i] = hi[i];
                 }
             }
-            for k in 0..20usize {
-                let r = 0usize + k;
+            for r in 0usize..20usize {
                 qp.lba[r] = T::constant(-0.8) - self.offset[r];
             }
-            for k in 0..20usize {
-                let r = 20usize + k;
+            for r in 20usize..40usize {
                 qp.uba[r] = T::constant(0.8) - self.offset[r];
             }
         }

@@ -13,9 +13,14 @@
 //!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p_k)                  penalties
 //! subject to x_{k+1} = F(x_k, u_{m(k)}, p_k),  m(k) the block of stage k  move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
-//!            lo - s <= y(x_k) <= hi + s,  s >= 0, k = 1..Np              soft bounds
-//!            lo <= y(x_k) <= hi, k = 1..Np                                hard bounds
+//!            lo - s <= y(x_k) <= hi + s,  s >= 0, k in K                 soft bounds
+//!            lo <= y(x_k) <= hi, k in K                                   hard bounds
 //! ```
+//!
+//! `K` is the bound's predicted states ([`Bound::stages`]): `1..=Np` unless the spec says
+//! `stages a..b` or `terminal` (`x_Np` alone, a terminal set). `x_0` is the measurement, not a
+//! decision: a soft bound written over it drops its (constant) term there, and a hard one may
+//! not include it.
 //!
 //! A hard bound on a state or output is a row of the QP: a solve whose QP it makes
 //! infeasible is `Err(Infeasible)`, the controller unchanged. Modes `ltv` and `rti` hold its
@@ -43,7 +48,7 @@
 //! ([`Penalty::once_per_move`]). A penalty over a run-time array sums over its entries.
 //!
 //! Slacks are ordered bound by bound (in declaration order, one bound per quantity), then
-//! side (lower, then upper, where the side exists), then stage `k = 1..Np`. A linear model
+//! side (lower, then upper, where the side exists), then stage `k` in `K`. A linear model
 //! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
 //! along the trajectory simulated from the current state with the previous moves shifted by
 //! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`), or as they
@@ -214,6 +219,37 @@ pub struct Bound {
     pub upper: Limit,
     /// The l1 weight of its slacks, for a soft bound; `None` for a hard one.
     pub soft: Option<f64>,
+    /// The predicted states a bound on states or outputs holds at (`stages a..b`,
+    /// `terminal`); every one, `1..=Np`, unless the spec says otherwise. Input and increment
+    /// bounds hold at every move and carry `1..=Np`.
+    pub stages: Stages,
+}
+
+/// The predicted states `x_first ..= x_last` a bound holds at, within `1..=Np` (`x_0` is the
+/// measurement, not a decision).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stages {
+    /// The first predicted state, at least 1.
+    pub first: usize,
+    /// The last, at most `Np`.
+    pub last: usize,
+}
+
+impl Stages {
+    /// Every predicted state of a horizon `np`.
+    pub const fn all(np: usize) -> Stages {
+        Stages { first: 1, last: np }
+    }
+
+    /// Whether it holds at `x_k`.
+    pub const fn contains(&self, k: usize) -> bool {
+        self.first <= k && k <= self.last
+    }
+
+    /// How many predicted states it holds at.
+    pub const fn count(&self) -> usize {
+        self.last + 1 - self.first
+    }
 }
 
 /// An entry of a tracking term's weight matrix: `weight * (y_left - r_left) * (y_right -
@@ -435,14 +471,16 @@ impl Description {
         self.params.len() + self.prediction * self.stage_params.len()
     }
 
-    /// The number of slacks: one per soft bound, existing side and stage.
+    /// The number of slacks: one per soft bound, existing side and stage it holds at.
     pub fn slacks(&self) -> usize {
         self.bounds
             .iter()
             .filter(|b| b.soft.is_some())
-            .map(|b| usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None))
-            .sum::<usize>()
-            * self.prediction
+            .map(|b| {
+                (usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None))
+                    * b.stages.count()
+            })
+            .sum()
     }
 }
 

@@ -18,23 +18,34 @@ use crate::nonlinear::sqp_agree;
 
 /// What a comparison of verdicts found.
 #[derive(Default, Debug)]
-struct Verdicts {
-    cases: usize,
-    infeasible: usize,
-    hard_active: usize,
-    none_active: usize,
-    worst: f64,
+pub(crate) struct Verdicts {
+    pub(crate) cases: usize,
+    pub(crate) infeasible: usize,
+    pub(crate) hard_active: usize,
+    pub(crate) soft_active: usize,
+    pub(crate) none_active: usize,
+    /// Per feature asked about, the feasible cases where it binds.
+    pub(crate) binding: Vec<usize>,
+    pub(crate) worst: f64,
 }
+
+/// A named test of whether a feature binds at a step's answer (the case, the decision
+/// vector).
+pub(crate) type Feature<'a> = (&'a str, &'a dyn Fn(&Case, &[f64]) -> bool);
 
 /// `cases` random steps through the generated `solve` and the witness: `Err(Infeasible)`
 /// exactly where the witness finds the QP infeasible, else its answer to 1e-6 relative to
-/// `max(1, |z|)`.
-fn verdicts_agree<M: Model + Controller<f64>>(
+/// `max(1, |z|)`; where each of `features` binds, counted.
+pub(crate) fn verdicts_agree<M: Model + Controller<f64>>(
     cases: u32,
     strategy: impl Strategy<Value = Case>,
     controller: &mut M,
+    features: &[Feature],
 ) -> Verdicts {
-    let tally = RefCell::new(Verdicts::default());
+    let tally = RefCell::new(Verdicts {
+        binding: vec![0; features.len()],
+        ..Verdicts::default()
+    });
     let controller = RefCell::new(controller);
     let mut runner = TestRunner::new(config::cases(cases));
     let result = runner.run(&strategy, |case| {
@@ -54,7 +65,12 @@ fn verdicts_agree<M: Model + Controller<f64>>(
                 prop_assert!(gap <= 1e-6, "gap {gap:e}");
                 t.worst = t.worst.max(gap);
                 t.hard_active += usize::from(w.active.hard > 0);
-                t.none_active += usize::from(w.active.input + w.active.rate + w.active.hard == 0);
+                t.soft_active += usize::from(w.active.soft > 0);
+                let any = w.active.input + w.active.rate + w.active.hard + w.active.soft;
+                t.none_active += usize::from(any == 0);
+                for (n, (_, binds)) in features.iter().enumerate() {
+                    t.binding[n] += usize::from(binds(&case, &z));
+                }
             }
             (status, mine) => {
                 return Err(TestCaseError::fail(format!(
@@ -68,13 +84,21 @@ fn verdicts_agree<M: Model + Controller<f64>>(
         panic!("{}: {e}", M::DESCRIPTION.name);
     }
     let t = tally.into_inner();
+    let binding: Vec<String> = features
+        .iter()
+        .zip(&t.binding)
+        .map(|((what, _), n)| format!("{what} in {n}"))
+        .collect();
     eprintln!(
-        "{}: {} cases, {} infeasible for both; of the others, hard bounds active in {}, no bound in {}; worst gap {:.1e}",
+        "{}: {} cases, {} infeasible for both; of the others, hard bounds active in {}, soft in {}, no bound in {}{}{}; worst gap {:.1e}",
         M::DESCRIPTION.name,
         t.cases,
         t.infeasible,
         t.hard_active,
+        t.soft_active,
         t.none_active,
+        if binding.is_empty() { "" } else { "; " },
+        binding.join(", "),
         t.worst
     );
     t
@@ -83,13 +107,8 @@ fn verdicts_agree<M: Model + Controller<f64>>(
 /// Both verdicts in at least a tenth of the cases; among the feasible ones, hard bounds
 /// active in a quarter and none in a twentieth.
 fn assert_both_verdicts(t: &Verdicts) {
+    assert_infeasible_share(t);
     let feasible = t.cases - t.infeasible;
-    assert!(
-        t.infeasible * 10 >= t.cases && feasible * 10 >= t.cases,
-        "{} infeasible of {}",
-        t.infeasible,
-        t.cases
-    );
     assert!(
         t.hard_active * 4 >= feasible,
         "hard bounds active in {} of {feasible}",
@@ -99,6 +118,17 @@ fn assert_both_verdicts(t: &Verdicts) {
         t.none_active * 20 >= feasible,
         "no bound active in {} of {feasible}",
         t.none_active
+    );
+}
+
+/// Both verdicts in at least a tenth of the cases.
+pub(crate) fn assert_infeasible_share(t: &Verdicts) {
+    let feasible = t.cases - t.infeasible;
+    assert!(
+        t.infeasible * 10 >= t.cases && feasible * 10 >= t.cases,
+        "{} infeasible of {}",
+        t.infeasible,
+        t.cases
     );
 }
 
@@ -123,7 +153,12 @@ fn fenced_cart_cases() -> impl Strategy<Value = Case> {
 
 #[test]
 fn fenced_cart_verdicts_agree_with_the_witness() {
-    let t = verdicts_agree(200, fenced_cart_cases(), &mut *Box::new(FencedCart::new()));
+    let t = verdicts_agree(
+        200,
+        fenced_cart_cases(),
+        &mut *Box::new(FencedCart::new()),
+        &[],
+    );
     assert_both_verdicts(&t);
 }
 
@@ -146,7 +181,7 @@ fn an_infeasible_solve_changes_nothing() {
 
 /// The unicycle within `reach` of the fence's centre, heading anywhere, tracking a point that
 /// moves from it roughly along its heading at up to 1 m/s, often out through the fence.
-fn fenced_unicycle_cases(reach: f64) -> impl Strategy<Value = Case> {
+pub(crate) fn fenced_unicycle_cases(reach: f64) -> impl Strategy<Value = Case> {
     (
         (0.0..reach, -3.2..3.2f64, -3.2..3.2f64),
         (0.0..1.0f64, -0.5..0.5f64),
@@ -180,6 +215,7 @@ fn fenced_unicycle_verdicts_agree_with_the_witness() {
         200,
         fenced_unicycle_cases(1.15),
         &mut *Box::new(FencedUnicycle::new()),
+        &[],
     );
     assert_both_verdicts(&t);
 }

@@ -16,6 +16,7 @@ mod parse;
 mod qp;
 mod scenario_file;
 mod staged;
+mod stages;
 mod symbolic;
 mod ui;
 mod vehicles;

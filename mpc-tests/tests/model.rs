@@ -1,7 +1,9 @@
 //! The model stage: a specification's equations, checked against a hand-written model on
 //! random points, and its mistakes, each reported with a message of our own.
 
-use mpc_codegen::model::{Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, WarmStart};
+use mpc_codegen::model::{
+    Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, Stages, WarmStart,
+};
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
 
@@ -106,7 +108,8 @@ fn tracker_model_is_resolved() {
             quantity: Quantity::Input(0),
             lower: Limit::Constant(-3.0),
             upper: Limit::Constant(3.0),
-            soft: None
+            soft: None,
+            stages: Stages::all(m.prediction),
         }
     );
     assert_eq!(
@@ -121,7 +124,8 @@ fn tracker_model_is_resolved() {
                 index: 0,
                 negated: false
             },
-            soft: Some(1e3)
+            soft: Some(1e3),
+            stages: Stages::all(m.prediction),
         }
     );
 }

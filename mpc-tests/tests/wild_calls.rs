@@ -15,6 +15,7 @@ use mpc_generated::bicycle::Bicycle;
 use mpc_generated::cartpole::Cartpole;
 use mpc_generated::cartpole_lqr::CartpoleLqr;
 use mpc_generated::diff_drive::DiffDrive;
+use mpc_generated::docking_cart::DockingCartLooped;
 use mpc_generated::double_integrator::DoubleIntegrator;
 use mpc_generated::drifting_unicycle::DriftingUnicycle;
 use mpc_generated::economic_unicycle::EconomicUnicycleLooped;
@@ -24,6 +25,7 @@ use mpc_generated::heating::Heating;
 use mpc_generated::mass_spring::MassSpring;
 use mpc_generated::mass_spring_damper::MassSpringDamper;
 use mpc_generated::obstacle_unicycle::ObstacleUnicycle;
+use mpc_generated::parking_unicycle::ParkingUnicycle;
 use mpc_generated::quadrotor::Quadrotor;
 use mpc_generated::rate_limited::RateLimited;
 use mpc_generated::soft_circle::SoftCircle;
@@ -432,8 +434,13 @@ impl<T: Real, C: Controller<T> + Model + Default + Clone> Instance for Of<T, C> 
                     attempt(what, call);
                 }
             }
-            // A soft state bound the measured state is far outside of.
+            // A soft state bound the measured state is far outside of (where no hard bound
+            // on states or outputs makes that state infeasible anyway).
+            let hard_predicted = d.bounds.iter().any(|b| {
+                b.soft.is_none() && matches!(b.quantity, Quantity::State(_) | Quantity::Output(_))
+            });
             if let (Quantity::State(k), Some(_)) = (b.quantity, b.soft)
+                && !hard_predicted
                 && let Some(hi) = b.upper.value(&good.params)
             {
                 let mut call = good.clone();
@@ -462,6 +469,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, CartpoleLqr>("cartpole_lqr"),
         of::<f64, DiffDrive>("diff_drive"),
         of::<f32, DiffDrive<f32>>("diff_drive_f32"),
+        of::<f64, DockingCartLooped>("docking_cart_looped"),
         of::<f64, DoubleIntegrator>("double_integrator"),
         of::<f64, DriftingUnicycle>("drifting_unicycle"),
         of::<f64, EconomicUnicycleLooped>("economic_unicycle_looped"),
@@ -471,6 +479,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, MassSpring>("mass_spring"),
         of::<f64, MassSpringDamper>("mass_spring_damper"),
         of::<f64, ObstacleUnicycle>("obstacle_unicycle"),
+        of::<f64, ParkingUnicycle>("parking_unicycle"),
         of::<f64, Quadrotor>("quadrotor"),
         of::<f64, RateLimited>("rate_limited"),
         of::<f64, SoftCircle>("soft_circle"),

@@ -475,7 +475,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                 // A soft side's rows each have a slack; a hard side's rows hold as they are.
                 for (upper, limit) in [(false, lo), (true, hi)] {
                     let Some(limit) = limit else { continue };
-                    for k in 1..=np {
+                    for k in b.stages.first..=b.stages.last {
                         let (ybar, c) = quantity::<M>(b.quantity, &xbar[k], &at[k - 1]);
                         let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
                         let y0 = ybar - cx;
@@ -551,7 +551,7 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
             Quantity::State(_) | Quantity::Output(_) => {
                 let sides = usize::from(b.lower.value(&data.params).is_some())
                     + usize::from(b.upper.value(&data.params).is_some());
-                for _ in 0..sides * np {
+                for _ in 0..sides * b.stages.count() {
                     let v = dot(&qp.a[r]);
                     if near(v, qp.lba[r]) || near(v, qp.uba[r]) {
                         if b.soft.is_some() {
@@ -611,7 +611,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
         for (left, right, w) in terms {
             cost += w * residual(*left) * residual(*right);
         }
-        for b in d.bounds {
+        for b in d.bounds.iter().filter(|b| b.stages.contains(k)) {
             let Some(w) = b.soft else { continue };
             let y = value_of::<M>(b.quantity, &x, p);
             for v in [
@@ -810,7 +810,7 @@ pub fn sqp<M: Model>(
 }
 
 /// How far `moves` leave the hard bounds on states and outputs: the sum over bounds, sides
-/// and stages `1..Np` of the distance outside (the model simulated).
+/// and the stages each holds at of the distance outside (the model simulated).
 pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let d = M::DESCRIPTION;
     let mut x = data.state.clone();
@@ -820,7 +820,11 @@ pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
         let mut next = vec![0.0; x.len()];
         step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
         x = next;
-        for b in d.bounds.iter().filter(|b| b.soft.is_none()) {
+        for b in d
+            .bounds
+            .iter()
+            .filter(|b| b.soft.is_none() && b.stages.contains(k))
+        {
             if !matches!(b.quantity, Quantity::State(_) | Quantity::Output(_)) {
                 continue;
             }

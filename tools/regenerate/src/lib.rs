@@ -51,6 +51,8 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "EconomicUnicycleSqp",
         "solver sqp(max_iter = 100, tol = 1e-9, hessian = exact);",
     ),
+    ("docking_cart", "DockingCartLooped", "unroll never;"),
+    ("parking_unicycle", "ParkingUnicycleLooped", "unroll never;"),
     (
         "fenced_unicycle",
         "FencedUnicycleSqp",

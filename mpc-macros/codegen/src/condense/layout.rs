@@ -5,8 +5,8 @@ use mpc_runtime::mpc::{Limit, Quantity};
 
 use crate::model::Model;
 
-/// One side of a bound on a state or output: a row per stage, and for a soft bound a slack
-/// per row.
+/// One side of a bound on a state or output: a row per stage it holds at, and for a soft
+/// bound a slack per row.
 #[derive(Clone, Copy, Debug)]
 pub struct SoftSide {
     /// Index into the observed quantities.
@@ -17,7 +17,39 @@ pub struct SoftSide {
     pub limit: Limit,
     /// The slack's l1 weight (0 for a hard side, which has none).
     pub weight: f64,
+    /// The first stage `k` it holds at (stage `k` makes `x_{k+1}`).
+    pub first: usize,
+    /// The last.
+    pub last: usize,
 }
+
+impl SoftSide {
+    /// Its rows: one per stage it holds at.
+    pub fn rows(&self) -> usize {
+        self.last + 1 - self.first
+    }
+
+    /// Whether it holds at stage `k`.
+    pub fn holds_at(&self, k: usize) -> bool {
+        self.first <= k && k <= self.last
+    }
+
+    /// Where a loop's `k` runs over `stages`: `None` when the side holds at none of them,
+    /// else the test that it holds at `k` (`k` at least, `k` at most), each part only where
+    /// it excludes some of `stages`.
+    pub fn guard(&self, stages: std::ops::Range<usize>) -> Option<StageGuard> {
+        if self.first.max(stages.start) >= (self.last + 1).min(stages.end) {
+            return None;
+        }
+        Some((
+            (self.first > stages.start).then_some(self.first),
+            (self.last + 1 < stages.end).then_some(self.last),
+        ))
+    }
+}
+
+/// The test of a loop's stage `k`: at least, at most (see [`SoftSide::guard`]).
+pub type StageGuard = (Option<usize>, Option<usize>);
 
 /// A tracked quantity's residual `y - r`: the quantity and its reference column.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -157,6 +189,8 @@ impl Layout {
                                 upper,
                                 limit,
                                 weight,
+                                first: b.stages.first - 1,
+                                last: b.stages.last - 1,
                             });
                         }
                     }
@@ -214,15 +248,26 @@ impl Layout {
         self.nuc * (self.nuc + 1) / 2
     }
 
-    /// Slack variables (and soft rows): one per soft side and stage.
+    /// Slack variables (and soft rows): one per soft side and stage it holds at.
     pub fn slacks(&self) -> usize {
-        self.soft.len() * self.np
+        self.soft.iter().map(SoftSide::rows).sum()
+    }
+
+    /// The rows of the hard bounds on states and outputs.
+    pub fn hard_rows(&self) -> usize {
+        self.hard.iter().map(SoftSide::rows).sum()
     }
 
     /// The rows of the bounds on states and outputs: the soft sides' (one per slack), then
-    /// the hard sides', a row per side and stage.
+    /// the hard sides', a row per side and stage it holds at.
     pub fn predicted_rows(&self) -> usize {
-        (self.soft.len() + self.hard.len()) * self.np
+        self.slacks() + self.hard_rows()
+    }
+
+    /// The first row of side `s` (in [`Layout::sides`] order), its slack's too for a soft
+    /// side (offset by the moves): its rows are its stages in order.
+    pub fn side_base(&self, s: usize) -> usize {
+        self.sides().take(s).map(SoftSide::rows).sum()
     }
 
     /// The sides of the bounds on states and outputs in row order: soft, then hard.

@@ -26,7 +26,7 @@ mod stage;
 
 pub use functions::{EntryMap, ModelFunctions, PenaltyFunction};
 pub use jacobians::{Entry, Jacobians, PenaltyDerivatives, classify};
-pub use layout::{Layout, SoftSide, Term};
+pub use layout::{Layout, SoftSide, StageGuard, Term};
 pub use program::{Condensing, Looped, Place, Program, Row, Source, Stage, Store};
 pub use stage::{Condenser, Running, SoftRow, StageInputs, lower_index};
 
@@ -182,7 +182,7 @@ fn qp_penalties_are_quadratic(model: &Model, f: &ModelFunctions) -> syn::Result<
 /// The rows of `L^-1` of mode `qp`'s constant Hessian (the moves' block and the slacks'
 /// diagonal), or the error that it is not positive definite.
 fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Result<Vec<Vec<f64>>> {
-    let (nuc, n, np) = (layout.nuc, layout.n(), layout.np);
+    let (nuc, n) = (layout.nuc, layout.n());
     let mut h = vec![vec![0.0; n]; n];
     for a in 0..nuc {
         for b in 0..nuc {
@@ -190,8 +190,8 @@ fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Resu
         }
     }
     for (s, side) in layout.soft.iter().enumerate() {
-        for k in 0..np {
-            let v = nuc + s * np + k;
+        for k in 0..side.rows() {
+            let v = nuc + layout.side_base(s) + k;
             h[v][v] = 2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
         }
     }

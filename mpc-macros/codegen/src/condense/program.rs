@@ -6,7 +6,10 @@
 
 use crate::symbolic::{Graph, Id, Schedule};
 
-use super::{Condenser, Entry, Layout, ModelFunctions, Running, SoftRow, StageInputs, lower_index};
+use super::{
+    Condenser, Entry, Layout, ModelFunctions, Running, SoftRow, StageGuard, StageInputs,
+    lower_index,
+};
 
 /// The stage an expression reads: a given one (unrolled) or the loop's `k`.
 #[derive(Clone, Copy, Debug)]
@@ -52,13 +55,18 @@ pub enum Source {
     PenG(Stage, usize, usize),
 }
 
-/// A soft row: its slot (`side * Np`) plus a stage.
+/// A row of a bound on a state or output: its side's first row plus the stage's place among
+/// the side's stages.
 #[derive(Clone, Copy, Debug)]
 pub struct Row {
-    /// The first row of its soft side.
+    /// The first row of its side.
     pub base: usize,
-    /// The stage, added to `base`.
+    /// The side's first stage, at row `base`.
+    pub first: usize,
+    /// The stage.
     pub stage: Stage,
+    /// For the loop's stage, the test that the side holds there.
+    pub guard: StageGuard,
 }
 
 /// Where a program's output is stored.
@@ -342,18 +350,34 @@ fn qp_stores(
     with_h: bool,
 ) -> Vec<Store> {
     let mut stores = sum_stores(layout, run, with_h, (Place::Hessian, Place::Gradient));
-    stores.extend(row_stores(layout, rows, with_h));
+    stores.extend(row_stores(layout, rows, 0..0, with_h));
     stores
 }
 
-/// Stores for soft rows, per stage; the coefficients with `coeffs`.
-fn row_stores(layout: &Layout, rows: &[(Stage, Vec<SoftRow>)], coeffs: bool) -> Vec<Store> {
+/// Stores for the rows of bounds on states and outputs, per stage, at the stages each side
+/// holds at; the coefficients with `coeffs`. The loop's stage runs over `looped`.
+fn row_stores(
+    layout: &Layout,
+    rows: &[(Stage, Vec<SoftRow>)],
+    looped: std::ops::Range<usize>,
+    coeffs: bool,
+) -> Vec<Store> {
     let mut stores = Vec::new();
     for (stage, stage_rows) in rows {
-        for (s, row) in stage_rows.iter().enumerate() {
+        for ((s, row), side) in stage_rows.iter().enumerate().zip(layout.sides()) {
+            let guard = match *stage {
+                Stage::At(k) if !side.holds_at(k) => continue,
+                Stage::At(_) => (None, None),
+                Stage::Loop => match side.guard(looped.clone()) {
+                    Some(guard) => guard,
+                    None => continue,
+                },
+            };
             let r = Row {
-                base: s * layout.np,
+                base: layout.side_base(s),
+                first: side.first,
                 stage: *stage,
+                guard,
             };
             if coeffs {
                 for (c, id) in row.coeffs.iter().enumerate() {
@@ -482,6 +506,11 @@ fn loop_body(layout: &Layout, f: &ModelFunctions, qp_mode: bool, terminal: bool)
         });
     }
     stores.extend(sum_stores(layout, &next, !qp_mode, RUNNING_SUMS));
-    stores.extend(row_stores(layout, &[(Stage::Loop, rows)], !qp_mode));
+    let looped = if terminal {
+        layout.np - 1..layout.np
+    } else {
+        0..layout.np - 1
+    };
+    stores.extend(row_stores(layout, &[(Stage::Loop, rows)], looped, !qp_mode));
     g.program(stores)
 }

@@ -5,6 +5,7 @@
 use proc_macro2::{Literal, TokenStream};
 use quote::{format_ident, quote};
 
+use crate::condense::StageGuard;
 use crate::symbolic::{Binary, Graph, Id, Node, Schedule, Unary};
 
 /// Code computing some nodes of a graph.
@@ -227,3 +228,15 @@ fn node_code(
 }
 
 use quote::ToTokens;
+
+/// `code` where the loop's `k` passes `guard` (at least, at most; as it is without either).
+pub(super) fn guarded(guard: StageGuard, code: TokenStream) -> TokenStream {
+    let test = match (guard.0.map(index), guard.1.map(index)) {
+        (None, None) => return code,
+        (Some(a), None) => quote!(k >= #a),
+        (None, Some(b)) => quote!(k <= #b),
+        (Some(a), Some(_)) if guard.0 == guard.1 => quote!(k == #a),
+        (Some(a), Some(b)) => quote!(k >= #a && k <= #b),
+    };
+    quote!(if #test { #code })
+}

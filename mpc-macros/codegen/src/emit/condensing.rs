@@ -5,8 +5,8 @@
 use proc_macro2::TokenStream;
 use quote::{ToTokens, format_ident, quote};
 
-use super::code::{constant, index, straight_line};
-use crate::condense::{Condensing, Layout, Place, Program, Source, Stage};
+use super::code::{constant, guarded, index, straight_line};
+use crate::condense::{Condensing, Layout, Place, Program, Row, Source, Stage};
 
 /// The condensing code.
 pub struct CondensingCode {
@@ -112,16 +112,22 @@ fn stores(layout: &Layout, p: &Program) -> (TokenStream, TokenStream) {
     (quote!({ #body #( #assign )* }), quote!(#( #init )*))
 }
 
-/// `place = value;`, and the mirrored place too for the Hessian.
+/// `place = value;`, and the mirrored place too for the Hessian; a row's only at the stages
+/// its side holds at.
 fn store(place: Place, v: &TokenStream) -> TokenStream {
-    let row = |r: crate::condense::Row| match r.stage {
-        Stage::At(k) => index(r.base + k).into_token_stream(),
-        Stage::Loop if r.base == 0 => quote!(k),
-        Stage::Loop => {
-            let base = index(r.base);
+    let row = |r: Row| match r.stage {
+        Stage::At(k) => index(r.base + k - r.first).into_token_stream(),
+        Stage::Loop if r.base == r.first => quote!(k),
+        Stage::Loop if r.base > r.first => {
+            let base = index(r.base - r.first);
             quote!(#base + k)
         }
+        Stage::Loop => {
+            let back = index(r.first - r.base);
+            quote!(k - #back)
+        }
     };
+    let guarded = |r: Row, code: TokenStream| guarded(r.guard, code);
     match place {
         Place::Hessian(a, b) => {
             let (ia, ib) = (index(a), index(b));
@@ -133,12 +139,12 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
             quote!(qp.g[#a] = #v;)
         }
         Place::RowCoefficient(r, c) => {
-            let (r, c) = (row(r), index(c));
-            quote!(qp.a[#r][#c] = #v;)
+            let (i, c) = (row(r), index(c));
+            guarded(r, quote!(qp.a[#i][#c] = #v;))
         }
         Place::Offset(r) => {
-            let r = row(r);
-            quote!(self.offset[#r] = #v;)
+            let i = row(r);
+            guarded(r, quote!(self.offset[#i] = #v;))
         }
         Place::HessianSum(a, b) => {
             let (a, b) = (index(a), index(b));

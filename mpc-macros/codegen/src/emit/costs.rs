@@ -4,9 +4,9 @@
 use proc_macro2::TokenStream;
 use quote::quote;
 
-use super::code::constant;
+use super::code::{constant, guarded};
 use super::kernels::limit_expr;
-use crate::condense::Layout;
+use crate::condense::{Layout, SoftSide};
 
 /// The objective's terms as code: what the linearisation, the adjoint gradient and the
 /// prediction sum at each stage and over the moves, beside each term its derivative in the
@@ -70,18 +70,26 @@ impl Costs {
             };
             let l2 = side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
             let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
-            stage.extend(quote! {
-                let v = #viol;
-                if v > #zero {
-                    cost += #w * v + #rho * v * v;
-                }
-            });
-            stage_derivative.extend(quote! {
-                let v = #viol;
-                if v > #zero {
-                    dy[#o] += #sign * (#w + #rho2 * v);
-                }
-            });
+            stage.extend(holding(
+                side,
+                layout.np,
+                quote! {
+                    let v = #viol;
+                    if v > #zero {
+                        cost += #w * v + #rho * v * v;
+                    }
+                },
+            ));
+            stage_derivative.extend(holding(
+                side,
+                layout.np,
+                quote! {
+                    let v = #viol;
+                    if v > #zero {
+                        dy[#o] += #sign * (#w + #rho2 * v);
+                    }
+                },
+            ));
         }
         let mut hard_violation = TokenStream::new();
         for side in &layout.hard {
@@ -94,7 +102,11 @@ impl Costs {
             } else {
                 quote!(#limit - obs[#o])
             };
-            hard_violation.extend(quote!(violation += #real::max(#viol, #zero);));
+            hard_violation.extend(holding(
+                side,
+                layout.np,
+                quote!(violation += #real::max(#viol, #zero);),
+            ));
         }
         let (nu, nc) = (layout.nu, layout.nc);
         let mut moves = TokenStream::new();
@@ -153,5 +165,13 @@ impl Costs {
     pub(super) fn at_terminal(code: &Option<TokenStream>, np: usize) -> Option<TokenStream> {
         let last = np - 1;
         code.as_ref().map(|c| quote!(if k == #last { #c }))
+    }
+}
+
+/// `code` at the stages `k` of `0..np` where `side` holds.
+fn holding(side: &SoftSide, np: usize, code: TokenStream) -> TokenStream {
+    match side.guard(0..np) {
+        Some(guard) => guarded(guard, code),
+        None => TokenStream::new(),
     }
 }

@@ -39,7 +39,7 @@ impl KernelCode<'_> {
                 const EXACT_HESSIAN: bool = true;
             )
         });
-        let hard_rows = self.layout.hard.len() * np;
+        let hard_rows = self.layout.hard_rows();
         let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
         let factor = self.factor.then(|| {
             quote! {
@@ -164,16 +164,16 @@ impl KernelCode<'_> {
     /// increment coefficients, and whatever the condensing found constant.
     fn init(&self) -> TokenStream {
         let (layout, x) = (self.layout, self.x);
-        let (nu, nc, np, nuc, n, m) = (x.nu, x.nc, x.np, x.nuc, x.n, x.m);
+        let (nu, nc, nuc, n, m) = (x.nu, x.nc, x.nuc, x.n, x.m);
         let t = |v: f64| constant(&quote!(T), v);
         let mut init = self.cond.init.clone();
         for (s, side) in layout.soft.iter().enumerate() {
             let l1 = t(side.weight);
             let l2 = t(2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1);
             let sign = t(if side.upper { -1.0 } else { 1.0 });
-            let base = s * np;
+            let (base, rows) = (layout.side_base(s), side.rows());
             init.extend(quote! {
-                for k in 0..#np {
+                for k in 0..#rows {
                     let (v, r) = (#nuc + #base + k, #base + k);
                     qp.h[v][v] = #l2;
                     qp.g[v] = #l1;
@@ -376,7 +376,7 @@ impl KernelCode<'_> {
     /// on states and outputs (soft, then hard) less the condensed offsets.
     fn bounds(&self) -> TokenStream {
         let (layout, x) = (self.layout, self.x);
-        let (nu, nc, np, n, m) = (x.nu, x.nc, x.np, x.n, x.m);
+        let (nu, nc, n, m) = (x.nu, x.nc, x.n, x.m);
         let (reference, params) = (&x.reference, &x.params);
         let real = quote!(::mpc_runtime::Real);
         let input = layout.input_bounds.iter().map(|(i, lo, hi)| (*i, lo, hi));
@@ -411,7 +411,7 @@ impl KernelCode<'_> {
             }
         }
         for (s, side) in layout.sides().enumerate() {
-            let base = s * np;
+            let (base, end) = (layout.side_base(s), layout.side_base(s) + side.rows());
             let Some(limit) = limit_expr(&side.limit) else {
                 continue;
             };
@@ -421,8 +421,7 @@ impl KernelCode<'_> {
                 quote!(qp.lba[r] = #limit - self.offset[r];)
             };
             body.extend(quote! {
-                for k in 0..#np {
-                    let r = #base + k;
+                for r in #base..#end {
                     #set
                 }
             });

@@ -188,7 +188,9 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             Some(w) => quote!(Some(#w)),
             None => quote!(None),
         };
-        quote!(#rt::Bound { quantity: #q, lower: #lo, upper: #hi, soft: #soft })
+        let (first, last) = (b.stages.first, b.stages.last);
+        let stages = quote!(#rt::Stages { first: #first, last: #last });
+        quote!(#rt::Bound { quantity: #q, lower: #lo, upper: #hi, soft: #soft, stages: #stages })
     });
     let mode = mode(&model.mode);
     let (states, inputs) = (strings(&model.states), strings(&model.inputs));

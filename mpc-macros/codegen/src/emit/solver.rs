@@ -145,10 +145,10 @@ fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
             let r = &r[..nuc];
             quote!([ #( #r ),* ])
         });
-        let runs = (0..layout.soft.len()).map(|s| {
-            let (v, np) = (nuc + s * layout.np, layout.np);
+        let runs = layout.soft.iter().enumerate().map(|(s, side)| {
+            let (v, rows) = (nuc + layout.side_base(s), side.rows());
             let d = l_inv[v][v];
-            quote!((#np, #d))
+            quote!((#rows, #d))
         });
         quote! {
             /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.

@@ -6,7 +6,8 @@
 use proc_macro2::Span;
 use syn::Ident;
 
-use super::{Errors, Expr, Model, Quantity, Symbol};
+use super::{Errors, Expr, Model, Quantity, Stages, Symbol};
+use crate::parse;
 
 /// Functions expressions may call, with their number of arguments.
 pub const FUNCTIONS: [(&str, usize); 11] = [
@@ -337,5 +338,91 @@ pub(super) fn softness(
     }
     if !predicted && soft {
         errors.push(span, "input bounds are hard: remove `soft(...)`");
+    }
+}
+
+/// The predicted states a bound holds at: every one unless `stages a..b` or `terminal` says
+/// otherwise. A range is a Rust range of `x_k` within `0..=Np`; `x_0` is the measurement, so
+/// a hard bound may not include it and a soft one drops it (its term is a constant). Input
+/// and increment bounds hold at every move.
+pub(super) fn stages(
+    scope: Option<&parse::StageScope>,
+    quantity: Quantity,
+    hard: bool,
+    np: usize,
+    errors: &mut Errors,
+) -> Stages {
+    let all = Stages::all(np);
+    let Some(scope) = scope else {
+        return all;
+    };
+    if !matches!(quantity, Quantity::State(_) | Quantity::Output(_)) {
+        errors.push(
+            scope.span(),
+            "input and increment bounds hold at every move: remove the stages",
+        );
+        return all;
+    }
+    let parse::StageScope::Range {
+        keyword,
+        first,
+        end,
+    } = scope
+    else {
+        return Stages {
+            first: np,
+            last: np,
+        };
+    };
+    let number = |lit: &syn::LitInt, errors: &mut Errors| match lit.base10_parse::<u32>() {
+        Ok(v) => Some(i64::from(v)),
+        Err(_) => {
+            errors.push(lit.span(), "a stage is a whole number, `0..=Np`");
+            None
+        }
+    };
+    let a = number(first, errors);
+    let b = match end {
+        None => Some(np as i64),
+        Some((lit, inclusive)) => number(lit, errors).map(|b| b - i64::from(!*inclusive)),
+    };
+    let (Some(a), Some(b)) = (a, b) else {
+        return all;
+    };
+    let span = keyword.span();
+    if b > np as i64 || a > b {
+        let covers = if a > b {
+            "no state".to_string()
+        } else {
+            format!("x_{a} to x_{b}")
+        };
+        errors.push(
+            span,
+            format!(
+                "the range covers {covers}: the predicted states are x_1 to x_{np} (the \
+                 horizon), x_0 the measurement"
+            ),
+        );
+        return all;
+    }
+    if a == 0 && hard {
+        errors.push(
+            span,
+            "x_0 is the measurement, not a decision, so a hard bound cannot hold there: \
+             start the range at 1",
+        );
+        return all;
+    }
+    if b == 0 {
+        errors.push(
+            span,
+            "the range holds at x_0 alone, the measurement, which no input changes: start \
+             it at 1",
+        );
+        return all;
+    }
+    Stages {
+        first: a.max(1) as usize,
+        last: b as usize,
     }
 }

@@ -582,11 +582,19 @@ impl Model {
                     c.span,
                     errors,
                 );
+                let stages = check::stages(
+                    c.stages.as_ref(),
+                    quantity,
+                    c.hard.is_some(),
+                    self.prediction,
+                    errors,
+                );
                 self.bounds.push(Bound {
                     quantity,
                     lower: lower.unwrap_or(Limit::None),
                     upper: upper.unwrap_or(Limit::None),
                     soft,
+                    stages,
                 });
             }
         }

@@ -35,7 +35,11 @@
 //! weights     = "diag" "(" number { "," number } ")" | number
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
-//! constraint  = operands { "<=" operands } [ scope ] [ "soft" "(" number ")" | "hard" ] ";"
+//! constraint  = operands { "<=" operands } [ scope ] [ stages ]
+//!               [ "soft" "(" number ")" | "hard" ] ";"
+//! stages      = "stages" int ( ".." [ int ] | "..=" int ) | "terminal"
+//!                           (the predicted states a bound on states or outputs holds at,
+//!                           as a Rust range; `terminal` is x_Np alone)
 //! scope       = "per" "stage"        (input weights and penalties of the inputs alone: at
 //!                                     every stage, not once per move; a run-time value:
 //!                                     one per stage)
@@ -190,8 +194,35 @@ pub struct Constraint {
     pub hard: Option<Ident>,
     /// `between moves` (increment bounds only): the words, as written.
     pub scope: Option<(Ident, Ident)>,
+    /// `stages a..b` or `terminal` (bounds on states and outputs only).
+    pub stages: Option<StageScope>,
     /// Where the constraint starts.
     pub span: Span,
+}
+
+/// The predicted states a bound holds at, as written.
+#[derive(Clone, Debug)]
+pub enum StageScope {
+    /// `stages a..b` (to `b - 1`), `stages a..=b`, or `stages a..` (to the horizon's end).
+    Range {
+        /// The `stages` keyword.
+        keyword: Ident,
+        /// The first stage.
+        first: LitInt,
+        /// The end, and whether it is included (`..=`); none for `a..`.
+        end: Option<(LitInt, bool)>,
+    },
+    /// `terminal`: the last predicted state only.
+    Terminal(Ident),
+}
+
+impl StageScope {
+    /// The span of its keyword.
+    pub fn span(&self) -> Span {
+        match self {
+            StageScope::Range { keyword, .. } | StageScope::Terminal(keyword) => keyword.span(),
+        }
+    }
 }
 
 /// A section of the specification, with the span of its keyword.
@@ -632,6 +663,54 @@ fn parse_scope(input: ParseStream) -> syn::Result<Option<(Ident, Ident)>> {
     Ok(Some((first, second)))
 }
 
+/// What may follow a bound's quantities, for the messages.
+const BOUND_TAIL: &str = "expected `;`, or before it `between moves` (increments), `stages a..b` \
+     or `terminal` (the predicted states x_a..x_(b-1) or x_Np; by default every one, x_1..x_Np), \
+     then `soft(w)` or `hard` (states and outputs)";
+
+/// `stages a..b`, `stages a..=b`, `stages a..` or `terminal`, if there.
+fn parse_stage_scope(input: ParseStream) -> syn::Result<Option<StageScope>> {
+    if !input.peek(Ident) {
+        return Ok(None);
+    }
+    let fork = input.fork();
+    let keyword: Ident = fork.parse()?;
+    if keyword == "terminal" {
+        input.parse::<Ident>()?;
+        return Ok(Some(StageScope::Terminal(keyword)));
+    }
+    if keyword != "stages" {
+        return Ok(None);
+    }
+    input.parse::<Ident>()?;
+    const RANGE: &str = "expected a range of predicted states: `stages 1..10` (x_1 to x_9), \
+                         `stages 1..=10`, or `stages 5..` (to the horizon's end)";
+    let first: LitInt = input
+        .parse()
+        .map_err(|e| syn::Error::new(e.span(), RANGE))?;
+    let inclusive = if input.peek(Token![..=]) {
+        input.parse::<Token![..=]>()?;
+        true
+    } else if input.peek(Token![..]) {
+        input.parse::<Token![..]>()?;
+        false
+    } else {
+        return Err(input.error(RANGE));
+    };
+    let end = if input.peek(LitInt) {
+        Some((input.parse::<LitInt>()?, inclusive))
+    } else if inclusive {
+        return Err(input.error(RANGE));
+    } else {
+        None
+    };
+    Ok(Some(StageScope::Range {
+        keyword,
+        first,
+        end,
+    }))
+}
+
 const MATRIX_FORMS: &str =
     "expected a number, `diag(w1, w2, ...)` or a full matrix `[[w11, w12], [w21, w22]]`";
 
@@ -694,6 +773,7 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
         break;
     }
     let scope = parse_scope(input)?;
+    let stages = parse_stage_scope(input)?;
     let (mut soft, mut hard) = (None, None);
     if input.peek(Ident) {
         let kw: Ident = input.parse()?;
@@ -704,29 +784,22 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
             parenthesized!(content in input);
             let w = parse_number(&content)?;
             if !content.is_empty() {
-                return Err(content.error("`soft` takes one weight: `soft(w)`, the l1 weight of a slack per stage (its l2 weight is 0.01 w)"));
+                return Err(content.error("`soft` takes one weight, `soft(w)`: the l1 weight of a slack per side and stage (its l2 weight is 0.01 w)"));
             }
             soft = Some((kw, w));
         } else {
-            return Err(syn::Error::new(
-                kw.span(),
-                "expected `soft(weight)`, `hard`, `between moves`, `<=` or `;`: a bound covers \
-                 stages 1..Np (for inputs, every move)",
-            ));
+            return Err(syn::Error::new(kw.span(), BOUND_TAIL));
         }
     }
-    input.parse::<Token![;]>().map_err(|e| {
-        syn::Error::new(
-            e.span(),
-            "expected `;` after the bound: a bound covers stages 1..Np (inputs: every move), \
-             and takes `between moves` (increments), `soft(w)` or `hard` (states and outputs)",
-        )
-    })?;
+    input
+        .parse::<Token![;]>()
+        .map_err(|e| syn::Error::new(e.span(), BOUND_TAIL))?;
     Ok(Constraint {
         chain,
         soft,
         hard,
         scope,
+        stages,
         span,
     })
 }
