@@ -2625,7 +2625,10 @@ const _: () = {
                         index: 0usize,
                         negated: false,
                     },
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -2635,7 +2638,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(4usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -7054,7 +7060,10 @@ const _: () = {
                         index: 0usize,
                         negated: false,
                     },
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -7064,7 +7073,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(4usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,

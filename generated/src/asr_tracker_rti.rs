@@ -2636,7 +2636,10 @@ const _: () = {
                         index: 0usize,
                         negated: false,
                     },
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -2652,7 +2655,10 @@ const _: () = {
                         index: 1usize,
                         negated: false,
                     },
-                    soft: Some(1000f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 1000f64,
+                        l2: 10f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,

@@ -1638,7 +1638,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0.1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                    soft: Some(100f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 100f64,
+                        l2: 1f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -1648,7 +1651,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(0.1f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
-                    soft: Some(100f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 100f64,
+                        l2: 1f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -1658,7 +1664,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(50f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(135f64),
-                    soft: Some(100f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 100f64,
+                        l2: 1f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,
@@ -1668,7 +1677,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(3usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(50f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(140f64),
-                    soft: Some(100f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 100f64,
+                        l2: 1f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,

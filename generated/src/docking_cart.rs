@@ -301,7 +301,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
-                    soft: Some(50f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 50f64,
+                        l2: 0.5f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 10usize,
@@ -1979,7 +1982,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
-                    soft: Some(50f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 50f64,
+                        l2: 0.5f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 10usize,

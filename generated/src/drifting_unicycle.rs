@@ -456,7 +456,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
-                    soft: Some(20f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 15usize,

@@ -384,7 +384,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(0usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(19f64),
                     upper: ::mpc_runtime::mpc::Limit::None,
-                    soft: Some(20f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 24usize,

@@ -323,7 +323,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
-                    soft: Some(200f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 200f64,
+                        l2: 2f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 30usize,

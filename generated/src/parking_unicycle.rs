@@ -428,7 +428,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
-                    soft: Some(5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 5f64,
+                        l2: 0.05f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 15usize,
                         last: 15usize,
@@ -438,7 +441,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::None,
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                    soft: Some(20f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 4usize,
                         last: 11usize,
@@ -2399,7 +2405,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
-                    soft: Some(5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 5f64,
+                        l2: 0.05f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 15usize,
                         last: 15usize,
@@ -2409,7 +2418,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
                     lower: ::mpc_runtime::mpc::Limit::None,
                     upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
-                    soft: Some(20f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 4usize,
                         last: 11usize,

@@ -765,7 +765,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.6f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.6f64),
-                    soft: Some(100f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 100f64,
+                        l2: 1f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,

@@ -313,7 +313,10 @@ const _: () = {
                     quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
                     lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
                     upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
-                    soft: Some(50f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 50f64,
+                        l2: 0.5f64,
+                    }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
                         last: 20usize,

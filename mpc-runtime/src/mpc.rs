@@ -9,7 +9,7 @@
 //!          + e_Np' Wf e_Np  (over the terminal quantities)               terminal
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
-//!          + sum_slacks  (w s + w * SOFT_L2_PER_L1 * s^2)                soft bounds
+//!          + sum_slacks  (l1 s + l2 s^2)                                  soft bounds
 //!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p_k)                  penalties
 //! subject to x_{k+1} = F(x_k, u_{m(k)}, p_k),  m(k) the block of stage k  move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
@@ -217,12 +217,23 @@ pub struct Bound {
     pub lower: Limit,
     /// Upper limit.
     pub upper: Limit,
-    /// The l1 weight of its slacks, for a soft bound; `None` for a hard one.
-    pub soft: Option<f64>,
+    /// The weights of its slacks, for a soft bound; `None` for a hard one.
+    pub soft: Option<Soft>,
     /// The predicted states a bound on states or outputs holds at (`stages a..b`,
     /// `terminal`); every one, `1..=Np`, unless the spec says otherwise. Input and increment
     /// bounds hold at every move and carry `1..=Np`.
     pub stages: Stages,
+}
+
+/// A soft bound's weights: `l1 s + l2 s^2` per slack `s`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Soft {
+    /// The l1 weight (positive): the exact penalty, whose optimum keeps the bound wherever
+    /// its multiplier would be at most this.
+    pub l1: f64,
+    /// The l2 weight (`soft(w)`: [`SOFT_L2_PER_L1`] times `l1`; `soft(w, l2 = v)`: `v`, 0
+    /// the pure exact penalty).
+    pub l2: f64,
 }
 
 /// The predicted states `x_first ..= x_last` a bound holds at, within `1..=Np` (`x_0` is the

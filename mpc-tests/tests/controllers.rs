@@ -285,10 +285,9 @@ fn double_integrator_agrees_with_the_witness() {
     t.assert_shares(&[Active::Input]);
 }
 
-#[test]
-fn mass_spring_agrees_with_the_witness() {
-    let mut c = Box::new(MassSpring::new());
-    let strategy = (
+/// The mass anywhere near rest, targets within 1 m, force and speed limits drawn.
+pub(crate) fn mass_spring_cases() -> impl Strategy<Value = Case> {
+    (
         in_box(vec![-1.0, -1.0], vec![1.0, 1.0]),
         reference_rows(15, vec![-1.0], vec![1.0]),
         in_box(vec![0.5, 0.2], vec![3.0, 1.5]),
@@ -303,8 +302,13 @@ fn mass_spring_agrees_with_the_witness() {
             start_moves: moves.into_iter().map(|m| vec![m * params[0]]).collect(),
             params,
             arrays: vec![],
-        });
-    let t = agree(200, strategy, &mut *c);
+        })
+}
+
+#[test]
+fn mass_spring_agrees_with_the_witness() {
+    let mut c = Box::new(MassSpring::new());
+    let t = agree(200, mass_spring_cases(), &mut *c);
     t.assert_shares(&[Active::Soft, Active::Input]);
 }
 

@@ -6,6 +6,7 @@ mod contract;
 mod controllers;
 mod economic;
 mod emit;
+mod exact_penalty;
 mod generated;
 mod hard;
 mod language;

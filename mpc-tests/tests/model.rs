@@ -2,7 +2,7 @@
 //! random points, and its mistakes, each reported with a message of our own.
 
 use mpc_codegen::model::{
-    Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, Stages, WarmStart,
+    Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, Soft, Stages, WarmStart,
 };
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
@@ -124,7 +124,7 @@ fn tracker_model_is_resolved() {
                 index: 0,
                 negated: false
             },
-            soft: Some(1e3),
+            soft: Some(Soft { l1: 1e3, l2: 10.0 }),
             stages: Stages::all(m.prediction),
         }
     );

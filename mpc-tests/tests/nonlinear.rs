@@ -309,10 +309,9 @@ fn obstacle_unicycle_agrees<M: Model + Controller<f64>>(c: &mut M) -> SqpTally {
     t
 }
 
-#[test]
-fn soft_circle_is_optimal_for_the_witness() {
-    let mut c = Box::new(SoftCircle::new());
-    let strategy = (
+/// A point near the origin tracking a path along x, the disc near the path.
+pub(crate) fn soft_circle_cases() -> impl Strategy<Value = Case> {
+    (
         in_box(vec![-0.2, -0.2], vec![0.2, 0.2]),
         (0.4..1.2f64, -0.3..0.3f64, 0.1..0.4f64),
         prop::collection::vec(in_box(vec![-1.0, -1.0], vec![1.0, 1.0]), 3),
@@ -325,21 +324,27 @@ fn soft_circle_is_optimal_for_the_witness() {
             params: vec![cx, cy, r * r],
             start_moves,
             arrays: vec![],
-        });
-    // Active: a slack in use, or the constraint at its limit.
-    let active = |case: &Case, z: &[f64]| {
-        let slacks = &z[6..];
-        let moves: Vec<[f64; 2]> = (0..3).map(|j| [z[2 * j], z[2 * j + 1]]).collect();
-        let mut x = [case.state[0], case.state[1]];
-        let mut at_limit = false;
-        for k in 0..12 {
-            x = SoftCircle::step(&x, &moves[k.min(2)], &case.params[..].try_into().unwrap());
-            let d2 = (x[0] - case.params[0]).powi(2) + (x[1] - case.params[1]).powi(2);
-            at_limit |= (d2 - case.params[2]).abs() <= 1e-7;
-        }
-        at_limit || slacks.iter().any(|s| *s > 1e-9)
-    };
-    let t = sqp_agree(200, strategy, &mut *c, &active);
+        })
+}
+
+/// Whether the disc matters at `z`: a slack in use, or the constraint at its limit.
+pub(crate) fn soft_circle_active(case: &Case, z: &[f64]) -> bool {
+    let slacks = &z[6..];
+    let moves: Vec<[f64; 2]> = (0..3).map(|j| [z[2 * j], z[2 * j + 1]]).collect();
+    let mut x = [case.state[0], case.state[1]];
+    let mut at_limit = false;
+    for k in 0..12 {
+        x = SoftCircle::step(&x, &moves[k.min(2)], &case.params[..].try_into().unwrap());
+        let d2 = (x[0] - case.params[0]).powi(2) + (x[1] - case.params[1]).powi(2);
+        at_limit |= (d2 - case.params[2]).abs() <= 1e-7;
+    }
+    at_limit || slacks.iter().any(|s| *s > 1e-9)
+}
+
+#[test]
+fn soft_circle_is_optimal_for_the_witness() {
+    let mut c = Box::new(SoftCircle::new());
+    let t = sqp_agree(200, soft_circle_cases(), &mut *c, &soft_circle_active);
     assert!(
         t.active * 4 >= t.cases,
         "the soft constraint matters in too few cases"

@@ -32,6 +32,10 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// `0..N - NUC`): their linearisation moves with the point, and the SQP's merit weighs
     /// their violation.
     const HARD_ROWS: usize = 0;
+    /// The slacks of soft bounds declared `soft(w, l2 = 0)`, as runs `(first variable,
+    /// count)`: their Hessian entry is zero in the QP, and the driver solves their exact
+    /// penalty (see the driver's `exact_penalty` module).
+    const EXACT_PENALTY: &'static [(usize, usize)] = &[];
     /// Whether [`Kernels::condense`] gives the exact Hessian of the objective, which may be
     /// indefinite, rather than a Gauss-Newton one, which is not.
     const EXACT_HESSIAN: bool = false;

@@ -8,6 +8,7 @@
 //! `NUC = NU * NC` move variables, and the condensed QP's `N` variables and `M` rows.
 
 mod answer;
+mod exact_penalty;
 mod kernels;
 mod once;
 mod sqp;

@@ -57,8 +57,8 @@ where
         params: &K::Params,
     ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
         let (mut run, set) = self.begin(state, reference, params)?;
-        let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
-        run.qp_operations = self.backend.qp_operations();
+        let (solution, operations) = self.solve_qp();
+        run.qp_operations = operations;
         run.qp_iterations = solution.iterations;
         if let Some(e) = SolveError::from_qp(solution.status) {
             return self.fail(&set, e);

@@ -90,8 +90,8 @@ where
                 run.status = Status::MaxIterations;
                 break;
             }
-            let solution = *self.backend.solve_qp(&self.qp, self.kernels.factor());
-            run.qp_operations += self.backend.qp_operations();
+            let (solution, operations) = self.solve_qp();
+            run.qp_operations += operations;
             run.qp_iterations += solution.iterations;
             if let Some(e) = SolveError::from_qp(solution.status) {
                 if run.iterations == 0 {

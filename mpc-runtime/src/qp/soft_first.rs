@@ -18,7 +18,7 @@ use super::{DenseQpSolver, operations};
 use crate::real::Real;
 
 /// A dense QP solver for problems whose variables after the first `K` are slacks: lower
-/// bound zero, upper bound infinite, a Hessian that is diagonal there and does not couple
+/// bound zero, upper bound infinite (or zero, a slack fixed), a Hessian that is diagonal there and does not couple
 /// them to the first `K`. Keep one per problem: it holds both warm starts and allocates
 /// nothing.
 #[derive(Clone, Debug)]
@@ -200,10 +200,20 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
         active.rows = reduced.active.rows;
         let tol = T::from_f64(1e-9);
         for s in K..N {
-            if qp.lb[s] != T::ZERO || qp.ub[s] != T::INFINITY {
-                return None;
-            }
             let cost = cost[s];
+            if qp.lb[s] != T::ZERO || qp.ub[s] != T::INFINITY {
+                // A slack fixed at zero takes a reduced cost of either sign.
+                if qp.lb[s] != T::ZERO || qp.ub[s] != T::ZERO || cost.is_nan() {
+                    return None;
+                }
+                y_bounds[s] = -cost;
+                active.bounds[s] = if cost < T::ZERO {
+                    Side::Upper
+                } else {
+                    Side::Lower
+                };
+                continue;
+            }
             if cost.is_nan() || cost < -tol * (T::ONE + qp.g[s].abs()) {
                 return None;
             }

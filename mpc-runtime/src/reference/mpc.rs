@@ -18,7 +18,7 @@ use super::model::step;
 pub use super::model::terminal_weights;
 use super::qp::{DenseQpData, ReferenceQpSolution, ReferenceStatus, solve as solve_qp};
 use crate::Dual;
-use crate::mpc::{Description, Model, Quantity, SOFT_L2_PER_L1};
+use crate::mpc::{Description, Model, Quantity};
 
 /// One step's data, runtime-sized.
 #[derive(Clone, Debug, PartialEq)]
@@ -481,10 +481,10 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                         let y0 = ybar - cx;
                         let mut entries: Vec<(usize, f64)> =
                             (0..ns).map(|i| (xi(k, i), c[i])).collect();
-                        if let Some(weight) = b.soft {
+                        if let Some(soft) = b.soft {
                             entries.push((si(s), if upper { -1.0 } else { 1.0 }));
-                            g[si(s)] += weight;
-                            h[si(s)][si(s)] += 2.0 * weight * SOFT_L2_PER_L1;
+                            g[si(s)] += soft.l1;
+                            h[si(s)][si(s)] += 2.0 * soft.l2;
                             lb[si(s)] = 0.0;
                             s += 1;
                         }
@@ -612,7 +612,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             cost += w * residual(*left) * residual(*right);
         }
         for b in d.bounds.iter().filter(|b| b.stages.contains(k)) {
-            let Some(w) = b.soft else { continue };
+            let Some(soft) = b.soft else { continue };
             let y = value_of::<M>(b.quantity, &x, p);
             for v in [
                 b.lower.value(p).map(|lo| lo - y),
@@ -622,7 +622,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             .flatten()
             {
                 if v > 0.0 {
-                    cost += w * v + w * SOFT_L2_PER_L1 * v * v;
+                    cost += soft.l1 * v + soft.l2 * v * v;
                 }
             }
         }

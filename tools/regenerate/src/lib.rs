@@ -52,6 +52,23 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "solver sqp(max_iter = 100, tol = 1e-9, hessian = exact);",
     ),
     ("docking_cart", "DockingCartLooped", "unroll never;"),
+    (
+        "mass_spring",
+        "MassSpringExact",
+        "constraints { -f_max <= f <= f_max; -v_max <= v <= v_max soft(5, l2 = 0); \
+         spring <= 1.5 soft(50, l2 = 5); }",
+    ),
+    (
+        "mass_spring",
+        "MassSpringRegularised",
+        "constraints { -f_max <= f <= f_max; -v_max <= v <= v_max soft(5); \
+         spring <= 1.5 soft(50, l2 = 5); }",
+    ),
+    (
+        "soft_circle",
+        "SoftCircleExact",
+        "constraints { -1 <= vx, vy <= 1; r2 <= d2 soft(20, l2 = 0); }",
+    ),
     ("parking_unicycle", "ParkingUnicycleLooped", "unroll never;"),
     (
         "fenced_unicycle",

@@ -17,6 +17,8 @@ pub struct SoftSide {
     pub limit: Limit,
     /// The slack's l1 weight (0 for a hard side, which has none).
     pub weight: f64,
+    /// Its l2 weight (0 for a hard side, and for the pure exact penalty).
+    pub l2: f64,
     /// The first stage `k` it holds at (stage `k` makes `x_{k+1}`).
     pub first: usize,
     /// The last.
@@ -24,6 +26,16 @@ pub struct SoftSide {
 }
 
 impl SoftSide {
+    /// The l2 weight the QP solver sees: its own, or for the pure exact penalty the default
+    /// one (a regularisation the driver's refinement takes out of the answer).
+    pub fn solver_l2(&self) -> f64 {
+        if self.l2 > 0.0 {
+            self.l2
+        } else {
+            self.weight * mpc_runtime::mpc::SOFT_L2_PER_L1
+        }
+    }
+
     /// Its rows: one per stage it holds at.
     pub fn rows(&self) -> usize {
         self.last + 1 - self.first
@@ -176,7 +188,7 @@ impl Layout {
             match b.quantity {
                 Quantity::State(_) | Quantity::Output(_) => {
                     let o = observe(b.quantity);
-                    let weight = b.soft.unwrap_or(0.0);
+                    let (weight, l2) = b.soft.map_or((0.0, 0.0), |s| (s.l1, s.l2));
                     let sides = if b.soft.is_some() {
                         &mut soft
                     } else {
@@ -189,6 +201,7 @@ impl Layout {
                                 upper,
                                 limit,
                                 weight,
+                                l2,
                                 first: b.stages.first - 1,
                                 last: b.stages.last - 1,
                             });

@@ -192,7 +192,7 @@ fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Resu
     for (s, side) in layout.soft.iter().enumerate() {
         for k in 0..side.rows() {
             let v = nuc + layout.side_base(s) + k;
-            h[v][v] = 2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+            h[v][v] = 2.0 * side.solver_l2();
         }
     }
     inverse_factor(&h).ok_or_else(|| {

@@ -68,7 +68,7 @@ impl Costs {
             } else {
                 (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
             };
-            let l2 = side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1;
+            let l2 = side.l2;
             let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
             stage.extend(holding(
                 side,

@@ -41,6 +41,7 @@ impl KernelCode<'_> {
         });
         let hard_rows = self.layout.hard_rows();
         let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
+        let exact_penalty = self.exact_penalty();
         let factor = self.factor.then(|| {
             quote! {
                 fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
@@ -84,6 +85,7 @@ impl KernelCode<'_> {
                 const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
                 #exact
                 #hard_rows
+                #exact_penalty
 
                 #( #methods )*
                 #gauss_newton
@@ -95,6 +97,20 @@ impl KernelCode<'_> {
             }
         };
         (types, impls)
+    }
+
+    /// The slacks of the pure exact penalty (`soft(w, l2 = 0)`), as runs, if any.
+    fn exact_penalty(&self) -> Option<TokenStream> {
+        let (layout, nuc) = (self.layout, self.x.nuc);
+        let runs: Vec<TokenStream> = (layout.soft.iter().enumerate())
+            .filter(|(_, side)| side.l2 == 0.0)
+            .map(|(s, side)| {
+                let (first, count) = (nuc + layout.side_base(s), side.rows());
+                quote!((#first, #count))
+            })
+            .collect();
+        (!runs.is_empty())
+            .then(|| quote!(const EXACT_PENALTY: &'static [(usize, usize)] = &[ #( #runs ),* ];))
     }
 
     /// The workspace's fields and their zero values.
@@ -169,7 +185,7 @@ impl KernelCode<'_> {
         let mut init = self.cond.init.clone();
         for (s, side) in layout.soft.iter().enumerate() {
             let l1 = t(side.weight);
-            let l2 = t(2.0 * side.weight * mpc_runtime::mpc::SOFT_L2_PER_L1);
+            let l2 = t(2.0 * side.l2);
             let sign = t(if side.upper { -1.0 } else { 1.0 });
             let (base, rows) = (layout.side_base(s), side.rows());
             init.extend(quote! {

@@ -6,7 +6,7 @@
 use proc_macro2::Span;
 use syn::Ident;
 
-use super::{Errors, Expr, Model, Quantity, Stages, Symbol};
+use super::{Errors, Expr, Model, Quantity, Soft, Stages, Symbol};
 use crate::parse;
 
 /// Functions expressions may call, with their number of arguments.
@@ -425,4 +425,29 @@ pub(super) fn stages(
         first: a.max(1) as usize,
         last: b as usize,
     }
+}
+
+/// A soft bound's weights: a positive l1 weight, and an l2 weight at least 0 (by default
+/// [`SOFT_L2_PER_L1`](mpc_runtime::mpc::SOFT_L2_PER_L1) times it).
+pub(super) fn soft_weights(
+    l1: &parse::Number,
+    l2: Option<&parse::Number>,
+    errors: &mut Errors,
+) -> Option<Soft> {
+    if !(l1.value > 0.0 && l1.value.is_finite()) {
+        errors.push(l1.span, "a soft bound's weight must be positive");
+        return None;
+    }
+    let l2 = match l2 {
+        None => l1.value * mpc_runtime::mpc::SOFT_L2_PER_L1,
+        Some(v) if v.value >= 0.0 && v.value.is_finite() => v.value,
+        Some(v) => {
+            errors.push(
+                v.span,
+                "a soft bound's l2 weight is 0 (the exact penalty) or positive",
+            );
+            return None;
+        }
+    };
+    Some(Soft { l1: l1.value, l2 })
 }

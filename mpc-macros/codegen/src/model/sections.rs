@@ -544,14 +544,10 @@ impl Model {
             _ => None,
         };
         check::limits_ordered(constant(lower), constant(upper), c.span, errors);
-        let soft = match &c.soft {
-            Some((_, w)) if w.value > 0.0 && w.value.is_finite() => Some(w.value),
-            Some((_, w)) => {
-                errors.push(w.span, "a soft bound's weight must be positive");
-                None
-            }
-            None => None,
-        };
+        let soft = c
+            .soft
+            .as_ref()
+            .and_then(|(_, w, l2)| check::soft_weights(w, l2.as_ref(), errors));
         let between_moves = c
             .scope
             .as_ref()

@@ -36,7 +36,7 @@
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
 //! constraint  = operands { "<=" operands } [ scope ] [ stages ]
-//!               [ "soft" "(" number ")" | "hard" ] ";"
+//!               [ "soft" "(" number [ "," "l2" "=" number ] ")" | "hard" ] ";"
 //! stages      = "stages" int ( ".." [ int ] | "..=" int ) | "terminal"
 //!                           (the predicted states a bound on states or outputs holds at,
 //!                           as a Rust range; `terminal` is x_Np alone)
@@ -188,8 +188,9 @@ pub enum Operand {
 pub struct Constraint {
     /// The operand lists between `<=`.
     pub chain: Vec<Vec<Operand>>,
-    /// `soft(w)`: the `soft` keyword and the weight.
-    pub soft: Option<(Ident, Number)>,
+    /// `soft(w)` or `soft(w, l2 = v)`: the `soft` keyword, the l1 weight and the l2 weight
+    /// where given.
+    pub soft: Option<(Ident, Number, Option<Number>)>,
     /// `hard`: the keyword (a state or output bound held in the prediction as a QP row).
     pub hard: Option<Ident>,
     /// `between moves` (increment bounds only): the words, as written.
@@ -668,6 +669,33 @@ const BOUND_TAIL: &str = "expected `;`, or before it `between moves` (increments
      or `terminal` (the predicted states x_a..x_(b-1) or x_Np; by default every one, x_1..x_Np), \
      then `soft(w)` or `hard` (states and outputs)";
 
+/// After `soft(w`: `, l2 = v` if there, then the end.
+fn parse_soft_options(content: ParseStream) -> syn::Result<Option<Number>> {
+    const SOFT: &str = "`soft` takes the l1 weight of a slack per side and stage, `soft(w)` \
+                        (its l2 weight 0.01 w), and optionally its l2 weight, `soft(w, l2 = 0)` \
+                        (0: the exact penalty)";
+    if content.is_empty() {
+        return Ok(None);
+    }
+    content
+        .parse::<Token![,]>()
+        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
+    let name: Ident = content
+        .parse()
+        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
+    if name != "l2" {
+        return Err(syn::Error::new(name.span(), SOFT));
+    }
+    content
+        .parse::<Token![=]>()
+        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
+    let l2 = parse_number(content)?;
+    if !content.is_empty() {
+        return Err(content.error(SOFT));
+    }
+    Ok(Some(l2))
+}
+
 /// `stages a..b`, `stages a..=b`, `stages a..` or `terminal`, if there.
 fn parse_stage_scope(input: ParseStream) -> syn::Result<Option<StageScope>> {
     if !input.peek(Ident) {
@@ -783,10 +811,8 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
             let content;
             parenthesized!(content in input);
             let w = parse_number(&content)?;
-            if !content.is_empty() {
-                return Err(content.error("`soft` takes one weight, `soft(w)`: the l1 weight of a slack per side and stage (its l2 weight is 0.01 w)"));
-            }
-            soft = Some((kw, w));
+            let l2 = parse_soft_options(&content)?;
+            soft = Some((kw, w, l2));
         } else {
             return Err(syn::Error::new(kw.span(), BOUND_TAIL));
         }
