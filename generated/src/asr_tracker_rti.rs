@@ -2639,6 +2639,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 1000f64,
                         l2: 10f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -2658,6 +2659,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 1000f64,
                         l2: 10f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,

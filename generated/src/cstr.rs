@@ -1641,6 +1641,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 100f64,
                         l2: 1f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1654,6 +1655,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 100f64,
                         l2: 1f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1667,6 +1669,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 100f64,
                         l2: 1f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1680,6 +1683,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 100f64,
                         l2: 1f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,

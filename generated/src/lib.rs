@@ -7,13 +7,15 @@
 //! - [`mass_spring`]: linear, run-time input bounds, soft bounds on a state and an output;
 //!   also as `MassSpringExact`, the state's bound a pure exact penalty (`l2 = 0`) with a
 //!   weight tracking often overrides, the output's with its own l2 weight, and as
-//!   `MassSpringRegularised`, the same with the default l2 weight;
+//!   `MassSpringRegularised`, the same with the default l2 weight, and as
+//!   `MassSpringPerHorizon`, the state's bound one slack per side for the whole horizon;
 //! - [`unicycle`]: nonlinear, RK4 with sub-steps, mode `ltv`, tracking declared outputs; also
 //!   as `UnicycleLooped`, its condensing a loop over the stages;
 //! - [`rate_limited`]: increment bounds given at run time;
 //! - [`obstacle_unicycle`]: nonlinear, obstacle penalties over a run-time array, mode `sqp`;
 //! - [`soft_circle`]: a soft nonlinear constraint (a bounded output), mode `sqp`; also as
-//!   `SoftCircleExact`, a pure exact penalty;
+//!   `SoftCircleExact`, a pure exact penalty, and as `SoftCirclePerHorizon`, one slack for
+//!   the whole horizon;
 //! - [`bicycle`]: a nonlinear tracker, mode `rti`;
 //! - [`cartpole`]: the nonlinear cart-pole, mode `sqp`, with `terminal lqr` taken at the
 //!   upright equilibrium;

@@ -317,6 +317,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 100f64,
                         l2: 1f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -330,6 +331,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 50f64,
                         l2: 0.5f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1633,6 +1635,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 5f64,
                         l2: 0f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1646,6 +1649,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 50f64,
                         l2: 5f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -2955,6 +2959,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 5f64,
                         l2: 0.05f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -2968,6 +2973,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 50f64,
                         l2: 5f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -3955,6 +3961,1349 @@ const _: () = {
         }
         fn reset(&mut self) {
             MassSpringRegularised::reset(self)
+        }
+    }
+};
+
+/// A mass on a damped spring, pushed by a force.
+///
+///The controller's workspace: its QP (20 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringPerHorizon::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct MassSpringPerHorizon<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        MassSpringPerHorizonKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 20usize, 3usize, 45usize>,
+        1usize,
+        3usize,
+        3usize,
+        20usize,
+        45usize,
+    >,
+}
+///The states of [`MassSpringPerHorizon`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MassSpringPerHorizonState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `v`.
+    pub v: S,
+}
+///The inputs of [`MassSpringPerHorizon`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MassSpringPerHorizonInput<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`MassSpringPerHorizon`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MassSpringPerHorizonParams<S = f64> {
+    ///Run-time parameter `f_max`.
+    pub f_max: S,
+    ///Run-time parameter `v_max`.
+    pub v_max: S,
+}
+///What [`MassSpringPerHorizon`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MassSpringPerHorizonReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 1usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: MassSpringPerHorizonInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: MassSpringPerHorizonInput<S>,
+}
+///The answer of [`MassSpringPerHorizon::solve`].
+pub type MassSpringPerHorizonStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    MassSpringPerHorizonInput<T>,
+    [MassSpringPerHorizonState<T>; 15usize],
+    3usize,
+    17usize,
+>;
+///The kernels of [`MassSpringPerHorizon`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct MassSpringPerHorizonKernels<T> {
+    xbar: [[T; 2usize]; 16usize],
+    jac: [[T; 0usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    offset: [T; 45usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 20usize>,
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> MassSpringPerHorizonState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.x, self.v]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                x: values[0usize],
+                v: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for MassSpringPerHorizonState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            MassSpringPerHorizonState::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            MassSpringPerHorizonState::from_array(values)
+        }
+    }
+    impl<S: Copy> MassSpringPerHorizonInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for MassSpringPerHorizonInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            MassSpringPerHorizonInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            MassSpringPerHorizonInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringPerHorizonParams<S> {
+        fn default() -> Self {
+            Self {
+                f_max: S::default(),
+                v_max: S::default(),
+            }
+        }
+    }
+    impl<S: Copy> MassSpringPerHorizonParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 2usize] {
+            [self.f_max, self.v_max]
+        }
+    }
+    impl<S: Copy + Default> MassSpringPerHorizonParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 2usize]) -> Self {
+            Self {
+                f_max: values[0usize],
+                v_max: values[1usize],
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> MassSpringPerHorizonParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for MassSpringPerHorizonReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 1usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> MassSpringPerHorizonReference<S> {
+        ///The same reference row at every stage: the columns `[x]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 1usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl MassSpringPerHorizon {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 2usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 1usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 17usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 20usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 45usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t10: S = u[0] - x[0] * S::constant(2.0) - t1 * S::constant(0.4);
+            [t1, t10]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t14: S = t0 + t1 * S::constant(0.025);
+            let t16: S = t1
+                + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4))
+                    * S::constant(0.025);
+            let t22: S = t14 + S::constant(0.025) * t16;
+            let t24: S = t16
+                + S::constant(0.025)
+                    * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
+            [t22, t24]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 1usize] {
+            let t6: S = x[0] * S::constant(2.0);
+            [t6]
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 2usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t14: S = t0 + t1 * S::constant(0.025);
+            let t16: S = t1
+                + (t2 - t0 * S::constant(2.0) - t1 * S::constant(0.4))
+                    * S::constant(0.025);
+            let t22: S = t14 + S::constant(0.025) * t16;
+            let t24: S = t16
+                + S::constant(0.025)
+                    * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
+            ([t22, t24], [])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t6: S = t0 * S::constant(2.0);
+            ([t0, t1, t6], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 2usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t6: S = t0 * S::constant(2.0);
+            [t0, t1, t6]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for MassSpringPerHorizon<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "MassSpringPerHorizon",
+            states: &["x", "v"],
+            inputs: &["f"],
+            params: &["f_max", "v_max"],
+            stage_params: &[],
+            outputs: &["spring"],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.05f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.01f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 0usize,
+                        negated: false,
+                    },
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 1usize,
+                        negated: true,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 1usize,
+                        negated: false,
+                    },
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 5f64,
+                        l2: 0.05f64,
+                        per_horizon: true,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 50f64,
+                        l2: 5f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&MassSpringPerHorizon::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&MassSpringPerHorizon::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "MassSpringPerHorizon")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for MassSpringPerHorizonKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+                factor: ::mpc_runtime::__private::block_factor(
+                    &MassSpringPerHorizon::FACTOR,
+                    MassSpringPerHorizon::SLACK_FACTOR,
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 20usize, 45usize>
+    for MassSpringPerHorizonKernels<T> {
+        type State = MassSpringPerHorizonState<T>;
+        type Reference = MassSpringPerHorizonReference<T>;
+        type Params = MassSpringPerHorizonParams<T>;
+        type States = [[T; 2usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = MassSpringPerHorizon::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = MassSpringPerHorizon::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = MassSpringPerHorizon::OBJECTIVE_OPERATIONS;
+        const SOFT_ROWS: usize = 45usize;
+        const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[
+            (0usize, 15usize, 3usize, true),
+            (15usize, 15usize, 4usize, true),
+            (30usize, 15usize, 5usize, false),
+        ];
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 45usize>) {
+            qp.h[0][0] = T::constant(0.2299894135427755);
+            qp.h[1][0] = T::constant(0.062429584842613246);
+            qp.h[0][1] = T::constant(0.062429584842613246);
+            qp.h[1][1] = T::constant(0.21589561686645614);
+            qp.h[2][0] = T::constant(0.3984884625558537);
+            qp.h[0][2] = T::constant(0.3984884625558537);
+            qp.h[2][1] = T::constant(0.3532571117088281);
+            qp.h[1][2] = T::constant(0.3532571117088281);
+            qp.h[2][2] = T::constant(2.156340594777892);
+            qp.a[0][0] = T::constant(0.04975);
+            qp.a[0][1] = T::constant(0.0);
+            qp.a[0][2] = T::constant(0.0);
+            qp.a[15][0] = T::constant(0.04975);
+            qp.a[15][1] = T::constant(0.0);
+            qp.a[15][2] = T::constant(0.0);
+            qp.a[30][0] = T::constant(0.0012500000000000002);
+            qp.a[30][1] = T::constant(0.0);
+            qp.a[30][2] = T::constant(0.0);
+            qp.a[1][0] = T::constant(0.0486356);
+            qp.a[1][1] = T::constant(0.04975);
+            qp.a[1][2] = T::constant(0.0);
+            qp.a[16][0] = T::constant(0.0486356);
+            qp.a[16][1] = T::constant(0.04975);
+            qp.a[16][2] = T::constant(0.0);
+            qp.a[31][0] = T::constant(0.006198562500000001);
+            qp.a[31][1] = T::constant(0.0012500000000000002);
+            qp.a[31][2] = T::constant(0.0);
+            qp.a[2][0] = T::constant(0.047298578575625);
+            qp.a[2][1] = T::constant(0.0486356);
+            qp.a[2][2] = T::constant(0.04975);
+            qp.a[17][0] = T::constant(0.047298578575625);
+            qp.a[17][1] = T::constant(0.0486356);
+            qp.a[17][2] = T::constant(0.04975);
+            qp.a[32][0] = T::constant(0.011030056496875003);
+            qp.a[32][1] = T::constant(0.006198562500000001);
+            qp.a[32][2] = T::constant(0.0012500000000000002);
+            qp.a[3][0] = T::constant(0.045749468328031);
+            qp.a[3][1] = T::constant(0.047298578575625);
+            qp.a[3][2] = T::constant(0.0983856);
+            qp.a[18][0] = T::constant(0.045749468328031);
+            qp.a[18][1] = T::constant(0.047298578575625);
+            qp.a[18][2] = T::constant(0.0983856);
+            qp.a[33][0] = T::constant(0.015722477494528597);
+            qp.a[33][1] = T::constant(0.011030056496875003);
+            qp.a[33][2] = T::constant(0.007448562500000001);
+            qp.a[4][0] = T::constant(0.04399967381754035);
+            qp.a[4][1] = T::constant(0.045749468328031);
+            qp.a[4][2] = T::constant(0.145684178575625);
+            qp.a[19][0] = T::constant(0.04399967381754035);
+            qp.a[19][1] = T::constant(0.045749468328031);
+            qp.a[19][2] = T::constant(0.145684178575625);
+            qp.a[34][0] = T::constant(0.02025489649629952);
+            qp.a[34][1] = T::constant(0.015722477494528597);
+            qp.a[34][2] = T::constant(0.018478618996875005);
+            qp.a[5][0] = T::constant(0.042061399615608466);
+            qp.a[5][1] = T::constant(0.04399967381754035);
+            qp.a[5][2] = T::constant(0.191433646903656);
+            qp.a[20][0] = T::constant(0.042061399615608466);
+            qp.a[20][1] = T::constant(0.04399967381754035);
+            qp.a[20][2] = T::constant(0.191433646903656);
+            qp.a[35][0] = T::constant(0.024607545420524412);
+            qp.a[35][1] = T::constant(0.02025489649629952);
+            qp.a[35][2] = T::constant(0.0342010964914036);
+            qp.a[6][0] = T::constant(0.039947575629067256);
+            qp.a[6][1] = T::constant(0.042061399615608466);
+            qp.a[6][2] = T::constant(0.23543332072119638);
+            qp.a[21][0] = T::constant(0.039947575629067256);
+            qp.a[21][1] = T::constant(0.042061399615608466);
+            qp.a[21][2] = T::constant(0.23543332072119638);
+            qp.a[36][0] = T::constant(0.0287618952505018);
+            qp.a[36][1] = T::constant(0.024607545420524412);
+            qp.a[36][2] = T::constant(0.05445599298770312);
+            qp.a[7][0] = T::constant(0.03767178011580002);
+            qp.a[7][1] = T::constant(0.039947575629067256);
+            qp.a[7][2] = T::constant(0.27749472033680483);
+            qp.a[22][0] = T::constant(0.03767178011580002);
+            qp.a[22][1] = T::constant(0.039947575629067256);
+            qp.a[22][2] = T::constant(0.27749472033680483);
+            qp.a[37][0] = T::constant(0.032700726656530864);
+            qp.a[37][1] = T::constant(0.0287618952505018);
+            qp.a[37][2] = T::constant(0.07906353840822754);
+            qp.a[8][0] = T::constant(0.03524816081518844);
+            qp.a[8][1] = T::constant(0.03767178011580002);
+            qp.a[8][2] = T::constant(0.31744229596587215);
+            qp.a[23][0] = T::constant(0.03524816081518844);
+            qp.a[23][1] = T::constant(0.03767178011580002);
+            qp.a[23][2] = T::constant(0.31744229596587215);
+            qp.a[38][0] = T::constant(0.0364081928697323);
+            qp.a[38][1] = T::constant(0.032700726656530864);
+            qp.a[38][2] = T::constant(0.10782543365872933);
+            qp.a[9][0] = T::constant(0.032691354618678024);
+            qp.a[9][1] = T::constant(0.03524816081518844);
+            qp.a[9][2] = T::constant(0.35511407608167217);
+            qp.a[24][0] = T::constant(0.032691354618678024);
+            qp.a[24][1] = T::constant(0.03524816081518844);
+            qp.a[24][2] = T::constant(0.35511407608167217);
+            qp.a[39][0] = T::constant(0.039869874629756386);
+            qp.a[39][1] = T::constant(0.0364081928697323);
+            qp.a[39][2] = T::constant(0.1405261603152602);
+            qp.a[10][0] = T::constant(0.0300164062056626);
+            qp.a[10][1] = T::constant(0.032691354618678024);
+            qp.a[10][2] = T::constant(0.3903622368968606);
+            qp.a[25][0] = T::constant(0.0300164062056626);
+            qp.a[25][1] = T::constant(0.032691354618678024);
+            qp.a[25][2] = T::constant(0.3903622368968606);
+            qp.a[40][0] = T::constant(0.04307282707102766);
+            qp.a[40][1] = T::constant(0.039869874629756386);
+            qp.a[40][2] = T::constant(0.1769343531849925);
+            qp.a[11][0] = T::constant(0.02723868606762921);
+            qp.a[11][1] = T::constant(0.0300164062056626);
+            qp.a[11][2] = T::constant(0.4230535915155387);
+            qp.a[26][0] = T::constant(0.02723868606762921);
+            qp.a[26][1] = T::constant(0.0300164062056626);
+            qp.a[26][2] = T::constant(0.4230535915155387);
+            qp.a[41][0] = T::constant(0.0460056184546523);
+            qp.a[41][1] = T::constant(0.04307282707102766);
+            qp.a[41][2] = T::constant(0.2168042278147489);
+            qp.a[12][0] = T::constant(0.0243738083391799);
+            qp.a[12][1] = T::constant(0.02723868606762921);
+            qp.a[12][2] = T::constant(0.4530699977212013);
+            qp.a[27][0] = T::constant(0.0243738083391799);
+            qp.a[27][1] = T::constant(0.02723868606762921);
+            qp.a[27][2] = T::constant(0.4530699977212013);
+            qp.a[42][0] = T::constant(0.04865836069531309);
+            qp.a[42][1] = T::constant(0.0460056184546523);
+            qp.a[42][2] = T::constant(0.25987705488577656);
+            qp.a[13][0] = T::constant(0.02143754884821442);
+            qp.a[13][1] = T::constant(0.0243738083391799);
+            qp.a[13][2] = T::constant(0.48030868378883057);
+            qp.a[28][0] = T::constant(0.02143754884821442);
+            qp.a[28][1] = T::constant(0.0243738083391799);
+            qp.a[28][2] = T::constant(0.48030868378883057);
+            qp.a[43][0] = T::constant(0.05102273167419235);
+            qp.a[43][1] = T::constant(0.04865836069531309);
+            qp.a[43][2] = T::constant(0.30588267334042885);
+            qp.a[14][0] = T::constant(0.018445763789283615);
+            qp.a[14][1] = T::constant(0.02143754884821442);
+            qp.a[14][2] = T::constant(0.5046824921280104);
+            qp.a[29][0] = T::constant(0.018445763789283615);
+            qp.a[29][1] = T::constant(0.02143754884821442);
+            qp.a[29][2] = T::constant(0.5046824921280104);
+            qp.a[44][0] = T::constant(0.05309198936999694);
+            qp.a[44][1] = T::constant(0.05102273167419235);
+            qp.a[44][2] = T::constant(0.35454103403574194);
+            let v = 3usize + 0usize;
+            qp.h[v][v] = T::constant(0.1);
+            qp.g[v] = T::constant(5.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            for k in 0..15usize {
+                qp.a[0usize + k][v] = T::constant(1.0);
+            }
+            let v = 3usize + 1usize;
+            qp.h[v][v] = T::constant(0.1);
+            qp.g[v] = T::constant(5.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            for k in 0..15usize {
+                qp.a[15usize + k][v] = T::constant(-1.0);
+            }
+            for k in 0..15usize {
+                let (v, r) = (3usize + 2usize + k, 30usize + k);
+                qp.h[v][v] = T::constant(10.0);
+                qp.g[v] = T::constant(50.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            let mut worst1: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let next = MassSpringPerHorizon::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = MassSpringPerHorizon::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > worst1.0 {
+                    worst1 = (v, k);
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(5.0) * v * v;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            cost
+                += T::constant(5.0) * worst0.0 + T::constant(0.05) * worst0.0 * worst0.0;
+            cost
+                += T::constant(5.0) * worst1.0 + T::constant(0.05) * worst1.0 * worst1.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 45usize>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringPerHorizonReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[1][0];
+                let c2: T = moves[2][0];
+                let c8: T = uref[0] * T::constant(-0.1);
+                let c15: T = c1 * T::constant(-0.02);
+                let c40: T = self.obs[0][1] - c0 * T::constant(0.04975);
+                let c43: T = self.obs[0][2] - c0 * T::constant(0.0012500000000000002);
+                let c68: T = self.obs[1][1] - c0 * T::constant(0.0486356)
+                    - c1 * T::constant(0.04975);
+                let c73: T = self.obs[1][2] - c0 * T::constant(0.006198562500000001)
+                    - c1 * T::constant(0.0012500000000000002);
+                let c74: T = self.obs[1][0] - reference.track[1][0];
+                let c105: T = self.obs[2][1] - c0 * T::constant(0.047298578575625)
+                    - c1 * T::constant(0.0486356) - c2 * T::constant(0.04975);
+                let c112: T = self.obs[2][2] - c0 * T::constant(0.011030056496875003)
+                    - c1 * T::constant(0.006198562500000001)
+                    - c2 * T::constant(0.0012500000000000002);
+                let c113: T = self.obs[2][0] - reference.track[2][0];
+                let c150: T = self.obs[3][1] - c0 * T::constant(0.045749468328031)
+                    - c1 * T::constant(0.047298578575625) - c2 * T::constant(0.0983856);
+                let c158: T = self.obs[3][2] - c0 * T::constant(0.015722477494528597)
+                    - c1 * T::constant(0.011030056496875003)
+                    - c2 * T::constant(0.007448562500000001);
+                let c159: T = self.obs[3][0] - reference.track[3][0];
+                let c207: T = self.obs[4][1] - c0 * T::constant(0.04399967381754035)
+                    - c1 * T::constant(0.045749468328031)
+                    - c2 * T::constant(0.145684178575625);
+                let c215: T = self.obs[4][2] - c0 * T::constant(0.02025489649629952)
+                    - c1 * T::constant(0.015722477494528597)
+                    - c2 * T::constant(0.018478618996875005);
+                let c216: T = self.obs[4][0] - reference.track[4][0];
+                let c264: T = self.obs[5][1] - c0 * T::constant(0.042061399615608466)
+                    - c1 * T::constant(0.04399967381754035)
+                    - c2 * T::constant(0.191433646903656);
+                let c272: T = self.obs[5][2] - c0 * T::constant(0.024607545420524412)
+                    - c1 * T::constant(0.02025489649629952)
+                    - c2 * T::constant(0.0342010964914036);
+                let c273: T = self.obs[5][0] - reference.track[5][0];
+                let c321: T = self.obs[6][1] - c0 * T::constant(0.039947575629067256)
+                    - c1 * T::constant(0.042061399615608466)
+                    - c2 * T::constant(0.23543332072119638);
+                let c329: T = self.obs[6][2] - c0 * T::constant(0.0287618952505018)
+                    - c1 * T::constant(0.024607545420524412)
+                    - c2 * T::constant(0.05445599298770312);
+                let c330: T = self.obs[6][0] - reference.track[6][0];
+                let c378: T = self.obs[7][1] - c0 * T::constant(0.03767178011580002)
+                    - c1 * T::constant(0.039947575629067256)
+                    - c2 * T::constant(0.27749472033680483);
+                let c386: T = self.obs[7][2] - c0 * T::constant(0.032700726656530864)
+                    - c1 * T::constant(0.0287618952505018)
+                    - c2 * T::constant(0.07906353840822754);
+                let c387: T = self.obs[7][0] - reference.track[7][0];
+                let c435: T = self.obs[8][1] - c0 * T::constant(0.03524816081518844)
+                    - c1 * T::constant(0.03767178011580002)
+                    - c2 * T::constant(0.31744229596587215);
+                let c443: T = self.obs[8][2] - c0 * T::constant(0.0364081928697323)
+                    - c1 * T::constant(0.032700726656530864)
+                    - c2 * T::constant(0.10782543365872933);
+                let c444: T = self.obs[8][0] - reference.track[8][0];
+                let c492: T = self.obs[9][1] - c0 * T::constant(0.032691354618678024)
+                    - c1 * T::constant(0.03524816081518844)
+                    - c2 * T::constant(0.35511407608167217);
+                let c500: T = self.obs[9][2] - c0 * T::constant(0.039869874629756386)
+                    - c1 * T::constant(0.0364081928697323)
+                    - c2 * T::constant(0.1405261603152602);
+                let c501: T = self.obs[9][0] - reference.track[9][0];
+                let c549: T = self.obs[10][1] - c0 * T::constant(0.0300164062056626)
+                    - c1 * T::constant(0.032691354618678024)
+                    - c2 * T::constant(0.3903622368968606);
+                let c557: T = self.obs[10][2] - c0 * T::constant(0.04307282707102766)
+                    - c1 * T::constant(0.039869874629756386)
+                    - c2 * T::constant(0.1769343531849925);
+                let c558: T = self.obs[10][0] - reference.track[10][0];
+                let c606: T = self.obs[11][1] - c0 * T::constant(0.02723868606762921)
+                    - c1 * T::constant(0.0300164062056626)
+                    - c2 * T::constant(0.4230535915155387);
+                let c614: T = self.obs[11][2] - c0 * T::constant(0.0460056184546523)
+                    - c1 * T::constant(0.04307282707102766)
+                    - c2 * T::constant(0.2168042278147489);
+                let c615: T = self.obs[11][0] - reference.track[11][0];
+                let c663: T = self.obs[12][1] - c0 * T::constant(0.0243738083391799)
+                    - c1 * T::constant(0.02723868606762921)
+                    - c2 * T::constant(0.4530699977212013);
+                let c671: T = self.obs[12][2] - c0 * T::constant(0.04865836069531309)
+                    - c1 * T::constant(0.0460056184546523)
+                    - c2 * T::constant(0.25987705488577656);
+                let c672: T = self.obs[12][0] - reference.track[12][0];
+                let c720: T = self.obs[13][1] - c0 * T::constant(0.02143754884821442)
+                    - c1 * T::constant(0.0243738083391799)
+                    - c2 * T::constant(0.48030868378883057);
+                let c728: T = self.obs[13][2] - c0 * T::constant(0.05102273167419235)
+                    - c1 * T::constant(0.04865836069531309)
+                    - c2 * T::constant(0.30588267334042885);
+                let c729: T = self.obs[13][0] - reference.track[13][0];
+                let c777: T = self.obs[14][1] - c0 * T::constant(0.018445763789283615)
+                    - c1 * T::constant(0.02143754884821442)
+                    - c2 * T::constant(0.5046824921280104);
+                let c785: T = self.obs[14][2] - c0 * T::constant(0.05309198936999694)
+                    - c1 * T::constant(0.05102273167419235)
+                    - c2 * T::constant(0.35454103403574194);
+                let c786: T = self.obs[14][0] - reference.track[14][0];
+                let c789: T = c8 + uprev[0] * T::constant(-0.02) + c0 * T::constant(0.14)
+                    + c15
+                    + (self.obs[0][0] - reference.track[0][0])
+                        * T::constant(0.012500000000000002)
+                    + c74 * T::constant(0.06198562500000001)
+                    + c113 * T::constant(0.11030056496875003)
+                    + c159 * T::constant(0.15722477494528597)
+                    + c216 * T::constant(0.2025489649629952)
+                    + c273 * T::constant(0.24607545420524413)
+                    + c330 * T::constant(0.287618952505018)
+                    + c387 * T::constant(0.32700726656530865)
+                    + c444 * T::constant(0.364081928697323)
+                    + c501 * T::constant(0.39869874629756386)
+                    + c558 * T::constant(0.4307282707102766)
+                    + c615 * T::constant(0.460056184546523)
+                    + c672 * T::constant(0.4865836069531309)
+                    + c729 * T::constant(0.5102273167419235)
+                    + c786 * T::constant(0.5309198936999694);
+                let c793: T = c8 + c0 * T::constant(-0.02) + c1 * T::constant(0.14)
+                    + c2 * T::constant(-0.02) + T::constant(0.012500000000000002) * c74
+                    + T::constant(0.06198562500000001) * c113
+                    + T::constant(0.11030056496875003) * c159
+                    + T::constant(0.15722477494528597) * c216
+                    + T::constant(0.2025489649629952) * c273
+                    + T::constant(0.24607545420524413) * c330
+                    + T::constant(0.287618952505018) * c387
+                    + T::constant(0.32700726656530865) * c444
+                    + T::constant(0.364081928697323) * c501
+                    + T::constant(0.39869874629756386) * c558
+                    + T::constant(0.4307282707102766) * c615
+                    + T::constant(0.460056184546523) * c672
+                    + T::constant(0.4865836069531309) * c729
+                    + T::constant(0.5102273167419235) * c786;
+                let c798: T = c8 + c15 + c2 * T::constant(0.12000000000000001)
+                    + T::constant(0.012500000000000002) * c113
+                    + c159 * T::constant(0.07448562500000001)
+                    + c216 * T::constant(0.18478618996875004)
+                    + c273 * T::constant(0.342010964914036)
+                    + c330 * T::constant(0.5445599298770312)
+                    + c387 * T::constant(0.7906353840822754)
+                    + c444 * T::constant(1.0782543365872934)
+                    + c501 * T::constant(1.405261603152602)
+                    + c558 * T::constant(1.769343531849925)
+                    + c615 * T::constant(2.168042278147489)
+                    + c672 * T::constant(2.5987705488577655)
+                    + c729 * T::constant(3.0588267334042882)
+                    + c786 * T::constant(3.5454103403574195);
+                qp.g[0] = c789;
+                qp.g[1] = c793;
+                qp.g[2] = c798;
+                self.offset[0] = c40;
+                self.offset[15] = c40;
+                self.offset[30] = c43;
+                self.offset[1] = c68;
+                self.offset[16] = c68;
+                self.offset[31] = c73;
+                self.offset[2] = c105;
+                self.offset[17] = c105;
+                self.offset[32] = c112;
+                self.offset[3] = c150;
+                self.offset[18] = c150;
+                self.offset[33] = c158;
+                self.offset[4] = c207;
+                self.offset[19] = c207;
+                self.offset[34] = c215;
+                self.offset[5] = c264;
+                self.offset[20] = c264;
+                self.offset[35] = c272;
+                self.offset[6] = c321;
+                self.offset[21] = c321;
+                self.offset[36] = c329;
+                self.offset[7] = c378;
+                self.offset[22] = c378;
+                self.offset[37] = c386;
+                self.offset[8] = c435;
+                self.offset[23] = c435;
+                self.offset[38] = c443;
+                self.offset[9] = c492;
+                self.offset[24] = c492;
+                self.offset[39] = c500;
+                self.offset[10] = c549;
+                self.offset[25] = c549;
+                self.offset[40] = c557;
+                self.offset[11] = c606;
+                self.offset[26] = c606;
+                self.offset[41] = c614;
+                self.offset[12] = c663;
+                self.offset[27] = c663;
+                self.offset[42] = c671;
+                self.offset[13] = c720;
+                self.offset[28] = c720;
+                self.offset[43] = c728;
+                self.offset[14] = c777;
+                self.offset[29] = c777;
+                self.offset[44] = c785;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 45usize>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-p[0usize]];
+            let hi: [T; 1usize] = [p[0usize]];
+            for j in 0..3usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..15usize {
+                qp.lba[r] = -p[1usize] - self.offset[r];
+            }
+            for r in 15usize..30usize {
+                qp.uba[r] = p[1usize] - self.offset[r];
+            }
+            for r in 30usize..45usize {
+                qp.uba[r] = T::constant(1.5) - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &MassSpringPerHorizonParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            let mut worst1: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            for k in 0..15usize {
+                let (next, jac) = MassSpringPerHorizon::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = MassSpringPerHorizon::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > worst1.0 {
+                    worst1 = (v, k);
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(5.0) * v * v;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                if k == worst0.1 && worst0.0 > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(5.0) + T::constant(0.1) * worst0.0);
+                }
+                if k == worst1.1 && worst1.0 > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(5.0) + T::constant(0.1) * worst1.0);
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(50.0) + T::constant(10.0) * v);
+                }
+                let c: [[T; 2usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                    [T::constant(2.0), T::constant(0.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.0006250000000000001)],
+                    [T::constant(0.04975)],
+                ];
+                let m = k.min(2);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.99875), T::constant(0.04975)],
+                    [T::constant(-0.0995), T::constant(0.97885)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.02) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.02) * (moves[j][0usize] - previous);
+                }
+            }
+            cost
+                += T::constant(5.0) * worst0.0 + T::constant(0.05) * worst0.0 * worst0.0;
+            cost
+                += T::constant(5.0) * worst1.0 + T::constant(0.05) * worst1.0 * worst1.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringPerHorizonReference<T>,
+        ) -> [[T; 1usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.02) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.02) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 3usize],
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> (T, T, [[T; 2usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            let mut worst1: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize];
+            for k in 0..15usize {
+                x = MassSpringPerHorizon::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = MassSpringPerHorizon::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = -p[1usize] - obs[1usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+                let v = obs[1usize] - p[1usize];
+                if v > worst1.0 {
+                    worst1 = (v, k);
+                }
+                let v = obs[2usize] - T::constant(1.5);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(5.0) * v * v;
+                }
+            }
+            cost
+                += T::constant(5.0) * worst0.0 + T::constant(0.05) * worst0.0 * worst0.0;
+            cost
+                += T::constant(5.0) * worst1.0 + T::constant(0.05) * worst1.0 * worst1.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.01) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 20usize>> {
+            Some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl MassSpringPerHorizon {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 556usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 729usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 408usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
+        const FACTOR: [[f64; 3usize]; 3usize] = [
+            [2.0851921298127216f64, 0f64, 0f64],
+            [-0.6085710605613984f64, 2.2419643134016733f64, 0f64],
+            [-1.2960147413745229f64, -1.1418521276878462f64, 0.9268901343485071f64],
+        ];
+        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
+        const SLACK_FACTOR: &[(usize, f64)] = &[
+            (1usize, 3.162277660168379f64),
+            (1usize, 3.162277660168379f64),
+            (15usize, 0.31622776601683794f64),
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for MassSpringPerHorizon<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    MassSpringPerHorizonKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringPerHorizon<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [MassSpringPerHorizonInput<T>; 3usize] {
+            self.solver.moves().map(MassSpringPerHorizonInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [MassSpringPerHorizonInput<T>; 3usize] {
+            self.solver.start_moves().map(MassSpringPerHorizonInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[MassSpringPerHorizonInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 20usize, 45usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &MassSpringPerHorizonState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 20usize, 45usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &MassSpringPerHorizonState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> T {
+            <MassSpringPerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                20usize,
+                45usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &MassSpringPerHorizonState<T>,
+            moves: &[[T; 1usize]; 3usize],
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
+            <MassSpringPerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                20usize,
+                45usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <MassSpringPerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                1usize,
+                3usize,
+                20usize,
+                45usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: solves the QP of the linear model, which is the problem (status `Converged`). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &MassSpringPerHorizonState<T>,
+            reference: &MassSpringPerHorizonReference<T>,
+            params: &MassSpringPerHorizonParams<T>,
+        ) -> Result<MassSpringPerHorizonStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_exact(state, reference, params)
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for MassSpringPerHorizon<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 15usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 2usize),
+                (decision.len(), 20usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = MassSpringPerHorizonReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 1usize + c]
+                })),
+                input: MassSpringPerHorizonInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: MassSpringPerHorizonInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = MassSpringPerHorizonState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = MassSpringPerHorizonParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[3usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            MassSpringPerHorizon::reset(self)
         }
     }
 };

@@ -326,6 +326,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 200f64,
                         l2: 2f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,

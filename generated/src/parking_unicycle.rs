@@ -431,6 +431,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 5f64,
                         l2: 0.05f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 15usize,
@@ -444,6 +445,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 20f64,
                         l2: 0.2f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 4usize,
@@ -2408,6 +2410,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 5f64,
                         l2: 0.05f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 15usize,
@@ -2421,6 +2424,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 20f64,
                         l2: 0.2f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 4usize,

@@ -324,6 +324,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 20f64,
                         l2: 0.2f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,
@@ -1227,6 +1228,1245 @@ const _: () = {
 
 /// A point moved by its velocity, kept out of a disc.
 ///
+///The controller's workspace: its QP (7 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCirclePerHorizon::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct SoftCirclePerHorizon<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        SoftCirclePerHorizonKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 7usize, 6usize, 12usize>,
+        2usize,
+        3usize,
+        6usize,
+        7usize,
+        12usize,
+    >,
+}
+///The states of [`SoftCirclePerHorizon`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SoftCirclePerHorizonState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+}
+///The inputs of [`SoftCirclePerHorizon`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SoftCirclePerHorizonInput<S = f64> {
+    ///Input `vx`.
+    pub vx: S,
+    ///Input `vy`.
+    pub vy: S,
+}
+///The run-time parameters of [`SoftCirclePerHorizon`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoftCirclePerHorizonParams<S = f64> {
+    ///Run-time parameter `cx`.
+    pub cx: S,
+    ///Run-time parameter `cy`.
+    pub cy: S,
+    ///Run-time parameter `r2`.
+    pub r2: S,
+}
+///What [`SoftCirclePerHorizon`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..12`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoftCirclePerHorizonReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 12usize],
+    /// The input reference of the input weight.
+    pub input: SoftCirclePerHorizonInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: SoftCirclePerHorizonInput<S>,
+}
+///The answer of [`SoftCirclePerHorizon::solve`].
+pub type SoftCirclePerHorizonStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    SoftCirclePerHorizonInput<T>,
+    [SoftCirclePerHorizonState<T>; 12usize],
+    3usize,
+    1usize,
+>;
+///The kernels of [`SoftCirclePerHorizon`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct SoftCirclePerHorizonKernels<T> {
+    xbar: [[T; 2usize]; 13usize],
+    jac: [[T; 0usize]; 12usize],
+    obs: [[T; 3usize]; 12usize],
+    obs_jac: [[T; 2usize]; 12usize],
+    offset: [T; 12usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> SoftCirclePerHorizonState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.x, self.y]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for SoftCirclePerHorizonState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            SoftCirclePerHorizonState::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            SoftCirclePerHorizonState::from_array(values)
+        }
+    }
+    impl<S: Copy> SoftCirclePerHorizonInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.vx, self.vy]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                vx: values[0usize],
+                vy: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for SoftCirclePerHorizonInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            SoftCirclePerHorizonInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            SoftCirclePerHorizonInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for SoftCirclePerHorizonParams<S> {
+        fn default() -> Self {
+            Self {
+                cx: S::default(),
+                cy: S::default(),
+                r2: S::default(),
+            }
+        }
+    }
+    impl<S: Copy> SoftCirclePerHorizonParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 3usize] {
+            [self.cx, self.cy, self.r2]
+        }
+    }
+    impl<S: Copy + Default> SoftCirclePerHorizonParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 3usize]) -> Self {
+            Self {
+                cx: values[0usize],
+                cy: values[1usize],
+                r2: values[2usize],
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> SoftCirclePerHorizonParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for SoftCirclePerHorizonReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 12usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> SoftCirclePerHorizonReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 12usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl SoftCirclePerHorizon {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 3usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 12usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 1usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 7usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 12usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> [S; 2usize] {
+            let t2: S = u[0];
+            let t3: S = u[1];
+            [t2, t3]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> [S; 2usize] {
+            let t9: S = x[0] + u[0] * S::constant(0.1);
+            let t11: S = x[1] + u[1] * S::constant(0.1);
+            [t9, t11]
+        }
+        /// The declared outputs.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> [S; 1usize] {
+            let t12: S = x[0] - p[0];
+            let t14: S = x[1] - p[1];
+            let t16: S = t12 * t12 + t14 * t14;
+            [t16]
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t9: S = x[0] + u[0] * S::constant(0.1);
+            let t11: S = x[1] + u[1] * S::constant(0.1);
+            ([t9, t11], [])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t12: S = t0 - p[0];
+            let t14: S = t1 - p[1];
+            let t16: S = t12 * t12 + t14 * t14;
+            let t20: S = t12 * S::constant(2.0);
+            let t21: S = t14 * S::constant(2.0);
+            ([t0, t1, t16], [t20, t21])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            p: &[S; 3usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t12: S = t0 - p[0];
+            let t14: S = t1 - p[1];
+            let t16: S = t12 * t12 + t14 * t14;
+            [t0, t1, t16]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for SoftCirclePerHorizon<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "SoftCirclePerHorizon",
+            states: &["x", "y"],
+            inputs: &["vx", "vy"],
+            params: &["cx", "cy", "r2"],
+            stage_params: &[],
+            outputs: &["d2"],
+            prediction: 12usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 10usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Runtime {
+                        index: 2usize,
+                        negated: false,
+                    },
+                    upper: ::mpc_runtime::mpc::Limit::None,
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                        per_horizon: true,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 12usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 60usize,
+                tol: 0.0000000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&SoftCirclePerHorizon::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&SoftCirclePerHorizon::outputs(&x, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "SoftCirclePerHorizon")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for SoftCirclePerHorizonKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 7usize, 12usize>
+    for SoftCirclePerHorizonKernels<T> {
+        type State = SoftCirclePerHorizonState<T>;
+        type Reference = SoftCirclePerHorizonReference<T>;
+        type Params = SoftCirclePerHorizonParams<T>;
+        type States = [[T; 2usize]; 12usize];
+        const LINEARIZATION_OPERATIONS: usize = SoftCirclePerHorizon::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = SoftCirclePerHorizon::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = SoftCirclePerHorizon::OBJECTIVE_OPERATIONS;
+        const SOFT_ROWS: usize = 12usize;
+        const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[
+            (0usize, 12usize, 6usize, true),
+        ];
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 7usize, 12usize>) {
+            qp.h[0][0] = T::constant(1.4000000000000001);
+            qp.h[1][0] = T::constant(0.0);
+            qp.h[0][1] = T::constant(0.0);
+            qp.h[1][1] = T::constant(1.4000000000000001);
+            qp.h[2][0] = T::constant(1.0999999999999999);
+            qp.h[0][2] = T::constant(1.0999999999999999);
+            qp.h[2][1] = T::constant(0.0);
+            qp.h[1][2] = T::constant(0.0);
+            qp.h[2][2] = T::constant(1.3);
+            qp.h[3][0] = T::constant(0.0);
+            qp.h[0][3] = T::constant(0.0);
+            qp.h[3][1] = T::constant(1.0999999999999999);
+            qp.h[1][3] = T::constant(1.0999999999999999);
+            qp.h[3][2] = T::constant(0.0);
+            qp.h[2][3] = T::constant(0.0);
+            qp.h[3][3] = T::constant(1.3);
+            qp.h[4][0] = T::constant(5.5);
+            qp.h[0][4] = T::constant(5.5);
+            qp.h[4][1] = T::constant(0.0);
+            qp.h[1][4] = T::constant(0.0);
+            qp.h[4][2] = T::constant(5.5);
+            qp.h[2][4] = T::constant(5.5);
+            qp.h[4][3] = T::constant(0.0);
+            qp.h[3][4] = T::constant(0.0);
+            qp.h[4][4] = T::constant(38.69999999999999);
+            qp.h[5][0] = T::constant(0.0);
+            qp.h[0][5] = T::constant(0.0);
+            qp.h[5][1] = T::constant(5.5);
+            qp.h[1][5] = T::constant(5.5);
+            qp.h[5][2] = T::constant(0.0);
+            qp.h[2][5] = T::constant(0.0);
+            qp.h[5][3] = T::constant(5.5);
+            qp.h[3][5] = T::constant(5.5);
+            qp.h[5][4] = T::constant(0.0);
+            qp.h[4][5] = T::constant(0.0);
+            qp.h[5][5] = T::constant(38.69999999999999);
+            qp.a[0][2] = T::constant(0.0);
+            qp.a[0][3] = T::constant(0.0);
+            qp.a[0][4] = T::constant(0.0);
+            qp.a[0][5] = T::constant(0.0);
+            qp.a[1][4] = T::constant(0.0);
+            qp.a[1][5] = T::constant(0.0);
+            let v = 6usize + 0usize;
+            qp.h[v][v] = T::constant(0.4);
+            qp.g[v] = T::constant(20.0);
+            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+            for k in 0..12usize {
+                qp.a[0usize + k][v] = T::constant(1.0);
+            }
+        }
+        fn check(
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            for k in 0..12usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = SoftCirclePerHorizon::linearize(&self.xbar[k], &u, &p);
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = SoftCirclePerHorizon::observe(&next, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let v = p[2usize] - obs[2usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            cost
+                += T::constant(20.0) * worst0.0 + T::constant(0.2) * worst0.0 * worst0.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 7usize, 12usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &SoftCirclePerHorizonReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c14: T = uref[1] * T::constant(-0.2);
+                let c40: T = T::constant(0.1) * self.obs_jac[0][0];
+                let c41: T = T::constant(0.1) * self.obs_jac[0][1];
+                let c45: T = self.obs[0][2] - c0 * c40 - c1 * c41;
+                let c65: T = T::constant(0.1) * self.obs_jac[1][0];
+                let c66: T = T::constant(0.1) * self.obs_jac[1][1];
+                let c74: T = self.obs[1][2] - c0 * c65 - c1 * c66 - c2 * c65 - c3 * c66;
+                let c75: T = self.obs[1][0] - reference.track[1][0];
+                let c79: T = self.obs[1][1] - reference.track[1][1];
+                let c97: T = T::constant(0.1) * self.obs_jac[2][0];
+                let c98: T = T::constant(0.1) * self.obs_jac[2][1];
+                let c110: T = self.obs[2][2] - c0 * c97 - c1 * c98 - c2 * c97 - c3 * c98
+                    - c4 * c97 - c5 * c98;
+                let c111: T = self.obs[2][0] - reference.track[2][0];
+                let c116: T = self.obs[2][1] - reference.track[2][1];
+                let c123: T = self.obs_jac[3][0];
+                let c124: T = self.obs_jac[3][1];
+                let c133: T = T::constant(0.1) * c123;
+                let c134: T = T::constant(0.1) * c124;
+                let c135: T = T::constant(0.2) * c123;
+                let c136: T = T::constant(0.2) * c124;
+                let c148: T = self.obs[3][2] - c0 * c133 - c1 * c134 - c2 * c133
+                    - c3 * c134 - c4 * c135 - c5 * c136;
+                let c149: T = self.obs[3][0] - reference.track[3][0];
+                let c157: T = self.obs[3][1] - reference.track[3][1];
+                let c165: T = self.obs_jac[4][0];
+                let c166: T = self.obs_jac[4][1];
+                let c177: T = T::constant(0.1) * c165;
+                let c178: T = T::constant(0.1) * c166;
+                let c179: T = T::constant(0.30000000000000004) * c165;
+                let c180: T = T::constant(0.30000000000000004) * c166;
+                let c192: T = self.obs[4][2] - c0 * c177 - c1 * c178 - c2 * c177
+                    - c3 * c178 - c4 * c179 - c5 * c180;
+                let c193: T = self.obs[4][0] - reference.track[4][0];
+                let c203: T = self.obs[4][1] - reference.track[4][1];
+                let c211: T = self.obs_jac[5][0];
+                let c212: T = self.obs_jac[5][1];
+                let c223: T = T::constant(0.1) * c211;
+                let c224: T = T::constant(0.1) * c212;
+                let c225: T = T::constant(0.4) * c211;
+                let c226: T = T::constant(0.4) * c212;
+                let c238: T = self.obs[5][2] - c0 * c223 - c1 * c224 - c2 * c223
+                    - c3 * c224 - c4 * c225 - c5 * c226;
+                let c239: T = self.obs[5][0] - reference.track[5][0];
+                let c248: T = self.obs[5][1] - reference.track[5][1];
+                let c256: T = self.obs_jac[6][0];
+                let c257: T = self.obs_jac[6][1];
+                let c268: T = T::constant(0.1) * c256;
+                let c269: T = T::constant(0.1) * c257;
+                let c270: T = T::constant(0.5) * c256;
+                let c271: T = T::constant(0.5) * c257;
+                let c283: T = self.obs[6][2] - c0 * c268 - c1 * c269 - c2 * c268
+                    - c3 * c269 - c4 * c270 - c5 * c271;
+                let c284: T = self.obs[6][0] - reference.track[6][0];
+                let c294: T = self.obs[6][1] - reference.track[6][1];
+                let c302: T = self.obs_jac[7][0];
+                let c303: T = self.obs_jac[7][1];
+                let c314: T = T::constant(0.1) * c302;
+                let c315: T = T::constant(0.1) * c303;
+                let c316: T = T::constant(0.6) * c302;
+                let c317: T = T::constant(0.6) * c303;
+                let c329: T = self.obs[7][2] - c0 * c314 - c1 * c315 - c2 * c314
+                    - c3 * c315 - c4 * c316 - c5 * c317;
+                let c330: T = self.obs[7][0] - reference.track[7][0];
+                let c340: T = self.obs[7][1] - reference.track[7][1];
+                let c348: T = self.obs_jac[8][0];
+                let c349: T = self.obs_jac[8][1];
+                let c360: T = T::constant(0.1) * c348;
+                let c361: T = T::constant(0.1) * c349;
+                let c362: T = T::constant(0.7) * c348;
+                let c363: T = T::constant(0.7) * c349;
+                let c375: T = self.obs[8][2] - c0 * c360 - c1 * c361 - c2 * c360
+                    - c3 * c361 - c4 * c362 - c5 * c363;
+                let c376: T = self.obs[8][0] - reference.track[8][0];
+                let c386: T = self.obs[8][1] - reference.track[8][1];
+                let c394: T = self.obs_jac[9][0];
+                let c395: T = self.obs_jac[9][1];
+                let c406: T = T::constant(0.1) * c394;
+                let c407: T = T::constant(0.1) * c395;
+                let c408: T = T::constant(0.7999999999999999) * c394;
+                let c409: T = T::constant(0.7999999999999999) * c395;
+                let c421: T = self.obs[9][2] - c0 * c406 - c1 * c407 - c2 * c406
+                    - c3 * c407 - c4 * c408 - c5 * c409;
+                let c422: T = self.obs[9][0] - reference.track[9][0];
+                let c432: T = self.obs[9][1] - reference.track[9][1];
+                let c440: T = self.obs_jac[10][0];
+                let c441: T = self.obs_jac[10][1];
+                let c452: T = T::constant(0.1) * c440;
+                let c453: T = T::constant(0.1) * c441;
+                let c454: T = T::constant(0.8999999999999999) * c440;
+                let c455: T = T::constant(0.8999999999999999) * c441;
+                let c467: T = self.obs[10][2] - c0 * c452 - c1 * c453 - c2 * c452
+                    - c3 * c453 - c4 * c454 - c5 * c455;
+                let c468: T = self.obs[10][0] - reference.track[10][0];
+                let c479: T = self.obs[10][1] - reference.track[10][1];
+                let c487: T = self.obs_jac[11][0];
+                let c488: T = self.obs_jac[11][1];
+                let c499: T = T::constant(0.1) * c487;
+                let c500: T = T::constant(0.1) * c488;
+                let c501: T = T::constant(0.9999999999999999) * c487;
+                let c502: T = T::constant(0.9999999999999999) * c488;
+                let c514: T = self.obs[11][2] - c0 * c499 - c1 * c500 - c2 * c499
+                    - c3 * c500 - c4 * c501 - c5 * c502;
+                let c515: T = self.obs[11][0] - reference.track[11][0];
+                let c516: T = c13 + c0 * T::constant(0.2)
+                    + (self.obs[0][0] - reference.track[0][0]) + c75 + c111 + c149 + c193
+                    + c239 + c284 + c330 + c376 + c422 + c468 + c515;
+                let c518: T = c13 + c2 * T::constant(0.2) + c75 + c111 + c149 + c193
+                    + c239 + c284 + c330 + c376 + c422 + c468 + c515;
+                let c521: T = c13 + c4 * T::constant(0.2) + c111
+                    + c149 * T::constant(2.0) + c193 * T::constant(3.0000000000000004)
+                    + c239 * T::constant(4.0) + c284 * T::constant(5.0)
+                    + c330 * T::constant(6.0) + c376 * T::constant(7.0)
+                    + c422 * T::constant(7.999999999999999) + c468 * T::constant(9.0)
+                    + c515 * T::constant(9.999999999999998);
+                let c525: T = self.obs[11][1] - reference.track[11][1];
+                let c526: T = c14 + c1 * T::constant(0.2)
+                    + (self.obs[0][1] - reference.track[0][1]) + c79 + c116 + c157 + c203
+                    + c248 + c294 + c340 + c386 + c432 + c479 + c525;
+                let c527: T = c14 + c3 * T::constant(0.2) + c79 + c116 + c157 + c203
+                    + c248 + c294 + c340 + c386 + c432 + c479 + c525;
+                let c529: T = c14 + c5 * T::constant(0.2) + c116
+                    + T::constant(2.0) * c157 + T::constant(3.0000000000000004) * c203
+                    + T::constant(4.0) * c248 + T::constant(5.0) * c294
+                    + T::constant(6.0) * c340 + T::constant(7.0) * c386
+                    + T::constant(7.999999999999999) * c432 + T::constant(9.0) * c479
+                    + T::constant(9.999999999999998) * c525;
+                qp.g[0] = c516;
+                qp.g[1] = c526;
+                qp.g[2] = c518;
+                qp.g[3] = c527;
+                qp.g[4] = c521;
+                qp.g[5] = c529;
+                qp.a[0][0] = c40;
+                qp.a[0][1] = c41;
+                self.offset[0] = c45;
+                qp.a[1][0] = c65;
+                qp.a[1][1] = c66;
+                qp.a[1][2] = c65;
+                qp.a[1][3] = c66;
+                self.offset[1] = c74;
+                qp.a[2][0] = c97;
+                qp.a[2][1] = c98;
+                qp.a[2][2] = c97;
+                qp.a[2][3] = c98;
+                qp.a[2][4] = c97;
+                qp.a[2][5] = c98;
+                self.offset[2] = c110;
+                qp.a[3][0] = c133;
+                qp.a[3][1] = c134;
+                qp.a[3][2] = c133;
+                qp.a[3][3] = c134;
+                qp.a[3][4] = c135;
+                qp.a[3][5] = c136;
+                self.offset[3] = c148;
+                qp.a[4][0] = c177;
+                qp.a[4][1] = c178;
+                qp.a[4][2] = c177;
+                qp.a[4][3] = c178;
+                qp.a[4][4] = c179;
+                qp.a[4][5] = c180;
+                self.offset[4] = c192;
+                qp.a[5][0] = c223;
+                qp.a[5][1] = c224;
+                qp.a[5][2] = c223;
+                qp.a[5][3] = c224;
+                qp.a[5][4] = c225;
+                qp.a[5][5] = c226;
+                self.offset[5] = c238;
+                qp.a[6][0] = c268;
+                qp.a[6][1] = c269;
+                qp.a[6][2] = c268;
+                qp.a[6][3] = c269;
+                qp.a[6][4] = c270;
+                qp.a[6][5] = c271;
+                self.offset[6] = c283;
+                qp.a[7][0] = c314;
+                qp.a[7][1] = c315;
+                qp.a[7][2] = c314;
+                qp.a[7][3] = c315;
+                qp.a[7][4] = c316;
+                qp.a[7][5] = c317;
+                self.offset[7] = c329;
+                qp.a[8][0] = c360;
+                qp.a[8][1] = c361;
+                qp.a[8][2] = c360;
+                qp.a[8][3] = c361;
+                qp.a[8][4] = c362;
+                qp.a[8][5] = c363;
+                self.offset[8] = c375;
+                qp.a[9][0] = c406;
+                qp.a[9][1] = c407;
+                qp.a[9][2] = c406;
+                qp.a[9][3] = c407;
+                qp.a[9][4] = c408;
+                qp.a[9][5] = c409;
+                self.offset[9] = c421;
+                qp.a[10][0] = c452;
+                qp.a[10][1] = c453;
+                qp.a[10][2] = c452;
+                qp.a[10][3] = c453;
+                qp.a[10][4] = c454;
+                qp.a[10][5] = c455;
+                self.offset[10] = c467;
+                qp.a[11][0] = c499;
+                qp.a[11][1] = c500;
+                qp.a[11][2] = c499;
+                qp.a[11][3] = c500;
+                qp.a[11][4] = c501;
+                qp.a[11][5] = c502;
+                self.offset[11] = c514;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 7usize, 12usize>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-1.0), T::constant(-1.0)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.0)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..12usize {
+                qp.lba[r] = p[2usize] - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &SoftCirclePerHorizonParams<T>) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            for k in 0..12usize {
+                let (next, jac) = SoftCirclePerHorizon::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = SoftCirclePerHorizon::observe(&next, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let v = p[2usize] - obs[2usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..12usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == worst0.1 && worst0.0 > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[2usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(20.0) + T::constant(0.4) * worst0.0);
+                }
+                let c: [[T; 2usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                    [self.obs_jac[k][0usize], self.obs_jac[k][1usize]],
+                ];
+                for o in 0..3usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.1), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..2usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            cost
+                += T::constant(20.0) * worst0.0 + T::constant(0.2) * worst0.0 * worst0.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &SoftCirclePerHorizonReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> (T, T, [[T; 2usize]; 12usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut worst0: (T, usize) = (<T as ::mpc_runtime::Real>::ZERO, 0);
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize];
+            for k in 0..12usize {
+                x = SoftCirclePerHorizon::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = SoftCirclePerHorizon::observed(&x, &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                let v = p[2usize] - obs[2usize];
+                if v > worst0.0 {
+                    worst0 = (v, k);
+                }
+            }
+            cost
+                += T::constant(20.0) * worst0.0 + T::constant(0.2) * worst0.0 * worst0.0;
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn states(&self) -> [[T; 2usize]; 12usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl SoftCirclePerHorizon {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 500usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 588usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 252usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for SoftCirclePerHorizon<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    SoftCirclePerHorizonKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCirclePerHorizon<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [SoftCirclePerHorizonInput<T>; 3usize] {
+            self.solver.moves().map(SoftCirclePerHorizonInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [SoftCirclePerHorizonInput<T>; 3usize] {
+            self.solver.start_moves().map(SoftCirclePerHorizonInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[SoftCirclePerHorizonInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 7usize, 12usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &SoftCirclePerHorizonState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 7usize, 12usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &SoftCirclePerHorizonState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> T {
+            <SoftCirclePerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                7usize,
+                12usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &SoftCirclePerHorizonState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <SoftCirclePerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                7usize,
+                12usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <SoftCirclePerHorizonKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                7usize,
+                12usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &SoftCirclePerHorizonState<T>,
+            reference: &SoftCirclePerHorizonReference<T>,
+            params: &SoftCirclePerHorizonParams<T>,
+        ) -> Result<SoftCirclePerHorizonStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private::SqpSettings {
+                        max_iter: 60usize,
+                        tol: 0.0000000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for SoftCirclePerHorizon<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 24usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 3usize),
+                (decision.len(), 7usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = SoftCirclePerHorizonReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: SoftCirclePerHorizonInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: SoftCirclePerHorizonInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = SoftCirclePerHorizonState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = SoftCirclePerHorizonParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            SoftCirclePerHorizon::reset(self)
+        }
+    }
+};
+
+/// A point moved by its velocity, kept out of a disc.
+///
 ///The controller's workspace: its QP (18 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCircleExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct SoftCircleExact<T = f64> {
@@ -1547,6 +2787,7 @@ const _: () = {
                     soft: Some(::mpc_runtime::mpc::Soft {
                         l1: 20f64,
                         l2: 0f64,
+                        per_horizon: false,
                     }),
                     stages: ::mpc_runtime::mpc::Stages {
                         first: 1usize,

@@ -48,7 +48,8 @@
 //! ([`Penalty::once_per_move`]). A penalty over a run-time array sums over its entries.
 //!
 //! Slacks are ordered bound by bound (in declaration order, one bound per quantity), then
-//! side (lower, then upper, where the side exists), then stage `k` in `K`. A linear model
+//! side (lower, then upper, where the side exists), then stage `k` in `K` (one slack for
+//! all of them with `per_horizon`, the same `s` in each stage's constraint). A linear model
 //! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
 //! along the trajectory simulated from the current state with the previous moves shifted by
 //! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`), or as they
@@ -234,6 +235,16 @@ pub struct Soft {
     /// The l2 weight (`soft(w)`: [`SOFT_L2_PER_L1`] times `l1`; `soft(w, l2 = v)`: `v`, 0
     /// the pure exact penalty).
     pub l2: f64,
+    /// `soft(w, per_horizon)`: one slack per side for all the stages the bound holds at
+    /// (the weight on the worst violation), rather than one per side and stage.
+    pub per_horizon: bool,
+}
+
+impl Soft {
+    /// The slacks of one side holding at `stages` predicted states.
+    pub const fn slacks(&self, stages: usize) -> usize {
+        if self.per_horizon { 1 } else { stages }
+    }
 }
 
 /// The predicted states `x_first ..= x_last` a bound holds at, within `1..=Np` (`x_0` is the
@@ -482,14 +493,15 @@ impl Description {
         self.params.len() + self.prediction * self.stage_params.len()
     }
 
-    /// The number of slacks: one per soft bound, existing side and stage it holds at.
+    /// The number of slacks: per soft bound and existing side, one per stage it holds at
+    /// (or one, `per_horizon`).
     pub fn slacks(&self) -> usize {
         self.bounds
             .iter()
-            .filter(|b| b.soft.is_some())
-            .map(|b| {
+            .filter_map(|b| b.soft.map(|soft| (b, soft)))
+            .map(|(b, soft)| {
                 (usize::from(b.lower != Limit::None) + usize::from(b.upper != Limit::None))
-                    * b.stages.count()
+                    * soft.slacks(b.stages.count())
             })
             .sum()
     }

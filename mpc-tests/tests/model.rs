@@ -124,7 +124,11 @@ fn tracker_model_is_resolved() {
                 index: 0,
                 negated: false
             },
-            soft: Some(Soft { l1: 1e3, l2: 10.0 }),
+            soft: Some(Soft {
+                l1: 1e3,
+                l2: 10.0,
+                per_horizon: false,
+            }),
             stages: Stages::all(m.prediction),
         }
     );

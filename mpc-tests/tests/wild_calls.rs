@@ -22,13 +22,13 @@ use mpc_generated::economic_unicycle::EconomicUnicycleLooped;
 use mpc_generated::fenced_cart::FencedCart;
 use mpc_generated::fenced_unicycle::FencedUnicycle;
 use mpc_generated::heating::Heating;
-use mpc_generated::mass_spring::{MassSpring, MassSpringExact};
+use mpc_generated::mass_spring::{MassSpring, MassSpringExact, MassSpringPerHorizon};
 use mpc_generated::mass_spring_damper::MassSpringDamper;
 use mpc_generated::obstacle_unicycle::ObstacleUnicycle;
 use mpc_generated::parking_unicycle::ParkingUnicycle;
 use mpc_generated::quadrotor::Quadrotor;
 use mpc_generated::rate_limited::RateLimited;
-use mpc_generated::soft_circle::{SoftCircle, SoftCircleExact};
+use mpc_generated::soft_circle::{SoftCircle, SoftCircleExact, SoftCirclePerHorizon};
 use mpc_generated::unicycle::{Unicycle, UnicycleBlocked, UnicycleLooped};
 use mpc_generated::vessel::Vessel;
 use mpc_generated::windy_cart::WindyCart;
@@ -478,6 +478,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, Heating>("heating"),
         of::<f64, MassSpring>("mass_spring"),
         of::<f64, MassSpringExact>("mass_spring_exact"),
+        of::<f64, MassSpringPerHorizon>("mass_spring_per_horizon"),
         of::<f64, MassSpringDamper>("mass_spring_damper"),
         of::<f64, ObstacleUnicycle>("obstacle_unicycle"),
         of::<f64, ParkingUnicycle>("parking_unicycle"),
@@ -485,6 +486,7 @@ fn instances() -> Vec<Box<dyn Instance>> {
         of::<f64, RateLimited>("rate_limited"),
         of::<f64, SoftCircle>("soft_circle"),
         of::<f64, SoftCircleExact>("soft_circle_exact"),
+        of::<f64, SoftCirclePerHorizon>("soft_circle_per_horizon"),
         of::<f64, Unicycle>("unicycle"),
         of::<f64, UnicycleLooped>("unicycle_looped"),
         of::<f64, UnicycleBlocked>("unicycle_blocked"),

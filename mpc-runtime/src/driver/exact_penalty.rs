@@ -100,7 +100,11 @@ where
     /// Slack `v`'s row, the row's coefficient of it (`-1` on an upper side, `1` on a lower),
     /// its limit, and the slack's weight.
     fn soft_row(&self, v: usize) -> (usize, T, T, T) {
-        let r = v - NUC;
+        // The macro gives a pure penalty's slack a row of its own (no `per_horizon`).
+        let r = K::SOFT_SIDES
+            .iter()
+            .find(|(_, rows, slack, shared)| !shared && (*slack..*slack + *rows).contains(&v))
+            .map_or(v - NUC, |(first, _, slack, _)| first + (v - slack));
         let sign = self.qp.a[r][v];
         let limit = if sign < T::ZERO {
             self.qp.uba[r]

@@ -28,10 +28,17 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     const GRADIENT_OPERATIONS: usize;
     /// Arithmetic operations of one objective.
     const OBJECTIVE_OPERATIONS: usize;
-    /// Rows of the hard bounds on states and outputs, after the soft rows (the slacks' rows
-    /// `0..N - NUC`): their linearisation moves with the point, and the SQP's merit weighs
-    /// their violation.
+    /// Rows of the hard bounds on states and outputs, after the soft rows
+    /// ([`Kernels::SOFT_ROWS`]): their linearisation moves with the point, and the SQP's
+    /// merit weighs their violation.
     const HARD_ROWS: usize = 0;
+    /// The soft rows, the QP's first: one per slack unless a side shares one slack among
+    /// its rows ([`Kernels::SOFT_SIDES`]).
+    const SOFT_ROWS: usize = N - NU * NC;
+    /// Where a soft side has one slack for all its rows (`per_horizon`), every soft side's
+    /// first row, rows, first slack variable and whether its rows share that slack; empty
+    /// when each row has its own slack, row `r`'s the variable `NU * NC + r`.
+    const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[];
     /// The slacks of soft bounds declared `soft(w, l2 = 0)`, as runs `(first variable,
     /// count)`: their Hessian entry is zero in the QP, and the driver solves their exact
     /// penalty (see the driver's `exact_penalty` module).

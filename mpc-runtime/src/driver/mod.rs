@@ -169,7 +169,7 @@ where
             return T::ZERO;
         }
         let values = self.qp.rows_times(&self.nominal_point());
-        let first = N - NUC;
+        let first = K::SOFT_ROWS;
         (first..first + K::HARD_ROWS).fold(T::ZERO, |sum, r| {
             let v = values[r];
             sum + (self.qp.lba[r] - v).max(v - self.qp.uba[r]).max(T::ZERO)
@@ -177,11 +177,11 @@ where
     }
 
     /// The QP's point for the moves `ubar`: the moves and the smallest slacks that hold the
-    /// soft rows (their violations).
+    /// soft rows (their violations; a shared slack its rows' worst).
     fn nominal_point(&self) -> [T; N] {
         let mut z = [T::ZERO; N];
         z[..NUC].copy_from_slice(self.ubar.as_flattened());
-        for r in 0..N - NUC {
+        let violation = |z: &[T; N], r: usize| {
             let mut v = T::ZERO;
             for c in 0..NUC {
                 v += self.qp.a[r][c] * z[c];
@@ -191,7 +191,18 @@ where
             } else {
                 self.qp.lba[r] - v
             };
-            z[NUC + r] = s.max(T::ZERO);
+            s.max(T::ZERO)
+        };
+        if K::SOFT_SIDES.is_empty() {
+            for r in 0..N - NUC {
+                z[NUC + r] = violation(&z, r);
+            }
+        }
+        for &(first, rows, slack, shared) in K::SOFT_SIDES {
+            for k in 0..rows {
+                let v = slack + if shared { 0 } else { k };
+                z[v] = z[v].max(violation(&z, first + k));
+            }
         }
         z
     }

@@ -162,7 +162,7 @@ where
     /// The merit's weight `mu` after a QP: at least twice its hard rows' largest multiplier
     /// (doubled past it, so that it settles).
     fn raised_penalty(&self, mu: T, solution: &QpSolution<T, N, M>) -> T {
-        let first = N - NUC;
+        let first = K::SOFT_ROWS;
         let y = (first..first + K::HARD_ROWS).fold(T::ZERO, |m, r| m.max(solution.y_rows[r].abs()));
         if T::from_f64(2.0) * y > mu {
             T::from_f64(4.0) * y

@@ -393,25 +393,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             }
         }
     }
-    // Inputs, per move, and increments.
-    for j in 0..nc {
-        for i in 0..nu {
-            let (w, r) = (d.move_input_weight(j, i), d.input_rate_weight[i]);
-            h[mi(j, i)][mi(j, i)] += 2.0 * w;
-            g[mi(j, i)] -= 2.0 * w * data.input_reference[i];
-            if j == 0 {
-                if !d.input_rate_between_moves {
-                    h[mi(0, i)][mi(0, i)] += 2.0 * r;
-                    g[mi(0, i)] -= 2.0 * r * data.previous_input[i];
-                }
-            } else {
-                h[mi(j, i)][mi(j, i)] += 2.0 * r;
-                h[mi(j - 1, i)][mi(j - 1, i)] += 2.0 * r;
-                h[mi(j, i)][mi(j - 1, i)] -= 2.0 * r;
-                h[mi(j - 1, i)][mi(j, i)] -= 2.0 * r;
-            }
-        }
-    }
+    move_terms(&d, data, &layout, &mut h, &mut g);
     // Dynamics: x_{k+1} - A x_k - B u_k = F(xbar, ubar) - A xbar - B ubar (x_0 fixed).
     for k in 0..np {
         let (a, b) = &jac[k];
@@ -472,9 +454,11 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                 }
             }
             Quantity::State(_) | Quantity::Output(_) => {
-                // A soft side's rows each have a slack; a hard side's rows hold as they are.
+                // A soft side's rows each have a slack (all the same one, `per_horizon`); a
+                // hard side's rows hold as they are.
                 for (upper, limit) in [(false, lo), (true, hi)] {
                     let Some(limit) = limit else { continue };
+                    let side_slack = s;
                     for k in b.stages.first..=b.stages.last {
                         let (ybar, c) = quantity::<M>(b.quantity, &xbar[k], &at[k - 1]);
                         let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
@@ -482,11 +466,15 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                         let mut entries: Vec<(usize, f64)> =
                             (0..ns).map(|i| (xi(k, i), c[i])).collect();
                         if let Some(soft) = b.soft {
-                            entries.push((si(s), if upper { -1.0 } else { 1.0 }));
-                            g[si(s)] += soft.l1;
-                            h[si(s)][si(s)] += 2.0 * soft.l2;
-                            lb[si(s)] = 0.0;
-                            s += 1;
+                            let shared = soft.per_horizon && k > b.stages.first;
+                            let slack = if shared { side_slack } else { s };
+                            entries.push((si(slack), if upper { -1.0 } else { 1.0 }));
+                            if !shared {
+                                g[si(slack)] += soft.l1;
+                                h[si(slack)][si(slack)] += 2.0 * soft.l2;
+                                lb[si(slack)] = 0.0;
+                                s += 1;
+                            }
                         }
                         let r = if upper {
                             row(&entries, f64::NEG_INFINITY, limit - y0)
@@ -516,6 +504,35 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         uba: rows.iter().map(|r| r.2).collect(),
     };
     (qp, layout)
+}
+
+/// The input terms, per move, and the increment terms, into the witness's `h` and `g`.
+fn move_terms(
+    d: &Description,
+    data: &StepData,
+    layout: &Layout,
+    h: &mut [Vec<f64>],
+    g: &mut [f64],
+) {
+    let mi = |j: usize, i: usize| layout.mi(j, i);
+    for j in 0..d.control {
+        for i in 0..d.inputs.len() {
+            let (w, r) = (d.move_input_weight(j, i), d.input_rate_weight[i]);
+            h[mi(j, i)][mi(j, i)] += 2.0 * w;
+            g[mi(j, i)] -= 2.0 * w * data.input_reference[i];
+            if j == 0 {
+                if !d.input_rate_between_moves {
+                    h[mi(0, i)][mi(0, i)] += 2.0 * r;
+                    g[mi(0, i)] -= 2.0 * r * data.previous_input[i];
+                }
+            } else {
+                h[mi(j, i)][mi(j, i)] += 2.0 * r;
+                h[mi(j - 1, i)][mi(j - 1, i)] += 2.0 * r;
+                h[mi(j, i)][mi(j - 1, i)] -= 2.0 * r;
+                h[mi(j - 1, i)][mi(j, i)] -= 2.0 * r;
+            }
+        }
+    }
 }
 
 fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) -> ActiveCounts {
@@ -592,6 +609,8 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let mut x = data.state.clone();
     let mut cost = 0.0;
     let terminal = terminal_weights::<M>(&at_stage(&d, &data.params, np - 1));
+    // Per bound and side, the worst violation over its stages (its term, `per_horizon`).
+    let mut worst = vec![[0.0f64; 2]; d.bounds.len()];
     for k in 1..=np {
         // Stage k - 1's parameters, which make x_k.
         let p = &at_stage(&d, &data.params, k - 1);
@@ -611,17 +630,23 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
         for (left, right, w) in terms {
             cost += w * residual(*left) * residual(*right);
         }
-        for b in d.bounds.iter().filter(|b| b.stages.contains(k)) {
+        for (n, b) in d
+            .bounds
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.stages.contains(k))
+        {
             let Some(soft) = b.soft else { continue };
             let y = value_of::<M>(b.quantity, &x, p);
-            for v in [
+            let sides = [
                 b.lower.value(p).map(|lo| lo - y),
                 b.upper.value(p).map(|hi| y - hi),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                if v > 0.0 {
+            ];
+            for (side, v) in sides.into_iter().enumerate() {
+                let Some(v) = v else { continue };
+                if soft.per_horizon {
+                    worst[n][side] = worst[n][side].max(v);
+                } else if v > 0.0 {
                     cost += soft.l1 * v + soft.l2 * v * v;
                 }
             }
@@ -631,6 +656,14 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             for e in entries(&d, data, j) {
                 cost += M::penalty(j, &x, u, p, e);
             }
+        }
+    }
+    for (b, worst) in d.bounds.iter().zip(&worst) {
+        if let Some(soft) = b.soft.filter(|s| s.per_horizon) {
+            cost += worst
+                .iter()
+                .map(|v| soft.l1 * v + soft.l2 * v * v)
+                .sum::<f64>();
         }
     }
     for j in 0..nc {
@@ -671,18 +704,20 @@ fn qp_at<M: Model>(
             z0[l.xi(k + 1, i)] = x[i];
         }
     }
+    // Each slack at the smallest value its rows allow (a `per_horizon` slack has several).
     for s in 0..l.nslack {
         let v = l.si(s);
-        let Some(r) = qp.a.iter().position(|row| row[v] != 0.0) else {
-            continue;
-        };
-        let value: f64 = (0..n).filter(|j| *j != v).map(|j| qp.a[r][j] * z0[j]).sum();
-        let miss = if qp.uba[r].is_finite() {
-            value - qp.uba[r]
-        } else {
-            qp.lba[r] - value
-        };
-        z0[v] = miss.max(0.0);
+        let mut smallest = 0.0f64;
+        for (i, row) in qp.a.iter().enumerate().filter(|(_, row)| row[v] != 0.0) {
+            let value: f64 = (0..n).filter(|j| *j != v).map(|j| row[j] * z0[j]).sum();
+            let miss = if qp.uba[i].is_finite() {
+                value - qp.uba[i]
+            } else {
+                qp.lba[i] - value
+            };
+            smallest = smallest.max(miss);
+        }
+        z0[v] = smallest;
     }
     (qp, l, solution, z0)
 }

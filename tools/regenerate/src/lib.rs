@@ -65,6 +65,17 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
          spring <= 1.5 soft(50, l2 = 5); }",
     ),
     (
+        "mass_spring",
+        "MassSpringPerHorizon",
+        "constraints { -f_max <= f <= f_max; -v_max <= v <= v_max soft(5, per_horizon); \
+         spring <= 1.5 soft(50, l2 = 5); }",
+    ),
+    (
+        "soft_circle",
+        "SoftCirclePerHorizon",
+        "constraints { -1 <= vx, vy <= 1; r2 <= d2 soft(20, l2 = 0.2, per_horizon); }",
+    ),
+    (
         "soft_circle",
         "SoftCircleExact",
         "constraints { -1 <= vx, vy <= 1; r2 <= d2 soft(20, l2 = 0); }",

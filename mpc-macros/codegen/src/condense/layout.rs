@@ -19,6 +19,8 @@ pub struct SoftSide {
     pub weight: f64,
     /// Its l2 weight (0 for a hard side, and for the pure exact penalty).
     pub l2: f64,
+    /// One slack for all its rows (`per_horizon`), else one per row.
+    pub per_horizon: bool,
     /// The first stage `k` it holds at (stage `k` makes `x_{k+1}`).
     pub first: usize,
     /// The last.
@@ -39,6 +41,20 @@ impl SoftSide {
     /// Its rows: one per stage it holds at.
     pub fn rows(&self) -> usize {
         self.last + 1 - self.first
+    }
+
+    /// Its slacks: one per row, or one (`per_horizon`); none for a hard side.
+    pub fn slacks(&self) -> usize {
+        match (self.weight > 0.0, self.per_horizon) {
+            (false, _) => 0,
+            (true, true) => 1,
+            (true, false) => self.rows(),
+        }
+    }
+
+    /// The slack of its `k`-th row, from its first.
+    pub fn slack_of_row(&self, k: usize) -> usize {
+        if self.per_horizon { 0 } else { k }
     }
 
     /// Whether it holds at stage `k`.
@@ -188,7 +204,9 @@ impl Layout {
             match b.quantity {
                 Quantity::State(_) | Quantity::Output(_) => {
                     let o = observe(b.quantity);
-                    let (weight, l2) = b.soft.map_or((0.0, 0.0), |s| (s.l1, s.l2));
+                    let (weight, l2, per_horizon) = b
+                        .soft
+                        .map_or((0.0, 0.0, false), |s| (s.l1, s.l2, s.per_horizon));
                     let sides = if b.soft.is_some() {
                         &mut soft
                     } else {
@@ -202,6 +220,7 @@ impl Layout {
                                 limit,
                                 weight,
                                 l2,
+                                per_horizon,
                                 first: b.stages.first - 1,
                                 last: b.stages.last - 1,
                             });
@@ -261,9 +280,24 @@ impl Layout {
         self.nuc * (self.nuc + 1) / 2
     }
 
-    /// Slack variables (and soft rows): one per soft side and stage it holds at.
+    /// Slack variables: per soft side one per stage it holds at, or one (`per_horizon`).
     pub fn slacks(&self) -> usize {
+        self.soft.iter().map(SoftSide::slacks).sum()
+    }
+
+    /// The soft sides' rows.
+    pub fn soft_rows(&self) -> usize {
         self.soft.iter().map(SoftSide::rows).sum()
+    }
+
+    /// The first slack variable of soft side `s`, counted from the first slack.
+    pub fn slack_base(&self, s: usize) -> usize {
+        self.soft[..s].iter().map(SoftSide::slacks).sum()
+    }
+
+    /// Whether a soft side has one slack for all its rows.
+    pub fn shares_slacks(&self) -> bool {
+        self.soft.iter().any(|s| s.per_horizon)
     }
 
     /// The rows of the hard bounds on states and outputs.
@@ -271,14 +305,14 @@ impl Layout {
         self.hard.iter().map(SoftSide::rows).sum()
     }
 
-    /// The rows of the bounds on states and outputs: the soft sides' (one per slack), then
-    /// the hard sides', a row per side and stage it holds at.
+    /// The rows of the bounds on states and outputs: the soft sides', then the hard sides',
+    /// a row per side and stage it holds at.
     pub fn predicted_rows(&self) -> usize {
-        self.slacks() + self.hard_rows()
+        self.soft_rows() + self.hard_rows()
     }
 
-    /// The first row of side `s` (in [`Layout::sides`] order), its slack's too for a soft
-    /// side (offset by the moves): its rows are its stages in order.
+    /// The first row of side `s` (in [`Layout::sides`] order): its rows are its stages in
+    /// order.
     pub fn side_base(&self, s: usize) -> usize {
         self.sides().take(s).map(SoftSide::rows).sum()
     }

@@ -190,8 +190,8 @@ fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Resu
         }
     }
     for (s, side) in layout.soft.iter().enumerate() {
-        for k in 0..side.rows() {
-            let v = nuc + layout.side_base(s) + k;
+        for k in 0..side.slacks() {
+            let v = nuc + layout.slack_base(s) + k;
             h[v][v] = 2.0 * side.solver_l2();
         }
     }

@@ -2,7 +2,7 @@
 //! the input and increment terms of the moves, each beside its derivative.
 
 use proc_macro2::TokenStream;
-use quote::quote;
+use quote::{format_ident, quote};
 
 use super::code::{constant, guarded};
 use super::kernels::limit_expr;
@@ -20,13 +20,17 @@ pub(super) struct Costs {
     pub(super) terminal: Option<TokenStream>,
     /// Their derivatives.
     pub(super) terminal_derivative: Option<TokenStream>,
-    /// The input and increment terms of `moves`.
+    /// After the stages: the `per_horizon` soft terms, and the input and increment terms of
+    /// `moves`.
     pub(super) moves: TokenStream,
     /// Their gradient in the moves, into the flat `grad`.
     pub(super) moves_gradient: TokenStream,
     /// Stage `k`'s violation of the hard bounds on states and outputs, at `obs`, added to
     /// `violation` (the SQP's merit weighs it).
     pub(super) hard_violation: TokenStream,
+    /// Before the stages: the worst violation so far of each soft side with one slack for
+    /// all its stages (`per_horizon`), and where (the terms `moves` adds after the stages).
+    pub(super) before: TokenStream,
 }
 
 impl Costs {
@@ -58,7 +62,8 @@ impl Costs {
             layout.track.iter().map(term).unzip();
         let (terminal, terminal_derivative): (TokenStream, TokenStream) =
             layout.terminal.iter().map(term).unzip();
-        for side in &layout.soft {
+        let (mut before, mut per_horizon) = (TokenStream::new(), TokenStream::new());
+        for (s, side) in layout.soft.iter().enumerate() {
             let o = side.observed;
             let Some(limit) = limit_expr(&side.limit) else {
                 continue;
@@ -70,6 +75,28 @@ impl Costs {
             };
             let l2 = side.l2;
             let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
+            if side.per_horizon {
+                // One slack: the worst violation over the stages, its term after them.
+                let worst = format_ident!("worst{}", s);
+                before.extend(quote!(let mut #worst: (T, usize) = (#zero, 0);));
+                stage.extend(holding(
+                    side,
+                    layout.np,
+                    quote! {
+                        let v = #viol;
+                        if v > #worst.0 {
+                            #worst = (v, k);
+                        }
+                    },
+                ));
+                per_horizon.extend(quote!(cost += #w * #worst.0 + #rho * #worst.0 * #worst.0;));
+                stage_derivative.extend(quote! {
+                    if k == #worst.1 && #worst.0 > #zero {
+                        dy[#o] += #sign * (#w + #rho2 * #worst.0);
+                    }
+                });
+                continue;
+            }
             stage.extend(holding(
                 side,
                 layout.np,
@@ -109,7 +136,7 @@ impl Costs {
             ));
         }
         let (nu, nc) = (layout.nu, layout.nc);
-        let mut moves = TokenStream::new();
+        let mut moves = per_horizon;
         let mut moves_gradient = TokenStream::new();
         let scaled = layout.input_weight_scale.iter().any(|s| *s != 1.0);
         for i in 0..nu {
@@ -158,6 +185,7 @@ impl Costs {
             moves,
             moves_gradient,
             hard_violation,
+            before,
         }
     }
 

@@ -42,6 +42,7 @@ impl KernelCode<'_> {
         let hard_rows = self.layout.hard_rows();
         let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
         let exact_penalty = self.exact_penalty();
+        let shared_slacks = self.shared_slacks();
         let factor = self.factor.then(|| {
             quote! {
                 fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
@@ -86,6 +87,7 @@ impl KernelCode<'_> {
                 #exact
                 #hard_rows
                 #exact_penalty
+                #shared_slacks
 
                 #( #methods )*
                 #gauss_newton
@@ -105,12 +107,35 @@ impl KernelCode<'_> {
         let runs: Vec<TokenStream> = (layout.soft.iter().enumerate())
             .filter(|(_, side)| side.l2 == 0.0)
             .map(|(s, side)| {
-                let (first, count) = (nuc + layout.side_base(s), side.rows());
+                let (first, count) = (nuc + layout.slack_base(s), side.slacks());
                 quote!((#first, #count))
             })
             .collect();
         (!runs.is_empty())
             .then(|| quote!(const EXACT_PENALTY: &'static [(usize, usize)] = &[ #( #runs ),* ];))
+    }
+
+    /// Where a side has one slack for all its rows: the soft rows' count and, per soft side,
+    /// its first row, its rows, its first slack variable and whether they share it.
+    fn shared_slacks(&self) -> Option<TokenStream> {
+        let (layout, nuc) = (self.layout, self.x.nuc);
+        if !layout.shares_slacks() {
+            return None;
+        }
+        let rows = layout.soft_rows();
+        let runs = layout.soft.iter().enumerate().map(|(s, side)| {
+            let (first, count, slack, shared) = (
+                layout.side_base(s),
+                side.rows(),
+                nuc + layout.slack_base(s),
+                side.per_horizon,
+            );
+            quote!((#first, #count, #slack, #shared))
+        });
+        Some(quote! {
+            const SOFT_ROWS: usize = #rows;
+            const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[ #( #runs ),* ];
+        })
     }
 
     /// The workspace's fields and their zero values.
@@ -187,14 +212,26 @@ impl KernelCode<'_> {
             let l1 = t(side.weight);
             let l2 = t(2.0 * side.l2);
             let sign = t(if side.upper { -1.0 } else { 1.0 });
-            let (base, rows) = (layout.side_base(s), side.rows());
-            init.extend(quote! {
-                for k in 0..#rows {
-                    let (v, r) = (#nuc + #base + k, #base + k);
+            let (base, rows, slack) = (layout.side_base(s), side.rows(), layout.slack_base(s));
+            init.extend(if side.per_horizon {
+                quote! {
+                    let v = #nuc + #slack;
                     qp.h[v][v] = #l2;
                     qp.g[v] = #l1;
                     qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-                    qp.a[r][v] = #sign;
+                    for k in 0..#rows {
+                        qp.a[#base + k][v] = #sign;
+                    }
+                }
+            } else {
+                quote! {
+                    for k in 0..#rows {
+                        let (v, r) = (#nuc + #slack + k, #base + k);
+                        qp.h[v][v] = #l2;
+                        qp.g[v] = #l1;
+                        qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                        qp.a[r][v] = #sign;
+                    }
                 }
             });
         }
@@ -263,11 +300,12 @@ impl KernelCode<'_> {
         }
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
-        let prologue = pass_prologue();
+        let (prologue, before) = (pass_prologue(), &self.costs.before);
         quote! {
             #[inline(always)]
             fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 #prologue
+                #before
                 for k in 0..#np {
                     #at_stage
                     let u = moves[#stage_move];
@@ -539,10 +577,11 @@ impl KernelCode<'_> {
         );
         let terminal = Costs::at_terminal(&costs.terminal, np);
         let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
-        let prologue = pass_prologue();
+        let (prologue, before) = (pass_prologue(), &self.costs.before);
         quote! {
             fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
                 #prologue
+                #before
                 for k in 0..#np {
                     #at_stage
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
@@ -642,7 +681,7 @@ impl KernelCode<'_> {
             })
             .collect();
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
-        let hard = &self.costs.hard_violation;
+        let (hard, before) = (&self.costs.hard_violation, &self.costs.before);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
         quote! {
             #[inline(always)]
@@ -652,6 +691,7 @@ impl KernelCode<'_> {
                 let uprev = reference.previous_input.to_array();
                 let mut cost = #zero;
                 let mut violation = #zero;
+                #before
                 let mut x = state.to_array();
                 let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {

@@ -185,7 +185,11 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     let bounds = model.bounds.iter().map(|b| {
         let (q, lo, hi) = (quantity(&b.quantity), limit(&b.lower), limit(&b.upper));
         let soft = match b.soft {
-            Some(mpc_runtime::mpc::Soft { l1, l2 }) => quote!(Some(#rt::Soft { l1: #l1, l2: #l2 })),
+            Some(mpc_runtime::mpc::Soft {
+                l1,
+                l2,
+                per_horizon,
+            }) => quote!(Some(#rt::Soft { l1: #l1, l2: #l2, per_horizon: #per_horizon })),
             None => quote!(None),
         };
         let (first, last) = (b.stages.first, b.stages.last);

@@ -146,9 +146,9 @@ fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
             quote!([ #( #r ),* ])
         });
         let runs = layout.soft.iter().enumerate().map(|(s, side)| {
-            let (v, rows) = (nuc + layout.side_base(s), side.rows());
+            let (v, slacks) = (nuc + layout.slack_base(s), side.slacks());
             let d = l_inv[v][v];
-            quote!((#rows, #d))
+            quote!((#slacks, #d))
         });
         quote! {
             /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.

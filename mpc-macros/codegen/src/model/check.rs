@@ -427,18 +427,20 @@ pub(super) fn stages(
     }
 }
 
-/// A soft bound's weights: a positive l1 weight, and an l2 weight at least 0 (by default
-/// [`SOFT_L2_PER_L1`](mpc_runtime::mpc::SOFT_L2_PER_L1) times it).
+/// A soft bound's weights: a positive l1 weight, an l2 weight at least 0 (by default
+/// [`SOFT_L2_PER_L1`](mpc_runtime::mpc::SOFT_L2_PER_L1) times it), and whether one slack
+/// serves all stages (then with a positive l2 weight: the exact penalty's split holds one
+/// row per slack).
 pub(super) fn soft_weights(
     l1: &parse::Number,
-    l2: Option<&parse::Number>,
+    options: &parse::SoftOptions,
     errors: &mut Errors,
 ) -> Option<Soft> {
     if !(l1.value > 0.0 && l1.value.is_finite()) {
         errors.push(l1.span, "a soft bound's weight must be positive");
         return None;
     }
-    let l2 = match l2 {
+    let l2 = match &options.l2 {
         None => l1.value * mpc_runtime::mpc::SOFT_L2_PER_L1,
         Some(v) if v.value >= 0.0 && v.value.is_finite() => v.value,
         Some(v) => {
@@ -449,5 +451,20 @@ pub(super) fn soft_weights(
             return None;
         }
     };
-    Some(Soft { l1: l1.value, l2 })
+    if let Some(word) = &options.per_horizon
+        && l2 == 0.0
+    {
+        errors.push(
+            word.span(),
+            "`per_horizon` takes a positive l2 weight: the exact penalty of one slack over \
+             many stages is not supported; give `l2 = ..` a small positive value or drop \
+             `per_horizon`",
+        );
+        return None;
+    }
+    Some(Soft {
+        l1: l1.value,
+        l2,
+        per_horizon: options.per_horizon.is_some(),
+    })
 }

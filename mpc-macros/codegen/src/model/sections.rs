@@ -547,7 +547,7 @@ impl Model {
         let soft = c
             .soft
             .as_ref()
-            .and_then(|(_, w, l2)| check::soft_weights(w, l2.as_ref(), errors));
+            .and_then(|(_, w, options)| check::soft_weights(w, options, errors));
         let between_moves = c
             .scope
             .as_ref()

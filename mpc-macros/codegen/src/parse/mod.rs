@@ -36,7 +36,8 @@
 //!             | "[" row { "," row } "]"      (a full symmetric matrix, row by row)
 //! row         = "[" number { "," number } "]"
 //! constraint  = operands { "<=" operands } [ scope ] [ stages ]
-//!               [ "soft" "(" number [ "," "l2" "=" number ] ")" | "hard" ] ";"
+//!               [ "soft" "(" number [ "," "l2" "=" number ] [ "," "per_horizon" ] ")"
+//!               | "hard" ] ";"
 //! stages      = "stages" int ( ".." [ int ] | "..=" int ) | "terminal"
 //!                           (the predicted states a bound on states or outputs holds at,
 //!                           as a Rust range; `terminal` is x_Np alone)
@@ -188,9 +189,9 @@ pub enum Operand {
 pub struct Constraint {
     /// The operand lists between `<=`.
     pub chain: Vec<Vec<Operand>>,
-    /// `soft(w)` or `soft(w, l2 = v)`: the `soft` keyword, the l1 weight and the l2 weight
-    /// where given.
-    pub soft: Option<(Ident, Number, Option<Number>)>,
+    /// `soft(w)`, `soft(w, l2 = v)`, `soft(w, per_horizon)`: the `soft` keyword, the l1
+    /// weight and the options.
+    pub soft: Option<(Ident, Number, SoftOptions)>,
     /// `hard`: the keyword (a state or output bound held in the prediction as a QP row).
     pub hard: Option<Ident>,
     /// `between moves` (increment bounds only): the words, as written.
@@ -199,6 +200,15 @@ pub struct Constraint {
     pub stages: Option<StageScope>,
     /// Where the constraint starts.
     pub span: Span,
+}
+
+/// The options of `soft(w, ..)`, as written.
+#[derive(Clone, Debug, Default)]
+pub struct SoftOptions {
+    /// `l2 = v`: the slacks' l2 weight.
+    pub l2: Option<Number>,
+    /// `per_horizon`: one slack per side for all stages.
+    pub per_horizon: Option<Ident>,
 }
 
 /// The predicted states a bound holds at, as written.
@@ -669,31 +679,27 @@ const BOUND_TAIL: &str = "expected `;`, or before it `between moves` (increments
      or `terminal` (the predicted states x_a..x_(b-1) or x_Np; by default every one, x_1..x_Np), \
      then `soft(w)` or `hard` (states and outputs)";
 
-/// After `soft(w`: `, l2 = v` if there, then the end.
-fn parse_soft_options(content: ParseStream) -> syn::Result<Option<Number>> {
+/// After `soft(w`: `, l2 = v` and `, per_horizon` if there, then the end.
+fn parse_soft_options(content: ParseStream) -> syn::Result<SoftOptions> {
     const SOFT: &str = "`soft` takes the l1 weight of a slack per side and stage, `soft(w)` \
-                        (its l2 weight 0.01 w), and optionally its l2 weight, `soft(w, l2 = 0)` \
-                        (0: the exact penalty)";
-    if content.is_empty() {
-        return Ok(None);
+                        (its l2 weight 0.01 w), then optionally its l2 weight, `l2 = 0` the \
+                        exact penalty, and `per_horizon`, one slack per side for all stages: \
+                        `soft(w, l2 = 0, per_horizon)`";
+    let error = |e: syn::Error| syn::Error::new(e.span(), SOFT);
+    let mut options = SoftOptions::default();
+    while !content.is_empty() {
+        content.parse::<Token![,]>().map_err(error)?;
+        let name: Ident = content.parse().map_err(error)?;
+        if name == "l2" && options.l2.is_none() {
+            content.parse::<Token![=]>().map_err(error)?;
+            options.l2 = Some(parse_number(content)?);
+        } else if name == "per_horizon" && options.per_horizon.is_none() {
+            options.per_horizon = Some(name);
+        } else {
+            return Err(syn::Error::new(name.span(), SOFT));
+        }
     }
-    content
-        .parse::<Token![,]>()
-        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
-    let name: Ident = content
-        .parse()
-        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
-    if name != "l2" {
-        return Err(syn::Error::new(name.span(), SOFT));
-    }
-    content
-        .parse::<Token![=]>()
-        .map_err(|e| syn::Error::new(e.span(), SOFT))?;
-    let l2 = parse_number(content)?;
-    if !content.is_empty() {
-        return Err(content.error(SOFT));
-    }
-    Ok(Some(l2))
+    Ok(options)
 }
 
 /// `stages a..b`, `stages a..=b`, `stages a..` or `terminal`, if there.
@@ -811,8 +817,8 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
             let content;
             parenthesized!(content in input);
             let w = parse_number(&content)?;
-            let l2 = parse_soft_options(&content)?;
-            soft = Some((kw, w, l2));
+            let options = parse_soft_options(&content)?;
+            soft = Some((kw, w, options));
         } else {
             return Err(syn::Error::new(kw.span(), BOUND_TAIL));
         }
