@@ -132,23 +132,33 @@ pub(crate) fn assert_infeasible_share(t: &Verdicts) {
     );
 }
 
-/// The cart anywhere near the walls, at speeds up to beyond what the force can turn within
-/// a stage, aiming at targets beyond the walls at times.
-fn fenced_cart_cases() -> impl Strategy<Value = Case> {
+/// A cart on a track of 20 stages and `moves` moves, its state in the box `(lo, hi)`,
+/// tracking a target within `reach`, its previous force anywhere in the limits.
+pub(crate) fn cart_cases(
+    (lo, hi): ([f64; 2], [f64; 2]),
+    reach: f64,
+    moves: usize,
+) -> impl Strategy<Value = Case> {
     (
-        in_box(vec![-1.0, -1.1], vec![1.0, 1.1]),
-        reference_rows(20, vec![-1.3], vec![1.3]),
+        in_box(lo.to_vec(), hi.to_vec()),
+        reference_rows(20, vec![-reach], vec![reach]),
         -2.0..2.0f64,
     )
-        .prop_map(|(state, track, uprev)| Case {
+        .prop_map(move |(state, track, uprev)| Case {
             state,
             track,
             input_reference: vec![0.0],
             previous_input: vec![uprev],
             params: vec![],
-            start_moves: vec![vec![uprev]; 5],
+            start_moves: vec![vec![uprev]; moves],
             arrays: vec![],
         })
+}
+
+/// The cart anywhere near the walls, at speeds up to beyond what the force can turn within
+/// a stage, aiming at targets beyond the walls at times.
+fn fenced_cart_cases() -> impl Strategy<Value = Case> {
+    cart_cases(([-1.0, -1.1], [1.0, 1.1]), 1.3, 5)
 }
 
 #[test]

@@ -9,9 +9,9 @@ use mpc_runtime::mpc::{Model, Quantity, Stages};
 use mpc_runtime::reference::mpc::discrete_step;
 use proptest::prelude::*;
 
-use crate::controllers::{Case, in_box, reference_rows};
+use crate::controllers::Case;
 use crate::hard::{
-    Feature, Verdicts, assert_infeasible_share, fenced_unicycle_cases, verdicts_agree,
+    Feature, Verdicts, assert_infeasible_share, cart_cases, fenced_unicycle_cases, verdicts_agree,
 };
 
 /// The states `x_1 ..= x_Np` that `moves` (one per move, flat) make from the case's state.
@@ -76,20 +76,7 @@ fn the_spec_says_the_stages_each_bound_holds_at() {
 /// The cart from 1 m before the dock to 1.5 m past it (and the wall at 0.8 m), at up to 1 m/s,
 /// tracking targets up to 2 m away (beyond the wall at times).
 fn docking_cart_cases() -> impl Strategy<Value = Case> {
-    (
-        in_box(vec![-1.0, -1.0], vec![1.5, 1.0]),
-        reference_rows(20, vec![-2.0], vec![2.0]),
-        -2.0..2.0f64,
-    )
-        .prop_map(|(state, track, uprev)| Case {
-            state,
-            track,
-            input_reference: vec![0.0],
-            previous_input: vec![uprev],
-            params: vec![],
-            start_moves: vec![vec![uprev]; 7],
-            arrays: vec![],
-        })
+    cart_cases(([-1.0, -1.0], [1.5, 1.0]), 2.0, 7)
 }
 
 fn docking_features() -> [(&'static str, Binds); 4] {

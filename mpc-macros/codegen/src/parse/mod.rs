@@ -804,6 +804,16 @@ fn parse_constraint(input: ParseStream) -> syn::Result<Constraint> {
             input.parse::<Token![<=]>()?;
             continue;
         }
+        if input.peek(Token![>=])
+            || input.peek(Token![==])
+            || input.peek(Token![<])
+            || input.peek(Token![>])
+        {
+            return Err(input.error(
+                "bounds are written with `<=` only: `lo <= q <= hi`, `lo <= q` (for `q >= lo`) \
+                 or `q <= hi`",
+            ));
+        }
         break;
     }
     let scope = parse_scope(input)?;
