@@ -4515,19 +4515,19 @@ const _: () = {
             qp.a[44][0] = T::constant(0.05309198936999694);
             qp.a[44][1] = T::constant(0.05102273167419235);
             qp.a[44][2] = T::constant(0.35454103403574194);
-            let v = 3usize + 0usize;
-            qp.h[v][v] = T::constant(0.1);
-            qp.g[v] = T::constant(5.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
             for k in 0..15usize {
-                qp.a[0usize + k][v] = T::constant(1.0);
+                let (v, r) = (3usize + 0usize, 0usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
             }
-            let v = 3usize + 1usize;
-            qp.h[v][v] = T::constant(0.1);
-            qp.g[v] = T::constant(5.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
             for k in 0..15usize {
-                qp.a[15usize + k][v] = T::constant(-1.0);
+                let (v, r) = (3usize + 1usize, 15usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
             }
             for k in 0..15usize {
                 let (v, r) = (3usize + 2usize + k, 30usize + k);

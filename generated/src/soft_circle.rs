@@ -1666,12 +1666,12 @@ const _: () = {
             qp.a[0][5] = T::constant(0.0);
             qp.a[1][4] = T::constant(0.0);
             qp.a[1][5] = T::constant(0.0);
-            let v = 6usize + 0usize;
-            qp.h[v][v] = T::constant(0.4);
-            qp.g[v] = T::constant(20.0);
-            qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
             for k in 0..12usize {
-                qp.a[0usize + k][v] = T::constant(1.0);
+                let (v, r) = (6usize + 0usize, 0usize + k);
+                qp.h[v][v] = T::constant(0.4);
+                qp.g[v] = T::constant(20.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
             }
         }
         fn check(

@@ -100,7 +100,8 @@ where
     /// Slack `v`'s row, the row's coefficient of it (`-1` on an upper side, `1` on a lower),
     /// its limit, and the slack's weight.
     fn soft_row(&self, v: usize) -> (usize, T, T, T) {
-        // The macro gives a pure penalty's slack a row of its own (no `per_horizon`).
+        // The macro gives a pure penalty's slack a row of its own (no `per_horizon`), so
+        // its run is found.
         let r = K::SOFT_SIDES
             .iter()
             .find(|(_, rows, slack, shared)| !shared && (*slack..*slack + *rows).contains(&v))

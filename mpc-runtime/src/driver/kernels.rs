@@ -35,10 +35,10 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// The soft rows, the QP's first: one per slack unless a side shares one slack among
     /// its rows ([`Kernels::SOFT_SIDES`]).
     const SOFT_ROWS: usize = N - NU * NC;
-    /// Where a soft side has one slack for all its rows (`per_horizon`), every soft side's
-    /// first row, rows, first slack variable and whether its rows share that slack; empty
-    /// when each row has its own slack, row `r`'s the variable `NU * NC + r`.
-    const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[];
+    /// The soft rows and their slacks, as runs of a first row, its count, the first slack
+    /// variable and whether the rows share it (`per_horizon`): by default one run, each row
+    /// `r` with its own slack, the variable `NU * NC + r`; per soft side where one shares.
+    const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[(0, N - NU * NC, NU * NC, false)];
     /// The slacks of soft bounds declared `soft(w, l2 = 0)`, as runs `(first variable,
     /// count)`: their Hessian entry is zero in the QP, and the driver solves their exact
     /// penalty (see the driver's `exact_penalty` module).

@@ -193,15 +193,14 @@ where
             };
             s.max(T::ZERO)
         };
-        if K::SOFT_SIDES.is_empty() {
-            for r in 0..N - NUC {
-                z[NUC + r] = violation(&z, r);
-            }
-        }
         for &(first, rows, slack, shared) in K::SOFT_SIDES {
             for k in 0..rows {
-                let v = slack + if shared { 0 } else { k };
-                z[v] = z[v].max(violation(&z, first + k));
+                let s = violation(&z, first + k);
+                if shared {
+                    z[slack] = z[slack].max(s);
+                } else {
+                    z[slack + k] = s;
+                }
             }
         }
         z

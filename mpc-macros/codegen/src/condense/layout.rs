@@ -52,11 +52,6 @@ impl SoftSide {
         }
     }
 
-    /// The slack of its `k`-th row, from its first.
-    pub fn slack_of_row(&self, k: usize) -> usize {
-        if self.per_horizon { 0 } else { k }
-    }
-
     /// Whether it holds at stage `k`.
     pub fn holds_at(&self, k: usize) -> bool {
         self.first <= k && k <= self.last

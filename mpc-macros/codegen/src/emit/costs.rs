@@ -65,13 +65,8 @@ impl Costs {
         let (mut before, mut per_horizon) = (TokenStream::new(), TokenStream::new());
         for (s, side) in layout.soft.iter().enumerate() {
             let o = side.observed;
-            let Some(limit) = limit_expr(&side.limit) else {
+            let Some((viol, sign)) = violation(side) else {
                 continue;
-            };
-            let (viol, sign) = if side.upper {
-                (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
-            } else {
-                (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
             };
             let l2 = side.l2;
             let (w, rho, rho2) = (t(side.weight), t(l2), t(2.0 * l2));
@@ -120,14 +115,8 @@ impl Costs {
         }
         let mut hard_violation = TokenStream::new();
         for side in &layout.hard {
-            let o = side.observed;
-            let Some(limit) = limit_expr(&side.limit) else {
+            let Some((viol, _)) = violation(side) else {
                 continue;
-            };
-            let viol = if side.upper {
-                quote!(obs[#o] - #limit)
-            } else {
-                quote!(#limit - obs[#o])
             };
             hard_violation.extend(holding(
                 side,
@@ -194,6 +183,18 @@ impl Costs {
         let last = np - 1;
         code.as_ref().map(|c| quote!(if k == #last { #c }))
     }
+}
+
+/// How far the observed value lies beyond `side`'s limit (negative inside), and the sign of
+/// its derivative in that value; none for a side without a limit.
+fn violation(side: &SoftSide) -> Option<(TokenStream, TokenStream)> {
+    let (o, limit) = (side.observed, limit_expr(&side.limit)?);
+    let real = quote!(::mpc_runtime::Real);
+    Some(if side.upper {
+        (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
+    } else {
+        (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
+    })
 }
 
 /// `code` at the stages `k` of `0..np` where `side` holds.

@@ -213,25 +213,19 @@ impl KernelCode<'_> {
             let l2 = t(2.0 * side.l2);
             let sign = t(if side.upper { -1.0 } else { 1.0 });
             let (base, rows, slack) = (layout.side_base(s), side.rows(), layout.slack_base(s));
-            init.extend(if side.per_horizon {
-                quote! {
-                    let v = #nuc + #slack;
+            // Row `k`'s slack: its own, or the side's one (`per_horizon`).
+            let v = if side.per_horizon {
+                quote!(#nuc + #slack)
+            } else {
+                quote!(#nuc + #slack + k)
+            };
+            init.extend(quote! {
+                for k in 0..#rows {
+                    let (v, r) = (#v, #base + k);
                     qp.h[v][v] = #l2;
                     qp.g[v] = #l1;
                     qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-                    for k in 0..#rows {
-                        qp.a[#base + k][v] = #sign;
-                    }
-                }
-            } else {
-                quote! {
-                    for k in 0..#rows {
-                        let (v, r) = (#nuc + #slack + k, #base + k);
-                        qp.h[v][v] = #l2;
-                        qp.g[v] = #l1;
-                        qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
-                        qp.a[r][v] = #sign;
-                    }
+                    qp.a[r][v] = #sign;
                 }
             });
         }
