@@ -366,10 +366,11 @@ const _: () = {
             let t20: S = t2 + u[0] * S::constant(0.05);
             [t16, t18, t20]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
         ) -> [S; 0usize] {
             []
@@ -394,10 +395,11 @@ const _: () = {
             let t79: S = S::constant(0.05) * (t4 * -t8);
             ([t16, t18, t20], [t50, t51, t79, t50])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -409,6 +411,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 1usize],
             p: &[S; 4usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -494,10 +497,16 @@ const _: () = {
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&AsrReplanner::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&AsrReplanner::outputs(&x, &p));
+            y.copy_from_slice(&AsrReplanner::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -594,7 +603,7 @@ const _: () = {
                 let (next, jac) = AsrReplanner::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+                let (obs, obs_jac) = AsrReplanner::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1254,7 +1263,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrReplanner::observe(&next, &p);
+                let (obs, obs_jac) = AsrReplanner::observe(&next, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1395,7 +1404,7 @@ const _: () = {
             for k in 0..15usize {
                 x = AsrReplanner::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
-                let obs = AsrReplanner::observed(&x, &p);
+                let obs = AsrReplanner::observed(&x, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

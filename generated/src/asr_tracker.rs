@@ -634,10 +634,11 @@ const _: () = {
                         + (t539 + S::constant(2.0) * (t565 + t591)));
             [t623, t629, t635, t641, t647]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> [S; 1usize] {
             let t2: S = x[2];
@@ -2507,10 +2508,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> ([S; 5usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -2524,6 +2526,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> [S; 5usize] {
             let t0: S = x[0];
@@ -2687,10 +2690,16 @@ const _: () = {
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&AsrTracker::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&AsrTracker::outputs(&x, &p));
+            y.copy_from_slice(&AsrTracker::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2816,7 +2825,7 @@ const _: () = {
                 let (next, jac) = AsrTracker::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTracker::observe(&next, &p);
+                let (obs, obs_jac) = AsrTracker::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3808,7 +3817,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTracker::observe(&next, &p);
+                let (obs, obs_jac) = AsrTracker::observe(&next, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -4140,7 +4149,7 @@ const _: () = {
             for k in 0..20usize {
                 x = AsrTracker::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
-                let obs = AsrTracker::observed(&x, &p);
+                let obs = AsrTracker::observed(&x, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -5071,10 +5080,11 @@ const _: () = {
                         + (t539 + S::constant(2.0) * (t565 + t591)));
             [t623, t629, t635, t641, t647]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> [S; 1usize] {
             let t2: S = x[2];
@@ -6944,10 +6954,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> ([S; 5usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -6961,6 +6972,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 1usize],
         ) -> [S; 5usize] {
             let t0: S = x[0];
@@ -7124,10 +7136,16 @@ const _: () = {
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&AsrTrackerUnrolled::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&AsrTrackerUnrolled::outputs(&x, &p));
+            y.copy_from_slice(&AsrTrackerUnrolled::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -7266,7 +7284,7 @@ const _: () = {
                 let (next, jac) = AsrTrackerUnrolled::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTrackerUnrolled::observe(&next, &p);
+                let (obs, obs_jac) = AsrTrackerUnrolled::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -10618,7 +10636,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTrackerUnrolled::observe(&next, &p);
+                let (obs, obs_jac) = AsrTrackerUnrolled::observe(
+                    &next,
+                    &moves[k.min(1)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -10950,7 +10972,7 @@ const _: () = {
             for k in 0..20usize {
                 x = AsrTrackerUnrolled::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
-                let obs = AsrTrackerUnrolled::observed(&x, &p);
+                let obs = AsrTrackerUnrolled::observed(&x, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -605,10 +605,11 @@ const _: () = {
                         + (t576 + S::constant(2.0) * (t604 + t632)));
             [t666, t672, t678, t684, t690]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 4usize],
         ) -> [S; 0usize] {
             []
@@ -2518,10 +2519,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 5 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 4usize],
         ) -> ([S; 5usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -2535,6 +2537,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 5usize],
+            u: &[S; 4usize],
             p: &[S; 4usize],
         ) -> [S; 5usize] {
             let t0: S = x[0];
@@ -2684,10 +2687,16 @@ const _: () = {
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&AsrTrackerRti::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&AsrTrackerRti::outputs(&x, &p));
+            y.copy_from_slice(&AsrTrackerRti::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2803,7 +2812,7 @@ const _: () = {
                 let (next, jac) = AsrTrackerRti::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
+                let (obs, obs_jac) = AsrTrackerRti::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3755,7 +3764,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTrackerRti::observe(&next, &p);
+                let (obs, obs_jac) = AsrTrackerRti::observe(&next, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -4087,7 +4096,7 @@ const _: () = {
             for k in 0..20usize {
                 x = AsrTrackerRti::step(&x, &moves[k.min(1)], &p);
                 states[k] = x;
-                let obs = AsrTrackerRti::observed(&x, &p);
+                let obs = AsrTrackerRti::observed(&x, &moves[k.min(1)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

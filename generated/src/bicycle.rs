@@ -265,10 +265,11 @@ const _: () = {
             let t141: S = t79 + t80;
             [t128, t134, t140, t141]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -467,10 +468,11 @@ const _: () = {
                 [t182, t269, t183, t275, t276, t382, t480, t388, t486, t394, t492],
             )
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -483,6 +485,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -587,10 +590,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Bicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Bicycle::outputs(&x, &p));
+            y.copy_from_slice(&Bicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -678,7 +687,7 @@ const _: () = {
                 let (next, jac) = Bicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Bicycle::observe(&next, &p);
+                let (obs, obs_jac) = Bicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1913,7 +1922,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Bicycle::observe(&next, &p);
+                let (obs, obs_jac) = Bicycle::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2109,7 +2118,7 @@ const _: () = {
             for k in 0..15usize {
                 x = Bicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = Bicycle::observed(&x, &p);
+                let obs = Bicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -258,10 +258,11 @@ const _: () = {
                                 * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
             [t111, t117, t123, t129]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -468,10 +469,11 @@ const _: () = {
                 [t248, t357, t253, t362, t258, t367, t263, t373, t446, t451, t455, t460],
             )
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -484,6 +486,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -564,10 +567,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Cartpole::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Cartpole::outputs(&x, &p));
+            y.copy_from_slice(&Cartpole::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -652,7 +661,7 @@ const _: () = {
                 let (next, jac) = Cartpole::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Cartpole::observe(&next, &p);
+                let (obs, obs_jac) = Cartpole::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1300,7 +1309,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Cartpole::observe(&next, &p);
+                let (obs, obs_jac) = Cartpole::observe(&next, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1570,7 +1579,7 @@ const _: () = {
             for k in 0..30usize {
                 x = Cartpole::step(&x, &moves[k.min(4)], &p);
                 states[k] = x;
-                let obs = Cartpole::observed(&x, &p);
+                let obs = Cartpole::observed(&x, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

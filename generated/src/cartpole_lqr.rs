@@ -220,10 +220,11 @@ const _: () = {
                 + t4 * S::constant(-0.1009016790705056);
             [t28, t37, t45, t52]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -254,10 +255,11 @@ const _: () = {
                 + t4 * S::constant(-0.1009016790705056);
             ([t28, t37, t45, t52], [])
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -270,6 +272,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -359,10 +362,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&CartpoleLqr::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&CartpoleLqr::outputs(&x, &p));
+            y.copy_from_slice(&CartpoleLqr::outputs(&x, &u, &p));
         }
         fn derivative_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -861,7 +870,7 @@ const _: () = {
             for k in 0..20usize {
                 let u = moves[k.min(19)];
                 let next = CartpoleLqr::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = CartpoleLqr::observe(&next, &p);
+                let (obs, obs_jac) = CartpoleLqr::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2550,7 +2559,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = CartpoleLqr::observe(&next, &p);
+                let (obs, obs_jac) = CartpoleLqr::observe(&next, &moves[k.min(19)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 cost
@@ -2830,7 +2839,7 @@ const _: () = {
             for k in 0..20usize {
                 x = CartpoleLqr::step(&x, &moves[k.min(19)], &p);
                 states[k] = x;
-                let obs = CartpoleLqr::observed(&x, &p);
+                let obs = CartpoleLqr::observed(&x, &moves[k.min(19)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 cost

@@ -407,10 +407,11 @@ const _: () = {
                         + (t257 + S::constant(2.0) * (t300 + t343)));
             [t392, t398, t404, t410]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -1558,10 +1559,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -1574,6 +1576,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 4usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -1711,10 +1714,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Cstr::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Cstr::outputs(&x, &p));
+            y.copy_from_slice(&Cstr::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -1860,7 +1869,7 @@ const _: () = {
                 let (next, jac) = Cstr::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Cstr::observe(&next, &p);
+                let (obs, obs_jac) = Cstr::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -8880,7 +8889,7 @@ const _: () = {
             for k in 0..20usize {
                 let (next, jac) = Cstr::linearize(&self.xbar[k], &moves[k.min(19)], &p);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Cstr::observe(&next, &p);
+                let (obs, obs_jac) = Cstr::observe(&next, &moves[k.min(19)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 let v = T::constant(0.1) - obs[1usize];
@@ -9144,7 +9153,7 @@ const _: () = {
             for k in 0..20usize {
                 x = Cstr::step(&x, &moves[k.min(19)], &p);
                 states[k] = x;
-                let obs = Cstr::observed(&x, &p);
+                let obs = Cstr::observed(&x, &moves[k.min(19)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(1.0) * e * e;
                 let v = T::constant(0.1) - obs[1usize];

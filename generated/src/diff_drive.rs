@@ -241,10 +241,11 @@ const _: () = {
             let t101: S = t61 + t62;
             [t94, t100, t101]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -359,10 +360,11 @@ const _: () = {
                             + S::constant(2.0) * (t283 + t283)));
             ([t94, t100, t101], [t138, t139, t227, t304, t233, t310])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -374,6 +376,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -492,10 +495,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&DiffDrive::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&DiffDrive::outputs(&x, &p));
+            y.copy_from_slice(&DiffDrive::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -589,7 +598,7 @@ const _: () = {
                 let (next, jac) = DiffDrive::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+                let (obs, obs_jac) = DiffDrive::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1735,7 +1744,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DiffDrive::observe(&next, &p);
+                let (obs, obs_jac) = DiffDrive::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1898,7 +1907,7 @@ const _: () = {
             for k in 0..20usize {
                 x = DiffDrive::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = DiffDrive::observed(&x, &p);
+                let obs = DiffDrive::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -197,10 +197,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             [t10, t12]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -219,10 +220,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             ([t10, t12], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -233,6 +235,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -337,10 +340,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&DockingCart::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&DockingCart::outputs(&x, &p));
+            y.copy_from_slice(&DockingCart::outputs(&x, &u, &p));
         }
         fn derivative_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -784,7 +793,7 @@ const _: () = {
                     0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
                 ][k]];
                 let next = DockingCart::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = DockingCart::observe(&next, &p);
+                let (obs, obs_jac) = DockingCart::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1191,7 +1200,13 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DockingCart::observe(&next, &p);
+                let (obs, obs_jac) = DockingCart::observe(
+                    &next,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 if k <= 9 {
@@ -1337,7 +1352,13 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = DockingCart::observed(&x, &p);
+                let obs = DockingCart::observed(
+                    &x,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 if k <= 9 {
@@ -1879,10 +1900,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             [t10, t12]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -1901,10 +1923,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             ([t10, t12], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -1915,6 +1938,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -2019,10 +2043,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&DockingCartLooped::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&DockingCartLooped::outputs(&x, &p));
+            y.copy_from_slice(&DockingCartLooped::outputs(&x, &u, &p));
         }
         fn derivative_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -2468,7 +2498,7 @@ const _: () = {
                     0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
                 ][k]];
                 let next = DockingCartLooped::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = DockingCartLooped::observe(&next, &p);
+                let (obs, obs_jac) = DockingCartLooped::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2878,7 +2908,13 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DockingCartLooped::observe(&next, &p);
+                let (obs, obs_jac) = DockingCartLooped::observe(
+                    &next,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 if k <= 9 {
@@ -3024,7 +3060,13 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = DockingCartLooped::observed(&x, &p);
+                let obs = DockingCartLooped::observed(
+                    &x,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 if k <= 9 {

@@ -199,10 +199,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             [t10, t12]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -221,10 +222,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             ([t10, t12], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -235,6 +237,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -309,10 +312,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&DoubleIntegrator::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&DoubleIntegrator::outputs(&x, &p));
+            y.copy_from_slice(&DoubleIntegrator::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -414,7 +423,7 @@ const _: () = {
             for k in 0..20usize {
                 let u = moves[k.min(3)];
                 let next = DoubleIntegrator::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
+                let (obs, obs_jac) = DoubleIntegrator::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -648,7 +657,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DoubleIntegrator::observe(&next, &p);
+                let (obs, obs_jac) = DoubleIntegrator::observe(
+                    &next,
+                    &moves[k.min(3)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -773,7 +786,7 @@ const _: () = {
             for k in 0..20usize {
                 x = DoubleIntegrator::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
-                let obs = DoubleIntegrator::observed(&x, &p);
+                let obs = DoubleIntegrator::observed(&x, &moves[k.min(3)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -261,10 +261,11 @@ const _: () = {
             let t110: S = t64 + t65;
             [t103, t109, t110]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 4usize],
         ) -> [S; 1usize] {
             let t2: S = x[2];
@@ -371,10 +372,11 @@ const _: () = {
             let t270: S = t231 + t231;
             ([t103, t109, t110], [t158, t164, t198, t263, t204, t269, t270])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 4usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -386,6 +388,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 4usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -484,10 +487,16 @@ const _: () = {
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&DriftingUnicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&DriftingUnicycle::outputs(&x, &p));
+            y.copy_from_slice(&DriftingUnicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -683,7 +692,7 @@ const _: () = {
                 let (next, jac) = DriftingUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DriftingUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = DriftingUnicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1535,7 +1544,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = DriftingUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = DriftingUnicycle::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1701,7 +1714,7 @@ const _: () = {
                 let p = params.at(k);
                 x = DriftingUnicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = DriftingUnicycle::observed(&x, &p);
+                let obs = DriftingUnicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -377,10 +377,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -469,10 +470,11 @@ const _: () = {
                             + S::constant(2.0) * (t221 + t221)));
             ([t86, t92, t93], [t145, t146, t180, t240, t186, t246])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -483,6 +485,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -576,10 +579,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&EconomicUnicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&EconomicUnicycle::outputs(&x, &p));
+            y.copy_from_slice(&EconomicUnicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -696,7 +705,7 @@ const _: () = {
                 let (next, jac) = EconomicUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1873,7 +1882,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycle::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2087,7 +2100,11 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = EconomicUnicycle::observed(&x, &p);
+                let obs = EconomicUnicycle::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2757,10 +2774,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -2849,10 +2867,11 @@ const _: () = {
                             + S::constant(2.0) * (t221 + t221)));
             ([t86, t92, t93], [t145, t146, t180, t240, t186, t246])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -2863,6 +2882,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -2956,10 +2976,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&EconomicUnicycleLooped::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&EconomicUnicycleLooped::outputs(&x, &p));
+            y.copy_from_slice(&EconomicUnicycleLooped::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -3083,7 +3109,7 @@ const _: () = {
                 );
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycleLooped::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3866,7 +3892,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycleLooped::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -4080,7 +4110,11 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = EconomicUnicycleLooped::observed(&x, &p);
+                let obs = EconomicUnicycleLooped::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -4745,10 +4779,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -4911,10 +4946,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -4925,6 +4961,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -5021,10 +5058,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&EconomicUnicycleSqp::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&EconomicUnicycleSqp::outputs(&x, &p));
+            y.copy_from_slice(&EconomicUnicycleSqp::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -5142,7 +5185,7 @@ const _: () = {
                 let (next, jac) = EconomicUnicycleSqp::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycleSqp::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycleSqp::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -6990,7 +7033,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = EconomicUnicycleSqp::observe(&next, &p);
+                let (obs, obs_jac) = EconomicUnicycleSqp::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -7204,7 +7251,11 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = EconomicUnicycleSqp::observed(&x, &p);
+                let obs = EconomicUnicycleSqp::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -197,10 +197,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             [t10, t12]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -219,10 +220,11 @@ const _: () = {
             let t12: S = t1 + t2 * S::constant(0.1);
             ([t10, t12], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -233,6 +235,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -313,10 +316,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&FencedCart::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&FencedCart::outputs(&x, &p));
+            y.copy_from_slice(&FencedCart::outputs(&x, &u, &p));
         }
         fn derivative_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -840,7 +849,7 @@ const _: () = {
             for k in 0..20usize {
                 let u = moves[k.min(4)];
                 let next = FencedCart::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = FencedCart::observe(&next, &p);
+                let (obs, obs_jac) = FencedCart::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1267,7 +1276,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = FencedCart::observe(&next, &p);
+                let (obs, obs_jac) = FencedCart::observe(&next, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
@@ -1379,7 +1388,7 @@ const _: () = {
             for k in 0..20usize {
                 x = FencedCart::step(&x, &moves[k.min(4)], &p);
                 states[k] = x;
-                let obs = FencedCart::observed(&x, &p);
+                let obs = FencedCart::observed(&x, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 violation

@@ -237,10 +237,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 1usize] {
             let t0: S = x[0];
@@ -332,10 +333,11 @@ const _: () = {
                             + S::constant(2.0) * (t209 + t209)));
             ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -349,6 +351,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -440,10 +443,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&FencedUnicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&FencedUnicycle::outputs(&x, &p));
+            y.copy_from_slice(&FencedUnicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -535,7 +544,7 @@ const _: () = {
                 let (next, jac) = FencedUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = FencedUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = FencedUnicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1507,7 +1516,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = FencedUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = FencedUnicycle::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1652,7 +1665,7 @@ const _: () = {
             for k in 0..15usize {
                 x = FencedUnicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = FencedUnicycle::observed(&x, &p);
+                let obs = FencedUnicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2148,10 +2161,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 1usize] {
             let t0: S = x[0];
@@ -2243,10 +2257,11 @@ const _: () = {
                             + S::constant(2.0) * (t209 + t209)));
             ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -2260,6 +2275,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -2354,10 +2370,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&FencedUnicycleSqp::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&FencedUnicycleSqp::outputs(&x, &p));
+            y.copy_from_slice(&FencedUnicycleSqp::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2449,7 +2471,7 @@ const _: () = {
                 let (next, jac) = FencedUnicycleSqp::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = FencedUnicycleSqp::observe(&next, &p);
+                let (obs, obs_jac) = FencedUnicycleSqp::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3421,7 +3443,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = FencedUnicycleSqp::observe(&next, &p);
+                let (obs, obs_jac) = FencedUnicycleSqp::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -3566,7 +3592,7 @@ const _: () = {
             for k in 0..15usize {
                 x = FencedUnicycleSqp::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = FencedUnicycleSqp::observed(&x, &p);
+                let obs = FencedUnicycleSqp::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -296,10 +296,11 @@ const _: () = {
                 + t2 * S::constant(0.013382111706207785);
             [t27, t37]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> [S; 0usize] {
             []
@@ -324,10 +325,11 @@ const _: () = {
                 + t2 * S::constant(0.013382111706207785);
             ([t27, t37], [])
         }
-        ///The 1 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 1 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> ([S; 1usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -337,6 +339,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> [S; 1usize] {
             let t0: S = x[0];
@@ -419,10 +422,16 @@ const _: () = {
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Heating::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Heating::outputs(&x, &p));
+            y.copy_from_slice(&Heating::outputs(&x, &u, &p));
         }
         fn derivative_into<S: ::mpc_runtime::Scalar>(
             x: &[S],
@@ -731,7 +740,7 @@ const _: () = {
                     5,
                 ][k]];
                 let next = Heating::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = Heating::observe(&next, &p);
+                let (obs, obs_jac) = Heating::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1489,7 +1498,14 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Heating::observe(&next, &p);
+                let (obs, obs_jac) = Heating::observe(
+                    &next,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(2.0) * e * e;
                 let v = T::constant(19.0) - obs[0usize];
@@ -1691,7 +1707,14 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = Heating::observed(&x, &p);
+                let obs = Heating::observed(
+                    &x,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(2.0) * e * e;
                 let v = T::constant(19.0) - obs[0usize];

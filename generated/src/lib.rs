@@ -39,6 +39,8 @@
 //!   looped;
 //! - [`parking_unicycle`]: a hard nonlinear terminal inequality and soft bounds on stage
 //!   ranges, mode `rti`; also looped;
+//! - [`powered_cart`]: a hard bound on an output of a state and an input together (a drive
+//!   power `f v`), mode `rti`; also as mode `sqp`, hard and soft;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -84,6 +86,8 @@ pub mod mass_spring_damper;
 pub mod obstacle_unicycle;
 #[rustfmt::skip]
 pub mod parking_unicycle;
+#[rustfmt::skip]
+pub mod powered_cart;
 #[rustfmt::skip]
 pub mod quadrotor;
 #[rustfmt::skip]

@@ -209,10 +209,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             [t22, t24]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 1usize] {
             let t6: S = x[0] * S::constant(2.0);
@@ -238,10 +239,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             ([t22, t24], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -253,6 +255,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -354,10 +357,16 @@ const _: () = {
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&MassSpring::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&MassSpring::outputs(&x, &p));
+            y.copy_from_slice(&MassSpring::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -609,7 +618,7 @@ const _: () = {
             for k in 0..15usize {
                 let u = moves[k.min(2)];
                 let next = MassSpring::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = MassSpring::observe(&next, &p);
+                let (obs, obs_jac) = MassSpring::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -907,7 +916,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = MassSpring::observe(&next, &p);
+                let (obs, obs_jac) = MassSpring::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -1050,7 +1059,7 @@ const _: () = {
             for k in 0..15usize {
                 x = MassSpring::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = MassSpring::observed(&x, &p);
+                let obs = MassSpring::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -1527,10 +1536,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             [t22, t24]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 1usize] {
             let t6: S = x[0] * S::constant(2.0);
@@ -1556,10 +1566,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             ([t22, t24], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -1571,6 +1582,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -1672,10 +1684,16 @@ const _: () = {
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&MassSpringExact::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&MassSpringExact::outputs(&x, &p));
+            y.copy_from_slice(&MassSpringExact::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -1931,7 +1949,7 @@ const _: () = {
             for k in 0..15usize {
                 let u = moves[k.min(2)];
                 let next = MassSpringExact::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = MassSpringExact::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringExact::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2229,7 +2247,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = MassSpringExact::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringExact::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -2372,7 +2394,7 @@ const _: () = {
             for k in 0..15usize {
                 x = MassSpringExact::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = MassSpringExact::observed(&x, &p);
+                let obs = MassSpringExact::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -2851,10 +2873,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             [t22, t24]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 1usize] {
             let t6: S = x[0] * S::constant(2.0);
@@ -2880,10 +2903,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             ([t22, t24], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -2895,6 +2919,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -2996,10 +3021,16 @@ const _: () = {
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&MassSpringRegularised::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&MassSpringRegularised::outputs(&x, &p));
+            y.copy_from_slice(&MassSpringRegularised::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -3251,7 +3282,7 @@ const _: () = {
             for k in 0..15usize {
                 let u = moves[k.min(2)];
                 let next = MassSpringRegularised::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = MassSpringRegularised::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringRegularised::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3551,7 +3582,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = MassSpringRegularised::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringRegularised::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -3694,7 +3729,7 @@ const _: () = {
             for k in 0..15usize {
                 x = MassSpringRegularised::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = MassSpringRegularised::observed(&x, &p);
+                let obs = MassSpringRegularised::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -4174,10 +4209,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             [t22, t24]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 1usize] {
             let t6: S = x[0] * S::constant(2.0);
@@ -4203,10 +4239,11 @@ const _: () = {
                     * (t2 - S::constant(2.0) * t14 - S::constant(0.4) * t16);
             ([t22, t24], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -4218,6 +4255,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 2usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -4319,10 +4357,16 @@ const _: () = {
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&MassSpringPerHorizon::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&MassSpringPerHorizon::outputs(&x, &p));
+            y.copy_from_slice(&MassSpringPerHorizon::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -4582,7 +4626,7 @@ const _: () = {
             for k in 0..15usize {
                 let u = moves[k.min(2)];
                 let next = MassSpringPerHorizon::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = MassSpringPerHorizon::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringPerHorizon::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -4886,7 +4930,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = MassSpringPerHorizon::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringPerHorizon::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];
@@ -5033,7 +5081,7 @@ const _: () = {
             for k in 0..15usize {
                 x = MassSpringPerHorizon::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = MassSpringPerHorizon::observed(&x, &p);
+                let obs = MassSpringPerHorizon::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = -p[1usize] - obs[1usize];

@@ -211,10 +211,11 @@ const _: () = {
                         + (t8 + S::constant(2.0) * (t18 + t26)));
             [t43, t49]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -247,10 +248,11 @@ const _: () = {
                         + (t8 + S::constant(2.0) * (t18 + t26)));
             ([t43, t49], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -261,6 +263,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -349,10 +352,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&MassSpringDamper::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&MassSpringDamper::outputs(&x, &p));
+            y.copy_from_slice(&MassSpringDamper::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -709,7 +718,7 @@ const _: () = {
             for k in 0..30usize {
                 let u = moves[k.min(3)];
                 let next = MassSpringDamper::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringDamper::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1155,7 +1164,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = MassSpringDamper::observe(&next, &p);
+                let (obs, obs_jac) = MassSpringDamper::observe(
+                    &next,
+                    &moves[k.min(3)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(50.0) * e * e;
                 let v = T::constant(-0.8) - obs[1usize];
@@ -1301,7 +1314,7 @@ const _: () = {
             for k in 0..30usize {
                 x = MassSpringDamper::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
-                let obs = MassSpringDamper::observed(&x, &p);
+                let obs = MassSpringDamper::observed(&x, &moves[k.min(3)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(50.0) * e * e;
                 let v = T::constant(-0.8) - obs[1usize];

@@ -378,10 +378,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -470,10 +471,11 @@ const _: () = {
                             + S::constant(2.0) * (t229 + t229)));
             ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -484,6 +486,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -572,10 +575,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&ObstacleUnicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&ObstacleUnicycle::outputs(&x, &p));
+            y.copy_from_slice(&ObstacleUnicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -671,7 +680,7 @@ const _: () = {
                 let (next, jac) = ObstacleUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1837,7 +1846,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ObstacleUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = ObstacleUnicycle::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1999,7 +2012,7 @@ const _: () = {
             for k in 0..15usize {
                 x = ObstacleUnicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = ObstacleUnicycle::observed(&x, &p);
+                let obs = ObstacleUnicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2666,10 +2679,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -2832,10 +2846,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -2846,6 +2861,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -2934,10 +2950,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&ObstacleUnicycleExact::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&ObstacleUnicycleExact::outputs(&x, &p));
+            y.copy_from_slice(&ObstacleUnicycleExact::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -3042,7 +3064,7 @@ const _: () = {
                 );
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+                let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3992,7 +4014,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ObstacleUnicycleExact::observe(&next, &p);
+                let (obs, obs_jac) = ObstacleUnicycleExact::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -4154,7 +4180,7 @@ const _: () = {
             for k in 0..15usize {
                 x = ObstacleUnicycleExact::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = ObstacleUnicycleExact::observed(&x, &p);
+                let obs = ObstacleUnicycleExact::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -237,10 +237,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 1usize] {
             let t0: S = x[0];
@@ -332,10 +333,11 @@ const _: () = {
                             + S::constant(2.0) * (t209 + t209)));
             ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -350,6 +352,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -470,10 +473,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&ParkingUnicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&ParkingUnicycle::outputs(&x, &p));
+            y.copy_from_slice(&ParkingUnicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -592,7 +601,7 @@ const _: () = {
                 let (next, jac) = ParkingUnicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ParkingUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = ParkingUnicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1507,7 +1516,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ParkingUnicycle::observe(&next, &p);
+                let (obs, obs_jac) = ParkingUnicycle::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1695,7 +1708,7 @@ const _: () = {
             for k in 0..15usize {
                 x = ParkingUnicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = ParkingUnicycle::observed(&x, &p);
+                let obs = ParkingUnicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2216,10 +2229,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 1usize] {
             let t0: S = x[0];
@@ -2311,10 +2325,11 @@ const _: () = {
                             + S::constant(2.0) * (t209 + t209)));
             ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
         }
-        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 4usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -2329,6 +2344,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 4usize] {
             let t0: S = x[0];
@@ -2449,10 +2465,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&ParkingUnicycleLooped::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&ParkingUnicycleLooped::outputs(&x, &p));
+            y.copy_from_slice(&ParkingUnicycleLooped::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2566,7 +2588,7 @@ const _: () = {
                 );
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ParkingUnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = ParkingUnicycleLooped::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3088,7 +3110,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = ParkingUnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = ParkingUnicycleLooped::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -3276,7 +3302,7 @@ const _: () = {
             for k in 0..15usize {
                 x = ParkingUnicycleLooped::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = ParkingUnicycleLooped::observed(&x, &p);
+                let obs = ParkingUnicycleLooped::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -312,10 +312,11 @@ const _: () = {
             let t210: S = t118 + t119;
             [t185, t191, t197, t203, t209, t210]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 0usize] {
             []
@@ -652,10 +653,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 6 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 6 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 6usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -670,6 +672,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 6usize] {
             let t0: S = x[0];
@@ -793,10 +796,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Quadrotor::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Quadrotor::outputs(&x, &p));
+            y.copy_from_slice(&Quadrotor::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -898,7 +907,7 @@ const _: () = {
                 let (next, jac) = Quadrotor::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Quadrotor::observe(&next, &p);
+                let (obs, obs_jac) = Quadrotor::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1618,7 +1627,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Quadrotor::observe(&next, &p);
+                let (obs, obs_jac) = Quadrotor::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(20.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1898,7 +1907,7 @@ const _: () = {
             for k in 0..20usize {
                 x = Quadrotor::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = Quadrotor::observed(&x, &p);
+                let obs = Quadrotor::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(20.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -204,10 +204,11 @@ const _: () = {
                     * S::constant(0.1);
             [t19, t21]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 1usize],
         ) -> [S; 0usize] {
             []
@@ -229,10 +230,11 @@ const _: () = {
                     * S::constant(0.1);
             ([t19, t21], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 1usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -243,6 +245,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 1usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -353,10 +356,16 @@ const _: () = {
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&RateLimited::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&RateLimited::outputs(&x, &p));
+            y.copy_from_slice(&RateLimited::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -516,7 +525,7 @@ const _: () = {
             for k in 0..12usize {
                 let u = moves[k.min(3)];
                 let next = RateLimited::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = RateLimited::observe(&next, &p);
+                let (obs, obs_jac) = RateLimited::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -827,7 +836,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = RateLimited::observe(&next, &p);
+                let (obs, obs_jac) = RateLimited::observe(&next, &moves[k.min(3)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -969,7 +978,7 @@ const _: () = {
             for k in 0..12usize {
                 x = RateLimited::step(&x, &moves[k.min(3)], &p);
                 states[k] = x;
-                let obs = RateLimited::observed(&x, &p);
+                let obs = RateLimited::observed(&x, &moves[k.min(3)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -208,10 +208,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             [t9, t11]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 1usize] {
             let t12: S = x[0] - p[0];
@@ -230,10 +231,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             ([t9, t11], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -249,6 +251,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -352,10 +355,16 @@ const _: () = {
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&SoftCircle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&SoftCircle::outputs(&x, &p));
+            y.copy_from_slice(&SoftCircle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -489,7 +498,7 @@ const _: () = {
                 let (next, jac) = SoftCircle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+                let (obs, obs_jac) = SoftCircle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -809,7 +818,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCircle::observe(&next, &p);
+                let (obs, obs_jac) = SoftCircle::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -962,7 +971,7 @@ const _: () = {
             for k in 0..12usize {
                 x = SoftCircle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = SoftCircle::observed(&x, &p);
+                let obs = SoftCircle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1434,10 +1443,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             [t9, t11]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 1usize] {
             let t12: S = x[0] - p[0];
@@ -1456,10 +1466,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             ([t9, t11], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -1475,6 +1486,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -1578,10 +1590,16 @@ const _: () = {
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&SoftCirclePerHorizon::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&SoftCirclePerHorizon::outputs(&x, &p));
+            y.copy_from_slice(&SoftCirclePerHorizon::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -1720,7 +1738,7 @@ const _: () = {
                 let (next, jac) = SoftCirclePerHorizon::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCirclePerHorizon::observe(&next, &p);
+                let (obs, obs_jac) = SoftCirclePerHorizon::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2043,7 +2061,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCirclePerHorizon::observe(&next, &p);
+                let (obs, obs_jac) = SoftCirclePerHorizon::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2198,7 +2220,7 @@ const _: () = {
             for k in 0..12usize {
                 x = SoftCirclePerHorizon::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = SoftCirclePerHorizon::observed(&x, &p);
+                let obs = SoftCirclePerHorizon::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2671,10 +2693,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             [t9, t11]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 1usize] {
             let t12: S = x[0] - p[0];
@@ -2693,10 +2716,11 @@ const _: () = {
             let t11: S = x[1] + u[1] * S::constant(0.1);
             ([t9, t11], [])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t0: S = x[0];
@@ -2712,6 +2736,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 2usize],
             p: &[S; 3usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -2815,10 +2840,16 @@ const _: () = {
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&SoftCircleExact::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 3usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&SoftCircleExact::outputs(&x, &p));
+            y.copy_from_slice(&SoftCircleExact::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2953,7 +2984,7 @@ const _: () = {
                 let (next, jac) = SoftCircleExact::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCircleExact::observe(&next, &p);
+                let (obs, obs_jac) = SoftCircleExact::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -3273,7 +3304,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = SoftCircleExact::observe(&next, &p);
+                let (obs, obs_jac) = SoftCircleExact::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -3426,7 +3461,7 @@ const _: () = {
             for k in 0..12usize {
                 x = SoftCircleExact::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = SoftCircleExact::observed(&x, &p);
+                let obs = SoftCircleExact::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(5.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -236,10 +236,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t2: S = x[2];
@@ -331,10 +332,11 @@ const _: () = {
                             + S::constant(2.0) * (t211 + t211)));
             ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t2: S = x[2];
@@ -349,6 +351,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t2: S = x[2];
@@ -436,10 +439,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Unicycle::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Unicycle::outputs(&x, &p));
+            y.copy_from_slice(&Unicycle::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -521,7 +530,7 @@ const _: () = {
                 let (next, jac) = Unicycle::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Unicycle::observe(&next, &p);
+                let (obs, obs_jac) = Unicycle::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1491,7 +1500,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Unicycle::observe(&next, &p);
+                let (obs, obs_jac) = Unicycle::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -1640,7 +1649,7 @@ const _: () = {
             for k in 0..15usize {
                 x = Unicycle::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = Unicycle::observed(&x, &p);
+                let obs = Unicycle::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2133,10 +2142,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t2: S = x[2];
@@ -2228,10 +2238,11 @@ const _: () = {
                             + S::constant(2.0) * (t211 + t211)));
             ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t2: S = x[2];
@@ -2246,6 +2257,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t2: S = x[2];
@@ -2333,10 +2345,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&UnicycleLooped::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&UnicycleLooped::outputs(&x, &p));
+            y.copy_from_slice(&UnicycleLooped::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -2422,7 +2440,7 @@ const _: () = {
                 let (next, jac) = UnicycleLooped::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleLooped::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2921,7 +2939,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleLooped::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleLooped::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -3070,7 +3092,7 @@ const _: () = {
             for k in 0..15usize {
                 x = UnicycleLooped::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = UnicycleLooped::observed(&x, &p);
+                let obs = UnicycleLooped::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -3562,10 +3584,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t2: S = x[2];
@@ -3657,10 +3680,11 @@ const _: () = {
                             + S::constant(2.0) * (t211 + t211)));
             ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t2: S = x[2];
@@ -3675,6 +3699,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t2: S = x[2];
@@ -3782,10 +3807,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&UnicycleBlocked::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&UnicycleBlocked::outputs(&x, &p));
+            y.copy_from_slice(&UnicycleBlocked::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -3879,7 +3910,7 @@ const _: () = {
                 let (next, jac) = UnicycleBlocked::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleBlocked::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleBlocked::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -5082,7 +5113,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleBlocked::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleBlocked::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -5283,7 +5318,11 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = UnicycleBlocked::observed(&x, &p);
+                let obs = UnicycleBlocked::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -5792,10 +5831,11 @@ const _: () = {
             let t93: S = t53 + t54;
             [t86, t92, t93]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 2usize] {
             let t2: S = x[2];
@@ -5887,10 +5927,11 @@ const _: () = {
                             + S::constant(2.0) * (t211 + t211)));
             ([t86, t92, t93], [t135, t136, t170, t230, t176, t236])
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> ([S; 3usize], [S; 2usize]) {
             let t2: S = x[2];
@@ -5905,6 +5946,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 3usize],
+            u: &[S; 2usize],
             p: &[S; 0usize],
         ) -> [S; 3usize] {
             let t2: S = x[2];
@@ -6012,10 +6054,16 @@ const _: () = {
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&UnicycleBlockedLooped::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&UnicycleBlockedLooped::outputs(&x, &p));
+            y.copy_from_slice(&UnicycleBlockedLooped::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -6116,7 +6164,7 @@ const _: () = {
                 );
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleBlockedLooped::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleBlockedLooped::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -6826,7 +6874,11 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = UnicycleBlockedLooped::observe(&next, &p);
+                let (obs, obs_jac) = UnicycleBlockedLooped::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -7027,7 +7079,11 @@ const _: () = {
                     &p,
                 );
                 states[k] = x;
-                let obs = UnicycleBlockedLooped::observed(&x, &p);
+                let obs = UnicycleBlockedLooped::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

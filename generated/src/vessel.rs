@@ -371,10 +371,11 @@ const _: () = {
                         + (t227 + S::constant(2.0) * (t266 + t305)));
             [t350, t356, t362, t368, t374, t380]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 2usize],
         ) -> [S; 0usize] {
             []
@@ -1257,10 +1258,11 @@ const _: () = {
                 ],
             )
         }
-        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 2usize],
         ) -> ([S; 3usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -1272,6 +1274,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 6usize],
+            u: &[S; 2usize],
             p: &[S; 2usize],
         ) -> [S; 3usize] {
             let t0: S = x[0];
@@ -1367,10 +1370,16 @@ const _: () = {
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&Vessel::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 6usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 2usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&Vessel::outputs(&x, &p));
+            y.copy_from_slice(&Vessel::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -1471,7 +1480,7 @@ const _: () = {
                 let (next, jac) = Vessel::linearize(&self.xbar[k], &u, &p);
                 finite_model = finite_model & finite(&jac);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Vessel::observe(&next, &p);
+                let (obs, obs_jac) = Vessel::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -2119,7 +2128,7 @@ const _: () = {
             for k in 0..25usize {
                 let (next, jac) = Vessel::linearize(&self.xbar[k], &moves[k.min(2)], &p);
                 self.jac[k] = jac;
-                let (obs, obs_jac) = Vessel::observe(&next, &p);
+                let (obs, obs_jac) = Vessel::observe(&next, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -2353,7 +2362,7 @@ const _: () = {
             for k in 0..25usize {
                 x = Vessel::step(&x, &moves[k.min(2)], &p);
                 states[k] = x;
-                let obs = Vessel::observed(&x, &p);
+                let obs = Vessel::observed(&x, &moves[k.min(2)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];

@@ -217,10 +217,11 @@ const _: () = {
                                 * (S::constant(0.5) * t17 + S::constant(0.5) * t24)));
             [t40, t46]
         }
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #[inline]
         pub fn outputs<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> [S; 0usize] {
             []
@@ -251,10 +252,11 @@ const _: () = {
                                 * (S::constant(0.5) * t17 + S::constant(0.5) * t24)));
             ([t40, t46], [])
         }
-        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states.
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
         #[inline]
         pub fn observe<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> ([S; 2usize], [S; 0usize]) {
             let t0: S = x[0];
@@ -265,6 +267,7 @@ const _: () = {
         #[inline]
         pub fn observed<S: ::mpc_runtime::Scalar>(
             x: &[S; 2usize],
+            u: &[S; 1usize],
             p: &[S; 1usize],
         ) -> [S; 2usize] {
             let t0: S = x[0];
@@ -339,10 +342,16 @@ const _: () = {
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
             next.copy_from_slice(&WindyCart::step(&x, &u, &p));
         }
-        fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
             let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
             let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
-            y.copy_from_slice(&WindyCart::outputs(&x, &p));
+            y.copy_from_slice(&WindyCart::outputs(&x, &u, &p));
         }
         fn penalty<S: ::mpc_runtime::Scalar>(
             j: usize,
@@ -669,7 +678,7 @@ const _: () = {
                 let p = params.at(k);
                 let u = moves[k.min(4)];
                 let next = WindyCart::step(&self.xbar[k], &u, &p);
-                let (obs, obs_jac) = WindyCart::observe(&next, &p);
+                let (obs, obs_jac) = WindyCart::observe(&next, &u, &p);
                 finite_model = finite_model & finite(&next) & finite(&obs)
                     & finite(&obs_jac);
                 let e = obs[0usize] - reference.track[k][0usize];
@@ -1025,7 +1034,7 @@ const _: () = {
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = WindyCart::observe(&next, &p);
+                let (obs, obs_jac) = WindyCart::observe(&next, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = T::constant(-0.8) - obs[1usize];
@@ -1158,7 +1167,7 @@ const _: () = {
                 let p = params.at(k);
                 x = WindyCart::step(&x, &moves[k.min(4)], &p);
                 states[k] = x;
-                let obs = WindyCart::observed(&x, &p);
+                let obs = WindyCart::observed(&x, &moves[k.min(4)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(10.0) * e * e;
                 let v = T::constant(-0.8) - obs[1usize];

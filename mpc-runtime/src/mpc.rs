@@ -5,7 +5,7 @@
 //! the generated code and the witness follow them):
 //!
 //! ```text
-//! minimise   sum_{k=1..Np} e_k' W e_k,  e_k = y(x_k) - r_k            tracking
+//! minimise   sum_{k=1..Np} e_k' W e_k,  e_k = y_k - r_k                tracking
 //!          + e_Np' Wf e_Np  (over the terminal quantities)               terminal
 //!          + sum_{j=0..Nc-1} sum_i R_i (u_{j,i} - uref_i)^2              input, once per move
 //!          + sum_{j=0..Nc-1} sum_i W_i (u_{j,i} - u_{j-1,i})^2           rate, u_{-1} = previous
@@ -13,8 +13,9 @@
 //!          + sum_{k=0..Np-1} phi_j(x_{k+1}, u_{m(k)}, p_k)                  penalties
 //! subject to x_{k+1} = F(x_k, u_{m(k)}, p_k),  m(k) the block of stage k  move blocking
 //!            hard input bounds on every move, hard increment bounds on u_j - u_{j-1}
-//!            lo - s <= y(x_k) <= hi + s,  s >= 0, k in K                 soft bounds
-//!            lo <= y(x_k) <= hi, k in K                                   hard bounds
+//!            lo - s <= y_k <= hi + s,  s >= 0, k in K                    soft bounds
+//!            lo <= y_k <= hi, k in K                                      hard bounds
+//!            y_k = y(x_k, u_{m(k-1)}, p_{k-1})                            outputs
 //! ```
 //!
 //! `K` is the bound's predicted states ([`Bound::stages`]): `1..=Np` unless the spec says
@@ -41,7 +42,9 @@
 //!
 //! `p_k` is the scalar run-time parameters and stage `k`'s row of the values given per stage
 //! ([`Description::stage_params`]); the outputs at `x_{k+1}` (tracked or bounded) see `p_k`
-//! too. A penalty `phi_j` pairs each stage's input with the state it produces (`u_{m(k)}` with
+//! too. An output may use the inputs with the states (a power `f v`, a friction cone): like a
+//! penalty it takes the input that makes its state (`u_{m(k)}` with `x_{k+1}`, so the applied
+//! input is held with `x_1`), and it is bounded, never tracked. A penalty `phi_j` pairs each stage's input with the state it produces (`u_{m(k)}` with
 //! `x_{k+1}`), so one of the states alone is taken at `x_1 .. x_Np` as before. One of the
 //! inputs alone (an economic cost on an input) counts once per move, at its block's first
 //! stage, as the input weights do, or at every stage with `per stage`
@@ -514,8 +517,8 @@ pub trait Model {
     const DESCRIPTION: Description;
     /// The discrete model over one sample: `next = F(x, u, p)`.
     fn step_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], next: &mut [S]);
-    /// The declared outputs at `x`.
-    fn outputs_into<S: crate::Scalar>(x: &[S], p: &[S], y: &mut [S]);
+    /// The declared outputs at `x`, with `u` the input that makes `x`.
+    fn outputs_into<S: crate::Scalar>(x: &[S], u: &[S], p: &[S], y: &mut [S]);
     /// Penalty `j` at `(x, u)` for one entry of its array (`entry` empty for a penalty
     /// without).
     fn penalty<S: crate::Scalar>(j: usize, x: &[S], u: &[S], p: &[S], entry: &[S]) -> S;

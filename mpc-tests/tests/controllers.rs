@@ -255,10 +255,10 @@ proptest! {
         let x2 = [x[0], x[1]];
         prop_assert!(close(&DoubleIntegrator::step(&x2, &[u[0]], &[]), &double_integrator(&x2, u[0])));
         prop_assert!(close(&MassSpring::step(&x2, &[u[0]], &[1.0, 1.0]), &mass_spring(&x2, u[0])));
-        prop_assert!(close(&MassSpring::outputs(&x2, &[1.0, 1.0]), &[2.0 * x[0]]));
+        prop_assert!(close(&MassSpring::outputs(&x2, &[u[0]], &[1.0, 1.0]), &[2.0 * x[0]]));
         prop_assert!(close(&Unicycle::step(&x, &u, &[]), &unicycle(&x, &u)));
         let (px, py) = (x[0] + 0.2 * x[2].cos(), x[1] + 0.2 * x[2].sin());
-        prop_assert!(close(&Unicycle::outputs(&x, &[]), &[px, py]));
+        prop_assert!(close(&Unicycle::outputs(&x, &u, &[]), &[px, py]));
         prop_assert!(close(&RateLimited::step(&x2, &u, &[0.1]), &rate_limited(&x2, &u)));
     }
 }

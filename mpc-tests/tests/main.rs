@@ -18,6 +18,7 @@ mod scenario_file;
 mod soft_options;
 mod staged;
 mod stages;
+mod state_input_outputs;
 mod symbolic;
 mod ui;
 mod vehicles;

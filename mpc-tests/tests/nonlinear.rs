@@ -59,7 +59,7 @@ proptest! {
         let (v, ..) = ObstacleUnicycle::penalty0(&[x[0], x[1], x[2]], &[0.0; 2], &[], &o);
         prop_assert!(close(v, obstacle_penalty(x[0], x[1], &o)), "{v} vs {}", obstacle_penalty(x[0], x[1], &o));
         let p = [o[0], o[1], 0.3];
-        let d2 = SoftCircle::outputs(&[x[0], x[1]], &p)[0];
+        let d2 = SoftCircle::outputs(&[x[0], x[1]], &u, &p)[0];
         prop_assert!(close(d2, (x[0] - o[0]).powi(2) + (x[1] - o[1]).powi(2)));
         let next = SoftCircle::step(&[x[0], x[1]], &u, &p);
         prop_assert!(close(next[0], x[0] + 0.1 * u[0]) && close(next[1], x[1] + 0.1 * u[1]));

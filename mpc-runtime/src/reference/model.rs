@@ -95,7 +95,7 @@ fn jacobians<M: Model>(point: &OperatingPoint, p: &[f64]) -> (DMatrix<f64>, DMat
 fn state_weight<M: Model>(point: &OperatingPoint, p: &[f64]) -> DMatrix<f64> {
     let ns = point.state.len();
     let gradient = |q: Quantity| -> DMatrix<f64> {
-        let (_, c) = super::mpc::quantity::<M>(q, point.state, p);
+        let (_, c, _) = super::mpc::quantity::<M>(q, point.state, point.input, p);
         DMatrix::from_column_slice(ns, 1, &c)
     };
     let mut q = DMatrix::<f64>::zeros(ns, ns);

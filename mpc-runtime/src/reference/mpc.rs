@@ -72,39 +72,42 @@ pub struct ActiveCounts {
     pub hard: usize,
 }
 
-/// Value and gradient (in `x`) of quantity `q` at `x`.
-pub(super) fn quantity<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> (f64, Vec<f64>) {
-    let ns = x.len();
+/// Value and gradients (in `x`, then in `u`) of quantity `q` at `x`, with `u` the input that
+/// makes `x`.
+pub(super) fn quantity<M: Model>(
+    q: Quantity,
+    x: &[f64],
+    u: &[f64],
+    p: &[f64],
+) -> (f64, Vec<f64>, Vec<f64>) {
+    let (ns, nu) = (x.len(), u.len());
     match q {
         Quantity::State(i) => {
             let mut c = vec![0.0; ns];
             c[i] = 1.0;
-            (x[i], c)
+            (x[i], c, vec![0.0; nu])
         }
         Quantity::Output(k) => {
             let no = M::DESCRIPTION.outputs.len();
             let pd: Vec<Dual<f64>> = p.iter().map(|v| Dual::constant(*v)).collect();
-            let mut y = vec![0.0; no];
-            M::outputs_into(x, p, &mut y);
-            let value = y[k];
-            let mut c = vec![0.0; ns];
-            for (seed, ci) in c.iter_mut().enumerate() {
-                let xd: Vec<Dual<f64>> = x
-                    .iter()
-                    .enumerate()
-                    .map(|(j, v)| {
-                        if j == seed {
-                            Dual::variable(*v)
-                        } else {
-                            Dual::constant(*v)
-                        }
-                    })
-                    .collect();
+            let value = value_of::<M>(q, x, u, p);
+            let mut cd = vec![0.0; ns + nu];
+            for (seed, ci) in cd.iter_mut().enumerate() {
+                let d = |j: usize, v: f64| {
+                    if j == seed {
+                        Dual::variable(v)
+                    } else {
+                        Dual::constant(v)
+                    }
+                };
+                let xd: Vec<Dual<f64>> = x.iter().enumerate().map(|(j, v)| d(j, *v)).collect();
+                let ud: Vec<Dual<f64>> = u.iter().enumerate().map(|(j, v)| d(ns + j, *v)).collect();
                 let mut y = vec![Dual::constant(0.0); no];
-                M::outputs_into(&xd, &pd, &mut y);
+                M::outputs_into(&xd, &ud, &pd, &mut y);
                 *ci = y[k].eps;
             }
-            (value, c)
+            let d = cd.split_off(ns);
+            (value, cd, d)
         }
         Quantity::Input(_) | Quantity::InputRate(_) | Quantity::MoveRate(_) => {
             unreachable!("inputs are not functions of the state")
@@ -359,7 +362,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             .iter()
             .chain(if k == np { &terminal[..] } else { &[] });
         let residual = |q: Quantity| {
-            let (ybar, c) = quantity::<M>(q, &xbar[k], &at[k - 1]);
+            let (ybar, c, _) = quantity::<M>(q, &xbar[k], stage_input(k - 1), &at[k - 1]);
             let col = d
                 .reference_column(q)
                 .expect("tracked quantities have a column");
@@ -460,11 +463,14 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
                     let Some(limit) = limit else { continue };
                     let side_slack = s;
                     for k in b.stages.first..=b.stages.last {
-                        let (ybar, c) = quantity::<M>(b.quantity, &xbar[k], &at[k - 1]);
+                        let u = stage_input(k - 1);
+                        let (ybar, c, du) = quantity::<M>(b.quantity, &xbar[k], u, &at[k - 1]);
                         let cx: f64 = c.iter().zip(&xbar[k]).map(|(a, b)| a * b).sum();
-                        let y0 = ybar - cx;
+                        let du_u: f64 = du.iter().zip(u).map(|(a, b)| a * b).sum();
+                        let y0 = ybar - cx - du_u;
                         let mut entries: Vec<(usize, f64)> =
                             (0..ns).map(|i| (xi(k, i), c[i])).collect();
+                        entries.extend((0..nu).map(|i| (ui(k - 1, i), du[i])));
                         if let Some(soft) = b.soft {
                             let shared = soft.per_horizon && k > b.stages.first;
                             let slack = if shared { side_slack } else { s };
@@ -585,13 +591,13 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
     counts
 }
 
-/// The value of quantity `q` at `x`.
-fn value_of<M: Model>(q: Quantity, x: &[f64], p: &[f64]) -> f64 {
+/// The value of quantity `q` at `x`, with `u` the input that makes `x`.
+fn value_of<M: Model>(q: Quantity, x: &[f64], u: &[f64], p: &[f64]) -> f64 {
     match q {
         Quantity::State(i) => x[i],
         Quantity::Output(k) => {
             let mut y = vec![0.0; M::DESCRIPTION.outputs.len()];
-            M::outputs_into(x, p, &mut y);
+            M::outputs_into(x, u, p, &mut y);
             y[k]
         }
         Quantity::Input(_) | Quantity::InputRate(_) | Quantity::MoveRate(_) => {
@@ -614,8 +620,9 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     for k in 1..=np {
         // Stage k - 1's parameters, which make x_k.
         let p = &at_stage(&d, &data.params, k - 1);
+        let u = &moves[d.move_of(k - 1)];
         let mut next = vec![0.0; ns];
-        step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
+        step::<M, _>(&x, u, p, &mut next);
         x = next;
         let terms = d
             .track
@@ -625,7 +632,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             let col = d
                 .reference_column(q)
                 .expect("tracked quantities have a column");
-            value_of::<M>(q, &x, p) - data.track[k - 1][col]
+            value_of::<M>(q, &x, u, p) - data.track[k - 1][col]
         };
         for (left, right, w) in terms {
             cost += w * residual(*left) * residual(*right);
@@ -637,7 +644,7 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             .filter(|(_, b)| b.stages.contains(k))
         {
             let Some(soft) = b.soft else { continue };
-            let y = value_of::<M>(b.quantity, &x, p);
+            let y = value_of::<M>(b.quantity, &x, u, p);
             let sides = [
                 b.lower.value(p).map(|lo| lo - y),
                 b.upper.value(p).map(|hi| y - hi),
@@ -651,7 +658,6 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
                 }
             }
         }
-        let u = &moves[d.move_of(k - 1)];
         for j in (0..d.penalties.len()).filter(|j| d.penalty_at(*j, k - 1)) {
             for e in entries(&d, data, j) {
                 cost += M::penalty(j, &x, u, p, e);
@@ -863,7 +869,7 @@ pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             if !matches!(b.quantity, Quantity::State(_) | Quantity::Output(_)) {
                 continue;
             }
-            let y = value_of::<M>(b.quantity, &x, p);
+            let y = value_of::<M>(b.quantity, &x, &moves[d.move_of(k - 1)], p);
             total += b.lower.value(p).map_or(0.0, |lo| (lo - y).max(0.0));
             total += b.upper.value(p).map_or(0.0, |hi| (y - hi).max(0.0));
         }

@@ -87,6 +87,17 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "solver sqp(max_iter = 50, tol = 1e-8);",
     ),
     (
+        "powered_cart",
+        "PoweredCartSqp",
+        "solver sqp(max_iter = 50, tol = 1e-9);",
+    ),
+    (
+        "powered_cart",
+        "PoweredCartSoft",
+        "constraints { -4 <= f <= 4; -1.5 <= power <= 1.5 soft(20); } \
+         solver sqp(max_iter = 50, tol = 1e-9);",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

@@ -39,9 +39,10 @@ pub struct ModelFunctions {
     pub observe_curvature: EntryMap,
     /// The step and the non-constant Jacobian and curvature entries.
     pub linearize: Vec<Id>,
-    /// The observed quantities' entry map of `d y / d x`.
+    /// The observed quantities' entry map of `d y / d x`, then `d y / d u`.
     pub observe_jacobian: EntryMap,
-    /// The observed values and the non-constant entries of `d y / d x` and the curvature.
+    /// The observed values and the non-constant entries of `d y / d (x, u)` and the
+    /// curvature.
     pub observe: Vec<Id>,
     /// The observed values alone (for the objective).
     pub observed: Vec<Id>,
@@ -102,7 +103,7 @@ impl ModelFunctions {
     pub fn new(model: &Model, lowered: Lowered, jac: &Jacobians) -> ModelFunctions {
         let g = &lowered.graph;
         let jacobian = classify(g, &jac.dynamics);
-        let observe_jacobian = classify(g, &jac.observed_dx);
+        let observe_jacobian = classify(g, &jac.observed_dz);
         let curvature = classify(g, &jac.dynamics_hess);
         let observe_curvature = classify(g, &jac.observed_hess);
         let linearize = lowered

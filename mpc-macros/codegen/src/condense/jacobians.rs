@@ -15,14 +15,16 @@ pub struct Jacobians {
     pub dynamics: Vec<Id>,
     /// The observed quantities' values.
     pub observed: Vec<Id>,
-    /// `d observed / d x`, row-major (`observed x ns`).
-    pub observed_dx: Vec<Id>,
+    /// `d observed / d x`, row-major (`observed x ns`), then `d observed / d u`
+    /// (`observed x nu`: an output of the inputs, taken with the input that makes its state).
+    pub observed_dz: Vec<Id>,
     /// The penalties' derivatives in their arguments.
     pub penalties: Vec<PenaltyDerivatives>,
     /// With the exact Hessian: per next state, its Hessian in `(x, u)` (packed lower
     /// triangle over the `ns + nu` variables), the states' Hessians one after another.
     pub dynamics_hess: Vec<Id>,
-    /// With the exact Hessian: per observed quantity, its Hessian in the states (packed).
+    /// With the exact Hessian: per observed quantity, its Hessian in the states (packed;
+    /// the tracked quantities are functions of the states alone).
     pub observed_hess: Vec<Id>,
 }
 
@@ -73,16 +75,18 @@ impl Jacobians {
                 _ => unreachable!("only states and outputs are observed"),
             })
             .collect();
-        let observed_rows = g.jacobian(&observed, &lowered.states);
+        let observed_rows = g.jacobian(&observed, &vars);
+        let in_states: Vec<Vec<Id>> = observed_rows.iter().map(|r| r[..ns].to_vec()).collect();
         let (dynamics_hess, observed_hess) = if layout.exact_hessian {
             (
                 packed_hessians(g, &jac, &vars),
-                packed_hessians(g, &observed_rows, &lowered.states),
+                packed_hessians(g, &in_states, &lowered.states),
             )
         } else {
             (Vec::new(), Vec::new())
         };
-        let observed_dx = observed_rows.into_iter().flatten().collect();
+        let mut observed_dz: Vec<Id> = in_states.into_iter().flatten().collect();
+        observed_dz.extend(observed_rows.iter().flat_map(|r| r[ns..].to_vec()));
         let penalties = lowered
             .penalties
             .iter()
@@ -133,7 +137,7 @@ impl Jacobians {
         Jacobians {
             dynamics,
             observed,
-            observed_dx,
+            observed_dz,
             penalties,
             dynamics_hess,
             observed_hess,

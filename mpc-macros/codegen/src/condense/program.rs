@@ -266,7 +266,7 @@ impl<'a> Builder<'a> {
         let observed = (0..l.observed.len())
             .map(|o| self.input(Source::Obs(stage, o)))
             .collect();
-        let observed_dx = f
+        let observed_dz = f
             .observe_jacobian
             .0
             .iter()
@@ -293,7 +293,7 @@ impl<'a> Builder<'a> {
         StageInputs {
             dynamics,
             observed,
-            observed_dx,
+            observed_dz,
             reference,
             applies,
             terminal,

@@ -12,8 +12,8 @@ pub struct StageInputs {
     pub dynamics: Vec<Id>,
     /// `ybar_{k+1}`.
     pub observed: Vec<Id>,
-    /// `C_{k+1}`.
-    pub observed_dx: Vec<Id>,
+    /// `C_{k+1}`, then `D_{k+1}` (in the input that makes `x_{k+1}`).
+    pub observed_dz: Vec<Id>,
     /// Reference row `k + 1`.
     pub reference: Vec<Id>,
     /// 1 for the move this stage applies, 0 for the others.
@@ -163,18 +163,21 @@ impl<'a> Condenser<'a> {
                 sens.push(acc);
             }
         }
-        // G = C S_{k+1} and offset = ybar - G ubar, per observed quantity.
-        let mut coeffs = Vec::with_capacity(l.observed.len());
-        let mut offsets = Vec::with_capacity(l.observed.len());
-        for o in 0..l.observed.len() {
+        // G = C S_{k+1} + D E_m and offset = ybar - G ubar, per observed quantity.
+        let no = l.observed.len();
+        let mut coeffs = Vec::with_capacity(no);
+        let mut offsets = Vec::with_capacity(no);
+        for o in 0..no {
             let row: Vec<Id> = (0..nuc)
                 .map(|c| {
                     let mut acc = g.constant(0.0);
                     for i in 0..ns {
-                        let t = g.mul(input.observed_dx[o * ns + i], sens[i * nuc + c]);
+                        let t = g.mul(input.observed_dz[o * ns + i], sens[i * nuc + c]);
                         acc = g.add(acc, t);
                     }
-                    acc
+                    let d = input.observed_dz[no * ns + o * nu + c % nu];
+                    let t = g.mul(d, input.applies[c / nu]);
+                    g.add(acc, t)
                 })
                 .collect();
             let mut offset = input.observed[o];
@@ -363,7 +366,7 @@ impl<'a> Condenser<'a> {
             );
             let wr = g.scale(2.0 * t.weight, r);
             for i in 0..ns {
-                let d = g.mul(wr, input.observed_dx[o * ns + i]);
+                let d = g.mul(wr, input.observed_dz[o * ns + i]);
                 gamma[i] = g.add(gamma[i], d);
             }
             let pairs_x = ns * (ns + 1) / 2;

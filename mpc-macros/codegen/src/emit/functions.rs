@@ -96,7 +96,7 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
     );
     let obs_doc = format!(
         "The {no} observed quantities (tracked or bounded states and outputs) and the \
-         {} non-constant entries of their Jacobian in the states{}.",
+         {} non-constant entries of their Jacobian in the states, then in the inputs{}.",
         f.observe_jacobian.1.len(),
         if f.observe_curvature.1.is_empty() {
             String::new()
@@ -172,9 +172,9 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         #inline_step
         pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
 
-        /// The declared outputs.
+        /// The declared outputs at a state and the input that makes it.
         #inline
-        pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #nout] #outputs
+        pub fn outputs<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #nout] #outputs
 
         #[doc = #lin_doc]
         #inline
@@ -182,10 +182,10 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
 
         #[doc = #obs_doc]
         #inline
-        pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
+        pub fn observe<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> ([S; #no], [S; #noj]) #obs
 
         /// The observed quantities alone (what the objective needs).
         #inline
-        pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], p: &[S; #np]) -> [S; #no] #observed
+        pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #no] #observed
     }
 }

@@ -304,7 +304,7 @@ impl KernelCode<'_> {
                     #at_stage
                     let u = moves[#stage_move];
                     #simulate
-                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    let (obs, obs_jac) = #name::observe(&next, &u, &p);
                     finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
                     #stage
                     #terminal
@@ -531,6 +531,22 @@ impl KernelCode<'_> {
         });
         let mut forward = TokenStream::new();
         let mut backward = TokenStream::new();
+        // An output of the inputs: `D' dy` enters the move that made the state.
+        let d_entries = &f.observe_jacobian.0[no * ns..];
+        if d_entries.iter().any(|e| *e != Entry::Constant(0.0)) {
+            let d_rows = (0..no).map(|o| {
+                let row = (0..nu).map(|i| entry_expr(&d_entries[o * nu + i], &obs_jac_at));
+                quote!([ #( #row ),* ])
+            });
+            backward.extend(quote! {
+                let d: [[T; #nu]; #no] = [ #( #d_rows ),* ];
+                for o in 0..#no {
+                    for i in 0..#nu {
+                        grad[#stage_move * #nu + i] += dy[o] * d[o][i];
+                    }
+                }
+            });
+        }
         for (j, pf) in f.penalties.iter().enumerate() {
             let fg = format_ident!("pen{}_g", j);
             let na = pf.args.len();
@@ -580,7 +596,7 @@ impl KernelCode<'_> {
                     #at_stage
                     let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
                     self.jac[k] = jac;
-                    let (obs, obs_jac) = #name::observe(&next, &p);
+                    let (obs, obs_jac) = #name::observe(&next, &moves[#stage_move], &p);
                     #stage
                     #terminal
                     finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
@@ -692,7 +708,7 @@ impl KernelCode<'_> {
                     #at_stage
                     x = #name::step(&x, &moves[#stage_move], &p);
                     states[k] = x;
-                    let obs = #name::observed(&x, &p);
+                    let obs = #name::observed(&x, &moves[#stage_move], &p);
                     #stage
                     #terminal
                     #penalties

@@ -125,10 +125,11 @@ pub fn controller(model: &Model, c: &Condensed) -> TokenStream {
                 next.copy_from_slice(&#name::step(&x, &u, &p));
             }
 
-            fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], p: &[S], y: &mut [S]) {
+            fn outputs_into<S: ::mpc_runtime::Scalar>(x: &[S], u: &[S], p: &[S], y: &mut [S]) {
                 let x: [S; #ns] = ::core::array::from_fn(|i| x[i]);
+                let u: [S; #nu] = ::core::array::from_fn(|i| u[i]);
                 let p: [S; #np] = ::core::array::from_fn(|i| p[i]);
-                y.copy_from_slice(&#name::outputs(&x, &p));
+                y.copy_from_slice(&#name::outputs(&x, &u, &p));
             }
 
             #derivative

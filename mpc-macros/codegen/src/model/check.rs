@@ -137,10 +137,25 @@ pub(super) fn expression_resolves(
     }
 }
 
-/// An output is a function of the states and run-time parameters, not of the inputs.
-pub(super) fn output_without_inputs(model: &Model, name: &Ident, e: &Expr, errors: &mut Errors) {
-    if let Some(input) = model.input_in(e) {
-        errors.push(input.span(), format!("output `{name}` uses the input `{input}`: outputs are functions of the states and run-time parameters"));
+/// An output is a function of the states (and of the input that makes them, taken with
+/// each): one of the inputs alone would repeat its row at every stage of a block.
+pub(super) fn output_of_states(model: &Model, name: &Ident, e: &Expr, errors: &mut Errors) {
+    if let (Some(input), None) = (model.input_in(e), model.state_in(e)) {
+        errors.push(input.span(), format!("output `{name}` is a function of the inputs alone: an output is a function of the states (and of the input that makes them); bound an input directly (`lo <= {input} <= hi`)"));
+    }
+}
+
+/// An output of the inputs is bounded, not tracked: a cost on states and inputs together
+/// is a `penalty`.
+pub(super) fn tracked_without_inputs(
+    model: &Model,
+    name: &Ident,
+    q: Quantity,
+    errors: &mut Errors,
+) {
+    let Quantity::Output(k) = q else { return };
+    if let Some(input) = model.input_in(&model.outputs[k].1) {
+        errors.push(name.span(), format!("output `{name}` uses the input `{input}`: an output of the inputs can be bounded, not tracked; a cost on states and inputs together is a `penalty`"));
     }
 }
 

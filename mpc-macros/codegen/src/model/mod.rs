@@ -325,7 +325,7 @@ impl Model {
         }
         for eq in outputs {
             check::expression_resolves(&model, &eq.expr, None, &mut errors);
-            check::output_without_inputs(&model, &eq.name, &eq.expr, &mut errors);
+            check::output_of_states(&model, &eq.name, &eq.expr, &mut errors);
             model.outputs.push((eq.name, eq.expr));
         }
         if let Some((keyword, kind, equations)) = dynamics {

@@ -309,7 +309,10 @@ impl Model {
                     let mut q = Vec::new();
                     for n in targets {
                         match self.tracked(n) {
-                            Some(x) => q.push(x),
+                            Some(x) => {
+                                check::tracked_without_inputs(self, n, x, errors);
+                                q.push(x)
+                            }
                             None => errors.push(n.span(), format!("`{n}` is not a state or an output: only those can be tracked")),
                         }
                     }
