@@ -166,10 +166,47 @@ pub type TrackerSolve = Solved<
     AsrTrackerRtiStep,
 >;
 
-/// The two layers and what they carry from one period to the next.
-pub struct TwoLayer {
+/// A tracker the two-layer loop can drive: the ASR tracker's problem (its model, horizon,
+/// moves, reference and run-time parameters) in its records, whatever its bounds say (the
+/// state limits soft as the paper has them, or hard as a user may declare them).
+pub trait Tracker {
+    /// A fresh tracker.
+    fn fresh() -> Box<Self>;
+    /// One solve from `state`.
+    fn solve_step(
+        &mut self,
+        state: &AsrTrackerRtiState,
+        reference: &AsrTrackerRtiReference,
+        params: &AsrTrackerRtiParams,
+    ) -> Result<AsrTrackerRtiStep, SolveError>;
+    /// The moves the next solve starts from.
+    fn next_start(&self) -> [AsrTrackerRtiInput; 2];
+}
+
+impl Tracker for AsrTrackerRti {
+    fn fresh() -> Box<Self> {
+        Box::new(AsrTrackerRti::new())
+    }
+
+    fn solve_step(
+        &mut self,
+        state: &AsrTrackerRtiState,
+        reference: &AsrTrackerRtiReference,
+        params: &AsrTrackerRtiParams,
+    ) -> Result<AsrTrackerRtiStep, SolveError> {
+        self.solve(state, reference, params)
+    }
+
+    fn next_start(&self) -> [AsrTrackerRtiInput; 2] {
+        self.start_moves()
+    }
+}
+
+/// The two layers and what they carry from one period to the next; the tracker the paper's
+/// unless `K` says otherwise.
+pub struct TwoLayer<K: Tracker = AsrTrackerRti> {
     replanner: Box<AsrReplanner>,
-    tracker: Box<AsrTrackerRti>,
+    tracker: Box<K>,
     s_start: f64,
     previous_r: f64,
     previous_thrust: [f64; 4],
@@ -241,11 +278,18 @@ fn trusted(status: Status, kkt_residual: f64, done: Status) -> bool {
 }
 
 impl TwoLayer {
-    /// Both controllers fresh, the start point at the path's beginning.
+    /// Both controllers fresh (the paper's tracker), the start point at the path's beginning.
     pub fn new() -> Self {
+        Self::with_tracker()
+    }
+}
+
+impl<K: Tracker> TwoLayer<K> {
+    /// Both controllers fresh, the tracker a `K`, the start point at the path's beginning.
+    pub fn with_tracker() -> Self {
         Self {
             replanner: Box::new(AsrReplanner::new()),
-            tracker: Box::new(AsrTrackerRti::new()),
+            tracker: K::fresh(),
             s_start: 0.0,
             previous_r: 0.0,
             previous_thrust: [0.0; 4],
@@ -261,11 +305,11 @@ impl TwoLayer {
     /// Back to a fresh loop's state: both controllers reset, the start point at the path's
     /// beginning, no previous input.
     pub fn reset(&mut self) {
-        *self = Self::new();
+        *self = Self::with_tracker();
     }
 
-    /// The tracker (its last QP: [`AsrTrackerRti::qp`]).
-    pub fn tracker(&self) -> &AsrTrackerRti {
+    /// The tracker (the paper's: its last QP is [`AsrTrackerRti::qp`]).
+    pub fn tracker(&self) -> &K {
         &self.tracker
     }
 
@@ -401,11 +445,11 @@ impl TwoLayer {
         };
         let tracker_state = AsrTrackerRtiState::from_array(*state);
         let tracker_params = self.tracker_params(scenario);
-        let start_moves = self.tracker.start_moves();
+        let start_moves = self.tracker.next_start();
         let clock = Instant::now();
         let solved = self
             .tracker
-            .solve(&tracker_state, &tracker_reference, &tracker_params);
+            .solve_step(&tracker_state, &tracker_reference, &tracker_params);
         let track_time = clock.elapsed().as_secs_f64();
         self.last_track = None;
         let trusted = solved
@@ -568,7 +612,23 @@ pub fn run_off(
     measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
     on_period: &mut dyn FnMut(usize, &TwoLayer),
 ) -> Result<Run, SolveError> {
-    let mut layers = TwoLayer::new();
+    run_layers(
+        &mut TwoLayer::new(),
+        scenario,
+        deviation,
+        measure,
+        on_period,
+    )
+}
+
+/// [`run_off`] with the tracker a `K` (`layers` fresh, or as a previous run left them).
+pub fn run_layers<K: Tracker>(
+    layers: &mut TwoLayer<K>,
+    scenario: &Scenario,
+    deviation: &Deviation,
+    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
+    on_period: &mut dyn FnMut(usize, &TwoLayer<K>),
+) -> Result<Run, SolveError> {
     let mut plant = Plant::new(scenario.start);
     plant.deviation = *deviation;
     let mut records = Vec::new();
@@ -584,7 +644,7 @@ pub fn run_off(
         clamps += usize::from(applied != record.thrust);
         plant.advance(&applied, T);
         records.push(record);
-        on_period(k, &layers);
+        on_period(k, layers);
         // The end: the path's last point within reach (the body's radius twice over).
         let end = scenario.path.end();
         let to_end = ((plant.state[0] - end[0]).powi(2) + (plant.state[1] - end[1]).powi(2)).sqrt();

@@ -631,3 +631,139 @@ fn crab_angle_holds_the_path_in_a_current() {
     let (aim, ground) = crab(0.0, 0.15, [0.0, -0.5]);
     assert!((aim - MAX_CRAB).abs() <= 1e-15 && ground > 0.0);
 }
+
+/// The tracker with its state limits declared `hard` (`AsrTrackerHard`, as a user who wants
+/// them held in the prediction would write it), driven by the same two-layer loop.
+struct HardLimits(Box<mpc_generated::asr_tracker_rti::AsrTrackerHard>);
+
+impl asr_models::two_layer::Tracker for HardLimits {
+    fn fresh() -> Box<Self> {
+        Box::new(HardLimits(Box::new(
+            mpc_generated::asr_tracker_rti::AsrTrackerHard::new(),
+        )))
+    }
+
+    fn solve_step(
+        &mut self,
+        state: &asr_models::controllers::AsrTrackerRtiState,
+        reference: &asr_models::controllers::AsrTrackerRtiReference,
+        params: &asr_models::controllers::AsrTrackerRtiParams,
+    ) -> Result<asr_models::controllers::AsrTrackerRtiStep, mpc_runtime::mpc::SolveError> {
+        use asr_models::controllers::{AsrTrackerRtiInput, AsrTrackerRtiState, AsrTrackerRtiStep};
+        use mpc_generated::asr_tracker_rti::{
+            AsrTrackerHardInput, AsrTrackerHardParams, AsrTrackerHardReference, AsrTrackerHardState,
+        };
+        let hard_input = |i: &AsrTrackerRtiInput| AsrTrackerHardInput::from_array(i.to_array());
+        let step = self.0.solve(
+            &AsrTrackerHardState::from_array(state.to_array()),
+            &AsrTrackerHardReference {
+                track: reference.track,
+                input: hard_input(&reference.input),
+                previous_input: hard_input(&reference.previous_input),
+            },
+            &AsrTrackerHardParams::from_scalars(params.scalars()),
+        )?;
+        let input = |i: AsrTrackerHardInput| AsrTrackerRtiInput::from_array(i.to_array());
+        Ok(AsrTrackerRtiStep {
+            input: input(step.input),
+            moves: step.moves.map(input),
+            states: step
+                .states
+                .map(|x| AsrTrackerRtiState::from_array(x.to_array())),
+            // The limits are rows: no slack, none of them used.
+            slacks: [0.0; <asr_models::controllers::AsrTrackerRti>::SLACKS],
+            objective: step.objective,
+            iterations: step.iterations,
+            qp_iterations: step.qp_iterations,
+            kkt_residual: step.kkt_residual,
+            step_length: step.step_length,
+            status: step.status,
+            max_row_violation: step.max_row_violation,
+            bound_projection: step.bound_projection,
+            operations: step.operations,
+        })
+    }
+
+    fn next_start(&self) -> [asr_models::controllers::AsrTrackerRtiInput; 2] {
+        self.0
+            .start_moves()
+            .map(|m| asr_models::controllers::AsrTrackerRtiInput::from_array(m.to_array()))
+    }
+}
+
+/// With the state limits hard the same loop runs: on A and B they never bind (the soft
+/// tracker's slacks are zero there too), the tracker solves every period, and the closed
+/// loops are the soft tracker's; with the measurement lost for 10 and then 40 periods, the
+/// hard tracker's `Err` falls back as the soft one's does (shifted, then safe) and solves
+/// again when it is back. A surge measured at 4 u_max is still brought within the limit at
+/// `x_1` (the damping and the thrust leave no state it cannot), so the QP stays feasible.
+#[test]
+fn hard_state_limits_run_the_same_loop() {
+    use asr_models::scenario::Scenario;
+    use asr_models::two_layer::{Run, Source, TwoLayer, run_layers, run_measured};
+    let hard = |scenario: &Scenario, measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5]| {
+        let mut layers = TwoLayer::<HardLimits>::with_tracker();
+        run_layers(
+            &mut layers,
+            scenario,
+            &Deviation::default(),
+            measure,
+            &mut |_, _| {},
+        )
+        .expect("the loop runs")
+    };
+    let tracker_sources =
+        |run: &Run| -> Vec<Source> { run.records.iter().map(|r| r.sources[1]).collect() };
+    let largest_gap = |a: &Run, b: &Run| {
+        a.records
+            .iter()
+            .zip(&b.records)
+            .flat_map(|(h, s)| h.state.iter().zip(&s.state))
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+    };
+    for scenario in [Scenario::a(), Scenario::b()] {
+        let (hard, soft) = (
+            hard(&scenario, &mut |_, x| x),
+            asr_models::two_layer::run(&scenario).unwrap(),
+        );
+        let gap = largest_gap(&hard, &soft);
+        eprintln!(
+            "hard limits, {}: {} periods (soft {}), largest state gap {gap:.1e}",
+            scenario.name,
+            hard.records.len(),
+            soft.records.len()
+        );
+        assert!(tracker_sources(&hard).iter().all(|s| *s == Source::Solved));
+        assert_eq!(hard.records.len(), soft.records.len());
+        assert!(
+            gap <= 1e-6,
+            "{}: the closed loops differ by {gap:e}",
+            scenario.name
+        );
+    }
+    let scenario = Scenario::a();
+    let lost = |k: usize| (200..210).contains(&k) || (600..640).contains(&k);
+    let mut faulty = |k: usize, x: [f64; 5]| if lost(k) { [f64::NAN; 5] } else { x };
+    let (hard_run, soft_run) = (
+        hard(&scenario, &mut faulty),
+        run_measured(&scenario, &mut faulty, &mut |_, _| {}).expect("the loop runs"),
+    );
+    let sources = tracker_sources(&hard_run);
+    assert_eq!(sources, tracker_sources(&soft_run));
+    assert!(sources[200..210].iter().all(|s| *s == Source::Shifted));
+    assert!(sources[619..640].iter().all(|s| *s == Source::Safe));
+    assert_eq!(sources[640], Source::Solved);
+    assert!(hard_run.reached_end && hard_run.clearance(&scenario).iter().all(|c| *c > 0.0));
+    let surge = |k: usize, mut x: [f64; 5]| {
+        if (300..304).contains(&k) {
+            x[3] = 4.0 * U_MAX;
+        }
+        x
+    };
+    let spiked = hard(&scenario, &mut |k, x| surge(k, x));
+    assert!(
+        tracker_sources(&spiked)
+            .iter()
+            .all(|s| *s == Source::Solved)
+    );
+}

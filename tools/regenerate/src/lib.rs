@@ -42,6 +42,12 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
     ),
     ("asr_tracker", "AsrTrackerUnrolled", "unroll always;"),
     (
+        "asr_tracker_rti",
+        "AsrTrackerHard",
+        "constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; -u_max <= u <= u_max hard; \
+         -r_max <= r <= r_max hard; }",
+    ),
+    (
         "economic_unicycle",
         "EconomicUnicycleLooped",
         "unroll never;",
