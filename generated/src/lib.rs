@@ -41,6 +41,9 @@
 //!   ranges, mode `rti`; also looped;
 //! - [`powered_cart`]: a hard bound on an output of a state and an input together (a drive
 //!   power `f v`), mode `rti`; also as mode `sqp`, hard and soft;
+//! - [`inverted_pendulum`]: the unstable-plants issue's cart-pole as a new user declared
+//!   it, mode `rti` at 30 stages and 5 moves; also with `warm_start = previous`, unblocked, at
+//!   50 and 100 stages, and as mode `sqp` at 30, 50 and 100 stages;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -78,6 +81,8 @@ pub mod fenced_cart;
 pub mod fenced_unicycle;
 #[rustfmt::skip]
 pub mod heating;
+#[rustfmt::skip]
+pub mod inverted_pendulum;
 #[rustfmt::skip]
 pub mod mass_spring;
 #[rustfmt::skip]

@@ -21,6 +21,7 @@ mod stages;
 mod state_input_outputs;
 mod symbolic;
 mod ui;
+mod unstable;
 mod vehicles;
 mod wild_calls;
 

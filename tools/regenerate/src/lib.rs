@@ -104,6 +104,41 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
          solver sqp(max_iter = 50, tol = 1e-9);",
     ),
     (
+        "inverted_pendulum",
+        "InvertedPendulumPrevious",
+        "solver rti(warm_start = previous);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumUnblocked",
+        "horizon { prediction = 30, control = 30 }",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulum50",
+        "horizon { prediction = 50, control = 5 }",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulum100",
+        "horizon { prediction = 100, control = 5 }",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqp",
+        "solver sqp(max_iter = 50, tol = 1e-8);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqp50",
+        "horizon { prediction = 50, control = 5 } solver sqp(max_iter = 50, tol = 1e-10);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqp100",
+        "horizon { prediction = 100, control = 5 } solver sqp(max_iter = 50, tol = 1e-8);",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

@@ -1,0 +1,178 @@
+//! The unstable-plants issue's cart-pole, declared as a new user did, in closed loop: 200
+//! steps (10 s) from `(0, 0, 0.3, 0)` with the controller's own model as the plant. "Settles"
+//! means every state within 1e-3 of zero over the last 2 s. What each declaration does is
+//! measured and printed (README's table); what holds of every run is asserted: the status
+//! never claims more than happened (a real-time iteration is `OneIteration`, a `Converged`
+//! step is optimal for the witness), and SQP at 30 stages and 5 moves settles.
+
+use std::collections::BTreeMap;
+
+use mpc_generated::inverted_pendulum::*;
+use mpc_runtime::mpc::{Arguments, Controller, Model, Status};
+use mpc_runtime::reference::mpc::{StepData, discrete_step, kkt_residual};
+
+/// Steps of a run, and the last ones that must stay within [`SETTLED`].
+const STEPS: usize = 200;
+const LAST: usize = 40;
+const SETTLED: f64 = 1e-3;
+
+/// What a closed loop did.
+#[derive(Debug)]
+struct LoopReport {
+    name: &'static str,
+    /// The largest `|x_i|` over the last [`LAST`] steps.
+    last_max: f64,
+    final_state: Vec<f64>,
+    /// How the steps ended (`Err` counted by its kind).
+    statuses: BTreeMap<String, usize>,
+    /// SQP iterations per step.
+    iterations: Vec<usize>,
+    /// The witness's KKT residual at the worst step that said `Converged`.
+    worst_converged_kkt: f64,
+}
+
+impl LoopReport {
+    fn settled(&self) -> bool {
+        self.last_max <= SETTLED
+    }
+
+    fn count(&self, status: &str) -> usize {
+        self.statuses.get(status).copied().unwrap_or(0)
+    }
+}
+
+/// [`STEPS`] steps of `c` from the start, each step's first move applied to the
+/// controller's own model; a failed step applies no force.
+fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
+    let d = C::DESCRIPTION;
+    let (nu, nc) = (d.inputs.len(), d.control);
+    let track = vec![0.0; d.prediction * d.reference.len()];
+    let mut x = vec![0.0, 0.0, 0.3, 0.0];
+    let mut previous = vec![0.0];
+    let mut z = vec![0.0; nu * nc + d.slacks()];
+    let mut report = LoopReport {
+        name: d.name,
+        last_max: 0.0,
+        final_state: Vec::new(),
+        statuses: BTreeMap::new(),
+        iterations: Vec::new(),
+        worst_converged_kkt: 0.0,
+    };
+    for k in 0..STEPS {
+        let args = Arguments {
+            state: &x,
+            track: &track,
+            input_reference: &[0.0],
+            previous_input: &previous,
+            params: &[],
+            arrays: &[],
+        };
+        let u = match c.solve_flat(&args, &mut z) {
+            Ok(outcome) => {
+                *report
+                    .statuses
+                    .entry(format!("{:?}", outcome.status))
+                    .or_default() += 1;
+                report.iterations.push(outcome.iterations);
+                if outcome.status == Status::Converged {
+                    let data = StepData {
+                        state: x.clone(),
+                        track: vec![vec![0.0; d.reference.len()]; d.prediction],
+                        input_reference: vec![0.0],
+                        previous_input: previous.clone(),
+                        params: vec![],
+                        start_moves: vec![vec![0.0]; nc],
+                        arrays: vec![],
+                    };
+                    let moves: Vec<Vec<f64>> = (0..nc).map(|j| vec![z[j]]).collect();
+                    let kkt = kkt_residual::<C>(&data, &moves);
+                    report.worst_converged_kkt = report.worst_converged_kkt.max(kkt);
+                }
+                z[0]
+            }
+            Err(e) => {
+                *report.statuses.entry(format!("Err({e:?})")).or_default() += 1;
+                0.0
+            }
+        };
+        x = discrete_step::<C>(&x, &[u], &[]);
+        previous = vec![u];
+        if k >= STEPS - LAST {
+            report.last_max = x.iter().fold(report.last_max, |m, v| m.max(v.abs()));
+        }
+    }
+    report.final_state = x;
+    let mut its = report.iterations.clone();
+    its.sort_unstable();
+    eprintln!(
+        "{}: settles {} (last 2 s within {:.1e}), final state {:.3?}, statuses {:?}, iterations median {} max {}, worst witness KKT where Converged {:.1e}",
+        report.name,
+        if report.settled() { "yes" } else { "no" },
+        report.last_max,
+        report.final_state,
+        report.statuses,
+        its.get(its.len() / 2).copied().unwrap_or(0),
+        its.last().copied().unwrap_or(0),
+        report.worst_converged_kkt
+    );
+    report
+}
+
+/// A real-time iteration says so at every step, whatever the loop does.
+fn assert_one_iteration(r: &LoopReport) {
+    assert_eq!(
+        r.count("OneIteration"),
+        STEPS,
+        "{}: {:?}",
+        r.name,
+        r.statuses
+    );
+}
+
+/// A `Converged` step is optimal for the witness (its KKT residual, primal feasibility
+/// included, at most 1e-6).
+fn assert_converged_is_optimal(r: &LoopReport) {
+    assert!(
+        r.worst_converged_kkt <= 1e-6,
+        "{}: a Converged step has witness KKT residual {:e}",
+        r.name,
+        r.worst_converged_kkt
+    );
+}
+
+/// The real-time iteration, at 30 stages with 5 moves (from the shifted moves or the
+/// previous ones) and with 30, and at 50 and 100 stages with 5: whether the loop settles or
+/// not (printed), its status says at each step that it made one iteration.
+#[test]
+fn real_time_iterations_say_so() {
+    for r in [
+        closed_loop(&mut *Box::new(InvertedPendulum::new())),
+        closed_loop(&mut *Box::new(InvertedPendulumPrevious::new())),
+        closed_loop(&mut *Box::new(InvertedPendulumUnblocked::new())),
+        closed_loop(&mut *Box::new(InvertedPendulum50::new())),
+        closed_loop(&mut *Box::new(InvertedPendulum100::new())),
+    ] {
+        assert_one_iteration(&r);
+    }
+}
+
+/// SQP at 30 stages and 5 moves settles, each `Converged` step optimal for the witness.
+#[test]
+fn sqp_at_30_stages_settles() {
+    let r = closed_loop(&mut *Box::new(InvertedPendulumSqp::new()));
+    assert_converged_is_optimal(&r);
+    assert!(r.settled(), "{r:?}");
+}
+
+/// SQP with 5 moves over 50 (at `tol = 1e-10`) and 100 stages: each `Converged` step is
+/// optimal for the witness, whatever the loop does (printed: the converged problem itself
+/// lets the cart drift, the last move held for 46 and 96 stages).
+#[test]
+fn sqp_at_long_blocked_horizons_says_what_it_solved() {
+    for r in [
+        closed_loop(&mut *Box::new(InvertedPendulumSqp50::new())),
+        closed_loop(&mut *Box::new(InvertedPendulumSqp100::new())),
+    ] {
+        assert_converged_is_optimal(&r);
+    }
+}
