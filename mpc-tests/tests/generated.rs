@@ -20,3 +20,48 @@ fn committed_expansions_are_fresh() {
         "stale expansions {stale:?}: run `cargo run -p mpc-regenerate` and commit generated/src"
     );
 }
+
+/// `mpc-regenerate expand` on a user's file: each top-level spec's expansion with its sizes
+/// as the expansion declares them, and a mistake located at its token.
+#[test]
+fn any_spec_file_expands() {
+    let dir = std::env::temp_dir().join(format!("mpc-expand-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = |name: &str, dynamics: &str| {
+        format!(
+            "mpc_macros::mpc! {{\n    controller {name} {{\n        states {{ x }}\n        inputs {{ u }}\n        \
+             dynamics continuous {{ {dynamics} }}\n        discretize euler(dt = 0.1);\n        \
+             horizon {{ prediction = 5, control = 2 }}\n        cost {{ track [x] weight 1; input weight 0.1; }}\n        \
+             constraints {{ -1 <= u <= 1; }}\n        solver qp;\n    }}\n}}\n"
+        )
+    };
+    let good = dir.join("two.rs");
+    let text = format!(
+        "{}\nfn main() {{}}\n{}",
+        spec("First", "x = u"),
+        spec("Second", "x = -x + u")
+    );
+    std::fs::write(&good, text).unwrap();
+    let controllers = mpc_regenerate::expand_file(&good).expect("both expand");
+    let names: Vec<&str> = controllers.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["First", "Second"]);
+    let sizes =
+        mpc_regenerate::declared_sizes(&controllers[0].code, &["HORIZON", "MOVES", "QP_VARIABLES"]);
+    assert_eq!(
+        sizes,
+        [
+            ("HORIZON", "5".to_string()),
+            ("MOVES", "2".to_string()),
+            ("QP_VARIABLES", "2".to_string())
+        ]
+    );
+    assert!(controllers[1].code.contains("struct Second<"));
+    let bad = dir.join("bad.rs");
+    std::fs::write(&bad, spec("Bad", "x = u ** 2")).unwrap();
+    let err = mpc_regenerate::expand_file(&bad).err().expect("a mistake");
+    assert!(
+        err.starts_with(&format!("{}:5:", bad.display())) && err.contains("write powers as `x^2`"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -4,6 +4,11 @@
 //! `cargo run --release -p mpc-regenerate -- --compile-times` also compiles each controller
 //! alone, in release, in a scratch crate under `target/generation-cost` (its dependencies
 //! built first), and prints the time of that compilation.
+//!
+//! `cargo run -p mpc-regenerate -- expand path/to/spec.rs` prints the formatted expansion of
+//! every top-level `mpc!` invocation in any file (a user's own), and to stderr each
+//! controller's sizes and operation counts; a mistake in the spec is its message at the
+//! line and column of the offending token, and exit code 1.
 
 use std::path::Path;
 use std::process::Command;
@@ -46,8 +51,57 @@ fn compile_time(root: &Path, name: &str, code: &str) -> Result<f64, String> {
     build(&format!("#![no_std]\n{code}\n{user}"))
 }
 
+/// What `expand` reports of each controller, in this order.
+const SIZES: &[&str] = &[
+    "STATES",
+    "INPUTS",
+    "HORIZON",
+    "MOVES",
+    "SLACKS",
+    "QP_VARIABLES",
+    "QP_ROWS",
+    "GENERATED_OPERATIONS",
+    "GRADIENT_OPERATIONS",
+    "OBJECTIVE_OPERATIONS",
+];
+
+/// `expand FILE`: the expansion on stdout, the sizes on stderr.
+fn expand(path: &Path) -> std::process::ExitCode {
+    match mpc_regenerate::expand_file(path) {
+        Ok(controllers) => {
+            for c in &controllers {
+                println!("{}", c.code);
+                let sizes: Vec<String> = mpc_regenerate::declared_sizes(&c.code, SIZES)
+                    .iter()
+                    .map(|(name, v)| format!("{} {v}", name.to_lowercase()))
+                    .collect();
+                eprintln!(
+                    "{}: {} lines, expanded in {:.1} ms; {}",
+                    c.name,
+                    c.lines,
+                    c.expand_time.as_secs_f64() * 1e3,
+                    sizes.join(", ")
+                );
+            }
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 fn main() -> std::process::ExitCode {
-    let compile = std::env::args().any(|a| a == "--compile-times");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().is_some_and(|a| a == "expand") {
+        let [_, file] = args.as_slice() else {
+            eprintln!("usage: mpc-regenerate expand path/to/spec.rs");
+            return std::process::ExitCode::from(2);
+        };
+        return expand(Path::new(file));
+    }
+    let compile = args.iter().any(|a| a == "--compile-times");
     let root = mpc_regenerate::generated_dir().join("../target/generation-cost");
     let mut failed = false;
     println!(

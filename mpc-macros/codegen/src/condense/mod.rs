@@ -33,6 +33,7 @@ pub use stage::{Condenser, Running, SoftRow, StageInputs, lower_index};
 mod functions;
 mod program;
 
+use crate::linalg::Matrix;
 use crate::model::{Mode, Model};
 
 /// The instance size up to which the condensing is unrolled unless `unroll` says otherwise;
@@ -209,13 +210,7 @@ fn constant_factor(model: &Model, layout: &Layout, hm: &[Vec<f64>]) -> syn::Resu
 /// Rows of `L^-1` for `H = L L'` (Cholesky), or `None` when `H` is not positive definite.
 fn inverse_factor(h: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
     let n = h.len();
-    let m = nalgebra::DMatrix::from_fn(n, n, |i, j| h[i][j]);
-    let chol = m.cholesky()?;
-    let l = chol.l();
-    let l_inv = l.solve_lower_triangular(&nalgebra::DMatrix::identity(n, n))?;
-    if l_inv.iter().any(|x| !x.is_finite()) {
-        return None;
-    }
+    let l_inv = Matrix::from_fn(n, n, |i, j| h[i][j]).inverse_cholesky_factor()?;
     Some(
         (0..n)
             .map(|i| (0..n).map(|j| l_inv[(i, j)]).collect())

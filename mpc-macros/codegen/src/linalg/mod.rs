@@ -1,7 +1,8 @@
 //! The small dense linear algebra the macro does at compile time, written here so the macro's
 //! build stays short: the zero-order hold's matrix exponential ([`expm`]), the LQR terminal
-//! weight's Riccati equation ([`riccati`]) and the symmetric eigenvalues that check a weight
-//! matrix ([`symmetric_eigenvalues`]). Matrices are a few dozen rows at most.
+//! weight's Riccati equation ([`riccati`]), the symmetric eigenvalues that check a weight
+//! matrix ([`symmetric_eigenvalues`]) and the inverse Cholesky factor of mode `qp`'s
+//! constant Hessian ([`Matrix::inverse_cholesky_factor`]). Matrices are a few dozen rows at most.
 
 mod expm;
 mod riccati;
@@ -175,6 +176,34 @@ impl Matrix {
             }
         }
         x.is_finite().then_some(x)
+    }
+
+    /// `L^-1` for `self = L L'` (Cholesky, then forward substitution against the identity);
+    /// `None` when `self` is not positive definite to working precision.
+    pub fn inverse_cholesky_factor(&self) -> Option<Matrix> {
+        let n = self.rows;
+        assert_eq!((n, n), (self.rows, self.cols), "a square matrix");
+        let mut l = Matrix::zeros(n, n);
+        for j in 0..n {
+            let d = self[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+            if d.is_nan() || d <= 0.0 {
+                return None;
+            }
+            l[(j, j)] = d.sqrt();
+            for i in j + 1..n {
+                let s = self[(i, j)] - (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum::<f64>();
+                l[(i, j)] = s / l[(j, j)];
+            }
+        }
+        let mut inv = Matrix::zeros(n, n);
+        for c in 0..n {
+            for i in c..n {
+                let e = f64::from(u8::from(i == c));
+                let s = e - (c..i).map(|k| l[(i, k)] * inv[(k, c)]).sum::<f64>();
+                inv[(i, c)] = s / l[(i, i)];
+            }
+        }
+        inv.is_finite().then_some(inv)
     }
 }
 
