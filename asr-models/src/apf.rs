@@ -14,9 +14,9 @@ pub struct Apf {
     pub attraction: f64,
     /// Gain `eta` of the repulsive potential `eta/2 (1/d - 1/d0)^2` for clearance `d < d0`.
     pub repulsion: f64,
-    /// Its influence distance `d0` [m].
+    /// Its influence distance `d0` \[m\].
     pub influence: f64,
-    /// How far ahead of the start point the goal runs [m].
+    /// How far ahead of the start point the goal runs \[m\].
     pub lookahead: f64,
 }
 

@@ -1,7 +1,7 @@
 //! The paper's parameters (Section IV) with DESIGN.md's reading: SI units, damping as
 //! dissipative magnitudes, the H-layout allocation with `b = 0.10 m`.
 
-/// Surge mass with added mass [kg].
+/// Surge mass with added mass \[kg\].
 pub const M_U: f64 = 0.4212;
 /// Yaw inertia with added inertia [kg m^2].
 pub const M_R: f64 = 0.0021;
@@ -13,15 +13,15 @@ pub const D22: f64 = 0.1225;
 pub const XU: f64 = 4.8276;
 /// Quadratic yaw damping, magnitude [kg m^2].
 pub const NR: f64 = 3.2702e-4;
-/// Half the distance between the thruster pairs [m].
+/// Half the distance between the thruster pairs \[m\].
 pub const B: f64 = 0.10;
-/// Thrust limit of each thruster [N].
+/// Thrust limit of each thruster \[N\].
 pub const F_MAX: f64 = 3.0;
-/// Control period of both layers [s].
+/// Control period of both layers \[s\].
 pub const T: f64 = 0.05;
 /// Surge speed of the re-planner's kinematic model and of the nominal runs [m/s].
 pub const U0: f64 = 0.15;
-/// Body radius, for judging clearance [m] (not in the paper).
+/// Body radius, for judging clearance \[m\] (not in the paper).
 pub const ROBOT_RADIUS: f64 = 0.15;
 /// Obstacle weight of the re-planner (the paper's `S_obs`).
 pub const S_OBS: f64 = 50.0;

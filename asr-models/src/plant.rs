@@ -59,7 +59,7 @@ pub fn derivative_off(state: &[f64; 5], thrust: &[f64; 4], d: &Deviation) -> [f6
 pub struct Plant {
     /// `(x, y, theta, u, r)`.
     pub state: [f64; 5],
-    /// Integration step [s].
+    /// Integration step \[s\].
     pub step: f64,
     /// How it differs from the paper's robot.
     pub deviation: Deviation,

@@ -117,13 +117,13 @@ pub struct Report {
     pub reached_end: usize,
     /// Periods with a fallback, over all runs.
     pub fallback_periods: usize,
-    /// The runs' RMS error to the path [m].
+    /// The runs' RMS error to the path \[m\].
     pub rms_error: Spread,
-    /// The runs' largest error to the path [m].
+    /// The runs' largest error to the path \[m\].
     pub max_error: Spread,
-    /// The runs' smallest clearance [m].
+    /// The runs' smallest clearance \[m\].
     pub min_clearance: Spread,
-    /// The runs' median re-planner and tracker solve times [s].
+    /// The runs' median re-planner and tracker solve times \[s\].
     pub solve_time: [Spread; 2],
 }
 

@@ -33,7 +33,7 @@ pub enum Obstacle {
     Circle {
         /// Centre.
         centre: [f64; 2],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
     /// An axis-aligned rectangle.
@@ -101,9 +101,9 @@ pub struct Scenario {
     pub speed: f64,
     /// The re-planner's obstacle weight `S_obs`.
     pub s_obs: f64,
-    /// How far ahead of the previous start point the next may be found [m].
+    /// How far ahead of the previous start point the next may be found \[m\].
     pub window: f64,
-    /// The longest run [s].
+    /// The longest run \[s\].
     pub duration: f64,
     /// The local planner.
     pub planner: Planner,

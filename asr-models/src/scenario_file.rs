@@ -268,7 +268,7 @@ pub fn read(path: &std::path::Path) -> Result<Scenario, Box<dyn std::error::Erro
     parse(&text, stem).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
-/// The largest coordinate, size or radius a file may give [m]: positions within 10 km.
+/// The largest coordinate, size or radius a file may give \[m\]: positions within 10 km.
 pub const MAX_COORDINATE: f64 = 1e4;
 /// The most samples a path may have.
 pub const MAX_SAMPLES: usize = 1_000_000;
@@ -279,11 +279,11 @@ fn on_the_map(v: &[f64]) -> bool {
     v.iter().all(|x| x.abs() <= MAX_COORDINATE)
 }
 
-/// The longest run a file may ask for [s]: an hour, 72,000 control periods.
+/// The longest run a file may ask for \[s\]: an hour, 72,000 control periods.
 pub const MAX_DURATION: f64 = 3600.0;
 /// The largest obstacle weight `s_obs`.
 pub const MAX_S_OBS: f64 = 1e6;
-/// The widest start-point window [m].
+/// The widest start-point window \[m\].
 pub const MAX_WINDOW: f64 = 10.0;
 /// The largest yaw-rate limit `r_max` [rad/s].
 pub const MAX_YAW_RATE: f64 = 100.0;

@@ -48,13 +48,13 @@ pub struct Summary {
     pub periods: usize,
     /// Whether the end was reached.
     pub reached_end: bool,
-    /// The body's smallest clearance to each obstacle [m] (negative: touching).
+    /// The body's smallest clearance to each obstacle \[m\] (negative: touching).
     pub min_clearance: Vec<f64>,
-    /// RMS distance to the global path [m].
+    /// RMS distance to the global path \[m\].
     pub rms_error: f64,
-    /// Largest distance to the global path [m].
+    /// Largest distance to the global path \[m\].
     pub max_error: f64,
-    /// Largest thrust magnitude [N].
+    /// Largest thrust magnitude \[N\].
     pub max_thrust: f64,
     /// Periods with some thruster at its limit.
     pub periods_at_thrust_limit: usize,
@@ -70,7 +70,7 @@ pub struct Summary {
     pub fallbacks: [[usize; 2]; 2],
     /// Sign changes of the heading rate larger than 0.05 rad/s within 1 m of an obstacle.
     pub heading_oscillation: usize,
-    /// Re-planner and tracker solve times [s].
+    /// Re-planner and tracker solve times \[s\].
     pub solve_time: [Spread; 2],
     /// Re-planner SQP iterations and tracker QP iterations.
     pub iterations: [Spread; 2],

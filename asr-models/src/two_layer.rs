@@ -41,7 +41,7 @@ pub fn at_thrust_limit(thrust: &[f64; 4]) -> bool {
 /// One control period's record.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Record {
-    /// Time [s].
+    /// Time \[s\].
     pub time: f64,
     /// The plant's state `(x, y, theta, u, r)`.
     pub state: [f64; 5],
@@ -50,13 +50,13 @@ pub struct Record {
     /// The local plan handed to the tracker: its reference `(x, y, theta)` at stages
     /// `1..=20`.
     pub local_plan: [[f64; 3]; AsrTrackerRti::HORIZON],
-    /// The thrusts applied [N].
+    /// The thrusts applied \[N\].
     pub thrust: [f64; 4],
-    /// Distance to the global path [m].
+    /// Distance to the global path \[m\].
     pub path_error: f64,
     /// Re-planner and tracker iterations (SQP, 0 for the APF planner; QP for the tracker).
     pub iterations: [usize; 2],
-    /// Re-planner and tracker solve times [s].
+    /// Re-planner and tracker solve times \[s\].
     pub solve_time: [f64; 2],
     /// Whether the re-planner converged.
     pub replanner_converged: bool,
@@ -81,7 +81,7 @@ pub struct Run {
 }
 
 impl Run {
-    /// The smallest distance between the robot's body and each obstacle [m] (negative: the
+    /// The smallest distance between the robot's body and each obstacle \[m\] (negative: the
     /// body overlaps it).
     pub fn clearance(&self, scenario: &Scenario) -> Vec<f64> {
         scenario
@@ -96,7 +96,7 @@ impl Run {
             .collect()
     }
 
-    /// RMS and largest distance to the global path [m].
+    /// RMS and largest distance to the global path \[m\].
     pub fn path_error(&self) -> (f64, f64) {
         let n = self.records.len().max(1) as f64;
         let sq: f64 = self.records.iter().map(|r| r.path_error.powi(2)).sum();
@@ -122,7 +122,7 @@ impl Run {
         longest
     }
 
-    /// The largest thrust magnitude [N].
+    /// The largest thrust magnitude \[N\].
     pub fn max_thrust(&self) -> f64 {
         self.records
             .iter()
@@ -245,7 +245,7 @@ pub const CURRENT_GAIN: f64 = 0.01;
 /// The largest current the estimate admits [m/s].
 pub const CURRENT_BOUND: f64 = 0.2;
 
-/// The largest crab angle the reference asks for [rad]: beyond it the current is too
+/// The largest crab angle the reference asks for \[rad\]: beyond it the current is too
 /// strong across the path to be held.
 pub const MAX_CRAB: f64 = 1.0;
 

@@ -5,7 +5,7 @@
 // the cost is of order 1e-3, the case an absolute stopping test gets wrong.
 mpc_macros::mpc! {
     /// do-mpc's CSTR: concentrations of A and B [mol/l], reactor and jacket temperatures
-    /// [degC]; feed rate F [1/h] and heat removed by the jacket Q_dot [kW].
+    /// \[degC\]; feed rate F [1/h] and heat removed by the jacket Q_dot \[kW\].
     pub controller Cstr {
         states { c_a, c_b, t_r, t_k }
         inputs { f, q_dot }

@@ -75,17 +75,17 @@ fn predict(
 /// the reference's offsets, the corridor width.
 #[derive(Clone, Copy, Debug)]
 pub struct TrackerStep {
-    /// Heading of the nominal motion [rad].
+    /// Heading of the nominal motion \[rad\].
     pub theta0: f64,
     /// Surge speed of the nominal motion [m/s].
     pub u0: f64,
     /// Heading, surge and yaw-rate deviation of the measured state.
     pub deviation: [f64; 3],
-    /// Lateral offset of the reference [m].
+    /// Lateral offset of the reference \[m\].
     pub lateral: f64,
     /// Reference speed above the nominal [m/s]; a large one saturates the thrusters.
     pub speed_gap: f64,
-    /// Half-width of the lateral corridor [m] (state-constrained variant).
+    /// Half-width of the lateral corridor \[m\] (state-constrained variant).
     pub half_width: f64,
 }
 

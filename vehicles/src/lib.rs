@@ -104,9 +104,9 @@ pub const PLANT_STEPS: usize = 50;
 pub mod diff_drive {
     include!("../specs/diff_drive.rs");
 
-    /// Wheel radius, wheel separation [m], wheel-speed limit [rad/s].
+    /// Wheel radius, wheel separation \[m\], wheel-speed limit [rad/s].
     pub const RADIUS: f64 = 0.05;
-    /// Wheel separation [m].
+    /// Wheel separation \[m\].
     pub const TRACK: f64 = 0.30;
     /// Wheel-speed limit [rad/s].
     pub const W_MAX: f64 = 10.0;
@@ -118,7 +118,7 @@ pub mod diff_drive {
         [v * s[2].cos(), v * s[2].sin(), omega]
     }
 
-    /// Control period [s].
+    /// Control period \[s\].
     pub const PERIOD: f64 = 0.1;
     /// Start pose.
     pub const START: [f64; 3] = [0.0, 0.0, 0.0];
@@ -173,7 +173,7 @@ pub mod vessel {
         ]
     }
 
-    /// Control period [s].
+    /// Control period \[s\].
     pub const PERIOD: f64 = 0.2;
     /// Start: at rest at the origin, heading north.
     pub const START: [f64; 6] = [0.0; 6];
@@ -211,15 +211,15 @@ pub mod vessel {
 pub mod quadrotor {
     include!("../specs/quadrotor.rs");
 
-    /// Mass [kg], roll inertia [kg m^2], rotor arm [m], gravity [m/s^2], thrust limit [N].
+    /// Mass \[kg\], roll inertia [kg m^2], rotor arm \[m\], gravity [m/s^2], thrust limit \[N\].
     pub const MASS: f64 = 0.5;
     /// Roll inertia [kg m^2].
     pub const INERTIA: f64 = 0.004;
-    /// Rotor arm [m].
+    /// Rotor arm \[m\].
     pub const ARM: f64 = 0.15;
     /// Gravity [m/s^2].
     pub const G: f64 = 9.81;
-    /// Thrust limit per rotor [N].
+    /// Thrust limit per rotor \[N\].
     pub const T_MAX: f64 = 4.0;
 
     /// The hand-written model: thrust along the body's z axis, rolled by `phi`.
@@ -239,7 +239,7 @@ pub mod quadrotor {
     /// Each rotor's thrust at hover.
     pub const HOVER: f64 = MASS * G / 2.0;
 
-    /// Control period [s].
+    /// Control period \[s\].
     pub const PERIOD: f64 = 0.05;
     /// Start: hovering at the origin.
     pub const START: [f64; 6] = [0.0; 6];
@@ -269,13 +269,13 @@ pub mod quadrotor {
 pub mod mass_spring_damper {
     include!("../specs/mass_spring_damper.rs");
 
-    /// Mass [kg], stiffness [N/m], damping [N s/m], force limit [N].
+    /// Mass \[kg\], stiffness [N/m], damping [N s/m], force limit \[N\].
     pub const MASS: f64 = 1.0;
     /// Stiffness [N/m].
     pub const K: f64 = 4.0;
     /// Damping [N s/m].
     pub const C: f64 = 0.8;
-    /// Force limit [N].
+    /// Force limit \[N\].
     pub const F_MAX: f64 = 3.0;
 
     /// The hand-written model.
@@ -283,7 +283,7 @@ pub mod mass_spring_damper {
         [s[1], (f[0] - K * s[0] - C * s[1]) / MASS]
     }
 
-    /// Control period [s].
+    /// Control period \[s\].
     pub const PERIOD: f64 = 0.05;
     /// Start: at rest at the spring's rest length.
     pub const START: [f64; 2] = [0.0, 0.0];

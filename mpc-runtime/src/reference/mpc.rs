@@ -93,15 +93,7 @@ pub(super) fn quantity<M: Model>(
             let value = value_of::<M>(q, x, u, p);
             let mut cd = vec![0.0; ns + nu];
             for (seed, ci) in cd.iter_mut().enumerate() {
-                let d = |j: usize, v: f64| {
-                    if j == seed {
-                        Dual::variable(v)
-                    } else {
-                        Dual::constant(v)
-                    }
-                };
-                let xd: Vec<Dual<f64>> = x.iter().enumerate().map(|(j, v)| d(j, *v)).collect();
-                let ud: Vec<Dual<f64>> = u.iter().enumerate().map(|(j, v)| d(ns + j, *v)).collect();
+                let (xd, ud) = seeded(x, u, seed);
                 let mut y = vec![Dual::constant(0.0); no];
                 M::outputs_into(&xd, &ud, &pd, &mut y);
                 *ci = y[k].eps;
@@ -113,6 +105,24 @@ pub(super) fn quantity<M: Model>(
             unreachable!("inputs are not functions of the state")
         }
     }
+}
+
+/// `x` and `u` as dual numbers, the `seed`-th of `(x, u)` the variable.
+fn seeded(x: &[f64], u: &[f64], seed: usize) -> (Vec<Dual<f64>>, Vec<Dual<f64>>) {
+    let d = |j: usize, v: f64| {
+        if j == seed {
+            Dual::variable(v)
+        } else {
+            Dual::constant(v)
+        }
+    };
+    let xd = x.iter().enumerate().map(|(j, v)| d(j, *v)).collect();
+    let ud = u
+        .iter()
+        .enumerate()
+        .map(|(j, v)| d(x.len() + j, *v))
+        .collect();
+    (xd, ud)
 }
 
 /// `F(x, u)` and its Jacobians `A = dF/dx`, `B = dF/du`, by dual numbers.
@@ -128,15 +138,7 @@ pub(super) fn linearize<M: Model>(
     let mut a = vec![vec![0.0; ns]; ns];
     let mut b = vec![vec![0.0; nu]; ns];
     for seed in 0..ns + nu {
-        let d = |j: usize, v: f64| {
-            if j == seed {
-                Dual::variable(v)
-            } else {
-                Dual::constant(v)
-            }
-        };
-        let xd: Vec<Dual<f64>> = x.iter().enumerate().map(|(j, v)| d(j, *v)).collect();
-        let ud: Vec<Dual<f64>> = u.iter().enumerate().map(|(j, v)| d(ns + j, *v)).collect();
+        let (xd, ud) = seeded(x, u, seed);
         let mut nd = vec![Dual::constant(0.0); ns];
         step::<M, _>(&xd, &ud, &pd, &mut nd);
         for i in 0..ns {

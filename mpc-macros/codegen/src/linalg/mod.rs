@@ -1,6 +1,6 @@
 //! The small dense linear algebra the macro does at compile time, written here so the macro's
 //! build stays short: the zero-order hold's matrix exponential ([`expm`]), the LQR terminal
-//! weight's Riccati equation ([`riccati`]), the symmetric eigenvalues that check a weight
+//! weight's Riccati equation ([`dare`]), the symmetric eigenvalues that check a weight
 //! matrix ([`symmetric_eigenvalues`]) and the inverse Cholesky factor of mode `qp`'s
 //! constant Hessian ([`Matrix::inverse_cholesky_factor`]). Matrices are a few dozen rows at most.
 
