@@ -195,7 +195,14 @@ fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, St
     );
     bar.set_message(format!("[{k}/{of}] {}", scenario.name));
     let result = run_with(scenario, &mut |p, _| bar.set_position(p as u64 + 1));
-    bar.finish();
+    // Left where the run ended, out of the time cap's periods, and saying which it was.
+    let ended = match &result {
+        Ok(run) if run.reached_end => "reached the end",
+        Ok(_) => "stopped at the time cap",
+        Err(_) => "failed",
+    };
+    bar.set_message(format!("[{k}/{of}] {}: {ended}", scenario.name));
+    bar.abandon();
     result.map_err(|e| format!("scenario {}: {e}", scenario.name))
 }
 
