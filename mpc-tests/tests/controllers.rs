@@ -183,6 +183,15 @@ pub(crate) fn solve_outcome<C: Model + Controller<f64>>(
 ) -> Result<(Vec<f64>, Outcome<f64>), SolveError> {
     let moves: Vec<f64> = case.start_moves.iter().flatten().copied().collect();
     c.set_moves_flat(&moves)?;
+    solve_warm(c, case)
+}
+
+/// [`solve_outcome`] from the moves the controller holds (its own warm start, as in a
+/// closed loop): the case's start moves are not used.
+pub(crate) fn solve_warm<C: Model + Controller<f64>>(
+    c: &mut C,
+    case: &Case,
+) -> Result<(Vec<f64>, Outcome<f64>), SolveError> {
     let track: Vec<f64> = case.track.iter().flatten().copied().collect();
     let flat: Vec<Vec<f64>> = case
         .arrays

@@ -8,8 +8,10 @@
 use std::collections::BTreeMap;
 
 use mpc_generated::inverted_pendulum::*;
-use mpc_runtime::mpc::{Arguments, Controller, Model, Status};
-use mpc_runtime::reference::mpc::{StepData, discrete_step, kkt_residual};
+use mpc_runtime::mpc::{Controller, Model, Status};
+use mpc_runtime::reference::mpc::{discrete_step, kkt_residual};
+
+use crate::controllers::{Case, solve_warm};
 
 /// Steps of a run, and the last ones that must stay within [`SETTLED`].
 const STEPS: usize = 200;
@@ -45,11 +47,8 @@ impl LoopReport {
 /// controller's own model; a failed step applies no force.
 fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
     let d = C::DESCRIPTION;
-    let (nu, nc) = (d.inputs.len(), d.control);
-    let track = vec![0.0; d.prediction * d.reference.len()];
     let mut x = vec![0.0, 0.0, 0.3, 0.0];
     let mut previous = vec![0.0];
-    let mut z = vec![0.0; nu * nc + d.slacks()];
     let mut report = LoopReport {
         name: d.name,
         last_max: 0.0,
@@ -59,33 +58,25 @@ fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
         worst_converged_kkt: 0.0,
     };
     for k in 0..STEPS {
-        let args = Arguments {
-            state: &x,
-            track: &track,
-            input_reference: &[0.0],
-            previous_input: &previous,
-            params: &[],
-            arrays: &[],
+        let case = Case {
+            state: x.clone(),
+            track: vec![vec![0.0; d.reference.len()]; d.prediction],
+            input_reference: vec![0.0],
+            previous_input: previous.clone(),
+            params: vec![],
+            start_moves: vec![vec![0.0]; d.control],
+            arrays: vec![],
         };
-        let u = match c.solve_flat(&args, &mut z) {
-            Ok(outcome) => {
+        let u = match solve_warm(c, &case) {
+            Ok((z, outcome)) => {
                 *report
                     .statuses
                     .entry(format!("{:?}", outcome.status))
                     .or_default() += 1;
                 report.iterations.push(outcome.iterations);
                 if outcome.status == Status::Converged {
-                    let data = StepData {
-                        state: x.clone(),
-                        track: vec![vec![0.0; d.reference.len()]; d.prediction],
-                        input_reference: vec![0.0],
-                        previous_input: previous.clone(),
-                        params: vec![],
-                        start_moves: vec![vec![0.0]; nc],
-                        arrays: vec![],
-                    };
-                    let moves: Vec<Vec<f64>> = (0..nc).map(|j| vec![z[j]]).collect();
-                    let kkt = kkt_residual::<C>(&data, &moves);
+                    let moves: Vec<Vec<f64>> = (0..d.control).map(|j| vec![z[j]]).collect();
+                    let kkt = kkt_residual::<C>(&case.data(), &moves);
                     report.worst_converged_kkt = report.worst_converged_kkt.max(kkt);
                 }
                 z[0]
