@@ -48,6 +48,7 @@ fn asr_steps() -> Vec<Recorded<AsrTrackerState, AsrTrackerReference, [AsrTracker
             let moves = c.start_moves();
             let state = AsrTrackerState::from_array(x);
             let data = StepData {
+                start_states: Vec::new(),
                 state: x.to_vec(),
                 track: track.iter().map(|r| r.to_vec()).collect(),
                 input_reference: vec![0.0; 4],
@@ -89,6 +90,7 @@ fn unicycle_steps() -> Vec<Recorded<UnicycleState, UnicycleReference, [UnicycleI
             let moves = c.start_moves();
             let state = UnicycleState::from_array(x);
             let data = StepData {
+                start_states: Vec::new(),
                 state: x.to_vec(),
                 track: track.iter().map(|r| r.to_vec()).collect(),
                 input_reference: vec![0.0; 2],
@@ -246,6 +248,7 @@ fn vehicle<C: Model + Controller<f64> + Default>(
                 .collect();
             d.mode.warm_start().apply(&mut start_moves);
             steps.push(StepData {
+                start_states: Vec::new(),
                 state: t.states[k].clone(),
                 track: vec![setup.goal.to_vec(); d.prediction],
                 input_reference: setup.input_reference.to_vec(),

@@ -585,6 +585,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 2usize],
+            _at_nodes: bool,
             state: &AsrReplannerState<T>,
             reference: &AsrReplannerReference<T>,
             params: &AsrReplannerParams<T>,

@@ -2677,6 +2677,7 @@ const _: () = {
             arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2807,6 +2808,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 4usize]; 2usize],
+            _at_nodes: bool,
             state: &AsrTrackerState<T>,
             reference: &AsrTrackerReference<T>,
             params: &AsrTrackerParams<T>,
@@ -7123,6 +7125,7 @@ const _: () = {
             arrays: &[("obstacles", 8usize, &["x", "y", "radius"])],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -7266,6 +7269,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 4usize]; 2usize],
+            _at_nodes: bool,
             state: &AsrTrackerUnrolledState<T>,
             reference: &AsrTrackerUnrolledReference<T>,
             params: &AsrTrackerUnrolledParams<T>,

@@ -2674,6 +2674,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2794,6 +2795,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 4usize]; 2usize],
+            _at_nodes: bool,
             state: &AsrTrackerRtiState<T>,
             reference: &AsrTrackerRtiReference<T>,
             params: &AsrTrackerRtiParams<T>,
@@ -7046,6 +7048,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -7138,6 +7141,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 4usize]; 2usize],
+            _at_nodes: bool,
             state: &AsrTrackerHardState<T>,
             reference: &AsrTrackerHardReference<T>,
             params: &AsrTrackerHardParams<T>,

@@ -643,6 +643,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &CartpoleState<T>,
             reference: &CartpoleReference<T>,
             params: &CartpoleParams<T>,

@@ -854,6 +854,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 20usize],
+            _at_nodes: bool,
             state: &CartpoleLqrState<T>,
             reference: &CartpoleLqrReference<T>,
             params: &CartpoleLqrParams<T>,

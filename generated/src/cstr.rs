@@ -1851,6 +1851,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 20usize],
+            _at_nodes: bool,
             state: &CstrState<T>,
             reference: &CstrReference<T>,
             params: &CstrParams<T>,

@@ -775,6 +775,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 7usize],
+            _at_nodes: bool,
             state: &DockingCartState<T>,
             reference: &DockingCartReference<T>,
             params: &DockingCartParams<T>,
@@ -2480,6 +2481,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 7usize],
+            _at_nodes: bool,
             state: &DockingCartLoopedState<T>,
             reference: &DockingCartLoopedReference<T>,
             params: &DockingCartLoopedParams<T>,

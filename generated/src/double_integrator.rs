@@ -407,6 +407,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 4usize],
+            _at_nodes: bool,
             state: &DoubleIntegratorState<T>,
             reference: &DoubleIntegratorReference<T>,
             params: &DoubleIntegratorParams<T>,

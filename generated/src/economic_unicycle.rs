@@ -566,6 +566,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -687,6 +688,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &EconomicUnicycleState<T>,
             reference: &EconomicUnicycleReference<T>,
             params: &EconomicUnicycleParams<T>,
@@ -2963,6 +2965,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -3087,6 +3090,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &EconomicUnicycleLoopedState<T>,
             reference: &EconomicUnicycleLoopedReference<T>,
             params: &EconomicUnicycleLoopedParams<T>,
@@ -5167,6 +5171,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &EconomicUnicycleSqpState<T>,
             reference: &EconomicUnicycleSqpReference<T>,
             params: &EconomicUnicycleSqpParams<T>,
@@ -7562,6 +7567,4740 @@ const _: () = {
         }
         fn reset(&mut self) {
             EconomicUnicycleSqp::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path and pays for its speed and turning.
+///
+///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleMultiple::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct EconomicUnicycleMultiple<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        EconomicUnicycleMultipleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
+        2usize,
+        4usize,
+        8usize,
+        8usize,
+        0usize,
+    >,
+}
+///The states of [`EconomicUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EconomicUnicycleMultipleState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`EconomicUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EconomicUnicycleMultipleInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`EconomicUnicycleMultiple`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EconomicUnicycleMultipleParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`EconomicUnicycleMultiple`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EconomicUnicycleMultipleReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: EconomicUnicycleMultipleInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: EconomicUnicycleMultipleInput<S>,
+}
+///The answer of [`EconomicUnicycleMultiple::solve`].
+pub type EconomicUnicycleMultipleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    EconomicUnicycleMultipleInput<T>,
+    [EconomicUnicycleMultipleState<T>; 15usize],
+    4usize,
+    0usize,
+>;
+///The kernels of [`EconomicUnicycleMultiple`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct EconomicUnicycleMultipleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
+    pen1_g: [[T; 1usize]; 15usize],
+    pen2_h: [[T; 1usize]; 15usize],
+    pen2_g: [[T; 1usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> EconomicUnicycleMultipleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for EconomicUnicycleMultipleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            EconomicUnicycleMultipleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            EconomicUnicycleMultipleState::from_array(values)
+        }
+    }
+    impl<S: Copy> EconomicUnicycleMultipleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for EconomicUnicycleMultipleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            EconomicUnicycleMultipleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            EconomicUnicycleMultipleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for EconomicUnicycleMultipleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> EconomicUnicycleMultipleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> EconomicUnicycleMultipleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> EconomicUnicycleMultipleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for EconomicUnicycleMultipleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> EconomicUnicycleMultipleReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl EconomicUnicycleMultiple {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 8usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(theta, v)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t96: S = S::constant(0.4) * (t3 * t3);
+            let t101: S = S::constant(1.0) + S::constant(0.5) * (t7 * t7);
+            let t102: S = t96 * t101;
+            let t247: S = t7 * S::constant(2.0);
+            let t249: S = S::constant(0.5) * (t5 * t247);
+            let t250: S = t96 * t249;
+            let t253: S = t3 * S::constant(0.8);
+            let t254: S = t101 * t253;
+            let t339: S = t96
+                * (S::constant(0.5) * (-t7 * t247 + t5 * (t5 * S::constant(2.0))));
+            let t383: S = t249 * t253;
+            let t384: S = t101 * S::constant(0.8);
+            (t102, [t250, t254], [t339, t383, t384])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t3: S = u[0];
+            let t7: S = ::mpc_runtime::Scalar::sin(x[2]);
+            let t102: S = S::constant(0.4) * (t3 * t3)
+                * (S::constant(1.0) + S::constant(0.5) * (t7 * t7));
+            t102
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 2usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t96: S = S::constant(0.4) * (t3 * t3);
+            let t101: S = S::constant(1.0) + S::constant(0.5) * (t7 * t7);
+            let t102: S = t96 * t101;
+            let t250: S = t96
+                * (S::constant(0.5)
+                    * (::mpc_runtime::Scalar::cos(t2) * (t7 * S::constant(2.0))));
+            let t254: S = t101 * (t3 * S::constant(0.8));
+            (t102, [t250, t254])
+        }
+        ///Penalty 1 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(w)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty1<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize], [S; 1usize]) {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            let t387: S = t105 * S::constant(0.6);
+            (t107, [t387], [S::constant(0.6)])
+        }
+        ///Penalty 1's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty1_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            t107
+        }
+        ///Penalty 1's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty1_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize]) {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            let t387: S = t105 * S::constant(0.6);
+            (t107, [t387])
+        }
+        ///Penalty 2 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(v)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty2<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize], [S; 1usize]) {
+            let t3: S = u[0];
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(t3, 4i32);
+            let t342: S = S::constant(0.2) * ::mpc_runtime::Scalar::powi(t3, 3i32);
+            let t432: S = t3 * t3 * S::constant(0.6000000000000001);
+            (t109, [t342], [t432])
+        }
+        ///Penalty 2's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty2_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(u[0], 4i32);
+            t109
+        }
+        ///Penalty 2's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty2_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize]) {
+            let t3: S = u[0];
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(t3, 4i32);
+            let t342: S = S::constant(0.2) * ::mpc_runtime::Scalar::powi(t3, 3i32);
+            (t109, [t342])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t114: S = -t18;
+            let t115: S = t3 * t114;
+            let t118: S = -t33;
+            let t125: S = -t57;
+            let t130: S = -t66;
+            let t131: S = t3 * t130;
+            let t138: S = -t79;
+            let t145: S = S::constant(0.008333333333333333)
+                * (t3 * t118 + (t3 * -t7 + S::constant(2.0) * (t115 + t115)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t138 + (t3 * t125 + S::constant(2.0) * (t131 + t131)));
+            let t146: S = t41 + t85;
+            let t180: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t186: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t188: S = t3 * (S::constant(0.025) * t114);
+            let t189: S = t3 * (S::constant(0.025) * t16);
+            let t219: S = t3 * (t130 * S::constant(0.07500000000000001));
+            let t221: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t240: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t118) + S::constant(2.0) * (t188 + t188))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t138 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t125)
+                            + S::constant(2.0) * (t219 + t219)));
+            let t246: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t189 + t189))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t221 + t221)));
+            ([t86, t92, t93], [t145, t146, t180, t240, t186, t246])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for EconomicUnicycleMultiple<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "EconomicUnicycleMultiple",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 4usize,
+            blocks: &[1usize, 2usize, 4usize, 8usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64, 0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+            ],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: true,
+                },
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+            ],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&EconomicUnicycleMultiple::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&EconomicUnicycleMultiple::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    EconomicUnicycleMultiple::penalty0(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                1usize => {
+                    EconomicUnicycleMultiple::penalty1(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                2usize => {
+                    EconomicUnicycleMultiple::penalty2(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 3usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for EconomicUnicycleMultipleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    for EconomicUnicycleMultipleKernels<T> {
+        type State = EconomicUnicycleMultipleState<T>;
+        type Reference = EconomicUnicycleMultipleReference<T>;
+        type Params = EconomicUnicycleMultipleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultiple::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultiple::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
+        fn check(
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            at_nodes: bool,
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]];
+                let (next, jac) = EconomicUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = EconomicUnicycleMultiple::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad, hess) = EconomicUnicycleMultiple::penalty0(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    let hess = ::mpc_runtime::__private::clip_psd::<
+                        T,
+                        2usize,
+                        3usize,
+                    >(&hess);
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        let (value, grad) = EconomicUnicycleMultiple::penalty1_gradient(
+                            &next,
+                            &u,
+                            &p,
+                            &e,
+                        );
+                        cost += value;
+                        for i in 0..1usize {
+                            g[i] += grad[i];
+                        }
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad, hess) = EconomicUnicycleMultiple::penalty2(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    let hess = ::mpc_runtime::__private::clip_psd::<
+                        T,
+                        1usize,
+                        1usize,
+                    >(&hess);
+                    for i in 0..1usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen2_h[k] = h;
+                self.pen2_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c15: T = uref[0] * T::constant(-0.02);
+                let c16: T = uref[1] * T::constant(-0.02);
+                let c36: T = self.jac[0][2];
+                let c37: T = self.jac[0][3];
+                let c38: T = self.jac[0][4];
+                let c39: T = self.jac[0][5];
+                let c45: T = self.pen0_h[0][0];
+                let c46: T = self.pen0_h[0][1];
+                let c54: T = self.defect[0][0];
+                let c55: T = self.defect[0][1];
+                let c56: T = self.defect[0][2];
+                let c71: T = self.obs[0][0] + c54 - reference.track[0][0];
+                let c73: T = c36 * T::constant(10.0);
+                let c76: T = c36 * c73;
+                let c78: T = c37 * T::constant(10.0);
+                let c84: T = self.obs[0][1] + c55 - reference.track[0][1];
+                let c85: T = c38 * T::constant(10.0);
+                let c88: T = c38 * c85;
+                let c90: T = c39 * T::constant(10.0);
+                let c111: T = self.jac[1][0];
+                let c112: T = self.jac[1][1];
+                let c113: T = self.jac[1][2];
+                let c114: T = self.jac[1][3];
+                let c115: T = self.jac[1][4];
+                let c116: T = self.jac[1][5];
+                let c121: T = self.pen0_h[1][0];
+                let c122: T = self.pen0_h[1][1];
+                let c134: T = c54 + self.defect[1][0] + c56 * c111;
+                let c137: T = c55 + self.defect[1][1] + c56 * c112;
+                let c138: T = c56 + self.defect[1][2];
+                let c146: T = c37 + T::constant(0.1) * c111;
+                let c148: T = c39 + T::constant(0.1) * c112;
+                let c163: T = self.obs[1][0] + c134 - reference.track[1][0];
+                let c167: T = T::constant(10.0) * c146;
+                let c174: T = T::constant(10.0) * c113;
+                let c181: T = T::constant(10.0) * c114;
+                let c189: T = self.obs[1][1] + c137 - reference.track[1][1];
+                let c193: T = T::constant(10.0) * c148;
+                let c200: T = T::constant(10.0) * c115;
+                let c209: T = T::constant(10.0) * c116;
+                let c221: T = T::constant(0.1) * c122;
+                let c222: T = T::constant(0.1) * (self.pen0_g[1][0] + c121 * c138);
+                let c224: T = T::constant(0.010000000000000002) * c121;
+                let c237: T = self.jac[2][0];
+                let c238: T = self.jac[2][1];
+                let c247: T = self.pen0_h[2][0];
+                let c248: T = self.pen0_h[2][1];
+                let c259: T = c134 + self.defect[2][0] + c138 * c237;
+                let c262: T = c137 + self.defect[2][1] + c138 * c238;
+                let c263: T = c138 + self.defect[2][2];
+                let c267: T = self.pen0_g[2][0] + c247 * c263;
+                let c270: T = T::constant(0.1) * c237;
+                let c271: T = c146 + c270;
+                let c272: T = c113 + self.jac[2][2];
+                let c274: T = self.jac[2][3] + (c114 + c270);
+                let c275: T = T::constant(0.1) * c238;
+                let c276: T = c148 + c275;
+                let c277: T = c115 + self.jac[2][4];
+                let c279: T = self.jac[2][5] + (c116 + c275);
+                let c295: T = self.obs[2][0] + c259 - reference.track[2][0];
+                let c299: T = T::constant(10.0) * c271;
+                let c306: T = T::constant(10.0) * c272;
+                let c309: T = c36 * c306;
+                let c313: T = c272 * c306;
+                let c315: T = T::constant(10.0) * c274;
+                let c326: T = self.obs[2][1] + c262 - reference.track[2][1];
+                let c330: T = T::constant(10.0) * c276;
+                let c337: T = T::constant(10.0) * c277;
+                let c340: T = c38 * c337;
+                let c344: T = c277 * c337;
+                let c346: T = T::constant(10.0) * c279;
+                let c379: T = self.jac[3][0];
+                let c380: T = self.jac[3][1];
+                let c381: T = self.jac[3][2];
+                let c382: T = self.jac[3][3];
+                let c383: T = self.jac[3][4];
+                let c384: T = self.jac[3][5];
+                let c389: T = self.pen0_h[3][0];
+                let c390: T = self.pen0_h[3][1];
+                let c402: T = c259 + self.defect[3][0] + c263 * c379;
+                let c405: T = c262 + self.defect[3][1] + c263 * c380;
+                let c406: T = c263 + self.defect[3][2];
+                let c410: T = self.pen0_g[3][0] + c389 * c406;
+                let c414: T = c271 + T::constant(0.1) * c379;
+                let c416: T = c274 + T::constant(0.2) * c379;
+                let c418: T = c276 + T::constant(0.1) * c380;
+                let c420: T = c279 + T::constant(0.2) * c380;
+                let c441: T = self.obs[3][0] + c402 - reference.track[3][0];
+                let c445: T = T::constant(10.0) * c414;
+                let c458: T = T::constant(10.0) * c416;
+                let c469: T = T::constant(10.0) * c381;
+                let c478: T = T::constant(10.0) * c382;
+                let c488: T = self.obs[3][1] + c405 - reference.track[3][1];
+                let c492: T = T::constant(10.0) * c418;
+                let c505: T = T::constant(10.0) * c420;
+                let c516: T = T::constant(10.0) * c383;
+                let c529: T = T::constant(10.0) * c384;
+                let c546: T = T::constant(0.1) * c390;
+                let c548: T = T::constant(0.1) * c410;
+                let c550: T = T::constant(0.010000000000000002) * c389;
+                let c554: T = T::constant(0.020000000000000004) * c389;
+                let c571: T = self.jac[4][0];
+                let c572: T = self.jac[4][1];
+                let c581: T = self.pen0_h[4][0];
+                let c582: T = self.pen0_h[4][1];
+                let c593: T = c402 + self.defect[4][0] + c406 * c571;
+                let c596: T = c405 + self.defect[4][1] + c406 * c572;
+                let c597: T = c406 + self.defect[4][2];
+                let c601: T = self.pen0_g[4][0] + c581 * c597;
+                let c604: T = T::constant(0.1) * c571;
+                let c605: T = c414 + c604;
+                let c607: T = c416 + T::constant(0.2) * c571;
+                let c608: T = c381 + self.jac[4][2];
+                let c610: T = self.jac[4][3] + (c382 + c604);
+                let c611: T = T::constant(0.1) * c572;
+                let c612: T = c418 + c611;
+                let c614: T = c420 + T::constant(0.2) * c572;
+                let c615: T = c383 + self.jac[4][4];
+                let c617: T = self.jac[4][5] + (c384 + c611);
+                let c638: T = self.obs[4][0] + c593 - reference.track[4][0];
+                let c642: T = T::constant(10.0) * c605;
+                let c655: T = T::constant(10.0) * c607;
+                let c666: T = T::constant(10.0) * c608;
+                let c679: T = T::constant(10.0) * c610;
+                let c694: T = self.obs[4][1] + c596 - reference.track[4][1];
+                let c698: T = T::constant(10.0) * c612;
+                let c711: T = T::constant(10.0) * c614;
+                let c722: T = T::constant(10.0) * c615;
+                let c735: T = T::constant(10.0) * c617;
+                let c753: T = T::constant(0.2) * c582;
+                let c758: T = T::constant(0.2) * c601;
+                let c760: T = T::constant(0.020000000000000004) * c581;
+                let c762: T = T::constant(0.04000000000000001) * c581;
+                let c775: T = self.jac[5][0];
+                let c776: T = self.jac[5][1];
+                let c785: T = self.pen0_h[5][0];
+                let c786: T = self.pen0_h[5][1];
+                let c797: T = c593 + self.defect[5][0] + c597 * c775;
+                let c800: T = c596 + self.defect[5][1] + c597 * c776;
+                let c801: T = c597 + self.defect[5][2];
+                let c805: T = self.pen0_g[5][0] + c785 * c801;
+                let c809: T = c605 + T::constant(0.1) * c775;
+                let c810: T = T::constant(0.2) * c775;
+                let c811: T = c607 + c810;
+                let c812: T = c608 + self.jac[5][2];
+                let c814: T = self.jac[5][3] + (c610 + c810);
+                let c816: T = c612 + T::constant(0.1) * c776;
+                let c817: T = T::constant(0.2) * c776;
+                let c818: T = c614 + c817;
+                let c819: T = c615 + self.jac[5][4];
+                let c821: T = self.jac[5][5] + (c617 + c817);
+                let c843: T = self.obs[5][0] + c797 - reference.track[5][0];
+                let c847: T = T::constant(10.0) * c809;
+                let c860: T = T::constant(10.0) * c811;
+                let c871: T = T::constant(10.0) * c812;
+                let c884: T = T::constant(10.0) * c814;
+                let c899: T = self.obs[5][1] + c800 - reference.track[5][1];
+                let c903: T = T::constant(10.0) * c816;
+                let c916: T = T::constant(10.0) * c818;
+                let c927: T = T::constant(10.0) * c819;
+                let c940: T = T::constant(10.0) * c821;
+                let c989: T = self.jac[6][0];
+                let c990: T = self.jac[6][1];
+                let c999: T = self.pen0_h[6][0];
+                let c1000: T = self.pen0_h[6][1];
+                let c1011: T = c797 + self.defect[6][0] + c801 * c989;
+                let c1014: T = c800 + self.defect[6][1] + c801 * c990;
+                let c1015: T = c801 + self.defect[6][2];
+                let c1019: T = self.pen0_g[6][0] + c999 * c1015;
+                let c1023: T = c809 + T::constant(0.1) * c989;
+                let c1025: T = c811 + T::constant(0.2) * c989;
+                let c1026: T = c812 + self.jac[6][2];
+                let c1029: T = self.jac[6][3]
+                    + (c814 + T::constant(0.30000000000000004) * c989);
+                let c1031: T = c816 + T::constant(0.1) * c990;
+                let c1033: T = c818 + T::constant(0.2) * c990;
+                let c1034: T = c819 + self.jac[6][4];
+                let c1037: T = self.jac[6][5]
+                    + (c821 + T::constant(0.30000000000000004) * c990);
+                let c1059: T = self.obs[6][0] + c1011 - reference.track[6][0];
+                let c1063: T = T::constant(10.0) * c1023;
+                let c1076: T = T::constant(10.0) * c1025;
+                let c1087: T = T::constant(10.0) * c1026;
+                let c1090: T = c36 * c1087;
+                let c1094: T = c272 * c1087;
+                let c1098: T = c1026 * c1087;
+                let c1100: T = T::constant(10.0) * c1029;
+                let c1115: T = self.obs[6][1] + c1014 - reference.track[6][1];
+                let c1119: T = T::constant(10.0) * c1031;
+                let c1132: T = T::constant(10.0) * c1033;
+                let c1143: T = T::constant(10.0) * c1034;
+                let c1146: T = c38 * c1143;
+                let c1150: T = c277 * c1143;
+                let c1154: T = c1034 * c1143;
+                let c1156: T = T::constant(10.0) * c1037;
+                let c1185: T = T::constant(0.04000000000000001) * c999;
+                let c1203: T = self.jac[7][0];
+                let c1204: T = self.jac[7][1];
+                let c1205: T = self.jac[7][2];
+                let c1206: T = self.jac[7][3];
+                let c1207: T = self.jac[7][4];
+                let c1208: T = self.jac[7][5];
+                let c1213: T = self.pen0_h[7][0];
+                let c1214: T = self.pen0_h[7][1];
+                let c1226: T = c1011 + self.defect[7][0] + c1015 * c1203;
+                let c1229: T = c1014 + self.defect[7][1] + c1015 * c1204;
+                let c1230: T = c1015 + self.defect[7][2];
+                let c1234: T = self.pen0_g[7][0] + c1213 * c1230;
+                let c1238: T = c1023 + T::constant(0.1) * c1203;
+                let c1240: T = c1025 + T::constant(0.2) * c1203;
+                let c1242: T = c1029 + T::constant(0.4) * c1203;
+                let c1244: T = c1031 + T::constant(0.1) * c1204;
+                let c1246: T = c1033 + T::constant(0.2) * c1204;
+                let c1248: T = c1037 + T::constant(0.4) * c1204;
+                let c1275: T = self.obs[7][0] + c1226 - reference.track[7][0];
+                let c1279: T = T::constant(10.0) * c1238;
+                let c1292: T = T::constant(10.0) * c1240;
+                let c1312: T = T::constant(10.0) * c1242;
+                let c1327: T = T::constant(10.0) * c1205;
+                let c1338: T = T::constant(10.0) * c1206;
+                let c1350: T = self.obs[7][1] + c1229 - reference.track[7][1];
+                let c1354: T = T::constant(10.0) * c1244;
+                let c1367: T = T::constant(10.0) * c1246;
+                let c1387: T = T::constant(10.0) * c1248;
+                let c1402: T = T::constant(10.0) * c1207;
+                let c1419: T = T::constant(10.0) * c1208;
+                let c1441: T = T::constant(0.1) * c1214;
+                let c1444: T = T::constant(0.1) * c1234;
+                let c1446: T = T::constant(0.010000000000000002) * c1213;
+                let c1450: T = T::constant(0.020000000000000004) * c1213;
+                let c1452: T = T::constant(0.04000000000000001) * c1213;
+                let c1476: T = self.jac[8][0];
+                let c1477: T = self.jac[8][1];
+                let c1486: T = self.pen0_h[8][0];
+                let c1487: T = self.pen0_h[8][1];
+                let c1498: T = c1226 + self.defect[8][0] + c1230 * c1476;
+                let c1501: T = c1229 + self.defect[8][1] + c1230 * c1477;
+                let c1502: T = c1230 + self.defect[8][2];
+                let c1506: T = self.pen0_g[8][0] + c1486 * c1502;
+                let c1509: T = T::constant(0.1) * c1476;
+                let c1510: T = c1238 + c1509;
+                let c1512: T = c1240 + T::constant(0.2) * c1476;
+                let c1514: T = c1242 + T::constant(0.4) * c1476;
+                let c1515: T = c1205 + self.jac[8][2];
+                let c1517: T = self.jac[8][3] + (c1206 + c1509);
+                let c1518: T = T::constant(0.1) * c1477;
+                let c1519: T = c1244 + c1518;
+                let c1521: T = c1246 + T::constant(0.2) * c1477;
+                let c1523: T = c1248 + T::constant(0.4) * c1477;
+                let c1524: T = c1207 + self.jac[8][4];
+                let c1526: T = self.jac[8][5] + (c1208 + c1518);
+                let c1553: T = self.obs[8][0] + c1498 - reference.track[8][0];
+                let c1557: T = T::constant(10.0) * c1510;
+                let c1570: T = T::constant(10.0) * c1512;
+                let c1590: T = T::constant(10.0) * c1514;
+                let c1605: T = T::constant(10.0) * c1515;
+                let c1622: T = T::constant(10.0) * c1517;
+                let c1641: T = self.obs[8][1] + c1501 - reference.track[8][1];
+                let c1645: T = T::constant(10.0) * c1519;
+                let c1658: T = T::constant(10.0) * c1521;
+                let c1678: T = T::constant(10.0) * c1523;
+                let c1693: T = T::constant(10.0) * c1524;
+                let c1710: T = T::constant(10.0) * c1526;
+                let c1733: T = T::constant(0.2) * c1487;
+                let c1739: T = T::constant(0.2) * c1506;
+                let c1741: T = T::constant(0.020000000000000004) * c1486;
+                let c1743: T = T::constant(0.04000000000000001) * c1486;
+                let c1748: T = T::constant(0.08000000000000002) * c1486;
+                let c1765: T = self.jac[9][0];
+                let c1766: T = self.jac[9][1];
+                let c1775: T = self.pen0_h[9][0];
+                let c1776: T = self.pen0_h[9][1];
+                let c1787: T = c1498 + self.defect[9][0] + c1502 * c1765;
+                let c1790: T = c1501 + self.defect[9][1] + c1502 * c1766;
+                let c1791: T = c1502 + self.defect[9][2];
+                let c1795: T = self.pen0_g[9][0] + c1775 * c1791;
+                let c1799: T = c1510 + T::constant(0.1) * c1765;
+                let c1800: T = T::constant(0.2) * c1765;
+                let c1801: T = c1512 + c1800;
+                let c1803: T = c1514 + T::constant(0.4) * c1765;
+                let c1804: T = c1515 + self.jac[9][2];
+                let c1806: T = self.jac[9][3] + (c1517 + c1800);
+                let c1808: T = c1519 + T::constant(0.1) * c1766;
+                let c1809: T = T::constant(0.2) * c1766;
+                let c1810: T = c1521 + c1809;
+                let c1812: T = c1523 + T::constant(0.4) * c1766;
+                let c1813: T = c1524 + self.jac[9][4];
+                let c1815: T = self.jac[9][5] + (c1526 + c1809);
+                let c1842: T = self.obs[9][0] + c1787 - reference.track[9][0];
+                let c1846: T = T::constant(10.0) * c1799;
+                let c1859: T = T::constant(10.0) * c1801;
+                let c1879: T = T::constant(10.0) * c1803;
+                let c1894: T = T::constant(10.0) * c1804;
+                let c1911: T = T::constant(10.0) * c1806;
+                let c1930: T = self.obs[9][1] + c1790 - reference.track[9][1];
+                let c1934: T = T::constant(10.0) * c1808;
+                let c1947: T = T::constant(10.0) * c1810;
+                let c1967: T = T::constant(10.0) * c1812;
+                let c1982: T = T::constant(10.0) * c1813;
+                let c1999: T = T::constant(10.0) * c1815;
+                let c2034: T = T::constant(0.04000000000000001) * c1775;
+                let c2062: T = self.jac[10][0];
+                let c2063: T = self.jac[10][1];
+                let c2072: T = self.pen0_h[10][0];
+                let c2073: T = self.pen0_h[10][1];
+                let c2084: T = c1787 + self.defect[10][0] + c1791 * c2062;
+                let c2087: T = c1790 + self.defect[10][1] + c1791 * c2063;
+                let c2088: T = c1791 + self.defect[10][2];
+                let c2092: T = self.pen0_g[10][0] + c2072 * c2088;
+                let c2096: T = c1799 + T::constant(0.1) * c2062;
+                let c2098: T = c1801 + T::constant(0.2) * c2062;
+                let c2100: T = c1803 + T::constant(0.4) * c2062;
+                let c2101: T = c1804 + self.jac[10][2];
+                let c2104: T = self.jac[10][3]
+                    + (c1806 + T::constant(0.30000000000000004) * c2062);
+                let c2106: T = c1808 + T::constant(0.1) * c2063;
+                let c2108: T = c1810 + T::constant(0.2) * c2063;
+                let c2110: T = c1812 + T::constant(0.4) * c2063;
+                let c2111: T = c1813 + self.jac[10][4];
+                let c2114: T = self.jac[10][5]
+                    + (c1815 + T::constant(0.30000000000000004) * c2063);
+                let c2141: T = self.obs[10][0] + c2084 - reference.track[10][0];
+                let c2145: T = T::constant(10.0) * c2096;
+                let c2158: T = T::constant(10.0) * c2098;
+                let c2178: T = T::constant(10.0) * c2100;
+                let c2193: T = T::constant(10.0) * c2101;
+                let c2210: T = T::constant(10.0) * c2104;
+                let c2229: T = self.obs[10][1] + c2087 - reference.track[10][1];
+                let c2233: T = T::constant(10.0) * c2106;
+                let c2246: T = T::constant(10.0) * c2108;
+                let c2266: T = T::constant(10.0) * c2110;
+                let c2281: T = T::constant(10.0) * c2111;
+                let c2298: T = T::constant(10.0) * c2114;
+                let c2322: T = T::constant(0.4) * c2073;
+                let c2331: T = T::constant(0.04000000000000001) * c2072;
+                let c2333: T = T::constant(0.4) * c2092;
+                let c2336: T = T::constant(0.08000000000000002) * c2072;
+                let c2338: T = T::constant(0.16000000000000003) * c2072;
+                let c2353: T = self.jac[11][0];
+                let c2354: T = self.jac[11][1];
+                let c2363: T = self.pen0_h[11][0];
+                let c2364: T = self.pen0_h[11][1];
+                let c2375: T = c2084 + self.defect[11][0] + c2088 * c2353;
+                let c2378: T = c2087 + self.defect[11][1] + c2088 * c2354;
+                let c2379: T = c2088 + self.defect[11][2];
+                let c2383: T = self.pen0_g[11][0] + c2363 * c2379;
+                let c2387: T = c2096 + T::constant(0.1) * c2353;
+                let c2389: T = c2098 + T::constant(0.2) * c2353;
+                let c2390: T = T::constant(0.4) * c2353;
+                let c2391: T = c2100 + c2390;
+                let c2392: T = c2101 + self.jac[11][2];
+                let c2394: T = self.jac[11][3] + (c2104 + c2390);
+                let c2396: T = c2106 + T::constant(0.1) * c2354;
+                let c2398: T = c2108 + T::constant(0.2) * c2354;
+                let c2399: T = T::constant(0.4) * c2354;
+                let c2400: T = c2110 + c2399;
+                let c2401: T = c2111 + self.jac[11][4];
+                let c2403: T = self.jac[11][5] + (c2114 + c2399);
+                let c2431: T = self.obs[11][0] + c2375 - reference.track[11][0];
+                let c2435: T = T::constant(10.0) * c2387;
+                let c2448: T = T::constant(10.0) * c2389;
+                let c2468: T = T::constant(10.0) * c2391;
+                let c2483: T = T::constant(10.0) * c2392;
+                let c2500: T = T::constant(10.0) * c2394;
+                let c2519: T = self.obs[11][1] + c2378 - reference.track[11][1];
+                let c2523: T = T::constant(10.0) * c2396;
+                let c2536: T = T::constant(10.0) * c2398;
+                let c2556: T = T::constant(10.0) * c2400;
+                let c2571: T = T::constant(10.0) * c2401;
+                let c2588: T = T::constant(10.0) * c2403;
+                let c2623: T = T::constant(0.04000000000000001) * c2363;
+                let c2650: T = self.jac[12][0];
+                let c2651: T = self.jac[12][1];
+                let c2660: T = self.pen0_h[12][0];
+                let c2661: T = self.pen0_h[12][1];
+                let c2672: T = c2375 + self.defect[12][0] + c2379 * c2650;
+                let c2675: T = c2378 + self.defect[12][1] + c2379 * c2651;
+                let c2676: T = c2379 + self.defect[12][2];
+                let c2680: T = self.pen0_g[12][0] + c2660 * c2676;
+                let c2684: T = c2387 + T::constant(0.1) * c2650;
+                let c2686: T = c2389 + T::constant(0.2) * c2650;
+                let c2688: T = c2391 + T::constant(0.4) * c2650;
+                let c2689: T = c2392 + self.jac[12][2];
+                let c2692: T = self.jac[12][3] + (c2394 + T::constant(0.5) * c2650);
+                let c2694: T = c2396 + T::constant(0.1) * c2651;
+                let c2696: T = c2398 + T::constant(0.2) * c2651;
+                let c2698: T = c2400 + T::constant(0.4) * c2651;
+                let c2699: T = c2401 + self.jac[12][4];
+                let c2702: T = self.jac[12][5] + (c2403 + T::constant(0.5) * c2651);
+                let c2729: T = self.obs[12][0] + c2672 - reference.track[12][0];
+                let c2733: T = T::constant(10.0) * c2684;
+                let c2746: T = T::constant(10.0) * c2686;
+                let c2766: T = T::constant(10.0) * c2688;
+                let c2781: T = T::constant(10.0) * c2689;
+                let c2798: T = T::constant(10.0) * c2692;
+                let c2817: T = self.obs[12][1] + c2675 - reference.track[12][1];
+                let c2821: T = T::constant(10.0) * c2694;
+                let c2834: T = T::constant(10.0) * c2696;
+                let c2854: T = T::constant(10.0) * c2698;
+                let c2869: T = T::constant(10.0) * c2699;
+                let c2886: T = T::constant(10.0) * c2702;
+                let c2921: T = T::constant(0.04000000000000001) * c2660;
+                let c2952: T = self.jac[13][0];
+                let c2953: T = self.jac[13][1];
+                let c2962: T = self.pen0_h[13][0];
+                let c2963: T = self.pen0_h[13][1];
+                let c2974: T = c2672 + self.defect[13][0] + c2676 * c2952;
+                let c2977: T = c2675 + self.defect[13][1] + c2676 * c2953;
+                let c2978: T = c2676 + self.defect[13][2];
+                let c2982: T = self.pen0_g[13][0] + c2962 * c2978;
+                let c2986: T = c2684 + T::constant(0.1) * c2952;
+                let c2988: T = c2686 + T::constant(0.2) * c2952;
+                let c2990: T = c2688 + T::constant(0.4) * c2952;
+                let c2991: T = c2689 + self.jac[13][2];
+                let c2994: T = self.jac[13][3] + (c2692 + T::constant(0.6) * c2952);
+                let c2996: T = c2694 + T::constant(0.1) * c2953;
+                let c2998: T = c2696 + T::constant(0.2) * c2953;
+                let c3000: T = c2698 + T::constant(0.4) * c2953;
+                let c3001: T = c2699 + self.jac[13][4];
+                let c3004: T = self.jac[13][5] + (c2702 + T::constant(0.6) * c2953);
+                let c3032: T = self.obs[13][0] + c2974 - reference.track[13][0];
+                let c3036: T = T::constant(10.0) * c2986;
+                let c3049: T = T::constant(10.0) * c2988;
+                let c3069: T = T::constant(10.0) * c2990;
+                let c3084: T = T::constant(10.0) * c2991;
+                let c3101: T = T::constant(10.0) * c2994;
+                let c3120: T = self.obs[13][1] + c2977 - reference.track[13][1];
+                let c3124: T = T::constant(10.0) * c2996;
+                let c3137: T = T::constant(10.0) * c2998;
+                let c3157: T = T::constant(10.0) * c3000;
+                let c3172: T = T::constant(10.0) * c3001;
+                let c3189: T = T::constant(10.0) * c3004;
+                let c3224: T = T::constant(0.04000000000000001) * c2962;
+                let c3255: T = self.jac[14][0];
+                let c3256: T = self.jac[14][1];
+                let c3265: T = self.pen0_h[14][0];
+                let c3266: T = self.pen0_h[14][1];
+                let c3281: T = c2978 + self.defect[14][2];
+                let c3285: T = self.pen0_g[14][0] + c3265 * c3281;
+                let c3289: T = c2986 + T::constant(0.1) * c3255;
+                let c3291: T = c2988 + T::constant(0.2) * c3255;
+                let c3293: T = c2990 + T::constant(0.4) * c3255;
+                let c3294: T = c2991 + self.jac[14][2];
+                let c3297: T = self.jac[14][3] + (c2994 + T::constant(0.7) * c3255);
+                let c3299: T = c2996 + T::constant(0.1) * c3256;
+                let c3301: T = c2998 + T::constant(0.2) * c3256;
+                let c3303: T = c3000 + T::constant(0.4) * c3256;
+                let c3304: T = c3001 + self.jac[14][4];
+                let c3307: T = self.jac[14][5] + (c3004 + T::constant(0.7) * c3256);
+                let c3335: T = self.obs[14][0]
+                    + (c2974 + self.defect[14][0] + c2978 * c3255)
+                    - reference.track[14][0];
+                let c3339: T = T::constant(10.0) * c3289;
+                let c3352: T = T::constant(10.0) * c3291;
+                let c3372: T = T::constant(10.0) * c3293;
+                let c3387: T = T::constant(10.0) * c3294;
+                let c3404: T = T::constant(10.0) * c3297;
+                let c3423: T = self.obs[14][1]
+                    + (c2977 + self.defect[14][1] + c2978 * c3256)
+                    - reference.track[14][1];
+                let c3425: T = self.pen2_g[0][0]
+                    + (self.pen0_g[0][1] + c46 * c56
+                        + (c15 + moves[0][0] * T::constant(0.02) + c71 * c73
+                            + c84 * c85)) + c73 * c163 + c85 * c189 + c73 * c295
+                    + c85 * c326 + c73 * c441 + c85 * c488 + c73 * c638 + c85 * c694
+                    + c73 * c843 + c85 * c899 + c73 * c1059 + c85 * c1115 + c73 * c1275
+                    + c85 * c1350 + c73 * c1553 + c85 * c1641 + c73 * c1842 + c85 * c1930
+                    + c73 * c2141 + c85 * c2229 + c73 * c2431 + c85 * c2519 + c73 * c2729
+                    + c85 * c2817 + c73 * c3032 + c85 * c3120 + c73 * c3335
+                    + c85 * c3423;
+                let c3426: T = c88
+                    + (c76
+                        + (c88
+                            + (c76
+                                + (c88
+                                    + (c76
+                                        + (c88
+                                            + (c76
+                                                + (c88
+                                                    + (c76
+                                                        + (c88
+                                                            + (c76
+                                                                + (c88
+                                                                    + (c76
+                                                                        + (c88
+                                                                            + (c76
+                                                                                + (c88
+                                                                                    + (c76
+                                                                                        + (c88
+                                                                                            + (c76
+                                                                                                + (c88
+                                                                                                    + (c76
+                                                                                                        + (c88
+                                                                                                            + (c76
+                                                                                                                + (c88
+                                                                                                                    + (c76
+                                                                                                                        + (c88
+                                                                                                                            + (c76
+                                                                                                                                + (self.pen2_h[0][0]
+                                                                                                                                    + (self.pen0_h[0][2]
+                                                                                                                                        + (T::constant(0.02) + c76
+                                                                                                                                            + c88))))))))))))))))))))))))))))));
+                let c3427: T = T::constant(10.0) * c3299;
+                let c3431: T = c36 * c78 + c38 * c90 + T::constant(0.1) * c46
+                    + c36 * c167 + c38 * c193 + c36 * c299 + c38 * c330 + c36 * c445
+                    + c38 * c492 + c36 * c642 + c38 * c698 + c36 * c847 + c38 * c903
+                    + c36 * c1063 + c38 * c1119 + c36 * c1279 + c38 * c1354 + c36 * c1557
+                    + c38 * c1645 + c36 * c1846 + c38 * c1934 + c36 * c2145 + c38 * c2233
+                    + c36 * c2435 + c38 * c2523 + c36 * c2733 + c38 * c2821 + c36 * c3036
+                    + c38 * c3124 + c36 * c3339 + c38 * c3427;
+                let c3435: T = self.pen2_g[2][0]
+                    + (self.pen0_g[2][1] + c248 * c263
+                        + (self.pen2_g[1][0]
+                            + (self.pen0_g[1][1] + c122 * c138
+                                + (c15 + moves[1][0] * T::constant(0.02) + c163 * c174
+                                    + c189 * c200)) + c295 * c306 + c326 * c337)) + c306 * c441
+                    + c337 * c488 + c306 * c638 + c337 * c694 + c306 * c843 + c337 * c899
+                    + c306 * c1059 + c337 * c1115 + c306 * c1275 + c337 * c1350
+                    + c306 * c1553 + c337 * c1641 + c306 * c1842 + c337 * c1930
+                    + c306 * c2141 + c337 * c2229 + c306 * c2431 + c337 * c2519
+                    + c306 * c2729 + c337 * c2817 + c306 * c3032 + c337 * c3120
+                    + c306 * c3335 + c337 * c3423;
+                let c3436: T = c340
+                    + (c309
+                        + (c340
+                            + (c309
+                                + (c340
+                                    + (c309
+                                        + (c340
+                                            + (c309
+                                                + (c340
+                                                    + (c309
+                                                        + (c340
+                                                            + (c309
+                                                                + (c340
+                                                                    + (c309
+                                                                        + (c340
+                                                                            + (c309
+                                                                                + (c340
+                                                                                    + (c309
+                                                                                        + (c340
+                                                                                            + (c309
+                                                                                                + (c340
+                                                                                                    + (c309
+                                                                                                        + (c340
+                                                                                                            + (c309
+                                                                                                                + (c36 * c174 + c38 * c200 + c309
+                                                                                                                    + c340))))))))))))))))))))))));
+                let c3438: T = c146 * c174 + c148 * c200 + c221 + c271 * c306
+                    + c276 * c337 + T::constant(0.1) * c248 + c306 * c414 + c337 * c418
+                    + c306 * c605 + c337 * c612 + c306 * c809 + c337 * c816
+                    + c306 * c1023 + c337 * c1031 + c306 * c1238 + c337 * c1244
+                    + c306 * c1510 + c337 * c1519 + c306 * c1799 + c337 * c1808
+                    + c306 * c2096 + c337 * c2106 + c306 * c2387 + c337 * c2396
+                    + c306 * c2684 + c337 * c2694 + c306 * c2986 + c337 * c2996
+                    + c306 * c3289 + c337 * c3299;
+                let c3439: T = c344
+                    + (c313
+                        + (c344
+                            + (c313
+                                + (c344
+                                    + (c313
+                                        + (c344
+                                            + (c313
+                                                + (c344
+                                                    + (c313
+                                                        + (c344
+                                                            + (c313
+                                                                + (c344
+                                                                    + (c313
+                                                                        + (c344
+                                                                            + (c313
+                                                                                + (c344
+                                                                                    + (c313
+                                                                                        + (c344
+                                                                                            + (c313
+                                                                                                + (c344
+                                                                                                    + (c313
+                                                                                                        + (c344
+                                                                                                            + (c313
+                                                                                                                + (self.pen2_h[2][0]
+                                                                                                                    + (self.pen0_h[2][2]
+                                                                                                                        + (self.pen2_h[1][0]
+                                                                                                                            + (self.pen0_h[1][2]
+                                                                                                                                + (T::constant(0.02) + c113 * c174 + c115 * c200)) + c313
+                                                                                                                            + c344))))))))))))))))))))))))));
+                let c3440: T = T::constant(10.0) * c3301;
+                let c3444: T = c36 * c181 + c38 * c209 + c36 * c315 + c38 * c346
+                    + c36 * c458 + c38 * c505 + c36 * c655 + c38 * c711 + c36 * c860
+                    + c38 * c916 + c36 * c1076 + c38 * c1132 + c36 * c1292 + c38 * c1367
+                    + c36 * c1570 + c38 * c1658 + c36 * c1859 + c38 * c1947 + c36 * c2158
+                    + c38 * c2246 + c36 * c2448 + c38 * c2536 + c36 * c2746 + c38 * c2834
+                    + c36 * c3049 + c38 * c3137 + c36 * c3352 + c38 * c3440;
+                let c3448: T = c113 * c181 + c115 * c209 + c221 + c272 * c315
+                    + c277 * c346 + c248 * T::constant(0.2) + c272 * c458 + c277 * c505
+                    + c272 * c655 + c277 * c711 + c272 * c860 + c277 * c916
+                    + c272 * c1076 + c277 * c1132 + c272 * c1292 + c277 * c1367
+                    + c272 * c1570 + c277 * c1658 + c272 * c1859 + c277 * c1947
+                    + c272 * c2158 + c277 * c2246 + c272 * c2448 + c277 * c2536
+                    + c272 * c2746 + c277 * c2834 + c272 * c3049 + c277 * c3137
+                    + c272 * c3352 + c277 * c3440;
+                let c3452: T = self.pen2_g[6][0]
+                    + (self.pen0_g[6][1] + c1000 * c1015
+                        + (self.pen2_g[5][0]
+                            + (self.pen0_g[5][1] + c786 * c801
+                                + (self.pen2_g[4][0]
+                                    + (self.pen0_g[4][1] + c582 * c597
+                                        + (self.pen2_g[3][0]
+                                            + (self.pen0_g[3][1] + c390 * c406
+                                                + (c15 + moves[2][0] * T::constant(0.02) + c441 * c469
+                                                    + c488 * c516)) + c638 * c666 + c694 * c722)) + c843 * c871
+                                    + c899 * c927)) + c1059 * c1087 + c1115 * c1143))
+                    + c1087 * c1275 + c1143 * c1350 + c1087 * c1553 + c1143 * c1641
+                    + c1087 * c1842 + c1143 * c1930 + c1087 * c2141 + c1143 * c2229
+                    + c1087 * c2431 + c1143 * c2519 + c1087 * c2729 + c1143 * c2817
+                    + c1087 * c3032 + c1143 * c3120 + c1087 * c3335 + c1143 * c3423;
+                let c3453: T = c1146
+                    + (c1090
+                        + (c1146
+                            + (c1090
+                                + (c1146
+                                    + (c1090
+                                        + (c1146
+                                            + (c1090
+                                                + (c1146
+                                                    + (c1090
+                                                        + (c1146
+                                                            + (c1090
+                                                                + (c1146
+                                                                    + (c1090
+                                                                        + (c1146
+                                                                            + (c1090
+                                                                                + (c36 * c469 + c38 * c516 + c36 * c666 + c38 * c722
+                                                                                    + c36 * c871 + c38 * c927 + c1090 + c1146))))))))))))))));
+                let c3455: T = c414 * c469 + c418 * c516 + c546 + c605 * c666
+                    + c612 * c722 + T::constant(0.1) * c582 + c809 * c871 + c816 * c927
+                    + T::constant(0.1) * c786 + c1023 * c1087 + c1031 * c1143
+                    + T::constant(0.1) * c1000 + c1087 * c1238 + c1143 * c1244
+                    + c1087 * c1510 + c1143 * c1519 + c1087 * c1799 + c1143 * c1808
+                    + c1087 * c2096 + c1143 * c2106 + c1087 * c2387 + c1143 * c2396
+                    + c1087 * c2684 + c1143 * c2694 + c1087 * c2986 + c1143 * c2996
+                    + c1087 * c3289 + c1143 * c3299;
+                let c3456: T = c1150
+                    + (c1094
+                        + (c1150
+                            + (c1094
+                                + (c1150
+                                    + (c1094
+                                        + (c1150
+                                            + (c1094
+                                                + (c1150
+                                                    + (c1094
+                                                        + (c1150
+                                                            + (c1094
+                                                                + (c1150
+                                                                    + (c1094
+                                                                        + (c1150
+                                                                            + (c1094
+                                                                                + (c272 * c469 + c277 * c516 + c272 * c666 + c277 * c722
+                                                                                    + c272 * c871 + c277 * c927 + c1094 + c1150))))))))))))))));
+                let c3458: T = c416 * c469 + c420 * c516 + T::constant(0.2) * c390
+                    + c607 * c666 + c614 * c722 + c753 + c811 * c871 + c818 * c927
+                    + T::constant(0.2) * c786 + c1025 * c1087 + c1033 * c1143
+                    + T::constant(0.2) * c1000 + c1087 * c1240 + c1143 * c1246
+                    + c1087 * c1512 + c1143 * c1521 + c1087 * c1801 + c1143 * c1810
+                    + c1087 * c2098 + c1143 * c2108 + c1087 * c2389 + c1143 * c2398
+                    + c1087 * c2686 + c1143 * c2696 + c1087 * c2988 + c1143 * c2998
+                    + c1087 * c3291 + c1143 * c3301;
+                let c3459: T = c1154
+                    + (c1098
+                        + (c1154
+                            + (c1098
+                                + (c1154
+                                    + (c1098
+                                        + (c1154
+                                            + (c1098
+                                                + (c1154
+                                                    + (c1098
+                                                        + (c1154
+                                                            + (c1098
+                                                                + (c1154
+                                                                    + (c1098
+                                                                        + (c1154
+                                                                            + (c1098
+                                                                                + (self.pen2_h[6][0]
+                                                                                    + (self.pen0_h[6][2]
+                                                                                        + (self.pen2_h[5][0]
+                                                                                            + (self.pen0_h[5][2]
+                                                                                                + (self.pen2_h[4][0]
+                                                                                                    + (self.pen0_h[4][2]
+                                                                                                        + (self.pen2_h[3][0]
+                                                                                                            + (self.pen0_h[3][2]
+                                                                                                                + (T::constant(0.02) + c381 * c469 + c383 * c516))
+                                                                                                            + c608 * c666 + c615 * c722)) + c812 * c871 + c819 * c927))
+                                                                                            + c1098 + c1154))))))))))))))))));
+                let c3460: T = T::constant(10.0) * c3303;
+                let c3464: T = c36 * c478 + c38 * c529 + c36 * c679 + c38 * c735
+                    + c36 * c884 + c38 * c940 + c36 * c1100 + c38 * c1156 + c36 * c1312
+                    + c38 * c1387 + c36 * c1590 + c38 * c1678 + c36 * c1879 + c38 * c1967
+                    + c36 * c2178 + c38 * c2266 + c36 * c2468 + c38 * c2556 + c36 * c2766
+                    + c38 * c2854 + c36 * c3069 + c38 * c3157 + c36 * c3372
+                    + c38 * c3460;
+                let c3468: T = c272 * c478 + c277 * c529 + c272 * c679 + c277 * c735
+                    + c272 * c884 + c277 * c940 + c272 * c1100 + c277 * c1156
+                    + c272 * c1312 + c277 * c1387 + c272 * c1590 + c277 * c1678
+                    + c272 * c1879 + c277 * c1967 + c272 * c2178 + c277 * c2266
+                    + c272 * c2468 + c277 * c2556 + c272 * c2766 + c277 * c2854
+                    + c272 * c3069 + c277 * c3157 + c272 * c3372 + c277 * c3460;
+                let c3472: T = c381 * c478 + c383 * c529 + c546 + c608 * c679
+                    + c615 * c735 + c753 + c812 * c884 + c819 * c940
+                    + c786 * T::constant(0.30000000000000004) + c1026 * c1100
+                    + c1034 * c1156 + c1000 * T::constant(0.4) + c1026 * c1312
+                    + c1034 * c1387 + c1026 * c1590 + c1034 * c1678 + c1026 * c1879
+                    + c1034 * c1967 + c1026 * c2178 + c1034 * c2266 + c1026 * c2468
+                    + c1034 * c2556 + c1026 * c2766 + c1034 * c2854 + c1026 * c3069
+                    + c1034 * c3157 + c1026 * c3372 + c1034 * c3460;
+                let c3475: T = T::constant(10.0) * c3304;
+                let c3479: T = c36 * c1327 + c38 * c1402 + c36 * c1605 + c38 * c1693
+                    + c36 * c1894 + c38 * c1982 + c36 * c2193 + c38 * c2281 + c36 * c2483
+                    + c38 * c2571 + c36 * c2781 + c38 * c2869 + c36 * c3084 + c38 * c3172
+                    + c36 * c3387 + c38 * c3475;
+                let c3483: T = c272 * c1327 + c277 * c1402 + c272 * c1605 + c277 * c1693
+                    + c272 * c1894 + c277 * c1982 + c272 * c2193 + c277 * c2281
+                    + c272 * c2483 + c277 * c2571 + c272 * c2781 + c277 * c2869
+                    + c272 * c3084 + c277 * c3172 + c272 * c3387 + c277 * c3475;
+                let c3487: T = c1026 * c1327 + c1034 * c1402 + c1026 * c1605
+                    + c1034 * c1693 + c1026 * c1894 + c1034 * c1982 + c1026 * c2193
+                    + c1034 * c2281 + c1026 * c2483 + c1034 * c2571 + c1026 * c2781
+                    + c1034 * c2869 + c1026 * c3084 + c1034 * c3172 + c1026 * c3387
+                    + c1034 * c3475;
+                let c3492: T = T::constant(10.0) * c3307;
+                let c3496: T = c36 * c1338 + c38 * c1419 + c36 * c1622 + c38 * c1710
+                    + c36 * c1911 + c38 * c1999 + c36 * c2210 + c38 * c2298 + c36 * c2500
+                    + c38 * c2588 + c36 * c2798 + c38 * c2886 + c36 * c3101 + c38 * c3189
+                    + c36 * c3404 + c38 * c3492;
+                let c3500: T = c272 * c1338 + c277 * c1419 + c272 * c1622 + c277 * c1710
+                    + c272 * c1911 + c277 * c1999 + c272 * c2210 + c277 * c2298
+                    + c272 * c2500 + c277 * c2588 + c272 * c2798 + c277 * c2886
+                    + c272 * c3101 + c277 * c3189 + c272 * c3404 + c277 * c3492;
+                let c3504: T = c1026 * c1338 + c1034 * c1419 + c1026 * c1622
+                    + c1034 * c1710 + c1026 * c1911 + c1034 * c1999 + c1026 * c2210
+                    + c1034 * c2298 + c1026 * c2500 + c1034 * c2588 + c1026 * c2798
+                    + c1034 * c2886 + c1026 * c3101 + c1034 * c3189 + c1026 * c3404
+                    + c1034 * c3492;
+                let c3520: T = self.pen1_g[0][0]
+                    + (c16 + moves[0][1] * T::constant(0.02) + c71 * c78 + c84 * c90
+                        + T::constant(0.1) * (self.pen0_g[0][0] + c45 * c56))
+                    + c163 * c167 + c189 * c193 + c222 + c295 * c299 + c326 * c330
+                    + T::constant(0.1) * c267 + c441 * c445 + c488 * c492 + c548
+                    + c638 * c642 + c694 * c698 + T::constant(0.1) * c601 + c843 * c847
+                    + c899 * c903 + T::constant(0.1) * c805 + c1059 * c1063
+                    + c1115 * c1119 + T::constant(0.1) * c1019 + c1275 * c1279
+                    + c1350 * c1354 + c1444 + c1553 * c1557 + c1641 * c1645
+                    + T::constant(0.1) * c1506 + c1842 * c1846 + c1930 * c1934
+                    + T::constant(0.1) * c1795 + c2141 * c2145 + c2229 * c2233
+                    + T::constant(0.1) * c2092 + c2431 * c2435 + c2519 * c2523
+                    + T::constant(0.1) * c2383 + c2729 * c2733 + c2817 * c2821
+                    + T::constant(0.1) * c2680 + c3032 * c3036 + c3120 * c3124
+                    + T::constant(0.1) * c2982 + c3335 * c3339 + c3423 * c3427
+                    + T::constant(0.1) * c3285;
+                let c3522: T = T::constant(0.6)
+                    + (T::constant(0.02) + c37 * c78 + c39 * c90
+                        + c45 * T::constant(0.010000000000000002)) + c146 * c167
+                    + c148 * c193 + c224 + c271 * c299 + c276 * c330
+                    + T::constant(0.010000000000000002) * c247 + c414 * c445
+                    + c418 * c492 + c550 + c605 * c642 + c612 * c698
+                    + T::constant(0.010000000000000002) * c581 + c809 * c847
+                    + c816 * c903 + T::constant(0.010000000000000002) * c785
+                    + c1023 * c1063 + c1031 * c1119
+                    + T::constant(0.010000000000000002) * c999 + c1238 * c1279
+                    + c1244 * c1354 + c1446 + c1510 * c1557 + c1519 * c1645
+                    + T::constant(0.010000000000000002) * c1486 + c1799 * c1846
+                    + c1808 * c1934 + T::constant(0.010000000000000002) * c1775
+                    + c2096 * c2145 + c2106 * c2233
+                    + T::constant(0.010000000000000002) * c2072 + c2387 * c2435
+                    + c2396 * c2523 + T::constant(0.010000000000000002) * c2363
+                    + c2684 * c2733 + c2694 * c2821
+                    + T::constant(0.010000000000000002) * c2660 + c2986 * c3036
+                    + c2996 * c3124 + T::constant(0.010000000000000002) * c2962
+                    + c3289 * c3339 + c3299 * c3427
+                    + T::constant(0.010000000000000002) * c3265;
+                let c3524: T = self.pen1_g[1][0]
+                    + (c16 + moves[1][1] * T::constant(0.02) + c163 * c181 + c189 * c209
+                        + c222) + c295 * c315 + c326 * c346 + c267 * T::constant(0.2)
+                    + c441 * c458 + c488 * c505 + T::constant(0.2) * c410 + c638 * c655
+                    + c694 * c711 + c758 + c843 * c860 + c899 * c916
+                    + T::constant(0.2) * c805 + c1059 * c1076 + c1115 * c1132
+                    + T::constant(0.2) * c1019 + c1275 * c1292 + c1350 * c1367
+                    + T::constant(0.2) * c1234 + c1553 * c1570 + c1641 * c1658 + c1739
+                    + c1842 * c1859 + c1930 * c1947 + T::constant(0.2) * c1795
+                    + c2141 * c2158 + c2229 * c2246 + T::constant(0.2) * c2092
+                    + c2431 * c2448 + c2519 * c2536 + T::constant(0.2) * c2383
+                    + c2729 * c2746 + c2817 * c2834 + T::constant(0.2) * c2680
+                    + c3032 * c3049 + c3120 * c3137 + T::constant(0.2) * c2982
+                    + c3335 * c3352 + c3423 * c3440 + T::constant(0.2) * c3285;
+                let c3526: T = c146 * c181 + c148 * c209 + c224 + c271 * c315
+                    + c276 * c346 + c247 * T::constant(0.020000000000000004)
+                    + c414 * c458 + c418 * c505 + c554 + c605 * c655 + c612 * c711 + c760
+                    + c809 * c860 + c816 * c916
+                    + T::constant(0.020000000000000004) * c785 + c1023 * c1076
+                    + c1031 * c1132 + T::constant(0.020000000000000004) * c999
+                    + c1238 * c1292 + c1244 * c1367 + c1450 + c1510 * c1570
+                    + c1519 * c1658 + c1741 + c1799 * c1859 + c1808 * c1947
+                    + T::constant(0.020000000000000004) * c1775 + c2096 * c2158
+                    + c2106 * c2246 + T::constant(0.020000000000000004) * c2072
+                    + c2387 * c2448 + c2396 * c2536
+                    + T::constant(0.020000000000000004) * c2363 + c2684 * c2746
+                    + c2694 * c2834 + T::constant(0.020000000000000004) * c2660
+                    + c2986 * c3049 + c2996 * c3137
+                    + T::constant(0.020000000000000004) * c2962 + c3289 * c3352
+                    + c3299 * c3440 + T::constant(0.020000000000000004) * c3265;
+                let c3527: T = T::constant(0.04000000000000001) * c3265;
+                let c3528: T = T::constant(0.6)
+                    + (T::constant(0.02) + c114 * c181 + c116 * c209 + c224)
+                    + c274 * c315 + c279 * c346 + c247 * T::constant(0.04000000000000001)
+                    + c416 * c458 + c420 * c505 + T::constant(0.04000000000000001) * c389
+                    + c607 * c655 + c614 * c711 + c762 + c811 * c860 + c818 * c916
+                    + T::constant(0.04000000000000001) * c785 + c1025 * c1076
+                    + c1033 * c1132 + c1185 + c1240 * c1292 + c1246 * c1367 + c1452
+                    + c1512 * c1570 + c1521 * c1658 + c1743 + c1801 * c1859
+                    + c1810 * c1947 + c2034 + c2098 * c2158 + c2108 * c2246 + c2331
+                    + c2389 * c2448 + c2398 * c2536 + c2623 + c2686 * c2746
+                    + c2696 * c2834 + c2921 + c2988 * c3049 + c2998 * c3137 + c3224
+                    + c3291 * c3352 + c3301 * c3440 + c3527;
+                let c3530: T = self.pen1_g[3][0]
+                    + (c16 + moves[2][1] * T::constant(0.02) + c441 * c478 + c488 * c529
+                        + c548) + c638 * c679 + c694 * c735 + c758 + c843 * c884
+                    + c899 * c940 + c805 * T::constant(0.30000000000000004)
+                    + c1059 * c1100 + c1115 * c1156 + c1019 * T::constant(0.4)
+                    + c1275 * c1312 + c1350 * c1387 + T::constant(0.4) * c1234
+                    + c1553 * c1590 + c1641 * c1678 + T::constant(0.4) * c1506
+                    + c1842 * c1879 + c1930 * c1967 + T::constant(0.4) * c1795
+                    + c2141 * c2178 + c2229 * c2266 + c2333 + c2431 * c2468
+                    + c2519 * c2556 + T::constant(0.4) * c2383 + c2729 * c2766
+                    + c2817 * c2854 + T::constant(0.4) * c2680 + c3032 * c3069
+                    + c3120 * c3157 + T::constant(0.4) * c2982 + c3335 * c3372
+                    + c3423 * c3460 + T::constant(0.4) * c3285;
+                let c3531: T = c414 * c478 + c418 * c529 + c550 + c605 * c679
+                    + c612 * c735 + c760 + c809 * c884 + c816 * c940
+                    + c785 * T::constant(0.030000000000000006) + c1023 * c1100
+                    + c1031 * c1156 + c1185 + c1238 * c1312 + c1244 * c1387 + c1452
+                    + c1510 * c1590 + c1519 * c1678 + c1743 + c1799 * c1879
+                    + c1808 * c1967 + c2034 + c2096 * c2178 + c2106 * c2266 + c2331
+                    + c2387 * c2468 + c2396 * c2556 + c2623 + c2684 * c2766
+                    + c2694 * c2854 + c2921 + c2986 * c3069 + c2996 * c3157 + c3224
+                    + c3289 * c3372 + c3299 * c3460 + c3527;
+                let c3533: T = c416 * c478 + c420 * c529 + c554 + c607 * c679
+                    + c614 * c735 + c762 + c811 * c884 + c818 * c940
+                    + c785 * T::constant(0.06000000000000001) + c1025 * c1100
+                    + c1033 * c1156 + c999 * T::constant(0.08000000000000002)
+                    + c1240 * c1312 + c1246 * c1387
+                    + T::constant(0.08000000000000002) * c1213 + c1512 * c1590
+                    + c1521 * c1678 + c1748 + c1801 * c1879 + c1810 * c1967
+                    + T::constant(0.08000000000000002) * c1775 + c2098 * c2178
+                    + c2108 * c2266 + c2336 + c2389 * c2468 + c2398 * c2556
+                    + T::constant(0.08000000000000002) * c2363 + c2686 * c2766
+                    + c2696 * c2854 + T::constant(0.08000000000000002) * c2660
+                    + c2988 * c3069 + c2998 * c3157
+                    + T::constant(0.08000000000000002) * c2962 + c3291 * c3372
+                    + c3301 * c3460 + T::constant(0.08000000000000002) * c3265;
+                let c3535: T = T::constant(0.6)
+                    + (T::constant(0.02) + c382 * c478 + c384 * c529 + c550)
+                    + c610 * c679 + c617 * c735 + c762 + c814 * c884 + c821 * c940
+                    + c785 * T::constant(0.09000000000000002) + c1029 * c1100
+                    + c1037 * c1156 + c999 * T::constant(0.16000000000000003)
+                    + c1242 * c1312 + c1248 * c1387
+                    + T::constant(0.16000000000000003) * c1213 + c1514 * c1590
+                    + c1523 * c1678 + T::constant(0.16000000000000003) * c1486
+                    + c1803 * c1879 + c1812 * c1967
+                    + T::constant(0.16000000000000003) * c1775 + c2100 * c2178
+                    + c2110 * c2266 + c2338 + c2391 * c2468 + c2400 * c2556
+                    + T::constant(0.16000000000000003) * c2363 + c2688 * c2766
+                    + c2698 * c2854 + T::constant(0.16000000000000003) * c2660
+                    + c2990 * c3069 + c3000 * c3157
+                    + T::constant(0.16000000000000003) * c2962 + c3293 * c3372
+                    + c3303 * c3460 + T::constant(0.16000000000000003) * c3265;
+                let c3537: T = c1238 * c1327 + c1244 * c1402 + c1441 + c1510 * c1605
+                    + c1519 * c1693 + T::constant(0.1) * c1487 + c1799 * c1894
+                    + c1808 * c1982 + T::constant(0.1) * c1776 + c2096 * c2193
+                    + c2106 * c2281 + T::constant(0.1) * c2073 + c2387 * c2483
+                    + c2396 * c2571 + T::constant(0.1) * c2364 + c2684 * c2781
+                    + c2694 * c2869 + T::constant(0.1) * c2661 + c2986 * c3084
+                    + c2996 * c3172 + T::constant(0.1) * c2963 + c3289 * c3387
+                    + c3299 * c3475 + T::constant(0.1) * c3266;
+                let c3538: T = c1240 * c1327 + c1246 * c1402 + T::constant(0.2) * c1214
+                    + c1512 * c1605 + c1521 * c1693 + c1733 + c1801 * c1894
+                    + c1810 * c1982 + T::constant(0.2) * c1776 + c2098 * c2193
+                    + c2108 * c2281 + T::constant(0.2) * c2073 + c2389 * c2483
+                    + c2398 * c2571 + T::constant(0.2) * c2364 + c2686 * c2781
+                    + c2696 * c2869 + T::constant(0.2) * c2661 + c2988 * c3084
+                    + c2998 * c3172 + T::constant(0.2) * c2963 + c3291 * c3387
+                    + c3301 * c3475 + T::constant(0.2) * c3266;
+                let c3539: T = c1242 * c1327 + c1248 * c1402 + T::constant(0.4) * c1214
+                    + c1514 * c1605 + c1523 * c1693 + T::constant(0.4) * c1487
+                    + c1803 * c1894 + c1812 * c1982 + T::constant(0.4) * c1776
+                    + c2100 * c2193 + c2110 * c2281 + c2322 + c2391 * c2483
+                    + c2400 * c2571 + T::constant(0.4) * c2364 + c2688 * c2781
+                    + c2698 * c2869 + T::constant(0.4) * c2661 + c2990 * c3084
+                    + c3000 * c3172 + T::constant(0.4) * c2963 + c3293 * c3387
+                    + c3303 * c3475 + T::constant(0.4) * c3266;
+                let c3542: T = self.pen1_g[7][0]
+                    + (c16 + moves[3][1] * T::constant(0.02) + c1275 * c1338
+                        + c1350 * c1419 + c1444) + c1553 * c1622 + c1641 * c1710 + c1739
+                    + c1842 * c1911 + c1930 * c1999
+                    + T::constant(0.30000000000000004) * c1795 + c2141 * c2210
+                    + c2229 * c2298 + c2333 + c2431 * c2500 + c2519 * c2588
+                    + c2383 * T::constant(0.5) + c2729 * c2798 + c2817 * c2886
+                    + T::constant(0.6) * c2680 + c3032 * c3101 + c3120 * c3189
+                    + c2982 * T::constant(0.7) + c3335 * c3404 + c3423 * c3492
+                    + c3285 * T::constant(0.7999999999999999);
+                let c3545: T = c1238 * c1338 + c1244 * c1419 + c1446 + c1510 * c1622
+                    + c1519 * c1710 + c1741 + c1799 * c1911 + c1808 * c1999
+                    + T::constant(0.030000000000000006) * c1775 + c2096 * c2210
+                    + c2106 * c2298 + c2331 + c2387 * c2500 + c2396 * c2588
+                    + c2363 * T::constant(0.05) + c2684 * c2798 + c2694 * c2886
+                    + c2660 * T::constant(0.06) + c2986 * c3101 + c2996 * c3189
+                    + c2962 * T::constant(0.06999999999999999) + c3289 * c3404
+                    + c3299 * c3492 + c3265 * T::constant(0.08);
+                let c3548: T = c1240 * c1338 + c1246 * c1419 + c1450 + c1512 * c1622
+                    + c1521 * c1710 + c1743 + c1801 * c1911 + c1810 * c1999
+                    + T::constant(0.06000000000000001) * c1775 + c2098 * c2210
+                    + c2108 * c2298 + c2336 + c2389 * c2500 + c2398 * c2588
+                    + T::constant(0.1) * c2363 + c2686 * c2798 + c2696 * c2886
+                    + c2660 * T::constant(0.12) + c2988 * c3101 + c2998 * c3189
+                    + c2962 * T::constant(0.13999999999999999) + c3291 * c3404
+                    + c3301 * c3492 + c3265 * T::constant(0.16);
+                let c3551: T = c1242 * c1338 + c1248 * c1419 + c1452 + c1514 * c1622
+                    + c1523 * c1710 + c1748 + c1803 * c1911 + c1812 * c1999
+                    + c1775 * T::constant(0.12000000000000002) + c2100 * c2210
+                    + c2110 * c2298 + c2338 + c2391 * c2500 + c2400 * c2588
+                    + T::constant(0.2) * c2363 + c2688 * c2798 + c2698 * c2886
+                    + c2660 * T::constant(0.24) + c2990 * c3101 + c3000 * c3189
+                    + c2962 * T::constant(0.27999999999999997) + c3293 * c3404
+                    + c3303 * c3492 + c3265 * T::constant(0.32);
+                let c3552: T = c1205 * c1338 + c1207 * c1419 + c1441 + c1515 * c1622
+                    + c1524 * c1710 + c1733 + c1804 * c1911 + c1813 * c1999
+                    + T::constant(0.30000000000000004) * c1776 + c2101 * c2210
+                    + c2111 * c2298 + c2322 + c2392 * c2500 + c2401 * c2588
+                    + c2364 * T::constant(0.5) + c2689 * c2798 + c2699 * c2886
+                    + T::constant(0.6) * c2661 + c2991 * c3101 + c3001 * c3189
+                    + c2963 * T::constant(0.7) + c3294 * c3404 + c3304 * c3492
+                    + c3266 * T::constant(0.7999999999999999);
+                let c3555: T = T::constant(0.6)
+                    + (T::constant(0.02) + c1206 * c1338 + c1208 * c1419 + c1446)
+                    + c1517 * c1622 + c1526 * c1710 + c1743 + c1806 * c1911
+                    + c1815 * c1999 + T::constant(0.09000000000000002) * c1775
+                    + c2104 * c2210 + c2114 * c2298 + c2338 + c2394 * c2500
+                    + c2403 * c2588 + c2363 * T::constant(0.25) + c2692 * c2798
+                    + c2702 * c2886 + c2660 * T::constant(0.36) + c2994 * c3101
+                    + c3004 * c3189 + c2962 * T::constant(0.48999999999999994)
+                    + c3297 * c3404 + c3307 * c3492
+                    + c3265 * T::constant(0.6399999999999999);
+                let c3556: T = self.pen2_g[14][0]
+                    + (self.pen0_g[14][1] + c3266 * c3281
+                        + (self.pen2_g[13][0]
+                            + (self.pen0_g[13][1] + c2963 * c2978
+                                + (self.pen2_g[12][0]
+                                    + (self.pen0_g[12][1] + c2661 * c2676
+                                        + (self.pen2_g[11][0]
+                                            + (self.pen0_g[11][1] + c2364 * c2379
+                                                + (self.pen2_g[10][0]
+                                                    + (self.pen0_g[10][1] + c2073 * c2088
+                                                        + (self.pen2_g[9][0]
+                                                            + (self.pen0_g[9][1] + c1776 * c1791
+                                                                + (self.pen2_g[8][0]
+                                                                    + (self.pen0_g[8][1] + c1487 * c1502
+                                                                        + (self.pen2_g[7][0]
+                                                                            + (self.pen0_g[7][1] + c1214 * c1230
+                                                                                + (c15 + moves[3][0] * T::constant(0.02) + c1275 * c1327
+                                                                                    + c1350 * c1402)) + c1553 * c1605 + c1641 * c1693))
+                                                                    + c1842 * c1894 + c1930 * c1982)) + c2141 * c2193
+                                                            + c2229 * c2281)) + c2431 * c2483 + c2519 * c2571))
+                                            + c2729 * c2781 + c2817 * c2869)) + c3032 * c3084
+                                    + c3120 * c3172)) + c3335 * c3387 + c3423 * c3475));
+                let c3557: T = self.pen2_h[14][0]
+                    + (self.pen0_h[14][2]
+                        + (self.pen2_h[13][0]
+                            + (self.pen0_h[13][2]
+                                + (self.pen2_h[12][0]
+                                    + (self.pen0_h[12][2]
+                                        + (self.pen2_h[11][0]
+                                            + (self.pen0_h[11][2]
+                                                + (self.pen2_h[10][0]
+                                                    + (self.pen0_h[10][2]
+                                                        + (self.pen2_h[9][0]
+                                                            + (self.pen0_h[9][2]
+                                                                + (self.pen2_h[8][0]
+                                                                    + (self.pen0_h[8][2]
+                                                                        + (self.pen2_h[7][0]
+                                                                            + (self.pen0_h[7][2]
+                                                                                + (T::constant(0.02) + c1205 * c1327 + c1207 * c1402))
+                                                                            + c1515 * c1605 + c1524 * c1693)) + c1804 * c1894
+                                                                    + c1813 * c1982)) + c2101 * c2193 + c2111 * c2281))
+                                                    + c2392 * c2483 + c2401 * c2571)) + c2689 * c2781
+                                            + c2699 * c2869)) + c2991 * c3084 + c3001 * c3172))
+                            + c3294 * c3387 + c3304 * c3475));
+                qp.h[0][0] = c3426;
+                qp.h[1][0] = c3431;
+                qp.h[0][1] = c3431;
+                qp.h[1][1] = c3522;
+                qp.h[2][0] = c3436;
+                qp.h[0][2] = c3436;
+                qp.h[2][1] = c3438;
+                qp.h[1][2] = c3438;
+                qp.h[2][2] = c3439;
+                qp.h[3][0] = c3444;
+                qp.h[0][3] = c3444;
+                qp.h[3][1] = c3526;
+                qp.h[1][3] = c3526;
+                qp.h[3][2] = c3448;
+                qp.h[2][3] = c3448;
+                qp.h[3][3] = c3528;
+                qp.h[4][0] = c3453;
+                qp.h[0][4] = c3453;
+                qp.h[4][1] = c3455;
+                qp.h[1][4] = c3455;
+                qp.h[4][2] = c3456;
+                qp.h[2][4] = c3456;
+                qp.h[4][3] = c3458;
+                qp.h[3][4] = c3458;
+                qp.h[4][4] = c3459;
+                qp.h[5][0] = c3464;
+                qp.h[0][5] = c3464;
+                qp.h[5][1] = c3531;
+                qp.h[1][5] = c3531;
+                qp.h[5][2] = c3468;
+                qp.h[2][5] = c3468;
+                qp.h[5][3] = c3533;
+                qp.h[3][5] = c3533;
+                qp.h[5][4] = c3472;
+                qp.h[4][5] = c3472;
+                qp.h[5][5] = c3535;
+                qp.h[6][0] = c3479;
+                qp.h[0][6] = c3479;
+                qp.h[6][1] = c3537;
+                qp.h[1][6] = c3537;
+                qp.h[6][2] = c3483;
+                qp.h[2][6] = c3483;
+                qp.h[6][3] = c3538;
+                qp.h[3][6] = c3538;
+                qp.h[6][4] = c3487;
+                qp.h[4][6] = c3487;
+                qp.h[6][5] = c3539;
+                qp.h[5][6] = c3539;
+                qp.h[6][6] = c3557;
+                qp.h[7][0] = c3496;
+                qp.h[0][7] = c3496;
+                qp.h[7][1] = c3545;
+                qp.h[1][7] = c3545;
+                qp.h[7][2] = c3500;
+                qp.h[2][7] = c3500;
+                qp.h[7][3] = c3548;
+                qp.h[3][7] = c3548;
+                qp.h[7][4] = c3504;
+                qp.h[4][7] = c3504;
+                qp.h[7][5] = c3551;
+                qp.h[5][7] = c3551;
+                qp.h[7][6] = c3552;
+                qp.h[6][7] = c3552;
+                qp.h[7][7] = c3555;
+                qp.g[0] = c3425;
+                qp.g[1] = c3520;
+                qp.g[2] = c3435;
+                qp.g[3] = c3524;
+                qp.g[4] = c3452;
+                qp.g[5] = c3530;
+                qp.g[6] = c3556;
+                qp.g[7] = c3542;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..4usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = EconomicUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = EconomicUnicycleMultiple::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = EconomicUnicycleMultiple::penalty0_gradient(
+                        &next,
+                        &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        let (value, grad) = EconomicUnicycleMultiple::penalty1_gradient(
+                            &next,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                        cost += value;
+                        for i in 0..1usize {
+                            g[i] += grad[i];
+                        }
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = EconomicUnicycleMultiple::penalty2_gradient(
+                        &next,
+                        &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen2_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [2usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen0_g[k][1usize + i];
+                }
+                for (i, v) in [1usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen1_g[k][0usize + i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen2_g[k][0usize + i];
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleReference<T>,
+        ) -> [[T; 2usize]; 4usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 4usize],
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = EconomicUnicycleMultiple::step(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                states[k] = x;
+                let obs = EconomicUnicycleMultiple::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += EconomicUnicycleMultiple::penalty0_value(
+                            &x,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                }
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        cost
+                            += EconomicUnicycleMultiple::penalty1_value(
+                                &x,
+                                &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                                &p,
+                                &e,
+                            );
+                    }
+                }
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += EconomicUnicycleMultiple::penalty2_value(
+                            &x,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 4usize],
+            moves: &[[T; 2usize]; 4usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = EconomicUnicycleMultiple::step(&nodes[k], &moves[m], &p);
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl EconomicUnicycleMultiple {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 5669usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3289usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1233usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for EconomicUnicycleMultiple<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    EconomicUnicycleMultipleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleMultiple<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [EconomicUnicycleMultipleInput<T>; 4usize] {
+            self.solver.moves().map(EconomicUnicycleMultipleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [EconomicUnicycleMultipleInput<T>; 4usize] {
+            self.solver.start_moves().map(EconomicUnicycleMultipleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[EconomicUnicycleMultipleInput<T>; 4usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &EconomicUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &EconomicUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> T {
+            <EconomicUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &EconomicUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+            <EconomicUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <EconomicUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[EconomicUnicycleMultipleState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(EconomicUnicycleMultipleState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[EconomicUnicycleMultipleState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &EconomicUnicycleMultipleState<T>,
+            reference: &EconomicUnicycleMultipleReference<T>,
+            params: &EconomicUnicycleMultipleParams<T>,
+        ) -> Result<EconomicUnicycleMultipleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for EconomicUnicycleMultiple<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 8usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = EconomicUnicycleMultipleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: EconomicUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: EconomicUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = EconomicUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = EconomicUnicycleMultipleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[8usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 8usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| EconomicUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            EconomicUnicycleMultiple::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path and pays for its speed and turning.
+///
+///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleMultipleLooped::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct EconomicUnicycleMultipleLooped<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        EconomicUnicycleMultipleLoopedKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
+        2usize,
+        4usize,
+        8usize,
+        8usize,
+        0usize,
+    >,
+}
+///The states of [`EconomicUnicycleMultipleLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EconomicUnicycleMultipleLoopedState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`EconomicUnicycleMultipleLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EconomicUnicycleMultipleLoopedInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`EconomicUnicycleMultipleLooped`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EconomicUnicycleMultipleLoopedParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`EconomicUnicycleMultipleLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EconomicUnicycleMultipleLoopedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: EconomicUnicycleMultipleLoopedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: EconomicUnicycleMultipleLoopedInput<S>,
+}
+///The answer of [`EconomicUnicycleMultipleLooped::solve`].
+pub type EconomicUnicycleMultipleLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    EconomicUnicycleMultipleLoopedInput<T>,
+    [EconomicUnicycleMultipleLoopedState<T>; 15usize],
+    4usize,
+    0usize,
+>;
+///The kernels of [`EconomicUnicycleMultipleLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct EconomicUnicycleMultipleLoopedKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
+    pen1_g: [[T; 1usize]; 15usize],
+    pen2_h: [[T; 1usize]; 15usize],
+    pen2_g: [[T; 1usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+    drift: [T; 3usize],
+    sens: [[T; 8usize]; 3usize],
+    hsum: [[T; 8usize]; 8usize],
+    gsum: [T; 8usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> EconomicUnicycleMultipleLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for EconomicUnicycleMultipleLoopedState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            EconomicUnicycleMultipleLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            EconomicUnicycleMultipleLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> EconomicUnicycleMultipleLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for EconomicUnicycleMultipleLoopedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            EconomicUnicycleMultipleLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            EconomicUnicycleMultipleLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for EconomicUnicycleMultipleLoopedParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> EconomicUnicycleMultipleLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> EconomicUnicycleMultipleLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> EconomicUnicycleMultipleLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for EconomicUnicycleMultipleLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> EconomicUnicycleMultipleLoopedReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl EconomicUnicycleMultipleLooped {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 4usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 8usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(theta, v)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t96: S = S::constant(0.4) * (t3 * t3);
+            let t101: S = S::constant(1.0) + S::constant(0.5) * (t7 * t7);
+            let t102: S = t96 * t101;
+            let t247: S = t7 * S::constant(2.0);
+            let t249: S = S::constant(0.5) * (t5 * t247);
+            let t250: S = t96 * t249;
+            let t253: S = t3 * S::constant(0.8);
+            let t254: S = t101 * t253;
+            let t339: S = t96
+                * (S::constant(0.5) * (-t7 * t247 + t5 * (t5 * S::constant(2.0))));
+            let t383: S = t249 * t253;
+            let t384: S = t101 * S::constant(0.8);
+            (t102, [t250, t254], [t339, t383, t384])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t3: S = u[0];
+            let t7: S = ::mpc_runtime::Scalar::sin(x[2]);
+            let t102: S = S::constant(0.4) * (t3 * t3)
+                * (S::constant(1.0) + S::constant(0.5) * (t7 * t7));
+            t102
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 2usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t96: S = S::constant(0.4) * (t3 * t3);
+            let t101: S = S::constant(1.0) + S::constant(0.5) * (t7 * t7);
+            let t102: S = t96 * t101;
+            let t250: S = t96
+                * (S::constant(0.5)
+                    * (::mpc_runtime::Scalar::cos(t2) * (t7 * S::constant(2.0))));
+            let t254: S = t101 * (t3 * S::constant(0.8));
+            (t102, [t250, t254])
+        }
+        ///Penalty 1 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(w)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty1<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize], [S; 1usize]) {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            let t387: S = t105 * S::constant(0.6);
+            (t107, [t387], [S::constant(0.6)])
+        }
+        ///Penalty 1's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty1_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            t107
+        }
+        ///Penalty 1's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty1_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize]) {
+            let t105: S = u[1] - S::constant(0.2);
+            let t107: S = S::constant(0.3) * (t105 * t105);
+            let t387: S = t105 * S::constant(0.6);
+            (t107, [t387])
+        }
+        ///Penalty 2 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(v)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty2<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize], [S; 1usize]) {
+            let t3: S = u[0];
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(t3, 4i32);
+            let t342: S = S::constant(0.2) * ::mpc_runtime::Scalar::powi(t3, 3i32);
+            let t432: S = t3 * t3 * S::constant(0.6000000000000001);
+            (t109, [t342], [t432])
+        }
+        ///Penalty 2's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty2_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(u[0], 4i32);
+            t109
+        }
+        ///Penalty 2's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty2_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize]) {
+            let t3: S = u[0];
+            let t109: S = S::constant(0.05) * ::mpc_runtime::Scalar::powi(t3, 4i32);
+            let t342: S = S::constant(0.2) * ::mpc_runtime::Scalar::powi(t3, 3i32);
+            (t109, [t342])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t114: S = -t18;
+            let t115: S = t3 * t114;
+            let t118: S = -t33;
+            let t125: S = -t57;
+            let t130: S = -t66;
+            let t131: S = t3 * t130;
+            let t138: S = -t79;
+            let t145: S = S::constant(0.008333333333333333)
+                * (t3 * t118 + (t3 * -t7 + S::constant(2.0) * (t115 + t115)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t138 + (t3 * t125 + S::constant(2.0) * (t131 + t131)));
+            let t146: S = t41 + t85;
+            let t180: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t186: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t188: S = t3 * (S::constant(0.025) * t114);
+            let t189: S = t3 * (S::constant(0.025) * t16);
+            let t219: S = t3 * (t130 * S::constant(0.07500000000000001));
+            let t221: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t240: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t118) + S::constant(2.0) * (t188 + t188))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t138 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t125)
+                            + S::constant(2.0) * (t219 + t219)));
+            let t246: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t189 + t189))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t221 + t221)));
+            ([t86, t92, t93], [t145, t146, t180, t240, t186, t246])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for EconomicUnicycleMultipleLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "EconomicUnicycleMultipleLooped",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 4usize,
+            blocks: &[1usize, 2usize, 4usize, 8usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64, 0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64, 0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+            ],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: true,
+                },
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+            ],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Ltv {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&EconomicUnicycleMultipleLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&EconomicUnicycleMultipleLooped::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    EconomicUnicycleMultipleLooped::penalty0(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                1usize => {
+                    EconomicUnicycleMultipleLooped::penalty1(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                2usize => {
+                    EconomicUnicycleMultipleLooped::penalty2(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 3usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for EconomicUnicycleMultipleLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    for EconomicUnicycleMultipleLoopedKernels<T> {
+        type State = EconomicUnicycleMultipleLoopedState<T>;
+        type Reference = EconomicUnicycleMultipleLoopedReference<T>;
+        type Params = EconomicUnicycleMultipleLoopedParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
+        fn check(
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            at_nodes: bool,
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]];
+                let (next, jac) = EconomicUnicycleMultipleLooped::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = EconomicUnicycleMultipleLooped::observe(
+                    &next,
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad, hess) = EconomicUnicycleMultipleLooped::penalty0(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    let hess = ::mpc_runtime::__private::clip_psd::<
+                        T,
+                        2usize,
+                        3usize,
+                    >(&hess);
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        let (value, grad) = EconomicUnicycleMultipleLooped::penalty1_gradient(
+                            &next,
+                            &u,
+                            &p,
+                            &e,
+                        );
+                        cost += value;
+                        for i in 0..1usize {
+                            g[i] += grad[i];
+                        }
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad, hess) = EconomicUnicycleMultipleLooped::penalty2(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    let hess = ::mpc_runtime::__private::clip_psd::<
+                        T,
+                        1usize,
+                        1usize,
+                    >(&hess);
+                    for i in 0..1usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen2_h[k] = h;
+                self.pen2_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c15: T = uref[0] * T::constant(-0.02);
+                let c16: T = uref[1] * T::constant(-0.02);
+                let c18: T = c15 + moves[0][0] * T::constant(0.02);
+                let c20: T = c16 + moves[0][1] * T::constant(0.02);
+                let c22: T = c15 + moves[1][0] * T::constant(0.02);
+                let c24: T = c16 + moves[1][1] * T::constant(0.02);
+                let c26: T = c15 + moves[2][0] * T::constant(0.02);
+                let c28: T = c16 + moves[2][1] * T::constant(0.02);
+                let c30: T = c15 + moves[3][0] * T::constant(0.02);
+                let c32: T = c16 + moves[3][1] * T::constant(0.02);
+                self.gsum[0] = c18;
+                self.gsum[1] = c20;
+                self.gsum[2] = c22;
+                self.gsum[3] = c24;
+                self.gsum[4] = c26;
+                self.gsum[5] = c28;
+                self.gsum[6] = c30;
+                self.gsum[7] = c32;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.hsum[5][0] = T::constant(0.0);
+            self.hsum[5][1] = T::constant(0.0);
+            self.hsum[5][2] = T::constant(0.0);
+            self.hsum[5][3] = T::constant(0.0);
+            self.hsum[5][4] = T::constant(0.0);
+            self.hsum[5][5] = T::constant(0.02);
+            self.hsum[6][0] = T::constant(0.0);
+            self.hsum[6][1] = T::constant(0.0);
+            self.hsum[6][2] = T::constant(0.0);
+            self.hsum[6][3] = T::constant(0.0);
+            self.hsum[6][4] = T::constant(0.0);
+            self.hsum[6][5] = T::constant(0.0);
+            self.hsum[6][6] = T::constant(0.02);
+            self.hsum[7][0] = T::constant(0.0);
+            self.hsum[7][1] = T::constant(0.0);
+            self.hsum[7][2] = T::constant(0.0);
+            self.hsum[7][3] = T::constant(0.0);
+            self.hsum[7][4] = T::constant(0.0);
+            self.hsum[7][5] = T::constant(0.0);
+            self.hsum[7][6] = T::constant(0.0);
+            self.hsum[7][7] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize];
+            self.drift = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..14usize {
+                {
+                    let c25: T = self.sens[2][0];
+                    let c26: T = self.sens[2][1];
+                    let c27: T = self.sens[2][2];
+                    let c28: T = self.sens[2][3];
+                    let c29: T = self.sens[2][4];
+                    let c30: T = self.sens[2][5];
+                    let c31: T = self.sens[2][6];
+                    let c32: T = self.sens[2][7];
+                    let c79: T = self.drift[2];
+                    let c80: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 0
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c81: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 1
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c82: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 2
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c83: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] == 3
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c85: T = self.jac[k][0];
+                    let c86: T = self.jac[k][1];
+                    let c87: T = self.jac[k][2];
+                    let c88: T = self.jac[k][3];
+                    let c89: T = self.jac[k][4];
+                    let c90: T = self.jac[k][5];
+                    let c96: T = self.pen0_h[k][0];
+                    let c97: T = self.pen0_h[k][1];
+                    let c98: T = self.pen0_h[k][2];
+                    let c103: T = if [
+                        true, true, false, true, false, false, false, true, false, false,
+                        false, false, false, false, false,
+                    ][k]
+                    {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    } * T::constant(0.6);
+                    let c104: T = self.pen1_g[k][0];
+                    let c105: T = self.pen2_h[k][0];
+                    let c106: T = self.pen2_g[k][0];
+                    let c112: T = self.drift[0] + self.defect[k][0] + c79 * c85;
+                    let c115: T = self.drift[1] + self.defect[k][1] + c79 * c86;
+                    let c116: T = c79 + self.defect[k][2];
+                    let c120: T = self.pen0_g[k][0] + c96 * c116;
+                    let c122: T = self.pen0_g[k][1] + c97 * c116;
+                    let c126: T = self.sens[0][0] + c25 * c85 + c80 * c87;
+                    let c130: T = self.sens[0][1] + c26 * c85 + c80 * c88;
+                    let c134: T = self.sens[0][2] + c27 * c85 + c81 * c87;
+                    let c138: T = self.sens[0][3] + c28 * c85 + c81 * c88;
+                    let c142: T = self.sens[0][4] + c29 * c85 + c82 * c87;
+                    let c146: T = self.sens[0][5] + c30 * c85 + c82 * c88;
+                    let c150: T = self.sens[0][6] + c31 * c85 + c83 * c87;
+                    let c154: T = self.sens[0][7] + c32 * c85 + c83 * c88;
+                    let c158: T = self.sens[1][0] + c25 * c86 + c80 * c89;
+                    let c162: T = self.sens[1][1] + c26 * c86 + c80 * c90;
+                    let c166: T = self.sens[1][2] + c27 * c86 + c81 * c89;
+                    let c170: T = self.sens[1][3] + c28 * c86 + c81 * c90;
+                    let c174: T = self.sens[1][4] + c29 * c86 + c82 * c89;
+                    let c178: T = self.sens[1][5] + c30 * c86 + c82 * c90;
+                    let c182: T = self.sens[1][6] + c31 * c86 + c83 * c89;
+                    let c186: T = self.sens[1][7] + c32 * c86 + c83 * c90;
+                    let c188: T = c26 + c80 * T::constant(0.1);
+                    let c190: T = c28 + c81 * T::constant(0.1);
+                    let c192: T = c30 + c82 * T::constant(0.1);
+                    let c194: T = c32 + c83 * T::constant(0.1);
+                    let c227: T = self.obs[k][0] + c112 - reference.track[k][0];
+                    let c229: T = c126 * T::constant(10.0);
+                    let c234: T = c130 * T::constant(10.0);
+                    let c241: T = c134 * T::constant(10.0);
+                    let c250: T = c138 * T::constant(10.0);
+                    let c261: T = c142 * T::constant(10.0);
+                    let c274: T = c146 * T::constant(10.0);
+                    let c289: T = c150 * T::constant(10.0);
+                    let c306: T = c154 * T::constant(10.0);
+                    let c325: T = self.obs[k][1] + c115 - reference.track[k][1];
+                    let c326: T = c158 * T::constant(10.0);
+                    let c331: T = c162 * T::constant(10.0);
+                    let c338: T = c166 * T::constant(10.0);
+                    let c347: T = c170 * T::constant(10.0);
+                    let c358: T = c174 * T::constant(10.0);
+                    let c371: T = c178 * T::constant(10.0);
+                    let c386: T = c182 * T::constant(10.0);
+                    let c403: T = c186 * T::constant(10.0);
+                    let c424: T = c25 * c96 + c80 * c97;
+                    let c425: T = c96 * c188;
+                    let c428: T = c27 * c96 + c81 * c97;
+                    let c429: T = c96 * c190;
+                    let c432: T = c29 * c96 + c82 * c97;
+                    let c433: T = c96 * c192;
+                    let c436: T = c31 * c96 + c83 * c97;
+                    let c440: T = c25 * c97 + c80 * c98;
+                    let c441: T = c97 * c188;
+                    let c444: T = c27 * c97 + c81 * c98;
+                    let c445: T = c97 * c190;
+                    let c448: T = c29 * c97 + c82 * c98;
+                    let c465: T = self.hsum[1][0] + c126 * c234 + c158 * c331
+                        + c188 * c424;
+                    let c479: T = self.hsum[2][1] + c130 * c241 + c162 * c338
+                        + c27 * c425 + c81 * c441;
+                    let c487: T = self.hsum[3][0] + c126 * c250 + c158 * c347
+                        + c190 * c424;
+                    let c491: T = self.hsum[3][2] + c134 * c250 + c166 * c347
+                        + c190 * c428;
+                    let c505: T = self.hsum[4][1] + c130 * c261 + c162 * c358
+                        + c29 * c425 + c82 * c441;
+                    let c513: T = self.hsum[4][3] + c138 * c261 + c170 * c358
+                        + c29 * c429 + c82 * c445;
+                    let c521: T = self.hsum[5][0] + c126 * c274 + c158 * c371
+                        + c192 * c424;
+                    let c525: T = self.hsum[5][2] + c134 * c274 + c166 * c371
+                        + c192 * c428;
+                    let c529: T = self.hsum[5][4] + c142 * c274 + c174 * c371
+                        + c192 * c432;
+                    let c543: T = self.hsum[6][1] + c130 * c289 + c162 * c386
+                        + c31 * c425 + c83 * c441;
+                    let c551: T = self.hsum[6][3] + c138 * c289 + c170 * c386
+                        + c31 * c429 + c83 * c445;
+                    let c559: T = self.hsum[6][5] + c146 * c289 + c178 * c386
+                        + c31 * c433 + c83 * (c97 * c192);
+                    let c567: T = self.hsum[7][0] + c126 * c306 + c158 * c403
+                        + c194 * c424;
+                    let c571: T = self.hsum[7][2] + c134 * c306 + c166 * c403
+                        + c194 * c428;
+                    let c575: T = self.hsum[7][4] + c142 * c306 + c174 * c403
+                        + c194 * c432;
+                    let c579: T = self.hsum[7][6] + c150 * c306 + c182 * c403
+                        + c194 * c436;
+                    let c582: T = c80 * c103;
+                    let c583: T = c81 * c103;
+                    let c584: T = c82 * c103;
+                    let c587: T = self.gsum[1] + c227 * c234 + c325 * c331 + c120 * c188
+                        + c80 * c104;
+                    let c589: T = self.hsum[1][1] + c130 * c234 + c162 * c331
+                        + c188 * c425 + c80 * c582;
+                    let c591: T = self.gsum[3] + c227 * c250 + c325 * c347 + c120 * c190
+                        + c81 * c104;
+                    let c593: T = self.hsum[3][1] + c130 * c250 + c162 * c347
+                        + c190 * c425 + c81 * c582;
+                    let c595: T = self.hsum[3][3] + c138 * c250 + c170 * c347
+                        + c190 * c429 + c81 * c583;
+                    let c597: T = self.gsum[5] + c227 * c274 + c325 * c371 + c120 * c192
+                        + c82 * c104;
+                    let c599: T = self.hsum[5][1] + c130 * c274 + c162 * c371
+                        + c192 * c425 + c82 * c582;
+                    let c601: T = self.hsum[5][3] + c138 * c274 + c170 * c371
+                        + c192 * c429 + c82 * c583;
+                    let c603: T = self.hsum[5][5] + c146 * c274 + c178 * c371
+                        + c192 * c433 + c82 * c584;
+                    let c605: T = self.gsum[7] + c227 * c306 + c325 * c403 + c120 * c194
+                        + c83 * c104;
+                    let c607: T = self.hsum[7][1] + c130 * c306 + c162 * c403
+                        + c194 * c425 + c83 * c582;
+                    let c609: T = self.hsum[7][3] + c138 * c306 + c170 * c403
+                        + c194 * c429 + c83 * c583;
+                    let c611: T = self.hsum[7][5] + c146 * c306 + c178 * c403
+                        + c194 * c433 + c83 * c584;
+                    let c613: T = self.hsum[7][7] + c154 * c306 + c186 * c403
+                        + c194 * (c96 * c194) + c83 * (c83 * c103);
+                    let c614: T = c80 * c105;
+                    let c615: T = c81 * c105;
+                    let c616: T = c82 * c105;
+                    let c619: T = self.gsum[0] + c227 * c229 + c325 * c326 + c25 * c120
+                        + c80 * c122 + c80 * c106;
+                    let c621: T = self.hsum[0][0] + c126 * c229 + c158 * c326
+                        + c25 * c424 + c80 * c440 + c80 * c614;
+                    let c623: T = self.gsum[2] + c227 * c241 + c325 * c338 + c27 * c120
+                        + c81 * c122 + c81 * c106;
+                    let c625: T = self.hsum[2][0] + c126 * c241 + c158 * c338
+                        + c27 * c424 + c81 * c440 + c81 * c614;
+                    let c627: T = self.hsum[2][2] + c134 * c241 + c166 * c338
+                        + c27 * c428 + c81 * c444 + c81 * c615;
+                    let c629: T = self.gsum[4] + c227 * c261 + c325 * c358 + c29 * c120
+                        + c82 * c122 + c82 * c106;
+                    let c631: T = self.hsum[4][0] + c126 * c261 + c158 * c358
+                        + c29 * c424 + c82 * c440 + c82 * c614;
+                    let c633: T = self.hsum[4][2] + c134 * c261 + c166 * c358
+                        + c29 * c428 + c82 * c444 + c82 * c615;
+                    let c635: T = self.hsum[4][4] + c142 * c261 + c174 * c358
+                        + c29 * c432 + c82 * c448 + c82 * c616;
+                    let c637: T = self.gsum[6] + c227 * c289 + c325 * c386 + c31 * c120
+                        + c83 * c122 + c83 * c106;
+                    let c639: T = self.hsum[6][0] + c126 * c289 + c158 * c386
+                        + c31 * c424 + c83 * c440 + c83 * c614;
+                    let c641: T = self.hsum[6][2] + c134 * c289 + c166 * c386
+                        + c31 * c428 + c83 * c444 + c83 * c615;
+                    let c643: T = self.hsum[6][4] + c142 * c289 + c174 * c386
+                        + c31 * c432 + c83 * c448 + c83 * c616;
+                    let c645: T = self.hsum[6][6] + c150 * c289 + c182 * c386
+                        + c31 * c436 + c83 * (c31 * c97 + c83 * c98)
+                        + c83 * (c83 * c105);
+                    self.sens[0][0] = c126;
+                    self.sens[0][1] = c130;
+                    self.sens[0][2] = c134;
+                    self.sens[0][3] = c138;
+                    self.sens[0][4] = c142;
+                    self.sens[0][5] = c146;
+                    self.sens[0][6] = c150;
+                    self.sens[0][7] = c154;
+                    self.sens[1][0] = c158;
+                    self.sens[1][1] = c162;
+                    self.sens[1][2] = c166;
+                    self.sens[1][3] = c170;
+                    self.sens[1][4] = c174;
+                    self.sens[1][5] = c178;
+                    self.sens[1][6] = c182;
+                    self.sens[1][7] = c186;
+                    self.sens[2][0] = c25;
+                    self.sens[2][1] = c188;
+                    self.sens[2][2] = c27;
+                    self.sens[2][3] = c190;
+                    self.sens[2][4] = c29;
+                    self.sens[2][5] = c192;
+                    self.sens[2][6] = c31;
+                    self.sens[2][7] = c194;
+                    self.drift[0] = c112;
+                    self.drift[1] = c115;
+                    self.drift[2] = c116;
+                    self.hsum[0][0] = c621;
+                    self.hsum[1][0] = c465;
+                    self.hsum[1][1] = c589;
+                    self.hsum[2][0] = c625;
+                    self.hsum[2][1] = c479;
+                    self.hsum[2][2] = c627;
+                    self.hsum[3][0] = c487;
+                    self.hsum[3][1] = c593;
+                    self.hsum[3][2] = c491;
+                    self.hsum[3][3] = c595;
+                    self.hsum[4][0] = c631;
+                    self.hsum[4][1] = c505;
+                    self.hsum[4][2] = c633;
+                    self.hsum[4][3] = c513;
+                    self.hsum[4][4] = c635;
+                    self.hsum[5][0] = c521;
+                    self.hsum[5][1] = c599;
+                    self.hsum[5][2] = c525;
+                    self.hsum[5][3] = c601;
+                    self.hsum[5][4] = c529;
+                    self.hsum[5][5] = c603;
+                    self.hsum[6][0] = c639;
+                    self.hsum[6][1] = c543;
+                    self.hsum[6][2] = c641;
+                    self.hsum[6][3] = c551;
+                    self.hsum[6][4] = c643;
+                    self.hsum[6][5] = c559;
+                    self.hsum[6][6] = c645;
+                    self.hsum[7][0] = c567;
+                    self.hsum[7][1] = c607;
+                    self.hsum[7][2] = c571;
+                    self.hsum[7][3] = c609;
+                    self.hsum[7][4] = c575;
+                    self.hsum[7][5] = c611;
+                    self.hsum[7][6] = c579;
+                    self.hsum[7][7] = c613;
+                    self.gsum[0] = c619;
+                    self.gsum[1] = c587;
+                    self.gsum[2] = c623;
+                    self.gsum[3] = c591;
+                    self.gsum[4] = c629;
+                    self.gsum[5] = c597;
+                    self.gsum[6] = c637;
+                    self.gsum[7] = c605;
+                }
+            }
+            {
+                let k: usize = 14usize;
+                {
+                    {
+                        let c25: T = self.sens[2][0];
+                        let c26: T = self.sens[2][1];
+                        let c27: T = self.sens[2][2];
+                        let c28: T = self.sens[2][3];
+                        let c29: T = self.sens[2][4];
+                        let c30: T = self.sens[2][5];
+                        let c31: T = self.sens[2][6];
+                        let c32: T = self.sens[2][7];
+                        let c79: T = self.drift[2];
+                        let c80: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 0
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c81: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 1
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c82: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 2
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c83: T = if [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]
+                            == 3
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c85: T = self.jac[k][0];
+                        let c86: T = self.jac[k][1];
+                        let c87: T = self.jac[k][2];
+                        let c88: T = self.jac[k][3];
+                        let c89: T = self.jac[k][4];
+                        let c90: T = self.jac[k][5];
+                        let c96: T = self.pen0_h[k][0];
+                        let c97: T = self.pen0_h[k][1];
+                        let c98: T = self.pen0_h[k][2];
+                        let c103: T = if [
+                            true, true, false, true, false, false, false, true, false,
+                            false, false, false, false, false, false,
+                        ][k]
+                        {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        } * T::constant(0.6);
+                        let c104: T = self.pen1_g[k][0];
+                        let c105: T = self.pen2_h[k][0];
+                        let c106: T = self.pen2_g[k][0];
+                        let c112: T = self.drift[0] + self.defect[k][0] + c79 * c85;
+                        let c115: T = self.drift[1] + self.defect[k][1] + c79 * c86;
+                        let c116: T = c79 + self.defect[k][2];
+                        let c120: T = self.pen0_g[k][0] + c96 * c116;
+                        let c122: T = self.pen0_g[k][1] + c97 * c116;
+                        let c126: T = self.sens[0][0] + c25 * c85 + c80 * c87;
+                        let c130: T = self.sens[0][1] + c26 * c85 + c80 * c88;
+                        let c134: T = self.sens[0][2] + c27 * c85 + c81 * c87;
+                        let c138: T = self.sens[0][3] + c28 * c85 + c81 * c88;
+                        let c142: T = self.sens[0][4] + c29 * c85 + c82 * c87;
+                        let c146: T = self.sens[0][5] + c30 * c85 + c82 * c88;
+                        let c150: T = self.sens[0][6] + c31 * c85 + c83 * c87;
+                        let c154: T = self.sens[0][7] + c32 * c85 + c83 * c88;
+                        let c158: T = self.sens[1][0] + c25 * c86 + c80 * c89;
+                        let c162: T = self.sens[1][1] + c26 * c86 + c80 * c90;
+                        let c166: T = self.sens[1][2] + c27 * c86 + c81 * c89;
+                        let c170: T = self.sens[1][3] + c28 * c86 + c81 * c90;
+                        let c174: T = self.sens[1][4] + c29 * c86 + c82 * c89;
+                        let c178: T = self.sens[1][5] + c30 * c86 + c82 * c90;
+                        let c182: T = self.sens[1][6] + c31 * c86 + c83 * c89;
+                        let c186: T = self.sens[1][7] + c32 * c86 + c83 * c90;
+                        let c188: T = c26 + c80 * T::constant(0.1);
+                        let c190: T = c28 + c81 * T::constant(0.1);
+                        let c192: T = c30 + c82 * T::constant(0.1);
+                        let c194: T = c32 + c83 * T::constant(0.1);
+                        let c227: T = self.obs[k][0] + c112 - reference.track[k][0];
+                        let c229: T = c126 * T::constant(10.0);
+                        let c234: T = c130 * T::constant(10.0);
+                        let c241: T = c134 * T::constant(10.0);
+                        let c250: T = c138 * T::constant(10.0);
+                        let c261: T = c142 * T::constant(10.0);
+                        let c274: T = c146 * T::constant(10.0);
+                        let c289: T = c150 * T::constant(10.0);
+                        let c306: T = c154 * T::constant(10.0);
+                        let c325: T = self.obs[k][1] + c115 - reference.track[k][1];
+                        let c326: T = c158 * T::constant(10.0);
+                        let c331: T = c162 * T::constant(10.0);
+                        let c338: T = c166 * T::constant(10.0);
+                        let c347: T = c170 * T::constant(10.0);
+                        let c358: T = c174 * T::constant(10.0);
+                        let c371: T = c178 * T::constant(10.0);
+                        let c386: T = c182 * T::constant(10.0);
+                        let c403: T = c186 * T::constant(10.0);
+                        let c424: T = c25 * c96 + c80 * c97;
+                        let c425: T = c96 * c188;
+                        let c428: T = c27 * c96 + c81 * c97;
+                        let c429: T = c96 * c190;
+                        let c432: T = c29 * c96 + c82 * c97;
+                        let c433: T = c96 * c192;
+                        let c436: T = c31 * c96 + c83 * c97;
+                        let c440: T = c25 * c97 + c80 * c98;
+                        let c441: T = c97 * c188;
+                        let c444: T = c27 * c97 + c81 * c98;
+                        let c445: T = c97 * c190;
+                        let c448: T = c29 * c97 + c82 * c98;
+                        let c465: T = self.hsum[1][0] + c126 * c234 + c158 * c331
+                            + c188 * c424;
+                        let c479: T = self.hsum[2][1] + c130 * c241 + c162 * c338
+                            + c27 * c425 + c81 * c441;
+                        let c487: T = self.hsum[3][0] + c126 * c250 + c158 * c347
+                            + c190 * c424;
+                        let c491: T = self.hsum[3][2] + c134 * c250 + c166 * c347
+                            + c190 * c428;
+                        let c505: T = self.hsum[4][1] + c130 * c261 + c162 * c358
+                            + c29 * c425 + c82 * c441;
+                        let c513: T = self.hsum[4][3] + c138 * c261 + c170 * c358
+                            + c29 * c429 + c82 * c445;
+                        let c521: T = self.hsum[5][0] + c126 * c274 + c158 * c371
+                            + c192 * c424;
+                        let c525: T = self.hsum[5][2] + c134 * c274 + c166 * c371
+                            + c192 * c428;
+                        let c529: T = self.hsum[5][4] + c142 * c274 + c174 * c371
+                            + c192 * c432;
+                        let c543: T = self.hsum[6][1] + c130 * c289 + c162 * c386
+                            + c31 * c425 + c83 * c441;
+                        let c551: T = self.hsum[6][3] + c138 * c289 + c170 * c386
+                            + c31 * c429 + c83 * c445;
+                        let c559: T = self.hsum[6][5] + c146 * c289 + c178 * c386
+                            + c31 * c433 + c83 * (c97 * c192);
+                        let c567: T = self.hsum[7][0] + c126 * c306 + c158 * c403
+                            + c194 * c424;
+                        let c571: T = self.hsum[7][2] + c134 * c306 + c166 * c403
+                            + c194 * c428;
+                        let c575: T = self.hsum[7][4] + c142 * c306 + c174 * c403
+                            + c194 * c432;
+                        let c579: T = self.hsum[7][6] + c150 * c306 + c182 * c403
+                            + c194 * c436;
+                        let c582: T = c80 * c103;
+                        let c583: T = c81 * c103;
+                        let c584: T = c82 * c103;
+                        let c587: T = self.gsum[1] + c227 * c234 + c325 * c331
+                            + c120 * c188 + c80 * c104;
+                        let c589: T = self.hsum[1][1] + c130 * c234 + c162 * c331
+                            + c188 * c425 + c80 * c582;
+                        let c591: T = self.gsum[3] + c227 * c250 + c325 * c347
+                            + c120 * c190 + c81 * c104;
+                        let c593: T = self.hsum[3][1] + c130 * c250 + c162 * c347
+                            + c190 * c425 + c81 * c582;
+                        let c595: T = self.hsum[3][3] + c138 * c250 + c170 * c347
+                            + c190 * c429 + c81 * c583;
+                        let c597: T = self.gsum[5] + c227 * c274 + c325 * c371
+                            + c120 * c192 + c82 * c104;
+                        let c599: T = self.hsum[5][1] + c130 * c274 + c162 * c371
+                            + c192 * c425 + c82 * c582;
+                        let c601: T = self.hsum[5][3] + c138 * c274 + c170 * c371
+                            + c192 * c429 + c82 * c583;
+                        let c603: T = self.hsum[5][5] + c146 * c274 + c178 * c371
+                            + c192 * c433 + c82 * c584;
+                        let c605: T = self.gsum[7] + c227 * c306 + c325 * c403
+                            + c120 * c194 + c83 * c104;
+                        let c607: T = self.hsum[7][1] + c130 * c306 + c162 * c403
+                            + c194 * c425 + c83 * c582;
+                        let c609: T = self.hsum[7][3] + c138 * c306 + c170 * c403
+                            + c194 * c429 + c83 * c583;
+                        let c611: T = self.hsum[7][5] + c146 * c306 + c178 * c403
+                            + c194 * c433 + c83 * c584;
+                        let c613: T = self.hsum[7][7] + c154 * c306 + c186 * c403
+                            + c194 * (c96 * c194) + c83 * (c83 * c103);
+                        let c614: T = c80 * c105;
+                        let c615: T = c81 * c105;
+                        let c616: T = c82 * c105;
+                        let c619: T = self.gsum[0] + c227 * c229 + c325 * c326
+                            + c25 * c120 + c80 * c122 + c80 * c106;
+                        let c621: T = self.hsum[0][0] + c126 * c229 + c158 * c326
+                            + c25 * c424 + c80 * c440 + c80 * c614;
+                        let c623: T = self.gsum[2] + c227 * c241 + c325 * c338
+                            + c27 * c120 + c81 * c122 + c81 * c106;
+                        let c625: T = self.hsum[2][0] + c126 * c241 + c158 * c338
+                            + c27 * c424 + c81 * c440 + c81 * c614;
+                        let c627: T = self.hsum[2][2] + c134 * c241 + c166 * c338
+                            + c27 * c428 + c81 * c444 + c81 * c615;
+                        let c629: T = self.gsum[4] + c227 * c261 + c325 * c358
+                            + c29 * c120 + c82 * c122 + c82 * c106;
+                        let c631: T = self.hsum[4][0] + c126 * c261 + c158 * c358
+                            + c29 * c424 + c82 * c440 + c82 * c614;
+                        let c633: T = self.hsum[4][2] + c134 * c261 + c166 * c358
+                            + c29 * c428 + c82 * c444 + c82 * c615;
+                        let c635: T = self.hsum[4][4] + c142 * c261 + c174 * c358
+                            + c29 * c432 + c82 * c448 + c82 * c616;
+                        let c637: T = self.gsum[6] + c227 * c289 + c325 * c386
+                            + c31 * c120 + c83 * c122 + c83 * c106;
+                        let c639: T = self.hsum[6][0] + c126 * c289 + c158 * c386
+                            + c31 * c424 + c83 * c440 + c83 * c614;
+                        let c641: T = self.hsum[6][2] + c134 * c289 + c166 * c386
+                            + c31 * c428 + c83 * c444 + c83 * c615;
+                        let c643: T = self.hsum[6][4] + c142 * c289 + c174 * c386
+                            + c31 * c432 + c83 * c448 + c83 * c616;
+                        let c645: T = self.hsum[6][6] + c150 * c289 + c182 * c386
+                            + c31 * c436 + c83 * (c31 * c97 + c83 * c98)
+                            + c83 * (c83 * c105);
+                        self.sens[0][0] = c126;
+                        self.sens[0][1] = c130;
+                        self.sens[0][2] = c134;
+                        self.sens[0][3] = c138;
+                        self.sens[0][4] = c142;
+                        self.sens[0][5] = c146;
+                        self.sens[0][6] = c150;
+                        self.sens[0][7] = c154;
+                        self.sens[1][0] = c158;
+                        self.sens[1][1] = c162;
+                        self.sens[1][2] = c166;
+                        self.sens[1][3] = c170;
+                        self.sens[1][4] = c174;
+                        self.sens[1][5] = c178;
+                        self.sens[1][6] = c182;
+                        self.sens[1][7] = c186;
+                        self.sens[2][0] = c25;
+                        self.sens[2][1] = c188;
+                        self.sens[2][2] = c27;
+                        self.sens[2][3] = c190;
+                        self.sens[2][4] = c29;
+                        self.sens[2][5] = c192;
+                        self.sens[2][6] = c31;
+                        self.sens[2][7] = c194;
+                        self.drift[0] = c112;
+                        self.drift[1] = c115;
+                        self.drift[2] = c116;
+                        self.hsum[0][0] = c621;
+                        self.hsum[1][0] = c465;
+                        self.hsum[1][1] = c589;
+                        self.hsum[2][0] = c625;
+                        self.hsum[2][1] = c479;
+                        self.hsum[2][2] = c627;
+                        self.hsum[3][0] = c487;
+                        self.hsum[3][1] = c593;
+                        self.hsum[3][2] = c491;
+                        self.hsum[3][3] = c595;
+                        self.hsum[4][0] = c631;
+                        self.hsum[4][1] = c505;
+                        self.hsum[4][2] = c633;
+                        self.hsum[4][3] = c513;
+                        self.hsum[4][4] = c635;
+                        self.hsum[5][0] = c521;
+                        self.hsum[5][1] = c599;
+                        self.hsum[5][2] = c525;
+                        self.hsum[5][3] = c601;
+                        self.hsum[5][4] = c529;
+                        self.hsum[5][5] = c603;
+                        self.hsum[6][0] = c639;
+                        self.hsum[6][1] = c543;
+                        self.hsum[6][2] = c641;
+                        self.hsum[6][3] = c551;
+                        self.hsum[6][4] = c643;
+                        self.hsum[6][5] = c559;
+                        self.hsum[6][6] = c645;
+                        self.hsum[7][0] = c567;
+                        self.hsum[7][1] = c607;
+                        self.hsum[7][2] = c571;
+                        self.hsum[7][3] = c609;
+                        self.hsum[7][4] = c575;
+                        self.hsum[7][5] = c611;
+                        self.hsum[7][6] = c579;
+                        self.hsum[7][7] = c613;
+                        self.gsum[0] = c619;
+                        self.gsum[1] = c587;
+                        self.gsum[2] = c623;
+                        self.gsum[3] = c591;
+                        self.gsum[4] = c629;
+                        self.gsum[5] = c597;
+                        self.gsum[6] = c637;
+                        self.gsum[7] = c605;
+                    }
+                }
+            }
+            for a in 0..8usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..8usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..4usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 4usize],
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 4usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = EconomicUnicycleMultipleLooped::linearize(
+                    &self.xbar[k],
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = EconomicUnicycleMultipleLooped::observe(
+                    &next,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = EconomicUnicycleMultipleLooped::penalty0_gradient(
+                        &next,
+                        &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        let (value, grad) = EconomicUnicycleMultipleLooped::penalty1_gradient(
+                            &next,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                        cost += value;
+                        for i in 0..1usize {
+                            g[i] += grad[i];
+                        }
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = EconomicUnicycleMultipleLooped::penalty2_gradient(
+                        &next,
+                        &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen2_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [2usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen0_g[k][1usize + i];
+                }
+                for (i, v) in [1usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen1_g[k][0usize + i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k] * 2usize + *v]
+                        += self.pen2_g[k][0usize + i];
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+        ) -> [[T; 2usize]; 4usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..4usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 4usize],
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = EconomicUnicycleMultipleLooped::step(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                states[k] = x;
+                let obs = EconomicUnicycleMultipleLooped::observed(
+                    &x,
+                    &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += EconomicUnicycleMultipleLooped::penalty0_value(
+                            &x,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                }
+                if [
+                    true, true, false, true, false, false, false, true, false, false,
+                    false, false, false, false, false,
+                ][k]
+                {
+                    for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                        cost
+                            += EconomicUnicycleMultipleLooped::penalty1_value(
+                                &x,
+                                &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                                &p,
+                                &e,
+                            );
+                    }
+                }
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += EconomicUnicycleMultipleLooped::penalty2_value(
+                            &x,
+                            &moves[[0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k]],
+                            &p,
+                            &e,
+                        );
+                }
+            }
+            for j in 0..4usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..4usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 4usize],
+            moves: &[[T; 2usize]; 4usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3][k];
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = EconomicUnicycleMultipleLooped::step(
+                        &nodes[k],
+                        &moves[m],
+                        &p,
+                    );
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl EconomicUnicycleMultipleLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 10391usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3289usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1233usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for EconomicUnicycleMultipleLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    EconomicUnicycleMultipleLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > EconomicUnicycleMultipleLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [EconomicUnicycleMultipleLoopedInput<T>; 4usize] {
+            self.solver.moves().map(EconomicUnicycleMultipleLoopedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [EconomicUnicycleMultipleLoopedInput<T>; 4usize] {
+            self.solver
+                .start_moves()
+                .map(EconomicUnicycleMultipleLoopedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[EconomicUnicycleMultipleLoopedInput<T>; 4usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 8usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> T {
+            <EconomicUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 4usize],
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
+            <EconomicUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <EconomicUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                4usize,
+                8usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 8usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[EconomicUnicycleMultipleLoopedState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(EconomicUnicycleMultipleLoopedState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[EconomicUnicycleMultipleLoopedState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &EconomicUnicycleMultipleLoopedState<T>,
+            reference: &EconomicUnicycleMultipleLoopedReference<T>,
+            params: &EconomicUnicycleMultipleLoopedParams<T>,
+        ) -> Result<
+            EconomicUnicycleMultipleLoopedStep<T>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for EconomicUnicycleMultipleLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 8usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = EconomicUnicycleMultipleLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: EconomicUnicycleMultipleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: EconomicUnicycleMultipleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = EconomicUnicycleMultipleLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = EconomicUnicycleMultipleLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[8usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 8usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| EconomicUnicycleMultipleLoopedState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            EconomicUnicycleMultipleLooped::reset(self)
         }
     }
 };

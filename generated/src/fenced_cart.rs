@@ -833,6 +833,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &FencedCartState<T>,
             reference: &FencedCartReference<T>,
             params: &FencedCartParams<T>,

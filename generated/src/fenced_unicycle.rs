@@ -430,6 +430,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -526,6 +527,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &FencedUnicycleState<T>,
             reference: &FencedUnicycleReference<T>,
             params: &FencedUnicycleParams<T>,
@@ -2453,6 +2455,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &FencedUnicycleSqpState<T>,
             reference: &FencedUnicycleSqpReference<T>,
             params: &FencedUnicycleSqpParams<T>,

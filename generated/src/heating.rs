@@ -721,6 +721,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 6usize],
+            _at_nodes: bool,
             state: &HeatingState<T>,
             reference: &HeatingReference<T>,
             params: &HeatingParams<T>,

@@ -602,6 +602,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 3usize],
+            _at_nodes: bool,
             state: &MassSpringState<T>,
             reference: &MassSpringReference<T>,
             params: &MassSpringParams<T>,
@@ -1933,6 +1934,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 3usize],
+            _at_nodes: bool,
             state: &MassSpringExactState<T>,
             reference: &MassSpringExactReference<T>,
             params: &MassSpringExactParams<T>,
@@ -3266,6 +3268,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 3usize],
+            _at_nodes: bool,
             state: &MassSpringRegularisedState<T>,
             reference: &MassSpringRegularisedReference<T>,
             params: &MassSpringRegularisedParams<T>,
@@ -4608,6 +4611,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 3usize],
+            _at_nodes: bool,
             state: &MassSpringPerHorizonState<T>,
             reference: &MassSpringPerHorizonReference<T>,
             params: &MassSpringPerHorizonParams<T>,

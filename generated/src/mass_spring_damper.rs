@@ -702,6 +702,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 4usize],
+            _at_nodes: bool,
             state: &MassSpringDamperState<T>,
             reference: &MassSpringDamperReference<T>,
             params: &MassSpringDamperParams<T>,

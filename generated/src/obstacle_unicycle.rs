@@ -662,6 +662,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &ObstacleUnicycleState<T>,
             reference: &ObstacleUnicycleReference<T>,
             params: &ObstacleUnicycleParams<T>,
@@ -3042,6 +3043,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &ObstacleUnicycleExactState<T>,
             reference: &ObstacleUnicycleExactReference<T>,
             params: &ObstacleUnicycleExactParams<T>,

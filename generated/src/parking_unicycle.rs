@@ -460,6 +460,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -583,6 +584,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &ParkingUnicycleState<T>,
             reference: &ParkingUnicycleReference<T>,
             params: &ParkingUnicycleParams<T>,
@@ -2452,6 +2454,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2566,6 +2569,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &ParkingUnicycleLoopedState<T>,
             reference: &ParkingUnicycleLoopedReference<T>,
             params: &ParkingUnicycleLoopedParams<T>,
@@ -3580,6 +3584,3924 @@ const _: () = {
         }
         fn reset(&mut self) {
             ParkingUnicycleLooped::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path but ends its horizon near the origin.
+///
+///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycleMultiple::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct ParkingUnicycleMultiple<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        ParkingUnicycleMultipleKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
+        2usize,
+        3usize,
+        6usize,
+        16usize,
+        11usize,
+    >,
+}
+///The states of [`ParkingUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParkingUnicycleMultipleState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`ParkingUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParkingUnicycleMultipleInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`ParkingUnicycleMultiple`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParkingUnicycleMultipleParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`ParkingUnicycleMultiple`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParkingUnicycleMultipleReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: ParkingUnicycleMultipleInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: ParkingUnicycleMultipleInput<S>,
+}
+///The answer of [`ParkingUnicycleMultiple::solve`].
+pub type ParkingUnicycleMultipleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    ParkingUnicycleMultipleInput<T>,
+    [ParkingUnicycleMultipleState<T>; 15usize],
+    3usize,
+    10usize,
+>;
+///The kernels of [`ParkingUnicycleMultiple`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct ParkingUnicycleMultipleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 4usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+    offset: [T; 11usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> ParkingUnicycleMultipleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ParkingUnicycleMultipleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ParkingUnicycleMultipleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ParkingUnicycleMultipleState::from_array(values)
+        }
+    }
+    impl<S: Copy> ParkingUnicycleMultipleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for ParkingUnicycleMultipleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            ParkingUnicycleMultipleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            ParkingUnicycleMultipleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for ParkingUnicycleMultipleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> ParkingUnicycleMultipleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> ParkingUnicycleMultipleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> ParkingUnicycleMultipleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for ParkingUnicycleMultipleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> ParkingUnicycleMultipleReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl ParkingUnicycleMultiple {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 10usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 16usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 11usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 1usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t96]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t102: S = -t18;
+            let t103: S = t3 * t102;
+            let t106: S = -t33;
+            let t113: S = -t57;
+            let t118: S = -t66;
+            let t119: S = t3 * t118;
+            let t126: S = -t79;
+            let t133: S = S::constant(0.008333333333333333)
+                * (t3 * t106 + (t3 * -t7 + S::constant(2.0) * (t103 + t103)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t126 + (t3 * t113 + S::constant(2.0) * (t119 + t119)));
+            let t134: S = t41 + t85;
+            let t168: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t174: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t176: S = t3 * (S::constant(0.025) * t102);
+            let t177: S = t3 * (S::constant(0.025) * t16);
+            let t207: S = t3 * (t118 * S::constant(0.07500000000000001));
+            let t209: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t228: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t106) + S::constant(2.0) * (t176 + t176))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t126 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t113)
+                            + S::constant(2.0) * (t207 + t207)));
+            let t234: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t177 + t177))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t209 + t209)));
+            ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 2usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t96: S = t0 * t0 + t1 * t1;
+            let t235: S = t0 * S::constant(2.0);
+            let t236: S = t1 * S::constant(2.0);
+            ([t0, t1, t96, t2], [t235, t236])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t0, t1, t96, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for ParkingUnicycleMultiple<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "ParkingUnicycleMultiple",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &["r2"],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.04f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 15usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 5f64,
+                        l2: 0.05f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 15usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 4usize,
+                        last: 11usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&ParkingUnicycleMultiple::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&ParkingUnicycleMultiple::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "ParkingUnicycleMultiple")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ParkingUnicycleMultipleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    for ParkingUnicycleMultipleKernels<T> {
+        type State = ParkingUnicycleMultipleState<T>;
+        type Reference = ParkingUnicycleMultipleReference<T>;
+        type Params = ParkingUnicycleMultipleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultiple::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultiple::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 1usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
+            qp.a[0][0] = T::constant(0.0);
+            qp.a[0][1] = T::constant(0.1);
+            qp.a[0][2] = T::constant(0.0);
+            qp.a[0][3] = T::constant(0.1);
+            qp.a[0][4] = T::constant(0.0);
+            qp.a[0][5] = T::constant(1.3);
+            qp.a[1][0] = T::constant(0.0);
+            qp.a[1][1] = T::constant(0.1);
+            qp.a[1][2] = T::constant(0.0);
+            qp.a[1][3] = T::constant(0.1);
+            qp.a[1][4] = T::constant(0.0);
+            qp.a[1][5] = T::constant(1.3);
+            for k in 0..1usize {
+                let (v, r) = (6usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..1usize {
+                let (v, r) = (6usize + 1usize + k, 1usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+            for k in 0..8usize {
+                let (v, r) = (6usize + 2usize + k, 2usize + k);
+                qp.h[v][v] = T::constant(0.4);
+                qp.g[v] = T::constant(20.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            at_nodes: bool,
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = ParkingUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = ParkingUnicycleMultiple::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c63: T = self.defect[0][0];
+                let c64: T = self.defect[0][1];
+                let c65: T = self.defect[0][2];
+                let c93: T = self.obs[0][0] + c63 - reference.track[0][0];
+                let c95: T = c50 * T::constant(20.0);
+                let c98: T = c50 * c95;
+                let c100: T = c51 * T::constant(20.0);
+                let c106: T = self.obs[0][1] + c64 - reference.track[0][1];
+                let c107: T = c52 * T::constant(20.0);
+                let c110: T = c52 * c107;
+                let c112: T = c53 * T::constant(20.0);
+                let c119: T = self.jac[1][0];
+                let c120: T = self.jac[1][1];
+                let c121: T = self.jac[1][2];
+                let c122: T = self.jac[1][3];
+                let c123: T = self.jac[1][4];
+                let c124: T = self.jac[1][5];
+                let c138: T = c63 + self.defect[1][0] + c65 * c119;
+                let c141: T = c64 + self.defect[1][1] + c65 * c120;
+                let c142: T = c65 + self.defect[1][2];
+                let c151: T = c51 + T::constant(0.1) * c119;
+                let c153: T = c53 + T::constant(0.1) * c120;
+                let c191: T = self.obs[1][0] + c138 - reference.track[1][0];
+                let c195: T = T::constant(20.0) * c151;
+                let c202: T = T::constant(20.0) * c121;
+                let c205: T = c50 * c202;
+                let c208: T = c121 * c202;
+                let c210: T = T::constant(20.0) * c122;
+                let c219: T = self.obs[1][1] + c141 - reference.track[1][1];
+                let c223: T = T::constant(20.0) * c153;
+                let c230: T = T::constant(20.0) * c123;
+                let c233: T = c52 * c230;
+                let c237: T = c123 * c230;
+                let c239: T = T::constant(20.0) * c124;
+                let c250: T = self.jac[2][0];
+                let c251: T = self.jac[2][1];
+                let c252: T = self.jac[2][2];
+                let c253: T = self.jac[2][3];
+                let c254: T = self.jac[2][4];
+                let c255: T = self.jac[2][5];
+                let c269: T = c138 + self.defect[2][0] + c142 * c250;
+                let c272: T = c141 + self.defect[2][1] + c142 * c251;
+                let c273: T = c142 + self.defect[2][2];
+                let c281: T = T::constant(0.1) * c250;
+                let c282: T = c151 + c281;
+                let c283: T = c122 + c281;
+                let c284: T = T::constant(0.1) * c251;
+                let c285: T = c153 + c284;
+                let c286: T = c124 + c284;
+                let c341: T = self.obs[2][0] + c269 - reference.track[2][0];
+                let c345: T = T::constant(20.0) * c282;
+                let c358: T = T::constant(20.0) * c283;
+                let c369: T = T::constant(20.0) * c252;
+                let c379: T = T::constant(20.0) * c253;
+                let c390: T = self.obs[2][1] + c272 - reference.track[2][1];
+                let c394: T = T::constant(20.0) * c285;
+                let c407: T = T::constant(20.0) * c286;
+                let c418: T = T::constant(20.0) * c254;
+                let c431: T = T::constant(20.0) * c255;
+                let c446: T = self.jac[3][0];
+                let c447: T = self.jac[3][1];
+                let c456: T = self.obs_jac[3][0];
+                let c457: T = self.obs_jac[3][1];
+                let c465: T = c269 + self.defect[3][0] + c273 * c446;
+                let c468: T = c272 + self.defect[3][1] + c273 * c447;
+                let c469: T = c273 + self.defect[3][2];
+                let c477: T = T::constant(0.1) * c446;
+                let c478: T = c282 + c477;
+                let c479: T = c283 + c477;
+                let c480: T = c252 + self.jac[3][2];
+                let c482: T = self.jac[3][3] + (c253 + c477);
+                let c483: T = T::constant(0.1) * c447;
+                let c484: T = c285 + c483;
+                let c485: T = c286 + c483;
+                let c486: T = c254 + self.jac[3][4];
+                let c488: T = self.jac[3][5] + (c255 + c483);
+                let c512: T = c50 * c456 + c52 * c457;
+                let c515: T = c456 * c478 + c457 * c484;
+                let c518: T = c121 * c456 + c123 * c457;
+                let c521: T = c456 * c479 + c457 * c485;
+                let c524: T = c456 * c480 + c457 * c486;
+                let c527: T = c456 * c482 + c457 * c488;
+                let c539: T = self.obs[3][2] + c456 * c465 + c457 * c468 - c0 * c512
+                    - c1 * c515 - c2 * c518 - c3 * c521 - c4 * c524 - c5 * c527;
+                let c544: T = self.obs[3][0] + c465 - reference.track[3][0];
+                let c548: T = T::constant(20.0) * c478;
+                let c561: T = T::constant(20.0) * c479;
+                let c572: T = T::constant(20.0) * c480;
+                let c585: T = T::constant(20.0) * c482;
+                let c600: T = self.obs[3][1] + c468 - reference.track[3][1];
+                let c604: T = T::constant(20.0) * c484;
+                let c617: T = T::constant(20.0) * c485;
+                let c628: T = T::constant(20.0) * c486;
+                let c641: T = T::constant(20.0) * c488;
+                let c656: T = self.jac[4][0];
+                let c657: T = self.jac[4][1];
+                let c666: T = self.obs_jac[4][0];
+                let c667: T = self.obs_jac[4][1];
+                let c675: T = c465 + self.defect[4][0] + c469 * c656;
+                let c678: T = c468 + self.defect[4][1] + c469 * c657;
+                let c679: T = c469 + self.defect[4][2];
+                let c687: T = T::constant(0.1) * c656;
+                let c688: T = c478 + c687;
+                let c689: T = c479 + c687;
+                let c690: T = c480 + self.jac[4][2];
+                let c693: T = self.jac[4][3] + (c482 + T::constant(0.2) * c656);
+                let c694: T = T::constant(0.1) * c657;
+                let c695: T = c484 + c694;
+                let c696: T = c485 + c694;
+                let c697: T = c486 + self.jac[4][4];
+                let c700: T = self.jac[4][5] + (c488 + T::constant(0.2) * c657);
+                let c723: T = c50 * c666 + c52 * c667;
+                let c726: T = c666 * c688 + c667 * c695;
+                let c729: T = c121 * c666 + c123 * c667;
+                let c732: T = c666 * c689 + c667 * c696;
+                let c735: T = c666 * c690 + c667 * c697;
+                let c738: T = c666 * c693 + c667 * c700;
+                let c750: T = self.obs[4][2] + c666 * c675 + c667 * c678 - c0 * c723
+                    - c1 * c726 - c2 * c729 - c3 * c732 - c4 * c735 - c5 * c738;
+                let c754: T = self.obs[4][0] + c675 - reference.track[4][0];
+                let c758: T = T::constant(20.0) * c688;
+                let c771: T = T::constant(20.0) * c689;
+                let c782: T = T::constant(20.0) * c690;
+                let c795: T = T::constant(20.0) * c693;
+                let c810: T = self.obs[4][1] + c678 - reference.track[4][1];
+                let c814: T = T::constant(20.0) * c695;
+                let c827: T = T::constant(20.0) * c696;
+                let c838: T = T::constant(20.0) * c697;
+                let c851: T = T::constant(20.0) * c700;
+                let c866: T = self.jac[5][0];
+                let c867: T = self.jac[5][1];
+                let c876: T = self.obs_jac[5][0];
+                let c877: T = self.obs_jac[5][1];
+                let c885: T = c675 + self.defect[5][0] + c679 * c866;
+                let c888: T = c678 + self.defect[5][1] + c679 * c867;
+                let c889: T = c679 + self.defect[5][2];
+                let c897: T = T::constant(0.1) * c866;
+                let c898: T = c688 + c897;
+                let c899: T = c689 + c897;
+                let c900: T = c690 + self.jac[5][2];
+                let c903: T = self.jac[5][3]
+                    + (c693 + T::constant(0.30000000000000004) * c866);
+                let c904: T = T::constant(0.1) * c867;
+                let c905: T = c695 + c904;
+                let c906: T = c696 + c904;
+                let c907: T = c697 + self.jac[5][4];
+                let c910: T = self.jac[5][5]
+                    + (c700 + T::constant(0.30000000000000004) * c867);
+                let c933: T = c50 * c876 + c52 * c877;
+                let c936: T = c876 * c898 + c877 * c905;
+                let c939: T = c121 * c876 + c123 * c877;
+                let c942: T = c876 * c899 + c877 * c906;
+                let c945: T = c876 * c900 + c877 * c907;
+                let c948: T = c876 * c903 + c877 * c910;
+                let c960: T = self.obs[5][2] + c876 * c885 + c877 * c888 - c0 * c933
+                    - c1 * c936 - c2 * c939 - c3 * c942 - c4 * c945 - c5 * c948;
+                let c965: T = self.obs[5][0] + c885 - reference.track[5][0];
+                let c969: T = T::constant(20.0) * c898;
+                let c982: T = T::constant(20.0) * c899;
+                let c993: T = T::constant(20.0) * c900;
+                let c1006: T = T::constant(20.0) * c903;
+                let c1021: T = self.obs[5][1] + c888 - reference.track[5][1];
+                let c1025: T = T::constant(20.0) * c905;
+                let c1038: T = T::constant(20.0) * c906;
+                let c1049: T = T::constant(20.0) * c907;
+                let c1062: T = T::constant(20.0) * c910;
+                let c1077: T = self.jac[6][0];
+                let c1078: T = self.jac[6][1];
+                let c1087: T = self.obs_jac[6][0];
+                let c1088: T = self.obs_jac[6][1];
+                let c1096: T = c885 + self.defect[6][0] + c889 * c1077;
+                let c1099: T = c888 + self.defect[6][1] + c889 * c1078;
+                let c1100: T = c889 + self.defect[6][2];
+                let c1108: T = T::constant(0.1) * c1077;
+                let c1109: T = c898 + c1108;
+                let c1110: T = c899 + c1108;
+                let c1111: T = c900 + self.jac[6][2];
+                let c1114: T = self.jac[6][3] + (c903 + T::constant(0.4) * c1077);
+                let c1115: T = T::constant(0.1) * c1078;
+                let c1116: T = c905 + c1115;
+                let c1117: T = c906 + c1115;
+                let c1118: T = c907 + self.jac[6][4];
+                let c1121: T = self.jac[6][5] + (c910 + T::constant(0.4) * c1078);
+                let c1145: T = c50 * c1087 + c52 * c1088;
+                let c1148: T = c1087 * c1109 + c1088 * c1116;
+                let c1151: T = c121 * c1087 + c123 * c1088;
+                let c1154: T = c1087 * c1110 + c1088 * c1117;
+                let c1157: T = c1087 * c1111 + c1088 * c1118;
+                let c1160: T = c1087 * c1114 + c1088 * c1121;
+                let c1172: T = self.obs[6][2] + c1087 * c1096 + c1088 * c1099
+                    - c0 * c1145 - c1 * c1148 - c2 * c1151 - c3 * c1154 - c4 * c1157
+                    - c5 * c1160;
+                let c1177: T = self.obs[6][0] + c1096 - reference.track[6][0];
+                let c1181: T = T::constant(20.0) * c1109;
+                let c1194: T = T::constant(20.0) * c1110;
+                let c1205: T = T::constant(20.0) * c1111;
+                let c1218: T = T::constant(20.0) * c1114;
+                let c1233: T = self.obs[6][1] + c1099 - reference.track[6][1];
+                let c1237: T = T::constant(20.0) * c1116;
+                let c1250: T = T::constant(20.0) * c1117;
+                let c1261: T = T::constant(20.0) * c1118;
+                let c1274: T = T::constant(20.0) * c1121;
+                let c1289: T = self.jac[7][0];
+                let c1290: T = self.jac[7][1];
+                let c1299: T = self.obs_jac[7][0];
+                let c1300: T = self.obs_jac[7][1];
+                let c1308: T = c1096 + self.defect[7][0] + c1100 * c1289;
+                let c1311: T = c1099 + self.defect[7][1] + c1100 * c1290;
+                let c1312: T = c1100 + self.defect[7][2];
+                let c1320: T = T::constant(0.1) * c1289;
+                let c1321: T = c1109 + c1320;
+                let c1322: T = c1110 + c1320;
+                let c1323: T = c1111 + self.jac[7][2];
+                let c1326: T = self.jac[7][3] + (c1114 + T::constant(0.5) * c1289);
+                let c1327: T = T::constant(0.1) * c1290;
+                let c1328: T = c1116 + c1327;
+                let c1329: T = c1117 + c1327;
+                let c1330: T = c1118 + self.jac[7][4];
+                let c1333: T = self.jac[7][5] + (c1121 + T::constant(0.5) * c1290);
+                let c1357: T = c50 * c1299 + c52 * c1300;
+                let c1360: T = c1299 * c1321 + c1300 * c1328;
+                let c1363: T = c121 * c1299 + c123 * c1300;
+                let c1366: T = c1299 * c1322 + c1300 * c1329;
+                let c1369: T = c1299 * c1323 + c1300 * c1330;
+                let c1372: T = c1299 * c1326 + c1300 * c1333;
+                let c1384: T = self.obs[7][2] + c1299 * c1308 + c1300 * c1311
+                    - c0 * c1357 - c1 * c1360 - c2 * c1363 - c3 * c1366 - c4 * c1369
+                    - c5 * c1372;
+                let c1389: T = self.obs[7][0] + c1308 - reference.track[7][0];
+                let c1393: T = T::constant(20.0) * c1321;
+                let c1406: T = T::constant(20.0) * c1322;
+                let c1417: T = T::constant(20.0) * c1323;
+                let c1430: T = T::constant(20.0) * c1326;
+                let c1445: T = self.obs[7][1] + c1311 - reference.track[7][1];
+                let c1449: T = T::constant(20.0) * c1328;
+                let c1462: T = T::constant(20.0) * c1329;
+                let c1473: T = T::constant(20.0) * c1330;
+                let c1486: T = T::constant(20.0) * c1333;
+                let c1501: T = self.jac[8][0];
+                let c1502: T = self.jac[8][1];
+                let c1511: T = self.obs_jac[8][0];
+                let c1512: T = self.obs_jac[8][1];
+                let c1520: T = c1308 + self.defect[8][0] + c1312 * c1501;
+                let c1523: T = c1311 + self.defect[8][1] + c1312 * c1502;
+                let c1524: T = c1312 + self.defect[8][2];
+                let c1532: T = T::constant(0.1) * c1501;
+                let c1533: T = c1321 + c1532;
+                let c1534: T = c1322 + c1532;
+                let c1535: T = c1323 + self.jac[8][2];
+                let c1538: T = self.jac[8][3] + (c1326 + T::constant(0.6) * c1501);
+                let c1539: T = T::constant(0.1) * c1502;
+                let c1540: T = c1328 + c1539;
+                let c1541: T = c1329 + c1539;
+                let c1542: T = c1330 + self.jac[8][4];
+                let c1545: T = self.jac[8][5] + (c1333 + T::constant(0.6) * c1502);
+                let c1569: T = c50 * c1511 + c52 * c1512;
+                let c1572: T = c1511 * c1533 + c1512 * c1540;
+                let c1575: T = c121 * c1511 + c123 * c1512;
+                let c1578: T = c1511 * c1534 + c1512 * c1541;
+                let c1581: T = c1511 * c1535 + c1512 * c1542;
+                let c1584: T = c1511 * c1538 + c1512 * c1545;
+                let c1596: T = self.obs[8][2] + c1511 * c1520 + c1512 * c1523
+                    - c0 * c1569 - c1 * c1572 - c2 * c1575 - c3 * c1578 - c4 * c1581
+                    - c5 * c1584;
+                let c1601: T = self.obs[8][0] + c1520 - reference.track[8][0];
+                let c1605: T = T::constant(20.0) * c1533;
+                let c1618: T = T::constant(20.0) * c1534;
+                let c1629: T = T::constant(20.0) * c1535;
+                let c1642: T = T::constant(20.0) * c1538;
+                let c1657: T = self.obs[8][1] + c1523 - reference.track[8][1];
+                let c1661: T = T::constant(20.0) * c1540;
+                let c1674: T = T::constant(20.0) * c1541;
+                let c1685: T = T::constant(20.0) * c1542;
+                let c1698: T = T::constant(20.0) * c1545;
+                let c1713: T = self.jac[9][0];
+                let c1714: T = self.jac[9][1];
+                let c1723: T = self.obs_jac[9][0];
+                let c1724: T = self.obs_jac[9][1];
+                let c1732: T = c1520 + self.defect[9][0] + c1524 * c1713;
+                let c1735: T = c1523 + self.defect[9][1] + c1524 * c1714;
+                let c1736: T = c1524 + self.defect[9][2];
+                let c1744: T = T::constant(0.1) * c1713;
+                let c1745: T = c1533 + c1744;
+                let c1746: T = c1534 + c1744;
+                let c1747: T = c1535 + self.jac[9][2];
+                let c1750: T = self.jac[9][3] + (c1538 + T::constant(0.7) * c1713);
+                let c1751: T = T::constant(0.1) * c1714;
+                let c1752: T = c1540 + c1751;
+                let c1753: T = c1541 + c1751;
+                let c1754: T = c1542 + self.jac[9][4];
+                let c1757: T = self.jac[9][5] + (c1545 + T::constant(0.7) * c1714);
+                let c1781: T = c50 * c1723 + c52 * c1724;
+                let c1784: T = c1723 * c1745 + c1724 * c1752;
+                let c1787: T = c121 * c1723 + c123 * c1724;
+                let c1790: T = c1723 * c1746 + c1724 * c1753;
+                let c1793: T = c1723 * c1747 + c1724 * c1754;
+                let c1796: T = c1723 * c1750 + c1724 * c1757;
+                let c1808: T = self.obs[9][2] + c1723 * c1732 + c1724 * c1735
+                    - c0 * c1781 - c1 * c1784 - c2 * c1787 - c3 * c1790 - c4 * c1793
+                    - c5 * c1796;
+                let c1813: T = self.obs[9][0] + c1732 - reference.track[9][0];
+                let c1817: T = T::constant(20.0) * c1745;
+                let c1830: T = T::constant(20.0) * c1746;
+                let c1841: T = T::constant(20.0) * c1747;
+                let c1854: T = T::constant(20.0) * c1750;
+                let c1869: T = self.obs[9][1] + c1735 - reference.track[9][1];
+                let c1873: T = T::constant(20.0) * c1752;
+                let c1886: T = T::constant(20.0) * c1753;
+                let c1897: T = T::constant(20.0) * c1754;
+                let c1910: T = T::constant(20.0) * c1757;
+                let c1925: T = self.jac[10][0];
+                let c1926: T = self.jac[10][1];
+                let c1935: T = self.obs_jac[10][0];
+                let c1936: T = self.obs_jac[10][1];
+                let c1944: T = c1732 + self.defect[10][0] + c1736 * c1925;
+                let c1947: T = c1735 + self.defect[10][1] + c1736 * c1926;
+                let c1948: T = c1736 + self.defect[10][2];
+                let c1956: T = T::constant(0.1) * c1925;
+                let c1957: T = c1745 + c1956;
+                let c1958: T = c1746 + c1956;
+                let c1959: T = c1747 + self.jac[10][2];
+                let c1962: T = self.jac[10][3]
+                    + (c1750 + T::constant(0.7999999999999999) * c1925);
+                let c1963: T = T::constant(0.1) * c1926;
+                let c1964: T = c1752 + c1963;
+                let c1965: T = c1753 + c1963;
+                let c1966: T = c1754 + self.jac[10][4];
+                let c1969: T = self.jac[10][5]
+                    + (c1757 + T::constant(0.7999999999999999) * c1926);
+                let c1993: T = c50 * c1935 + c52 * c1936;
+                let c1996: T = c1935 * c1957 + c1936 * c1964;
+                let c1999: T = c121 * c1935 + c123 * c1936;
+                let c2002: T = c1935 * c1958 + c1936 * c1965;
+                let c2005: T = c1935 * c1959 + c1936 * c1966;
+                let c2008: T = c1935 * c1962 + c1936 * c1969;
+                let c2020: T = self.obs[10][2] + c1935 * c1944 + c1936 * c1947
+                    - c0 * c1993 - c1 * c1996 - c2 * c1999 - c3 * c2002 - c4 * c2005
+                    - c5 * c2008;
+                let c2025: T = self.obs[10][0] + c1944 - reference.track[10][0];
+                let c2029: T = T::constant(20.0) * c1957;
+                let c2042: T = T::constant(20.0) * c1958;
+                let c2053: T = T::constant(20.0) * c1959;
+                let c2066: T = T::constant(20.0) * c1962;
+                let c2081: T = self.obs[10][1] + c1947 - reference.track[10][1];
+                let c2085: T = T::constant(20.0) * c1964;
+                let c2098: T = T::constant(20.0) * c1965;
+                let c2109: T = T::constant(20.0) * c1966;
+                let c2122: T = T::constant(20.0) * c1969;
+                let c2137: T = self.jac[11][0];
+                let c2138: T = self.jac[11][1];
+                let c2156: T = c1944 + self.defect[11][0] + c1948 * c2137;
+                let c2159: T = c1947 + self.defect[11][1] + c1948 * c2138;
+                let c2160: T = c1948 + self.defect[11][2];
+                let c2168: T = T::constant(0.1) * c2137;
+                let c2169: T = c1957 + c2168;
+                let c2170: T = c1958 + c2168;
+                let c2171: T = c1959 + self.jac[11][2];
+                let c2174: T = self.jac[11][3]
+                    + (c1962 + T::constant(0.8999999999999999) * c2137);
+                let c2175: T = T::constant(0.1) * c2138;
+                let c2176: T = c1964 + c2175;
+                let c2177: T = c1965 + c2175;
+                let c2178: T = c1966 + self.jac[11][4];
+                let c2181: T = self.jac[11][5]
+                    + (c1969 + T::constant(0.8999999999999999) * c2138);
+                let c2237: T = self.obs[11][0] + c2156 - reference.track[11][0];
+                let c2241: T = T::constant(20.0) * c2169;
+                let c2254: T = T::constant(20.0) * c2170;
+                let c2265: T = T::constant(20.0) * c2171;
+                let c2278: T = T::constant(20.0) * c2174;
+                let c2293: T = self.obs[11][1] + c2159 - reference.track[11][1];
+                let c2297: T = T::constant(20.0) * c2176;
+                let c2310: T = T::constant(20.0) * c2177;
+                let c2321: T = T::constant(20.0) * c2178;
+                let c2334: T = T::constant(20.0) * c2181;
+                let c2349: T = self.jac[12][0];
+                let c2350: T = self.jac[12][1];
+                let c2368: T = c2156 + self.defect[12][0] + c2160 * c2349;
+                let c2371: T = c2159 + self.defect[12][1] + c2160 * c2350;
+                let c2372: T = c2160 + self.defect[12][2];
+                let c2380: T = T::constant(0.1) * c2349;
+                let c2381: T = c2169 + c2380;
+                let c2382: T = c2170 + c2380;
+                let c2383: T = c2171 + self.jac[12][2];
+                let c2386: T = self.jac[12][3]
+                    + (c2174 + T::constant(0.9999999999999999) * c2349);
+                let c2387: T = T::constant(0.1) * c2350;
+                let c2388: T = c2176 + c2387;
+                let c2389: T = c2177 + c2387;
+                let c2390: T = c2178 + self.jac[12][4];
+                let c2393: T = self.jac[12][5]
+                    + (c2181 + T::constant(0.9999999999999999) * c2350);
+                let c2449: T = self.obs[12][0] + c2368 - reference.track[12][0];
+                let c2453: T = T::constant(20.0) * c2381;
+                let c2466: T = T::constant(20.0) * c2382;
+                let c2477: T = T::constant(20.0) * c2383;
+                let c2490: T = T::constant(20.0) * c2386;
+                let c2505: T = self.obs[12][1] + c2371 - reference.track[12][1];
+                let c2509: T = T::constant(20.0) * c2388;
+                let c2522: T = T::constant(20.0) * c2389;
+                let c2533: T = T::constant(20.0) * c2390;
+                let c2546: T = T::constant(20.0) * c2393;
+                let c2561: T = self.jac[13][0];
+                let c2562: T = self.jac[13][1];
+                let c2580: T = c2368 + self.defect[13][0] + c2372 * c2561;
+                let c2583: T = c2371 + self.defect[13][1] + c2372 * c2562;
+                let c2584: T = c2372 + self.defect[13][2];
+                let c2592: T = T::constant(0.1) * c2561;
+                let c2593: T = c2381 + c2592;
+                let c2594: T = c2382 + c2592;
+                let c2595: T = c2383 + self.jac[13][2];
+                let c2598: T = self.jac[13][3]
+                    + (c2386 + T::constant(1.0999999999999999) * c2561);
+                let c2599: T = T::constant(0.1) * c2562;
+                let c2600: T = c2388 + c2599;
+                let c2601: T = c2389 + c2599;
+                let c2602: T = c2390 + self.jac[13][4];
+                let c2605: T = self.jac[13][5]
+                    + (c2393 + T::constant(1.0999999999999999) * c2562);
+                let c2661: T = self.obs[13][0] + c2580 - reference.track[13][0];
+                let c2665: T = T::constant(20.0) * c2593;
+                let c2678: T = T::constant(20.0) * c2594;
+                let c2689: T = T::constant(20.0) * c2595;
+                let c2702: T = T::constant(20.0) * c2598;
+                let c2717: T = self.obs[13][1] + c2583 - reference.track[13][1];
+                let c2721: T = T::constant(20.0) * c2600;
+                let c2734: T = T::constant(20.0) * c2601;
+                let c2745: T = T::constant(20.0) * c2602;
+                let c2758: T = T::constant(20.0) * c2605;
+                let c2773: T = self.jac[14][0];
+                let c2774: T = self.jac[14][1];
+                let c2783: T = self.obs_jac[14][0];
+                let c2784: T = self.obs_jac[14][1];
+                let c2792: T = c2580 + self.defect[14][0] + c2584 * c2773;
+                let c2795: T = c2583 + self.defect[14][1] + c2584 * c2774;
+                let c2804: T = T::constant(0.1) * c2773;
+                let c2805: T = c2593 + c2804;
+                let c2806: T = c2594 + c2804;
+                let c2807: T = c2595 + self.jac[14][2];
+                let c2810: T = self.jac[14][3] + (c2598 + T::constant(1.2) * c2773);
+                let c2811: T = T::constant(0.1) * c2774;
+                let c2812: T = c2600 + c2811;
+                let c2813: T = c2601 + c2811;
+                let c2814: T = c2602 + self.jac[14][4];
+                let c2817: T = self.jac[14][5] + (c2605 + T::constant(1.2) * c2774);
+                let c2841: T = c50 * c2783 + c52 * c2784;
+                let c2844: T = c2783 * c2805 + c2784 * c2812;
+                let c2847: T = c121 * c2783 + c123 * c2784;
+                let c2850: T = c2783 * c2806 + c2784 * c2813;
+                let c2853: T = c2783 * c2807 + c2784 * c2814;
+                let c2856: T = c2783 * c2810 + c2784 * c2817;
+                let c2868: T = self.obs[14][2] + c2783 * c2792 + c2784 * c2795
+                    - c0 * c2841 - c1 * c2844 - c2 * c2847 - c3 * c2850 - c4 * c2853
+                    - c5 * c2856;
+                let c2872: T = self.obs[14][3] + (c2584 + self.defect[14][2])
+                    - c1 * T::constant(0.1) - c3 * T::constant(0.1)
+                    - c5 * T::constant(1.3);
+                let c2873: T = self.obs[14][0] + c2792 - reference.track[14][0];
+                let c2877: T = T::constant(20.0) * c2805;
+                let c2890: T = T::constant(20.0) * c2806;
+                let c2901: T = T::constant(20.0) * c2807;
+                let c2914: T = T::constant(20.0) * c2810;
+                let c2929: T = self.obs[14][1] + c2795 - reference.track[14][1];
+                let c2931: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c93 * c95 + c106 * c107 + c95 * c191 + c107 * c219
+                    + c95 * c341 + c107 * c390 + c95 * c544 + c107 * c600 + c95 * c754
+                    + c107 * c810 + c95 * c965 + c107 * c1021 + c95 * c1177
+                    + c107 * c1233 + c95 * c1389 + c107 * c1445 + c95 * c1601
+                    + c107 * c1657 + c95 * c1813 + c107 * c1869 + c95 * c2025
+                    + c107 * c2081 + c95 * c2237 + c107 * c2293 + c95 * c2449
+                    + c107 * c2505 + c95 * c2661 + c107 * c2717 + c95 * c2873
+                    + c107 * c2929;
+                let c2932: T = c110
+                    + (c98
+                        + (c110
+                            + (c98
+                                + (c110
+                                    + (c98
+                                        + (c110
+                                            + (c98
+                                                + (c110
+                                                    + (c98
+                                                        + (c110
+                                                            + (c98
+                                                                + (c110
+                                                                    + (c98
+                                                                        + (c110
+                                                                            + (c98
+                                                                                + (c110
+                                                                                    + (c98
+                                                                                        + (c110
+                                                                                            + (c98
+                                                                                                + (c110
+                                                                                                    + (c98
+                                                                                                        + (c110
+                                                                                                            + (c98
+                                                                                                                + (c110
+                                                                                                                    + (c98
+                                                                                                                        + (c110
+                                                                                                                            + (c98
+                                                                                                                                + (T::constant(0.4) + c98
+                                                                                                                                    + c110))))))))))))))))))))))))))));
+                let c2933: T = T::constant(20.0) * c2812;
+                let c2935: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c93 * c100 + c106 * c112 + c191 * c195 + c219 * c223
+                    + c341 * c345 + c390 * c394 + c544 * c548 + c600 * c604 + c754 * c758
+                    + c810 * c814 + c965 * c969 + c1021 * c1025 + c1177 * c1181
+                    + c1233 * c1237 + c1389 * c1393 + c1445 * c1449 + c1601 * c1605
+                    + c1657 * c1661 + c1813 * c1817 + c1869 * c1873 + c2025 * c2029
+                    + c2081 * c2085 + c2237 * c2241 + c2293 * c2297 + c2449 * c2453
+                    + c2505 * c2509 + c2661 * c2665 + c2717 * c2721 + c2873 * c2877
+                    + c2929 * c2933;
+                let c2937: T = c50 * c100 + c52 * c112 + c50 * c195 + c52 * c223
+                    + c50 * c345 + c52 * c394 + c50 * c548 + c52 * c604 + c50 * c758
+                    + c52 * c814 + c50 * c969 + c52 * c1025 + c50 * c1181 + c52 * c1237
+                    + c50 * c1393 + c52 * c1449 + c50 * c1605 + c52 * c1661 + c50 * c1817
+                    + c52 * c1873 + c50 * c2029 + c52 * c2085 + c50 * c2241 + c52 * c2297
+                    + c50 * c2453 + c52 * c2509 + c50 * c2665 + c52 * c2721 + c50 * c2877
+                    + c52 * c2933;
+                let c2939: T = T::constant(0.4) + c51 * c100 + c53 * c112 + c151 * c195
+                    + c153 * c223 + c282 * c345 + c285 * c394 + c478 * c548 + c484 * c604
+                    + c688 * c758 + c695 * c814 + c898 * c969 + c905 * c1025
+                    + c1109 * c1181 + c1116 * c1237 + c1321 * c1393 + c1328 * c1449
+                    + c1533 * c1605 + c1540 * c1661 + c1745 * c1817 + c1752 * c1873
+                    + c1957 * c2029 + c1964 * c2085 + c2169 * c2241 + c2176 * c2297
+                    + c2381 * c2453 + c2388 * c2509 + c2593 * c2665 + c2600 * c2721
+                    + c2805 * c2877 + c2812 * c2933;
+                let c2941: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c191 * c202 + c219 * c230 + c202 * c341
+                    + c230 * c390 + c202 * c544 + c230 * c600 + c202 * c754 + c230 * c810
+                    + c202 * c965 + c230 * c1021 + c202 * c1177 + c230 * c1233
+                    + c202 * c1389 + c230 * c1445 + c202 * c1601 + c230 * c1657
+                    + c202 * c1813 + c230 * c1869 + c202 * c2025 + c230 * c2081
+                    + c202 * c2237 + c230 * c2293 + c202 * c2449 + c230 * c2505
+                    + c202 * c2661 + c230 * c2717 + c202 * c2873 + c230 * c2929;
+                let c2942: T = c233
+                    + (c205
+                        + (c233
+                            + (c205
+                                + (c233
+                                    + (c205
+                                        + (c233
+                                            + (c205
+                                                + (c233
+                                                    + (c205
+                                                        + (c233
+                                                            + (c205
+                                                                + (c233
+                                                                    + (c205
+                                                                        + (c233
+                                                                            + (c205
+                                                                                + (c233
+                                                                                    + (c205
+                                                                                        + (c233
+                                                                                            + (c205
+                                                                                                + (c233
+                                                                                                    + (c205
+                                                                                                        + (c233
+                                                                                                            + (c205
+                                                                                                                + (c233
+                                                                                                                    + (c205
+                                                                                                                        + (T::constant(-0.1) + c205
+                                                                                                                            + c233))))))))))))))))))))))))));
+                let c2944: T = c151 * c202 + c153 * c230 + c202 * c282 + c230 * c285
+                    + c202 * c478 + c230 * c484 + c202 * c688 + c230 * c695 + c202 * c898
+                    + c230 * c905 + c202 * c1109 + c230 * c1116 + c202 * c1321
+                    + c230 * c1328 + c202 * c1533 + c230 * c1540 + c202 * c1745
+                    + c230 * c1752 + c202 * c1957 + c230 * c1964 + c202 * c2169
+                    + c230 * c2176 + c202 * c2381 + c230 * c2388 + c202 * c2593
+                    + c230 * c2600 + c202 * c2805 + c230 * c2812;
+                let c2945: T = c237
+                    + (c208
+                        + (c237
+                            + (c208
+                                + (c237
+                                    + (c208
+                                        + (c237
+                                            + (c208
+                                                + (c237
+                                                    + (c208
+                                                        + (c237
+                                                            + (c208
+                                                                + (c237
+                                                                    + (c208
+                                                                        + (c237
+                                                                            + (c208
+                                                                                + (c237
+                                                                                    + (c208
+                                                                                        + (c237
+                                                                                            + (c208
+                                                                                                + (c237
+                                                                                                    + (c208
+                                                                                                        + (c237
+                                                                                                            + (c208
+                                                                                                                + (c237
+                                                                                                                    + (c208
+                                                                                                                        + (T::constant(0.4) + c208 + c237))))))))))))))))))))))))));
+                let c2946: T = T::constant(20.0) * c2813;
+                let c2948: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c191 * c210 + c219 * c239 + c341 * c358
+                    + c390 * c407 + c544 * c561 + c600 * c617 + c754 * c771 + c810 * c827
+                    + c965 * c982 + c1021 * c1038 + c1177 * c1194 + c1233 * c1250
+                    + c1389 * c1406 + c1445 * c1462 + c1601 * c1618 + c1657 * c1674
+                    + c1813 * c1830 + c1869 * c1886 + c2025 * c2042 + c2081 * c2098
+                    + c2237 * c2254 + c2293 * c2310 + c2449 * c2466 + c2505 * c2522
+                    + c2661 * c2678 + c2717 * c2734 + c2873 * c2890 + c2929 * c2946;
+                let c2950: T = c50 * c210 + c52 * c239 + c50 * c358 + c52 * c407
+                    + c50 * c561 + c52 * c617 + c50 * c771 + c52 * c827 + c50 * c982
+                    + c52 * c1038 + c50 * c1194 + c52 * c1250 + c50 * c1406 + c52 * c1462
+                    + c50 * c1618 + c52 * c1674 + c50 * c1830 + c52 * c1886 + c50 * c2042
+                    + c52 * c2098 + c50 * c2254 + c52 * c2310 + c50 * c2466 + c52 * c2522
+                    + c50 * c2678 + c52 * c2734 + c50 * c2890 + c52 * c2946;
+                let c2952: T = T::constant(-0.1) + c151 * c210 + c153 * c239
+                    + c282 * c358 + c285 * c407 + c478 * c561 + c484 * c617 + c688 * c771
+                    + c695 * c827 + c898 * c982 + c905 * c1038 + c1109 * c1194
+                    + c1116 * c1250 + c1321 * c1406 + c1328 * c1462 + c1533 * c1618
+                    + c1540 * c1674 + c1745 * c1830 + c1752 * c1886 + c1957 * c2042
+                    + c1964 * c2098 + c2169 * c2254 + c2176 * c2310 + c2381 * c2466
+                    + c2388 * c2522 + c2593 * c2678 + c2600 * c2734 + c2805 * c2890
+                    + c2812 * c2946;
+                let c2954: T = c121 * c210 + c123 * c239 + c121 * c358 + c123 * c407
+                    + c121 * c561 + c123 * c617 + c121 * c771 + c123 * c827 + c121 * c982
+                    + c123 * c1038 + c121 * c1194 + c123 * c1250 + c121 * c1406
+                    + c123 * c1462 + c121 * c1618 + c123 * c1674 + c121 * c1830
+                    + c123 * c1886 + c121 * c2042 + c123 * c2098 + c121 * c2254
+                    + c123 * c2310 + c121 * c2466 + c123 * c2522 + c121 * c2678
+                    + c123 * c2734 + c121 * c2890 + c123 * c2946;
+                let c2956: T = T::constant(0.4) + c122 * c210 + c124 * c239 + c283 * c358
+                    + c286 * c407 + c479 * c561 + c485 * c617 + c689 * c771 + c696 * c827
+                    + c899 * c982 + c906 * c1038 + c1110 * c1194 + c1117 * c1250
+                    + c1322 * c1406 + c1329 * c1462 + c1534 * c1618 + c1541 * c1674
+                    + c1746 * c1830 + c1753 * c1886 + c1958 * c2042 + c1965 * c2098
+                    + c2170 * c2254 + c2177 * c2310 + c2382 * c2466 + c2389 * c2522
+                    + c2594 * c2678 + c2601 * c2734 + c2806 * c2890 + c2813 * c2946;
+                let c2957: T = T::constant(20.0) * c2814;
+                let c2959: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c341 * c369 + c390 * c418 + c544 * c572 + c600 * c628 + c754 * c782
+                    + c810 * c838 + c965 * c993 + c1021 * c1049 + c1177 * c1205
+                    + c1233 * c1261 + c1389 * c1417 + c1445 * c1473 + c1601 * c1629
+                    + c1657 * c1685 + c1813 * c1841 + c1869 * c1897 + c2025 * c2053
+                    + c2081 * c2109 + c2237 * c2265 + c2293 * c2321 + c2449 * c2477
+                    + c2505 * c2533 + c2661 * c2689 + c2717 * c2745 + c2873 * c2901
+                    + c2929 * c2957;
+                let c2961: T = c50 * c369 + c52 * c418 + c50 * c572 + c52 * c628
+                    + c50 * c782 + c52 * c838 + c50 * c993 + c52 * c1049 + c50 * c1205
+                    + c52 * c1261 + c50 * c1417 + c52 * c1473 + c50 * c1629 + c52 * c1685
+                    + c50 * c1841 + c52 * c1897 + c50 * c2053 + c52 * c2109 + c50 * c2265
+                    + c52 * c2321 + c50 * c2477 + c52 * c2533 + c50 * c2689 + c52 * c2745
+                    + c50 * c2901 + c52 * c2957;
+                let c2963: T = c282 * c369 + c285 * c418 + c478 * c572 + c484 * c628
+                    + c688 * c782 + c695 * c838 + c898 * c993 + c905 * c1049
+                    + c1109 * c1205 + c1116 * c1261 + c1321 * c1417 + c1328 * c1473
+                    + c1533 * c1629 + c1540 * c1685 + c1745 * c1841 + c1752 * c1897
+                    + c1957 * c2053 + c1964 * c2109 + c2169 * c2265 + c2176 * c2321
+                    + c2381 * c2477 + c2388 * c2533 + c2593 * c2689 + c2600 * c2745
+                    + c2805 * c2901 + c2812 * c2957;
+                let c2965: T = T::constant(-0.1) + c121 * c369 + c123 * c418
+                    + c121 * c572 + c123 * c628 + c121 * c782 + c123 * c838 + c121 * c993
+                    + c123 * c1049 + c121 * c1205 + c123 * c1261 + c121 * c1417
+                    + c123 * c1473 + c121 * c1629 + c123 * c1685 + c121 * c1841
+                    + c123 * c1897 + c121 * c2053 + c123 * c2109 + c121 * c2265
+                    + c123 * c2321 + c121 * c2477 + c123 * c2533 + c121 * c2689
+                    + c123 * c2745 + c121 * c2901 + c123 * c2957;
+                let c2967: T = c283 * c369 + c286 * c418 + c479 * c572 + c485 * c628
+                    + c689 * c782 + c696 * c838 + c899 * c993 + c906 * c1049
+                    + c1110 * c1205 + c1117 * c1261 + c1322 * c1417 + c1329 * c1473
+                    + c1534 * c1629 + c1541 * c1685 + c1746 * c1841 + c1753 * c1897
+                    + c1958 * c2053 + c1965 * c2109 + c2170 * c2265 + c2177 * c2321
+                    + c2382 * c2477 + c2389 * c2533 + c2594 * c2689 + c2601 * c2745
+                    + c2806 * c2901 + c2813 * c2957;
+                let c2969: T = T::constant(0.30000000000000004) + c252 * c369
+                    + c254 * c418 + c480 * c572 + c486 * c628 + c690 * c782 + c697 * c838
+                    + c900 * c993 + c907 * c1049 + c1111 * c1205 + c1118 * c1261
+                    + c1323 * c1417 + c1330 * c1473 + c1535 * c1629 + c1542 * c1685
+                    + c1747 * c1841 + c1754 * c1897 + c1959 * c2053 + c1966 * c2109
+                    + c2171 * c2265 + c2178 * c2321 + c2383 * c2477 + c2390 * c2533
+                    + c2595 * c2689 + c2602 * c2745 + c2807 * c2901 + c2814 * c2957;
+                let c2970: T = T::constant(20.0) * c2817;
+                let c2972: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c341 * c379 + c390 * c431 + c544 * c585 + c600 * c641 + c754 * c795
+                    + c810 * c851 + c965 * c1006 + c1021 * c1062 + c1177 * c1218
+                    + c1233 * c1274 + c1389 * c1430 + c1445 * c1486 + c1601 * c1642
+                    + c1657 * c1698 + c1813 * c1854 + c1869 * c1910 + c2025 * c2066
+                    + c2081 * c2122 + c2237 * c2278 + c2293 * c2334 + c2449 * c2490
+                    + c2505 * c2546 + c2661 * c2702 + c2717 * c2758 + c2873 * c2914
+                    + c2929 * c2970;
+                let c2974: T = c50 * c379 + c52 * c431 + c50 * c585 + c52 * c641
+                    + c50 * c795 + c52 * c851 + c50 * c1006 + c52 * c1062 + c50 * c1218
+                    + c52 * c1274 + c50 * c1430 + c52 * c1486 + c50 * c1642 + c52 * c1698
+                    + c50 * c1854 + c52 * c1910 + c50 * c2066 + c52 * c2122 + c50 * c2278
+                    + c52 * c2334 + c50 * c2490 + c52 * c2546 + c50 * c2702 + c52 * c2758
+                    + c50 * c2914 + c52 * c2970;
+                let c2976: T = c282 * c379 + c285 * c431 + c478 * c585 + c484 * c641
+                    + c688 * c795 + c695 * c851 + c898 * c1006 + c905 * c1062
+                    + c1109 * c1218 + c1116 * c1274 + c1321 * c1430 + c1328 * c1486
+                    + c1533 * c1642 + c1540 * c1698 + c1745 * c1854 + c1752 * c1910
+                    + c1957 * c2066 + c1964 * c2122 + c2169 * c2278 + c2176 * c2334
+                    + c2381 * c2490 + c2388 * c2546 + c2593 * c2702 + c2600 * c2758
+                    + c2805 * c2914 + c2812 * c2970;
+                let c2978: T = c121 * c379 + c123 * c431 + c121 * c585 + c123 * c641
+                    + c121 * c795 + c123 * c851 + c121 * c1006 + c123 * c1062
+                    + c121 * c1218 + c123 * c1274 + c121 * c1430 + c123 * c1486
+                    + c121 * c1642 + c123 * c1698 + c121 * c1854 + c123 * c1910
+                    + c121 * c2066 + c123 * c2122 + c121 * c2278 + c123 * c2334
+                    + c121 * c2490 + c123 * c2546 + c121 * c2702 + c123 * c2758
+                    + c121 * c2914 + c123 * c2970;
+                let c2980: T = T::constant(-0.1) + c283 * c379 + c286 * c431
+                    + c479 * c585 + c485 * c641 + c689 * c795 + c696 * c851
+                    + c899 * c1006 + c906 * c1062 + c1110 * c1218 + c1117 * c1274
+                    + c1322 * c1430 + c1329 * c1486 + c1534 * c1642 + c1541 * c1698
+                    + c1746 * c1854 + c1753 * c1910 + c1958 * c2066 + c1965 * c2122
+                    + c2170 * c2278 + c2177 * c2334 + c2382 * c2490 + c2389 * c2546
+                    + c2594 * c2702 + c2601 * c2758 + c2806 * c2914 + c2813 * c2970;
+                let c2982: T = c252 * c379 + c254 * c431 + c480 * c585 + c486 * c641
+                    + c690 * c795 + c697 * c851 + c900 * c1006 + c907 * c1062
+                    + c1111 * c1218 + c1118 * c1274 + c1323 * c1430 + c1330 * c1486
+                    + c1535 * c1642 + c1542 * c1698 + c1747 * c1854 + c1754 * c1910
+                    + c1959 * c2066 + c1966 * c2122 + c2171 * c2278 + c2178 * c2334
+                    + c2383 * c2490 + c2390 * c2546 + c2595 * c2702 + c2602 * c2758
+                    + c2807 * c2914 + c2814 * c2970;
+                let c2984: T = T::constant(0.30000000000000004) + c253 * c379
+                    + c255 * c431 + c482 * c585 + c488 * c641 + c693 * c795 + c700 * c851
+                    + c903 * c1006 + c910 * c1062 + c1114 * c1218 + c1121 * c1274
+                    + c1326 * c1430 + c1333 * c1486 + c1538 * c1642 + c1545 * c1698
+                    + c1750 * c1854 + c1757 * c1910 + c1962 * c2066 + c1969 * c2122
+                    + c2174 * c2278 + c2181 * c2334 + c2386 * c2490 + c2393 * c2546
+                    + c2598 * c2702 + c2605 * c2758 + c2810 * c2914 + c2817 * c2970;
+                qp.h[0][0] = c2932;
+                qp.h[1][0] = c2937;
+                qp.h[0][1] = c2937;
+                qp.h[1][1] = c2939;
+                qp.h[2][0] = c2942;
+                qp.h[0][2] = c2942;
+                qp.h[2][1] = c2944;
+                qp.h[1][2] = c2944;
+                qp.h[2][2] = c2945;
+                qp.h[3][0] = c2950;
+                qp.h[0][3] = c2950;
+                qp.h[3][1] = c2952;
+                qp.h[1][3] = c2952;
+                qp.h[3][2] = c2954;
+                qp.h[2][3] = c2954;
+                qp.h[3][3] = c2956;
+                qp.h[4][0] = c2961;
+                qp.h[0][4] = c2961;
+                qp.h[4][1] = c2963;
+                qp.h[1][4] = c2963;
+                qp.h[4][2] = c2965;
+                qp.h[2][4] = c2965;
+                qp.h[4][3] = c2967;
+                qp.h[3][4] = c2967;
+                qp.h[4][4] = c2969;
+                qp.h[5][0] = c2974;
+                qp.h[0][5] = c2974;
+                qp.h[5][1] = c2976;
+                qp.h[1][5] = c2976;
+                qp.h[5][2] = c2978;
+                qp.h[2][5] = c2978;
+                qp.h[5][3] = c2980;
+                qp.h[3][5] = c2980;
+                qp.h[5][4] = c2982;
+                qp.h[4][5] = c2982;
+                qp.h[5][5] = c2984;
+                qp.g[0] = c2931;
+                qp.g[1] = c2935;
+                qp.g[2] = c2941;
+                qp.g[3] = c2948;
+                qp.g[4] = c2959;
+                qp.g[5] = c2972;
+                qp.a[2][0] = c512;
+                qp.a[2][1] = c515;
+                qp.a[2][2] = c518;
+                qp.a[2][3] = c521;
+                qp.a[2][4] = c524;
+                qp.a[2][5] = c527;
+                self.offset[2] = c539;
+                qp.a[3][0] = c723;
+                qp.a[3][1] = c726;
+                qp.a[3][2] = c729;
+                qp.a[3][3] = c732;
+                qp.a[3][4] = c735;
+                qp.a[3][5] = c738;
+                self.offset[3] = c750;
+                qp.a[4][0] = c933;
+                qp.a[4][1] = c936;
+                qp.a[4][2] = c939;
+                qp.a[4][3] = c942;
+                qp.a[4][4] = c945;
+                qp.a[4][5] = c948;
+                self.offset[4] = c960;
+                qp.a[5][0] = c1145;
+                qp.a[5][1] = c1148;
+                qp.a[5][2] = c1151;
+                qp.a[5][3] = c1154;
+                qp.a[5][4] = c1157;
+                qp.a[5][5] = c1160;
+                self.offset[5] = c1172;
+                qp.a[6][0] = c1357;
+                qp.a[6][1] = c1360;
+                qp.a[6][2] = c1363;
+                qp.a[6][3] = c1366;
+                qp.a[6][4] = c1369;
+                qp.a[6][5] = c1372;
+                self.offset[6] = c1384;
+                qp.a[7][0] = c1569;
+                qp.a[7][1] = c1572;
+                qp.a[7][2] = c1575;
+                qp.a[7][3] = c1578;
+                qp.a[7][4] = c1581;
+                qp.a[7][5] = c1584;
+                self.offset[7] = c1596;
+                qp.a[8][0] = c1781;
+                qp.a[8][1] = c1784;
+                qp.a[8][2] = c1787;
+                qp.a[8][3] = c1790;
+                qp.a[8][4] = c1793;
+                qp.a[8][5] = c1796;
+                self.offset[8] = c1808;
+                qp.a[9][0] = c1993;
+                qp.a[9][1] = c1996;
+                qp.a[9][2] = c1999;
+                qp.a[9][3] = c2002;
+                qp.a[9][4] = c2005;
+                qp.a[9][5] = c2008;
+                self.offset[9] = c2020;
+                self.offset[0] = c2872;
+                self.offset[1] = c2872;
+                qp.a[10][0] = c2841;
+                qp.a[10][1] = c2844;
+                qp.a[10][2] = c2847;
+                qp.a[10][3] = c2850;
+                qp.a[10][4] = c2853;
+                qp.a[10][5] = c2856;
+                self.offset[10] = c2868;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-1.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..1usize {
+                qp.lba[r] = T::constant(-0.5) - self.offset[r];
+            }
+            for r in 1usize..2usize {
+                qp.uba[r] = T::constant(0.5) - self.offset[r];
+            }
+            for r in 2usize..10usize {
+                qp.uba[r] = T::constant(1.5) - self.offset[r];
+            }
+            for r in 10usize..11usize {
+                qp.uba[r] = T::constant(0.04) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = ParkingUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ParkingUnicycleMultiple::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[3usize]
+                            += -<T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(5.0) + T::constant(0.1) * v);
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[3usize]
+                            += <T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(5.0) + T::constant(0.1) * v);
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[2usize]
+                            += <T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(20.0) + T::constant(0.4) * v);
+                    }
+                }
+                let c: [[T; 3usize]; 4usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [self.obs_jac[k][0usize], self.obs_jac[k][1usize], T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..4usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = ParkingUnicycleMultiple::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = ParkingUnicycleMultiple::observed(&x, &moves[k.min(2)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    violation
+                        += ::mpc_runtime::Real::max(
+                            obs[2usize] - T::constant(0.04),
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        );
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 3usize],
+            moves: &[[T; 2usize]; 3usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = k.min(2);
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = ParkingUnicycleMultiple::step(&nodes[k], &moves[m], &p);
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl ParkingUnicycleMultiple {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 4534usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3258usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ParkingUnicycleMultiple<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    ParkingUnicycleMultipleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycleMultiple<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [ParkingUnicycleMultipleInput<T>; 3usize] {
+            self.solver.moves().map(ParkingUnicycleMultipleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [ParkingUnicycleMultipleInput<T>; 3usize] {
+            self.solver.start_moves().map(ParkingUnicycleMultipleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[ParkingUnicycleMultipleInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 16usize, 11usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &ParkingUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &ParkingUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> T {
+            <ParkingUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &ParkingUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <ParkingUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <ParkingUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[ParkingUnicycleMultipleState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(ParkingUnicycleMultipleState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[ParkingUnicycleMultipleState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &ParkingUnicycleMultipleState<T>,
+            reference: &ParkingUnicycleMultipleReference<T>,
+            params: &ParkingUnicycleMultipleParams<T>,
+        ) -> Result<ParkingUnicycleMultipleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for ParkingUnicycleMultiple<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 16usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = ParkingUnicycleMultipleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: ParkingUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: ParkingUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = ParkingUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = ParkingUnicycleMultipleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| ParkingUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            ParkingUnicycleMultiple::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path but ends its horizon near the origin.
+///
+///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycleMultipleLooped::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct ParkingUnicycleMultipleLooped<T = f64> {
+    solver: ::mpc_runtime::__private::Solver<
+        T,
+        ParkingUnicycleMultipleLoopedKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
+        2usize,
+        3usize,
+        6usize,
+        16usize,
+        11usize,
+    >,
+}
+///The states of [`ParkingUnicycleMultipleLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParkingUnicycleMultipleLoopedState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`ParkingUnicycleMultipleLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParkingUnicycleMultipleLoopedInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`ParkingUnicycleMultipleLooped`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParkingUnicycleMultipleLoopedParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`ParkingUnicycleMultipleLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParkingUnicycleMultipleLoopedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: ParkingUnicycleMultipleLoopedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: ParkingUnicycleMultipleLoopedInput<S>,
+}
+///The answer of [`ParkingUnicycleMultipleLooped::solve`].
+pub type ParkingUnicycleMultipleLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    ParkingUnicycleMultipleLoopedInput<T>,
+    [ParkingUnicycleMultipleLoopedState<T>; 15usize],
+    3usize,
+    10usize,
+>;
+///The kernels of [`ParkingUnicycleMultipleLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct ParkingUnicycleMultipleLoopedKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 4usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+    drift: [T; 3usize],
+    offset: [T; 11usize],
+    sens: [[T; 6usize]; 3usize],
+    hsum: [[T; 6usize]; 6usize],
+    gsum: [T; 6usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> ParkingUnicycleMultipleLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ParkingUnicycleMultipleLoopedState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ParkingUnicycleMultipleLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ParkingUnicycleMultipleLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> ParkingUnicycleMultipleLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for ParkingUnicycleMultipleLoopedInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            ParkingUnicycleMultipleLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            ParkingUnicycleMultipleLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for ParkingUnicycleMultipleLoopedParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> ParkingUnicycleMultipleLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> ParkingUnicycleMultipleLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> ParkingUnicycleMultipleLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for ParkingUnicycleMultipleLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> ParkingUnicycleMultipleLoopedReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl ParkingUnicycleMultipleLooped {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 10usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 16usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 11usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 1usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t96]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t102: S = -t18;
+            let t103: S = t3 * t102;
+            let t106: S = -t33;
+            let t113: S = -t57;
+            let t118: S = -t66;
+            let t119: S = t3 * t118;
+            let t126: S = -t79;
+            let t133: S = S::constant(0.008333333333333333)
+                * (t3 * t106 + (t3 * -t7 + S::constant(2.0) * (t103 + t103)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t126 + (t3 * t113 + S::constant(2.0) * (t119 + t119)));
+            let t134: S = t41 + t85;
+            let t168: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t174: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t176: S = t3 * (S::constant(0.025) * t102);
+            let t177: S = t3 * (S::constant(0.025) * t16);
+            let t207: S = t3 * (t118 * S::constant(0.07500000000000001));
+            let t209: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t228: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t106) + S::constant(2.0) * (t176 + t176))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t126 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t113)
+                            + S::constant(2.0) * (t207 + t207)));
+            let t234: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t177 + t177))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t209 + t209)));
+            ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 2usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t96: S = t0 * t0 + t1 * t1;
+            let t235: S = t0 * S::constant(2.0);
+            let t236: S = t1 * S::constant(2.0);
+            ([t0, t1, t96, t2], [t235, t236])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t0, t1, t96, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for ParkingUnicycleMultipleLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "ParkingUnicycleMultipleLooped",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &["r2"],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.04f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 15usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(2usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 5f64,
+                        l2: 0.05f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 15usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 4usize,
+                        last: 11usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&ParkingUnicycleMultipleLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&ParkingUnicycleMultipleLooped::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "ParkingUnicycleMultipleLooped")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ParkingUnicycleMultipleLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    for ParkingUnicycleMultipleLoopedKernels<T> {
+        type State = ParkingUnicycleMultipleLoopedState<T>;
+        type Reference = ParkingUnicycleMultipleLoopedReference<T>;
+        type Params = ParkingUnicycleMultipleLoopedParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 1usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
+            for k in 0..1usize {
+                let (v, r) = (6usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..1usize {
+                let (v, r) = (6usize + 1usize + k, 1usize + k);
+                qp.h[v][v] = T::constant(0.1);
+                qp.g[v] = T::constant(5.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+            for k in 0..8usize {
+                let (v, r) = (6usize + 2usize + k, 2usize + k);
+                qp.h[v][v] = T::constant(0.4);
+                qp.g[v] = T::constant(20.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+        }
+        fn check(
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            at_nodes: bool,
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = ParkingUnicycleMultipleLooped::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = ParkingUnicycleMultipleLooped::observe(
+                    &next,
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c24: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23;
+                let c27: T = c3 * T::constant(-0.1);
+                let c28: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27;
+                let c34: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1);
+                let c40: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1);
+                let c43: T = c13 + c23 + c4 * T::constant(0.30000000000000004);
+                let c46: T = c17 + c27 + c5 * T::constant(0.30000000000000004);
+                self.gsum[0] = c24;
+                self.gsum[1] = c28;
+                self.gsum[2] = c34;
+                self.gsum[3] = c40;
+                self.gsum[4] = c43;
+                self.gsum[5] = c46;
+            }
+            self.hsum[0][0] = T::constant(0.4);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.4);
+            self.hsum[2][0] = T::constant(-0.1);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.4);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(-0.1);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.4);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(-0.1);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.30000000000000004);
+            self.hsum[5][0] = T::constant(0.0);
+            self.hsum[5][1] = T::constant(0.0);
+            self.hsum[5][2] = T::constant(0.0);
+            self.hsum[5][3] = T::constant(-0.1);
+            self.hsum[5][4] = T::constant(0.0);
+            self.hsum[5][5] = T::constant(0.30000000000000004);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize];
+            self.drift = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..14usize {
+                {
+                    let c19: T = self.sens[2][0];
+                    let c20: T = self.sens[2][1];
+                    let c21: T = self.sens[2][2];
+                    let c22: T = self.sens[2][3];
+                    let c23: T = self.sens[2][4];
+                    let c24: T = self.sens[2][5];
+                    let c54: T = self.drift[2];
+                    let c55: T = if k.min(2) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c56: T = if k.min(2) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c57: T = if k.min(2) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c59: T = self.jac[k][0];
+                    let c60: T = self.jac[k][1];
+                    let c61: T = self.jac[k][2];
+                    let c62: T = self.jac[k][3];
+                    let c63: T = self.jac[k][4];
+                    let c64: T = self.jac[k][5];
+                    let c70: T = self.obs_jac[k][0];
+                    let c71: T = self.obs_jac[k][1];
+                    let c79: T = self.drift[0] + self.defect[k][0] + c54 * c59;
+                    let c82: T = self.drift[1] + self.defect[k][1] + c54 * c60;
+                    let c83: T = c54 + self.defect[k][2];
+                    let c94: T = self.sens[0][0] + c19 * c59 + c55 * c61;
+                    let c98: T = self.sens[0][1] + c20 * c59 + c55 * c62;
+                    let c102: T = self.sens[0][2] + c21 * c59 + c56 * c61;
+                    let c106: T = self.sens[0][3] + c22 * c59 + c56 * c62;
+                    let c110: T = self.sens[0][4] + c23 * c59 + c57 * c61;
+                    let c114: T = self.sens[0][5] + c24 * c59 + c57 * c62;
+                    let c118: T = self.sens[1][0] + c19 * c60 + c55 * c63;
+                    let c122: T = self.sens[1][1] + c20 * c60 + c55 * c64;
+                    let c126: T = self.sens[1][2] + c21 * c60 + c56 * c63;
+                    let c130: T = self.sens[1][3] + c22 * c60 + c56 * c64;
+                    let c134: T = self.sens[1][4] + c23 * c60 + c57 * c63;
+                    let c138: T = self.sens[1][5] + c24 * c60 + c57 * c64;
+                    let c140: T = c20 + c55 * T::constant(0.1);
+                    let c142: T = c22 + c56 * T::constant(0.1);
+                    let c144: T = c24 + c57 * T::constant(0.1);
+                    let c171: T = c70 * c94 + c71 * c118;
+                    let c174: T = c70 * c98 + c71 * c122;
+                    let c177: T = c70 * c102 + c71 * c126;
+                    let c180: T = c70 * c106 + c71 * c130;
+                    let c183: T = c70 * c110 + c71 * c134;
+                    let c186: T = c70 * c114 + c71 * c138;
+                    let c198: T = self.obs[k][2] + c70 * c79 + c71 * c82
+                        - moves[0][0] * c171 - moves[0][1] * c174 - moves[1][0] * c177
+                        - moves[1][1] * c180 - moves[2][0] * c183 - moves[2][1] * c186;
+                    let c211: T = self.obs[k][0] + c79 - reference.track[k][0];
+                    let c213: T = c94 * T::constant(20.0);
+                    let c218: T = c98 * T::constant(20.0);
+                    let c225: T = c102 * T::constant(20.0);
+                    let c234: T = c106 * T::constant(20.0);
+                    let c245: T = c110 * T::constant(20.0);
+                    let c258: T = c114 * T::constant(20.0);
+                    let c273: T = self.obs[k][1] + c82 - reference.track[k][1];
+                    let c274: T = c118 * T::constant(20.0);
+                    let c276: T = self.gsum[0] + c211 * c213 + c273 * c274;
+                    let c278: T = self.hsum[0][0] + c94 * c213 + c118 * c274;
+                    let c279: T = c122 * T::constant(20.0);
+                    let c281: T = self.gsum[1] + c211 * c218 + c273 * c279;
+                    let c283: T = self.hsum[1][0] + c94 * c218 + c118 * c279;
+                    let c285: T = self.hsum[1][1] + c98 * c218 + c122 * c279;
+                    let c286: T = c126 * T::constant(20.0);
+                    let c288: T = self.gsum[2] + c211 * c225 + c273 * c286;
+                    let c290: T = self.hsum[2][0] + c94 * c225 + c118 * c286;
+                    let c292: T = self.hsum[2][1] + c98 * c225 + c122 * c286;
+                    let c294: T = self.hsum[2][2] + c102 * c225 + c126 * c286;
+                    let c295: T = c130 * T::constant(20.0);
+                    let c297: T = self.gsum[3] + c211 * c234 + c273 * c295;
+                    let c299: T = self.hsum[3][0] + c94 * c234 + c118 * c295;
+                    let c301: T = self.hsum[3][1] + c98 * c234 + c122 * c295;
+                    let c303: T = self.hsum[3][2] + c102 * c234 + c126 * c295;
+                    let c305: T = self.hsum[3][3] + c106 * c234 + c130 * c295;
+                    let c306: T = c134 * T::constant(20.0);
+                    let c308: T = self.gsum[4] + c211 * c245 + c273 * c306;
+                    let c310: T = self.hsum[4][0] + c94 * c245 + c118 * c306;
+                    let c312: T = self.hsum[4][1] + c98 * c245 + c122 * c306;
+                    let c314: T = self.hsum[4][2] + c102 * c245 + c126 * c306;
+                    let c316: T = self.hsum[4][3] + c106 * c245 + c130 * c306;
+                    let c318: T = self.hsum[4][4] + c110 * c245 + c134 * c306;
+                    let c319: T = c138 * T::constant(20.0);
+                    let c321: T = self.gsum[5] + c211 * c258 + c273 * c319;
+                    let c323: T = self.hsum[5][0] + c94 * c258 + c118 * c319;
+                    let c325: T = self.hsum[5][1] + c98 * c258 + c122 * c319;
+                    let c327: T = self.hsum[5][2] + c102 * c258 + c126 * c319;
+                    let c329: T = self.hsum[5][3] + c106 * c258 + c130 * c319;
+                    let c331: T = self.hsum[5][4] + c110 * c258 + c134 * c319;
+                    let c333: T = self.hsum[5][5] + c114 * c258 + c138 * c319;
+                    self.sens[0][0] = c94;
+                    self.sens[0][1] = c98;
+                    self.sens[0][2] = c102;
+                    self.sens[0][3] = c106;
+                    self.sens[0][4] = c110;
+                    self.sens[0][5] = c114;
+                    self.sens[1][0] = c118;
+                    self.sens[1][1] = c122;
+                    self.sens[1][2] = c126;
+                    self.sens[1][3] = c130;
+                    self.sens[1][4] = c134;
+                    self.sens[1][5] = c138;
+                    self.sens[2][0] = c19;
+                    self.sens[2][1] = c140;
+                    self.sens[2][2] = c21;
+                    self.sens[2][3] = c142;
+                    self.sens[2][4] = c23;
+                    self.sens[2][5] = c144;
+                    self.drift[0] = c79;
+                    self.drift[1] = c82;
+                    self.drift[2] = c83;
+                    self.hsum[0][0] = c278;
+                    self.hsum[1][0] = c283;
+                    self.hsum[1][1] = c285;
+                    self.hsum[2][0] = c290;
+                    self.hsum[2][1] = c292;
+                    self.hsum[2][2] = c294;
+                    self.hsum[3][0] = c299;
+                    self.hsum[3][1] = c301;
+                    self.hsum[3][2] = c303;
+                    self.hsum[3][3] = c305;
+                    self.hsum[4][0] = c310;
+                    self.hsum[4][1] = c312;
+                    self.hsum[4][2] = c314;
+                    self.hsum[4][3] = c316;
+                    self.hsum[4][4] = c318;
+                    self.hsum[5][0] = c323;
+                    self.hsum[5][1] = c325;
+                    self.hsum[5][2] = c327;
+                    self.hsum[5][3] = c329;
+                    self.hsum[5][4] = c331;
+                    self.hsum[5][5] = c333;
+                    self.gsum[0] = c276;
+                    self.gsum[1] = c281;
+                    self.gsum[2] = c288;
+                    self.gsum[3] = c297;
+                    self.gsum[4] = c308;
+                    self.gsum[5] = c321;
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][0] = c171;
+                    }
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][1] = c174;
+                    }
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][2] = c177;
+                    }
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][3] = c180;
+                    }
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][4] = c183;
+                    }
+                    if k >= 3 && k <= 10 {
+                        qp.a[k - 1][5] = c186;
+                    }
+                    if k >= 3 && k <= 10 {
+                        self.offset[k - 1] = c198;
+                    }
+                }
+            }
+            {
+                let k: usize = 14usize;
+                {
+                    {
+                        let c0: T = moves[0][0];
+                        let c1: T = moves[0][1];
+                        let c2: T = moves[1][0];
+                        let c3: T = moves[1][1];
+                        let c4: T = moves[2][0];
+                        let c5: T = moves[2][1];
+                        let c19: T = self.sens[2][0];
+                        let c20: T = self.sens[2][1];
+                        let c21: T = self.sens[2][2];
+                        let c22: T = self.sens[2][3];
+                        let c23: T = self.sens[2][4];
+                        let c24: T = self.sens[2][5];
+                        let c54: T = self.drift[2];
+                        let c55: T = if k.min(2) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c56: T = if k.min(2) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c57: T = if k.min(2) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c59: T = self.jac[k][0];
+                        let c60: T = self.jac[k][1];
+                        let c61: T = self.jac[k][2];
+                        let c62: T = self.jac[k][3];
+                        let c63: T = self.jac[k][4];
+                        let c64: T = self.jac[k][5];
+                        let c70: T = self.obs_jac[k][0];
+                        let c71: T = self.obs_jac[k][1];
+                        let c79: T = self.drift[0] + self.defect[k][0] + c54 * c59;
+                        let c82: T = self.drift[1] + self.defect[k][1] + c54 * c60;
+                        let c83: T = c54 + self.defect[k][2];
+                        let c94: T = self.sens[0][0] + c19 * c59 + c55 * c61;
+                        let c98: T = self.sens[0][1] + c20 * c59 + c55 * c62;
+                        let c102: T = self.sens[0][2] + c21 * c59 + c56 * c61;
+                        let c106: T = self.sens[0][3] + c22 * c59 + c56 * c62;
+                        let c110: T = self.sens[0][4] + c23 * c59 + c57 * c61;
+                        let c114: T = self.sens[0][5] + c24 * c59 + c57 * c62;
+                        let c118: T = self.sens[1][0] + c19 * c60 + c55 * c63;
+                        let c122: T = self.sens[1][1] + c20 * c60 + c55 * c64;
+                        let c126: T = self.sens[1][2] + c21 * c60 + c56 * c63;
+                        let c130: T = self.sens[1][3] + c22 * c60 + c56 * c64;
+                        let c134: T = self.sens[1][4] + c23 * c60 + c57 * c63;
+                        let c138: T = self.sens[1][5] + c24 * c60 + c57 * c64;
+                        let c140: T = c20 + c55 * T::constant(0.1);
+                        let c142: T = c22 + c56 * T::constant(0.1);
+                        let c144: T = c24 + c57 * T::constant(0.1);
+                        let c171: T = c70 * c94 + c71 * c118;
+                        let c174: T = c70 * c98 + c71 * c122;
+                        let c177: T = c70 * c102 + c71 * c126;
+                        let c180: T = c70 * c106 + c71 * c130;
+                        let c183: T = c70 * c110 + c71 * c134;
+                        let c186: T = c70 * c114 + c71 * c138;
+                        let c198: T = self.obs[k][2] + c70 * c79 + c71 * c82 - c0 * c171
+                            - c1 * c174 - c2 * c177 - c3 * c180 - c4 * c183 - c5 * c186;
+                        let c210: T = self.obs[k][3] + c83 - c0 * c19 - c1 * c140
+                            - c2 * c21 - c3 * c142 - c4 * c23 - c5 * c144;
+                        let c211: T = self.obs[k][0] + c79 - reference.track[k][0];
+                        let c213: T = c94 * T::constant(20.0);
+                        let c218: T = c98 * T::constant(20.0);
+                        let c225: T = c102 * T::constant(20.0);
+                        let c234: T = c106 * T::constant(20.0);
+                        let c245: T = c110 * T::constant(20.0);
+                        let c258: T = c114 * T::constant(20.0);
+                        let c273: T = self.obs[k][1] + c82 - reference.track[k][1];
+                        let c274: T = c118 * T::constant(20.0);
+                        let c276: T = self.gsum[0] + c211 * c213 + c273 * c274;
+                        let c278: T = self.hsum[0][0] + c94 * c213 + c118 * c274;
+                        let c279: T = c122 * T::constant(20.0);
+                        let c281: T = self.gsum[1] + c211 * c218 + c273 * c279;
+                        let c283: T = self.hsum[1][0] + c94 * c218 + c118 * c279;
+                        let c285: T = self.hsum[1][1] + c98 * c218 + c122 * c279;
+                        let c286: T = c126 * T::constant(20.0);
+                        let c288: T = self.gsum[2] + c211 * c225 + c273 * c286;
+                        let c290: T = self.hsum[2][0] + c94 * c225 + c118 * c286;
+                        let c292: T = self.hsum[2][1] + c98 * c225 + c122 * c286;
+                        let c294: T = self.hsum[2][2] + c102 * c225 + c126 * c286;
+                        let c295: T = c130 * T::constant(20.0);
+                        let c297: T = self.gsum[3] + c211 * c234 + c273 * c295;
+                        let c299: T = self.hsum[3][0] + c94 * c234 + c118 * c295;
+                        let c301: T = self.hsum[3][1] + c98 * c234 + c122 * c295;
+                        let c303: T = self.hsum[3][2] + c102 * c234 + c126 * c295;
+                        let c305: T = self.hsum[3][3] + c106 * c234 + c130 * c295;
+                        let c306: T = c134 * T::constant(20.0);
+                        let c308: T = self.gsum[4] + c211 * c245 + c273 * c306;
+                        let c310: T = self.hsum[4][0] + c94 * c245 + c118 * c306;
+                        let c312: T = self.hsum[4][1] + c98 * c245 + c122 * c306;
+                        let c314: T = self.hsum[4][2] + c102 * c245 + c126 * c306;
+                        let c316: T = self.hsum[4][3] + c106 * c245 + c130 * c306;
+                        let c318: T = self.hsum[4][4] + c110 * c245 + c134 * c306;
+                        let c319: T = c138 * T::constant(20.0);
+                        let c321: T = self.gsum[5] + c211 * c258 + c273 * c319;
+                        let c323: T = self.hsum[5][0] + c94 * c258 + c118 * c319;
+                        let c325: T = self.hsum[5][1] + c98 * c258 + c122 * c319;
+                        let c327: T = self.hsum[5][2] + c102 * c258 + c126 * c319;
+                        let c329: T = self.hsum[5][3] + c106 * c258 + c130 * c319;
+                        let c331: T = self.hsum[5][4] + c110 * c258 + c134 * c319;
+                        let c333: T = self.hsum[5][5] + c114 * c258 + c138 * c319;
+                        self.sens[0][0] = c94;
+                        self.sens[0][1] = c98;
+                        self.sens[0][2] = c102;
+                        self.sens[0][3] = c106;
+                        self.sens[0][4] = c110;
+                        self.sens[0][5] = c114;
+                        self.sens[1][0] = c118;
+                        self.sens[1][1] = c122;
+                        self.sens[1][2] = c126;
+                        self.sens[1][3] = c130;
+                        self.sens[1][4] = c134;
+                        self.sens[1][5] = c138;
+                        self.sens[2][0] = c19;
+                        self.sens[2][1] = c140;
+                        self.sens[2][2] = c21;
+                        self.sens[2][3] = c142;
+                        self.sens[2][4] = c23;
+                        self.sens[2][5] = c144;
+                        self.drift[0] = c79;
+                        self.drift[1] = c82;
+                        self.drift[2] = c83;
+                        self.hsum[0][0] = c278;
+                        self.hsum[1][0] = c283;
+                        self.hsum[1][1] = c285;
+                        self.hsum[2][0] = c290;
+                        self.hsum[2][1] = c292;
+                        self.hsum[2][2] = c294;
+                        self.hsum[3][0] = c299;
+                        self.hsum[3][1] = c301;
+                        self.hsum[3][2] = c303;
+                        self.hsum[3][3] = c305;
+                        self.hsum[4][0] = c310;
+                        self.hsum[4][1] = c312;
+                        self.hsum[4][2] = c314;
+                        self.hsum[4][3] = c316;
+                        self.hsum[4][4] = c318;
+                        self.hsum[5][0] = c323;
+                        self.hsum[5][1] = c325;
+                        self.hsum[5][2] = c327;
+                        self.hsum[5][3] = c329;
+                        self.hsum[5][4] = c331;
+                        self.hsum[5][5] = c333;
+                        self.gsum[0] = c276;
+                        self.gsum[1] = c281;
+                        self.gsum[2] = c288;
+                        self.gsum[3] = c297;
+                        self.gsum[4] = c308;
+                        self.gsum[5] = c321;
+                        qp.a[k - 14][0] = c19;
+                        qp.a[k - 14][1] = c140;
+                        qp.a[k - 14][2] = c21;
+                        qp.a[k - 14][3] = c142;
+                        qp.a[k - 14][4] = c23;
+                        qp.a[k - 14][5] = c144;
+                        self.offset[k - 14] = c210;
+                        qp.a[k - 13][0] = c19;
+                        qp.a[k - 13][1] = c140;
+                        qp.a[k - 13][2] = c21;
+                        qp.a[k - 13][3] = c142;
+                        qp.a[k - 13][4] = c23;
+                        qp.a[k - 13][5] = c144;
+                        self.offset[k - 13] = c210;
+                        qp.a[k - 4][0] = c171;
+                        qp.a[k - 4][1] = c174;
+                        qp.a[k - 4][2] = c177;
+                        qp.a[k - 4][3] = c180;
+                        qp.a[k - 4][4] = c183;
+                        qp.a[k - 4][5] = c186;
+                        self.offset[k - 4] = c198;
+                    }
+                }
+            }
+            for a in 0..6usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..6usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(-1.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..1usize {
+                qp.lba[r] = T::constant(-0.5) - self.offset[r];
+            }
+            for r in 1usize..2usize {
+                qp.uba[r] = T::constant(0.5) - self.offset[r];
+            }
+            for r in 2usize..10usize {
+                qp.uba[r] = T::constant(1.5) - self.offset[r];
+            }
+            for r in 10usize..11usize {
+                qp.uba[r] = T::constant(0.04) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = ParkingUnicycleMultipleLooped::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ParkingUnicycleMultipleLooped::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[3usize]
+                            += -<T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(5.0) + T::constant(0.1) * v);
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[3usize]
+                            += <T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(5.0) + T::constant(0.1) * v);
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        dy[2usize]
+                            += <T as ::mpc_runtime::Real>::ONE
+                                * (T::constant(20.0) + T::constant(0.4) * v);
+                    }
+                }
+                let c: [[T; 3usize]; 4usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [self.obs_jac[k][0usize], self.obs_jac[k][1usize], T::constant(0.0)],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..4usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = ParkingUnicycleMultipleLooped::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = ParkingUnicycleMultipleLooped::observed(
+                    &x,
+                    &moves[k.min(2)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                if k >= 14 {
+                    let v = T::constant(-0.5) - obs[3usize];
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    let v = obs[3usize] - T::constant(0.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(5.0) * v + T::constant(0.05) * v * v;
+                    }
+                }
+                if k >= 3 && k <= 10 {
+                    let v = obs[2usize] - T::constant(1.5);
+                    if v > <T as ::mpc_runtime::Real>::ZERO {
+                        cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                    }
+                }
+                if k >= 14 {
+                    violation
+                        += ::mpc_runtime::Real::max(
+                            obs[2usize] - T::constant(0.04),
+                            <T as ::mpc_runtime::Real>::ZERO,
+                        );
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 3usize],
+            moves: &[[T; 2usize]; 3usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = k.min(2);
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = ParkingUnicycleMultipleLooped::step(
+                        &nodes[k],
+                        &moves[m],
+                        &p,
+                    );
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl ParkingUnicycleMultipleLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 5682usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3258usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1176usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ParkingUnicycleMultipleLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private::Solver::new(
+                    ParkingUnicycleMultipleLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ParkingUnicycleMultipleLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [ParkingUnicycleMultipleLoopedInput<T>; 3usize] {
+            self.solver.moves().map(ParkingUnicycleMultipleLoopedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [ParkingUnicycleMultipleLoopedInput<T>; 3usize] {
+            self.solver.start_moves().map(ParkingUnicycleMultipleLoopedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[ParkingUnicycleMultipleLoopedInput<T>; 3usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 16usize, 11usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> T {
+            <ParkingUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <ParkingUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <ParkingUnicycleMultipleLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private::Kernels<
+                T,
+                2usize,
+                3usize,
+                16usize,
+                11usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[ParkingUnicycleMultipleLoopedState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(ParkingUnicycleMultipleLoopedState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[ParkingUnicycleMultipleLoopedState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &ParkingUnicycleMultipleLoopedState<T>,
+            reference: &ParkingUnicycleMultipleLoopedReference<T>,
+            params: &ParkingUnicycleMultipleLoopedParams<T>,
+        ) -> Result<
+            ParkingUnicycleMultipleLoopedStep<T>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for ParkingUnicycleMultipleLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 16usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = ParkingUnicycleMultipleLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: ParkingUnicycleMultipleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: ParkingUnicycleMultipleLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = ParkingUnicycleMultipleLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = ParkingUnicycleMultipleLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| ParkingUnicycleMultipleLoopedState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            ParkingUnicycleMultipleLooped::reset(self)
         }
     }
 };

@@ -317,6 +317,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Rti {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -452,6 +453,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &PoweredCartState<T>,
             reference: &PoweredCartReference<T>,
             params: &PoweredCartParams<T>,
@@ -1899,6 +1901,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &PoweredCartSqpState<T>,
             reference: &PoweredCartSqpReference<T>,
             params: &PoweredCartSqpParams<T>,
@@ -3371,6 +3374,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &PoweredCartSoftState<T>,
             reference: &PoweredCartSoftReference<T>,
             params: &PoweredCartSoftParams<T>,

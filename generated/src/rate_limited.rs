@@ -509,6 +509,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &RateLimitedState<T>,
             reference: &RateLimitedReference<T>,
             params: &RateLimitedParams<T>,

@@ -480,6 +480,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &SoftCircleState<T>,
             reference: &SoftCircleReference<T>,
             params: &SoftCircleParams<T>,
@@ -1719,6 +1720,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &SoftCirclePerHorizonState<T>,
             reference: &SoftCirclePerHorizonReference<T>,
             params: &SoftCirclePerHorizonParams<T>,
@@ -2966,6 +2968,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &SoftCircleExactState<T>,
             reference: &SoftCircleExactReference<T>,
             params: &SoftCircleExactParams<T>,

@@ -426,6 +426,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Ltv {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -512,6 +513,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &UnicycleState<T>,
             reference: &UnicycleReference<T>,
             params: &UnicycleParams<T>,
@@ -2332,6 +2334,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Ltv {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2422,6 +2425,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 3usize],
+            _at_nodes: bool,
             state: &UnicycleLoopedState<T>,
             reference: &UnicycleLoopedReference<T>,
             params: &UnicycleLoopedParams<T>,
@@ -3794,6 +3798,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Ltv {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -3892,6 +3897,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &UnicycleBlockedState<T>,
             reference: &UnicycleBlockedReference<T>,
             params: &UnicycleBlockedParams<T>,
@@ -6041,6 +6047,7 @@ const _: () = {
             arrays: &[],
             mode: ::mpc_runtime::mpc::Mode::Ltv {
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -6142,6 +6149,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 2usize]; 4usize],
+            _at_nodes: bool,
             state: &UnicycleBlockedLoopedState<T>,
             reference: &UnicycleBlockedLoopedReference<T>,
             params: &UnicycleBlockedLoopedParams<T>,

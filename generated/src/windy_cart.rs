@@ -661,6 +661,7 @@ const _: () = {
         fn linearize(
             &mut self,
             moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
             state: &WindyCartState<T>,
             reference: &WindyCartReference<T>,
             params: &WindyCartParams<T>,

@@ -56,7 +56,13 @@
 //! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
 //! along the trajectory simulated from the current state with the previous moves shifted by
 //! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`), or as they
-//! were ([`WarmStart`]).
+//! were ([`WarmStart`]). With multiple shooting ([`Shooting::Multiple`], modes `ltv` and
+//! `rti`) the states `xbar_1 .. xbar_Np` it linearises at are the previous answer's
+//! predicted states, shifted as its moves are: the QP's prediction is then `x_k = xbar_k +
+//! o_k + S_k (U - ubar)` with the defects' drift `o_0 = 0`, `o_{k+1} = A_k o_k + d_k`, `d_k =
+//! F(xbar_k, ubar_{m(k)}) - xbar_{k+1}`, every output and penalty taken in its linearisation
+//! (or quadratic model) at `xbar`: the uncondensed QP with the defects in its dynamics rows,
+//! condensed.
 
 use crate::qp::QpStatus;
 
@@ -332,6 +338,24 @@ impl WarmStart {
     }
 }
 
+/// Where the states a one-QP solve linearises at come from.
+///
+/// Single shooting linearises along the trajectory the start moves simulate from the
+/// measured state: for an unstable plant that trajectory runs away over a long horizon, and
+/// the QP's model with it. Multiple shooting linearises at states of their own, the previous
+/// answer's predicted states shifted with its moves, where the defects `F(xbar_k, ubar_k) -
+/// xbar_{k+1}` need not vanish: the QP closes them (they enter its prediction as offsets),
+/// and its variables stay the moves and slacks. Its next states are the QP's own prediction
+/// `xbar + offsets + S (U - ubar)`, not a simulation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shooting {
+    /// The states simulated along the start moves (no defects).
+    Single,
+    /// The states kept from the previous answer (the first solve, and the first after a
+    /// reset or after the start moves are set, simulates).
+    Multiple,
+}
+
 /// The Hessian of an SQP's QPs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Hessian {
@@ -351,11 +375,15 @@ pub enum Mode {
     Ltv {
         /// Where the start moves come from.
         warm_start: WarmStart,
+        /// Where the linearisation's states come from.
+        shooting: Shooting,
     },
     /// One real-time iteration per call.
     Rti {
         /// Where the start moves come from.
         warm_start: WarmStart,
+        /// Where the linearisation's states come from.
+        shooting: Shooting,
     },
     /// Sequential quadratic programming.
     Sqp {
@@ -376,9 +404,18 @@ impl Mode {
     pub const fn warm_start(&self) -> WarmStart {
         match *self {
             Mode::Qp => WarmStart::Shift,
-            Mode::Ltv { warm_start } | Mode::Rti { warm_start } | Mode::Sqp { warm_start, .. } => {
-                warm_start
-            }
+            Mode::Ltv { warm_start, .. }
+            | Mode::Rti { warm_start, .. }
+            | Mode::Sqp { warm_start, .. } => warm_start,
+        }
+    }
+
+    /// Where the linearisation's states come from: single shooting but for `ltv` and `rti`
+    /// declared `shooting = multiple`.
+    pub const fn shooting(&self) -> Shooting {
+        match *self {
+            Mode::Ltv { shooting, .. } | Mode::Rti { shooting, .. } => shooting,
+            Mode::Qp | Mode::Sqp { .. } => Shooting::Single,
         }
     }
 
@@ -627,6 +664,13 @@ pub trait Controller<T> {
     ) -> Result<Outcome<T>, SolveError>;
     /// Sets the moves the next solve starts from (`MOVES` moves of `INPUTS` values, flat).
     fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), SolveError>;
+    /// Sets the states `x_1 .. x_Np` the next solve linearises at (`Np` states, flat), for
+    /// a controller of multiple shooting, after the moves. A controller of single shooting
+    /// keeps no states: `Err(Dimensions)` for any slice.
+    fn set_states_flat(&mut self, states: &[T]) -> Result<(), SolveError> {
+        let _ = states;
+        Err(SolveError::Dimensions)
+    }
     /// Forgets the previous solution.
     fn reset(&mut self);
 }

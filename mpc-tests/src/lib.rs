@@ -18,6 +18,7 @@ pub mod asr {
     /// The witness's data for the re-planner's solve of a period.
     pub fn replanner_data(r: &ReplannerSolve) -> StepData {
         StepData {
+            start_states: Vec::new(),
             state: r.state.to_array().to_vec(),
             track: r.reference.track.iter().map(|row| row.to_vec()).collect(),
             input_reference: r.reference.input.to_array().to_vec(),
@@ -42,6 +43,7 @@ pub mod asr {
     /// The witness's data for the tracker's solve of a period.
     pub fn tracker_data(t: &TrackerSolve) -> StepData {
         StepData {
+            start_states: Vec::new(),
             state: t.state.to_array().to_vec(),
             track: t.reference.track.iter().map(|row| row.to_vec()).collect(),
             input_reference: t.reference.input.to_array().to_vec(),

@@ -64,6 +64,7 @@ fn tracker_cases() -> impl Strategy<Value = Case> {
     )
         .prop_map(
             |(state, (speed, heading), (u_max, r_max), start_moves, current)| Case {
+                start_states: Vec::new(),
                 state,
                 track: (1..=20)
                     .map(|k| {
@@ -102,6 +103,7 @@ fn replanner_cases() -> impl Strategy<Value = Case> {
         in_box(vec![-0.05, -0.05], vec![0.05, 0.05]),
     )
         .prop_map(|(state, s_obs, obstacles, start_moves, current)| Case {
+            start_states: Vec::new(),
             state,
             track: (1..=15)
                 .map(|k| vec![U0 * T * k as f64, 0.0, 0.0])

@@ -26,12 +26,15 @@ pub(crate) struct Case {
     pub(crate) previous_input: Vec<f64>,
     pub(crate) params: Vec<f64>,
     pub(crate) start_moves: Vec<Vec<f64>>,
+    /// The states a controller of multiple shooting linearises at (empty: simulated).
+    pub(crate) start_states: Vec<Vec<f64>>,
     pub(crate) arrays: Vec<Vec<Vec<f64>>>,
 }
 
 impl Case {
     pub(crate) fn data(&self) -> StepData {
         StepData {
+            start_states: self.start_states.clone(),
             state: self.state.clone(),
             track: self.track.clone(),
             input_reference: self.input_reference.clone(),
@@ -168,7 +171,7 @@ pub(crate) fn agree<M: Model + Controller<f64>>(
 }
 
 /// The generated controller's decision vector (moves, then slacks) for `case`, its nominal
-/// moves set to the case's previous moves.
+/// moves set to the case's previous moves (and its states to the case's, if it has any).
 pub(crate) fn solve<C: Model + Controller<f64>>(
     c: &mut C,
     case: &Case,
@@ -183,6 +186,10 @@ pub(crate) fn solve_outcome<C: Model + Controller<f64>>(
 ) -> Result<(Vec<f64>, Outcome<f64>), SolveError> {
     let moves: Vec<f64> = case.start_moves.iter().flatten().copied().collect();
     c.set_moves_flat(&moves)?;
+    if !case.start_states.is_empty() {
+        let states: Vec<f64> = case.start_states.iter().flatten().copied().collect();
+        c.set_states_flat(&states)?;
+    }
     solve_warm(c, case)
 }
 
@@ -282,6 +289,7 @@ fn double_integrator_agrees_with_the_witness() {
         prop::collection::vec(-1.0..1.0f64, 4),
     )
         .prop_map(|(state, track, uref, moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![uref],
@@ -304,6 +312,7 @@ pub(crate) fn mass_spring_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(-1.0..1.0f64, 3),
     )
         .prop_map(|(state, track, params, uprev, moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],
@@ -331,6 +340,7 @@ pub(crate) fn unicycle_cases() -> impl Strategy<Value = Case> {
     )
         .prop_map(
             |(state, (speed, heading, offset), uprev, start_moves)| Case {
+                start_states: Vec::new(),
                 state,
                 track: (1..=15)
                     .map(|k| {
@@ -431,6 +441,7 @@ fn rate_limited_agrees_with_the_witness() {
         prop::collection::vec(in_box(vec![0.0, 0.0], vec![2.0, 2.0]), 4),
     )
         .prop_map(|(state, track, dq, uprev, start_moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0, 0.0],

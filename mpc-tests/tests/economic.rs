@@ -26,6 +26,7 @@ fn heating_cases() -> impl Strategy<Value = Case> {
         0.0..4.0f64,
     )
         .prop_map(|(state, target, price, uprev)| Case {
+            start_states: Vec::new(),
             state,
             track: vec![vec![target]; 24],
             input_reference: vec![0.0],

@@ -91,6 +91,7 @@ fn asr_cases() -> impl Strategy<Value = crate::controllers::Case> {
         prop::collection::vec(in_box(vec![-1.0; 4], vec![1.0; 4]), 2),
     )
         .prop_map(|(state, (speed, heading), u_max, start_moves)| Case {
+            start_states: Vec::new(),
             state,
             track: (1..=20)
                 .map(|k| {

@@ -145,6 +145,7 @@ pub(crate) fn cart_cases(
         -2.0..2.0f64,
     )
         .prop_map(move |(state, track, uprev)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],
@@ -202,6 +203,7 @@ pub(crate) fn fenced_unicycle_cases(reach: f64) -> impl Strategy<Value = Case> {
             let (x, y) = (r * phi.cos(), r * phi.sin());
             let heading = theta + turn;
             Case {
+                start_states: Vec::new(),
                 state: vec![x, y, theta],
                 track: (1..=15)
                     .map(|k| {

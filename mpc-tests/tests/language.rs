@@ -144,6 +144,7 @@ fn cartpole_cases(spread: f64) -> impl Strategy<Value = Case> {
         prop::collection::vec(-10.0..10.0f64, 20),
     )
         .prop_map(|(state, track, uprev, moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],
@@ -222,6 +223,7 @@ fn cartpole_with_an_lqr_terminal_cost_is_optimal_for_the_witness() {
         prop::collection::vec(-10.0..10.0f64, 5),
     )
         .prop_map(|(state, track, moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],

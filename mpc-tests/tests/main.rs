@@ -15,6 +15,7 @@ mod nonlinear;
 mod parse;
 mod qp;
 mod scenario_file;
+mod shooting;
 mod soft_options;
 mod staged;
 mod stages;

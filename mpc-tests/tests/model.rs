@@ -2,7 +2,7 @@
 //! random points, and its mistakes, each reported with a message of our own.
 
 use mpc_codegen::model::{
-    Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, Soft, Stages, WarmStart,
+    Bound, Discretization, Hessian, Limit, Mode, Model, Quantity, Shooting, Soft, Stages, WarmStart,
 };
 use mpc_codegen::parse::Spec;
 use proptest::prelude::*;
@@ -71,7 +71,8 @@ fn tracker_model_is_resolved() {
     assert_eq!(
         m.mode,
         Mode::Rti {
-            warm_start: WarmStart::Shift
+            warm_start: WarmStart::Shift,
+            shooting: Shooting::Single
         }
     );
     let sqp = model(&tracker().replace("solver rti", "solver sqp(max_iter = 10, tol = 1e-6)"));

@@ -252,6 +252,7 @@ fn obstacle_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![0.0, -1.5], vec![1.0, 1.5]), 3),
     )
         .prop_map(|(state, speed, obstacles, start_moves)| Case {
+            start_states: Vec::new(),
             state,
             track: (1..=15)
                 .map(|k| vec![speed * 0.1 * k as f64, 0.0])
@@ -317,6 +318,7 @@ pub(crate) fn soft_circle_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![-1.0, -1.0], vec![1.0, 1.0]), 3),
     )
         .prop_map(|(state, (cx, cy, r), start_moves)| Case {
+            start_states: Vec::new(),
             state,
             track: (1..=12).map(|k| vec![0.15 * k as f64, 0.0]).collect(),
             input_reference: vec![0.0, 0.0],
@@ -363,6 +365,7 @@ fn bicycle_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(in_box(vec![-2.0, -0.5], vec![2.0, 0.5]), 3),
     )
         .prop_map(|(state, (speed, curve), start_moves)| Case {
+            start_states: Vec::new(),
             state,
             track: (1..=15)
                 .map(|k| {
@@ -727,6 +730,7 @@ fn cstr_closed_loop() {
     const STEPS: usize = 16;
     for k in 0..STEPS {
         let case = Case {
+            start_states: Vec::new(),
             state: x.to_vec(),
             track: vec![vec![0.6]; Cstr::HORIZON],
             input_reference: vec![0.0; 2],

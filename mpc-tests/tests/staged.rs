@@ -43,6 +43,7 @@ fn windy_cart_cases() -> impl Strategy<Value = Case> {
         prop::collection::vec(-2.0..2.0f64, 5),
     )
         .prop_map(|(state, track, uprev, wind, moves)| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],
@@ -78,6 +79,7 @@ fn drifting_unicycle_cases() -> impl Strategy<Value = Case> {
                     params.extend([cx[k], cy[k], 1.0 + gain[k]]);
                 }
                 Case {
+                    start_states: Vec::new(),
                     state,
                     track: (1..=15)
                         .map(|k| {

@@ -153,15 +153,23 @@ fn parking_features() -> [(&'static str, Binds); 2] {
     ]
 }
 
-fn parking_unicycle_agrees(
+/// The parking unicycle's cases: from up to 3 m out (from far out the QP, linearised along
+/// the start moves, cannot reach the disc's linearisation within the horizon).
+pub(crate) fn parking_cases() -> impl Strategy<Value = Case> {
+    fenced_unicycle_cases(3.0)
+}
+
+/// `cases` of `strategy` through `controller` and the witness ([`verdicts_agree`]): both
+/// verdicts, the terminal disc active in a quarter of the feasible ones, each of the soft
+/// bounds exceeded in a twentieth.
+pub(crate) fn parking_unicycle_agrees(
     controller: &mut (impl Model + mpc_runtime::mpc::Controller<f64>),
+    strategy: impl Strategy<Value = Case>,
     cases: u32,
 ) {
     let owned = parking_features();
     let features: Vec<Feature> = owned.iter().map(|(w, f)| (*w, &**f as _)).collect();
-    // From up to 3 m out: from far out the QP, linearised along the start moves, cannot
-    // reach the disc's linearisation within the horizon.
-    let t = verdicts_agree(cases, fenced_unicycle_cases(3.0), controller, &features);
+    let t = verdicts_agree(cases, strategy, controller, &features);
     assert_infeasible_share(&t);
     assert_binds(&t, &features, 20);
     let feasible = t.cases - t.infeasible;
@@ -174,11 +182,12 @@ fn parking_unicycle_agrees(
 
 #[test]
 fn parking_unicycle_agrees_with_the_witness() {
-    parking_unicycle_agrees(&mut *Box::new(ParkingUnicycle::new()), 200);
+    parking_unicycle_agrees(&mut *Box::new(ParkingUnicycle::new()), parking_cases(), 200);
 }
 
 #[test]
 fn parking_unicycle_looped_agrees_with_the_witness() {
     const { assert!(ParkingUnicycle::<f64>::UNROLLED && !ParkingUnicycleLooped::<f64>::UNROLLED) };
-    parking_unicycle_agrees(&mut *Box::new(ParkingUnicycleLooped::new()), 100);
+    let c = &mut *Box::new(ParkingUnicycleLooped::new());
+    parking_unicycle_agrees(c, parking_cases(), 100);
 }

@@ -42,6 +42,7 @@ fn powered_cart_cases(reach: f64, start: f64) -> impl Strategy<Value = Case> {
         (0.0..=start, prop::collection::vec(-1.0..1.0f64, 5)),
     )
         .prop_map(|(state, track, uprev, (s, unit))| Case {
+            start_states: Vec::new(),
             state,
             track,
             input_reference: vec![0.0],

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use mpc_generated::inverted_pendulum::*;
 use mpc_runtime::mpc::{Controller, Model, Status};
-use mpc_runtime::reference::mpc::{discrete_step, kkt_residual};
+use mpc_runtime::reference::mpc::{discrete_step, kkt_residual, solve as witness};
 
 use crate::controllers::{Case, solve_warm};
 
@@ -24,6 +24,8 @@ struct LoopReport {
     name: &'static str,
     /// The largest `|x_i|` over the last [`LAST`] steps.
     last_max: f64,
+    /// The time (s) from which every state stays within [`SETTLED`] to the end, if any.
+    settling_time: Option<f64>,
     final_state: Vec<f64>,
     /// How the steps ended (`Err` counted by its kind).
     statuses: BTreeMap<String, usize>,
@@ -31,6 +33,9 @@ struct LoopReport {
     iterations: Vec<usize>,
     /// The witness's KKT residual at the worst step that said `Converged`.
     worst_converged_kkt: f64,
+    /// With the linearisation points given, the largest gap to the witness's QP answer
+    /// (relative to `max(1, |z|)`) over the steps that answered.
+    worst_witness_gap: f64,
 }
 
 impl LoopReport {
@@ -43,28 +48,48 @@ impl LoopReport {
     }
 }
 
+/// A controller's linearisation point for its next solve: its start moves and the states it
+/// keeps (multiple shooting).
+type Kept<C> = dyn Fn(&C) -> (Vec<Vec<f64>>, Vec<Vec<f64>>);
+
 /// [`STEPS`] steps of `c` from the start, each step's first move applied to the
 /// controller's own model; a failed step applies no force.
 fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
+    closed_loop_checked(c, None)
+}
+
+/// [`closed_loop`], each answer compared with the witness's QP at the linearisation point
+/// `kept` gives.
+fn closed_loop_checked<C: Model + Controller<f64>>(
+    c: &mut C,
+    kept: Option<&Kept<C>>,
+) -> LoopReport {
     let d = C::DESCRIPTION;
     let mut x = vec![0.0, 0.0, 0.3, 0.0];
     let mut previous = vec![0.0];
     let mut report = LoopReport {
         name: d.name,
         last_max: 0.0,
+        settling_time: None,
         final_state: Vec::new(),
         statuses: BTreeMap::new(),
         iterations: Vec::new(),
         worst_converged_kkt: 0.0,
+        worst_witness_gap: 0.0,
     };
     for k in 0..STEPS {
+        let (start_moves, start_states) = match kept {
+            Some(kept) => kept(c),
+            None => (vec![vec![0.0]; d.control], Vec::new()),
+        };
         let case = Case {
+            start_states,
             state: x.clone(),
             track: vec![vec![0.0; d.reference.len()]; d.prediction],
             input_reference: vec![0.0],
             previous_input: previous.clone(),
             params: vec![],
-            start_moves: vec![vec![0.0]; d.control],
+            start_moves,
             arrays: vec![],
         };
         let u = match solve_warm(c, &case) {
@@ -74,6 +99,15 @@ fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
                     .entry(format!("{:?}", outcome.status))
                     .or_default() += 1;
                 report.iterations.push(outcome.iterations);
+                if kept.is_some() {
+                    let w = witness::<C>(&case.data());
+                    let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                    let gap = z
+                        .iter()
+                        .zip(&w.z)
+                        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                    report.worst_witness_gap = report.worst_witness_gap.max(gap / scale);
+                }
                 if outcome.status == Status::Converged {
                     let moves: Vec<Vec<f64>> = (0..d.control).map(|j| vec![z[j]]).collect();
                     let kkt = kkt_residual::<C>(&case.data(), &moves);
@@ -88,6 +122,12 @@ fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
         };
         x = discrete_step::<C>(&x, &[u], &[]);
         previous = vec![u];
+        let within = x.iter().all(|v| v.abs() <= SETTLED);
+        report.settling_time = match (within, report.settling_time) {
+            (true, None) => Some((k + 1) as f64 * 0.05),
+            (true, kept) => kept,
+            (false, _) => None,
+        };
         if k >= STEPS - LAST {
             report.last_max = x.iter().fold(report.last_max, |m, v| m.max(v.abs()));
         }
@@ -96,15 +136,19 @@ fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
     let mut its = report.iterations.clone();
     its.sort_unstable();
     eprintln!(
-        "{}: settles {} (last 2 s within {:.1e}), final state {:.3?}, statuses {:?}, iterations median {} max {}, worst witness KKT where Converged {:.1e}",
+        "{}: settles {} (last 2 s within {:.1e}, within {SETTLED:.0e} from {}), final state {:.3?}, statuses {:?}, iterations median {} max {}, worst witness KKT where Converged {:.1e}, worst gap to the witness's QP {:.1e}",
         report.name,
         if report.settled() { "yes" } else { "no" },
         report.last_max,
+        report
+            .settling_time
+            .map_or("never".to_string(), |t| format!("{t:.2} s")),
         report.final_state,
         report.statuses,
         its.get(its.len() / 2).copied().unwrap_or(0),
         its.last().copied().unwrap_or(0),
-        report.worst_converged_kkt
+        report.worst_converged_kkt,
+        report.worst_witness_gap
     );
     report
 }
@@ -165,5 +209,60 @@ fn sqp_at_long_blocked_horizons_says_what_it_solved() {
         closed_loop(&mut *Box::new(InvertedPendulumSqp100::new())),
     ] {
         assert_converged_is_optimal(&r);
+    }
+}
+
+/// The start moves and kept states of a cart-pole of multiple shooting, as the witness
+/// takes them.
+macro_rules! kept {
+    ($c:ty) => {
+        &|c: &$c| {
+            let moves = c.start_moves().iter().map(|m| vec![m.f]).collect();
+            let states = c.start_states().map_or(Vec::new(), |s| {
+                s.iter().map(|x| x.to_array().to_vec()).collect()
+            });
+            (moves, states)
+        }
+    };
+}
+
+/// Multiple shooting, the real-time iteration at 30, 50 and 100 stages with 5 moves: every
+/// answer is the witness's QP at the same states and moves, and says it made one iteration
+/// (what the loops do is printed: at 30 stages it comes close to settling; at 50 and 100 the
+/// QP's prediction of the held last move, kept as the next states, runs away and the solves
+/// fail).
+#[test]
+fn multiple_shooting_real_time_iterations_say_so() {
+    for r in [
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumMultiple::new()),
+            Some(kept!(InvertedPendulumMultiple)),
+        ),
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumMultiple50::new()),
+            Some(kept!(InvertedPendulumMultiple50)),
+        ),
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumMultiple100::new()),
+            Some(kept!(InvertedPendulumMultiple100)),
+        ),
+    ] {
+        let errors: usize = (r.statuses.iter())
+            .filter(|(s, _)| s.starts_with("Err"))
+            .map(|(_, n)| n)
+            .sum();
+        assert_eq!(
+            r.count("OneIteration") + errors,
+            STEPS,
+            "{}: {:?}",
+            r.name,
+            r.statuses
+        );
+        assert!(
+            r.worst_witness_gap <= 1e-6,
+            "{}: gap {:e}",
+            r.name,
+            r.worst_witness_gap
+        );
     }
 }

@@ -63,6 +63,7 @@ fn cases(
     )
         .prop_map(
             move |(state, goal, start_moves, previous_input, params)| Case {
+                start_states: Vec::new(),
                 state,
                 track: vec![goal; prediction],
                 input_reference: input_reference.clone(),

@@ -60,10 +60,14 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
 
     /// Simulates and linearises the model along `moves` from `state`, keeping what the
     /// condensing needs; returns the objective of `moves`. `Err(ModelNonFinite)` when a
-    /// value along the way is not finite.
+    /// value along the way is not finite. With multiple shooting, `at_nodes` and nodes
+    /// kept ([`Kernels::nodes`]), stage `k` linearises at `(x_k, moves)` with `x_k` the
+    /// kept node instead of the simulated state, and keeps the defects; the objective is
+    /// then that of the nodes. Single shooting ignores `at_nodes`.
     fn linearize(
         &mut self,
         moves: &[[T; NU]; NC],
+        at_nodes: bool,
         state: &Self::State,
         reference: &Self::Reference,
         params: &Self::Params,
@@ -128,6 +132,36 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
 
     /// The states of the last linearisation.
     fn states(&self) -> Self::States;
+
+    /// The largest defect of the last linearisation (zero in single shooting).
+    fn max_defect(&self) -> T {
+        T::ZERO
+    }
+
+    /// Multiple shooting: keeps the states the next solve linearises at, from the last
+    /// linearisation (at `ubar`) and the answer's `moves`, taken as `warm_start` takes the
+    /// moves. Single shooting keeps none.
+    fn keep_nodes(
+        &mut self,
+        ubar: &[[T; NU]; NC],
+        moves: &[[T; NU]; NC],
+        warm_start: crate::mpc::WarmStart,
+        params: &Self::Params,
+    ) {
+        let _ = (ubar, moves, warm_start, params);
+    }
+
+    /// Multiple shooting: the states kept for the next linearisation (`None` when it will
+    /// simulate them, and always in single shooting).
+    fn nodes(&self) -> Option<Self::States> {
+        None
+    }
+
+    /// Multiple shooting: sets the states kept for the next linearisation (`None` to
+    /// simulate). Single shooting keeps none.
+    fn set_nodes(&mut self, nodes: Option<Self::States>) {
+        let _ = nodes;
+    }
 }
 
 /// A dense QP solver as the driver uses it: solve from the previous working set (with a

@@ -100,15 +100,32 @@ where
         &self.start
     }
 
-    /// Sets exactly the moves the next solve starts from.
+    /// Sets exactly the moves the next solve starts from; with multiple shooting, its
+    /// states become their simulation.
     pub fn set_start(&mut self, moves: [[T; NU]; NC]) {
         self.start = moves;
+        self.kernels.set_nodes(None);
     }
 
-    /// Forgets the previous solution: the next solve starts cold, from zero moves.
+    /// Multiple shooting: the states the next solve linearises at (`None` when it
+    /// simulates them, and always in single shooting).
+    pub fn start_states(&self) -> Option<K::States> {
+        self.kernels.nodes()
+    }
+
+    /// Multiple shooting: sets the states the next solve linearises at (`x_1 .. x_Np`), to
+    /// be called after the moves are set; `None` simulates them. Single shooting keeps no
+    /// states and ignores them.
+    pub fn set_start_states(&mut self, states: Option<K::States>) {
+        self.kernels.set_nodes(states);
+    }
+
+    /// Forgets the previous solution: the next solve starts cold, from zero moves (and their
+    /// simulation).
     pub fn reset(&mut self) {
         self.moves = [[T::ZERO; NU]; NC];
         self.start = [[T::ZERO; NU]; NC];
+        self.kernels.set_nodes(None);
         self.backend.forget();
     }
 
@@ -124,7 +141,7 @@ where
     ) -> Result<&QpProblem<T, N, M>, SolveError> {
         K::check(state, reference, params)?;
         self.ubar = *moves;
-        self.linearize_at(state, reference, params)?;
+        self.linearize_at(true, state, reference, params)?;
         Ok(&self.qp)
     }
 
@@ -134,13 +151,14 @@ where
     /// gives steps the line search cuts to little progress.
     fn linearize_at(
         &mut self,
+        at_nodes: bool,
         state: &K::State,
         reference: &K::Reference,
         params: &K::Params,
     ) -> Result<T, SolveError> {
         let cost = self
             .kernels
-            .linearize(&self.ubar, state, reference, params)?;
+            .linearize(&self.ubar, at_nodes, state, reference, params)?;
         self.kernels.condense(&mut self.qp, &self.ubar, reference);
         if K::EXACT_HESSIAN && crate::psd::indefinite_block::<T, N, NUC>(&self.qp.h) {
             self.kernels.gauss_newton();
@@ -285,8 +303,9 @@ where
     }
 
     /// The scaled KKT residual of the last answer's moves with the last QP's multipliers,
-    /// at the cost of one linearisation and condensing (`GENERATED_OPERATIONS`). Changes
-    /// the linearisation, not the moves or the warm start.
+    /// at the cost of one linearisation and condensing (`GENERATED_OPERATIONS`): at the
+    /// moves and the states they simulate, so with multiple shooting at a point without
+    /// defects. Changes the linearisation, not the moves or the warm start.
     pub fn answer_residual(
         &mut self,
         state: &K::State,
@@ -295,7 +314,7 @@ where
     ) -> Result<T, SolveError> {
         K::check(state, reference, params)?;
         self.ubar = self.moves;
-        self.linearize_at(state, reference, params)?;
+        self.linearize_at(false, state, reference, params)?;
         Ok(self.kkt_residual(&self.nominal_point(), reference))
     }
 
@@ -310,7 +329,7 @@ where
         K::check(state, reference, params)?;
         self.ubar = self.start;
         let set = self.backend.working_set();
-        match self.linearize_at(state, reference, params) {
+        match self.linearize_at(true, state, reference, params) {
             Ok(objective) => {
                 let violation = self.hard_violation();
                 Ok((

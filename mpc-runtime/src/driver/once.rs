@@ -17,8 +17,10 @@ where
 {
     /// Solves one step with one QP: linearised along the moves the solve starts from, its
     /// answer taken whole (one real-time iteration, status `OneIteration`); the KKT residual
-    /// is that of the linearisation point. The next start is the answer as `warm_start`
-    /// takes it. An unusable argument or outcome is an `Err` and leaves the solver as it was.
+    /// is that of the linearisation point (with multiple shooting, at least its largest
+    /// defect). The next start is the answer as `warm_start` takes it, and with multiple
+    /// shooting so are the next states. An unusable argument or outcome is an `Err` and
+    /// leaves the solver as it was.
     pub fn solve_once<const NSL: usize>(
         &mut self,
         warm_start: WarmStart,
@@ -73,17 +75,22 @@ where
         self.z = solution.z;
         self.y_bounds = solution.y_bounds;
         self.y_rows = solution.y_rows;
-        run.kkt = self.kkt_residual(&self.nominal_point(), reference);
+        run.kkt = self
+            .kkt_residual(&self.nominal_point(), reference)
+            .max(self.kernels.max_defect());
+        let linearised = self.ubar;
         for (c, u) in self.ubar.as_flattened_mut().iter_mut().enumerate() {
             *u = self.z[c];
         }
-        Ok(self.answer(
+        let answer = self.answer(
             run,
             AnswerAt::QpSolution,
             warm_start,
             state,
             reference,
             params,
-        ))
+        );
+        (self.kernels).keep_nodes(&linearised, &self.moves, warm_start, params);
+        Ok(answer)
     }
 }

@@ -261,7 +261,7 @@ where
         let mut alpha = T::ONE;
         let mut trial = target;
         self.ubar = trial;
-        let full = self.linearize_at(state, reference, params);
+        let full = self.linearize_at(false, state, reference, params);
         run.operations += K::LINEARIZATION_OPERATIONS;
         let mut linearised = full.is_ok();
         let (mut objective, mut violation) = match full {
@@ -289,7 +289,7 @@ where
         (run.objective, run.violation) = (objective, violation);
         if !linearised {
             run.operations += K::LINEARIZATION_OPERATIONS;
-            self.linearize_at(state, reference, params)
+            self.linearize_at(false, state, reference, params)
                 .map_err(|_| SolveError::ModelNonFinite)?;
         }
         Ok(())

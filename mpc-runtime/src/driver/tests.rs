@@ -68,7 +68,14 @@ impl<const EXACT: bool> Kernels<f64, 1, 2, 2, 0> for Valley<EXACT> {
         }
     }
 
-    fn linearize(&mut self, moves: &Moves, _: &f64, a: &f64, _: &()) -> Result<f64, SolveError> {
+    fn linearize(
+        &mut self,
+        moves: &Moves,
+        _: bool,
+        _: &f64,
+        a: &f64,
+        _: &(),
+    ) -> Result<f64, SolveError> {
         self.at = flat(moves);
         self.gauss_newton = false;
         if self.at[0] >= self.finite_below {

@@ -37,6 +37,9 @@ pub struct StepData {
     /// The moves the solve starts from: the one-iteration modes' linearisation point and the
     /// SQP's first iterate (a controller's `start_moves`, or what its `set_moves` set).
     pub start_moves: Vec<Vec<f64>>,
+    /// The states `x_1 .. x_Np` a solve of multiple shooting linearises at (a controller's
+    /// `start_states`); empty for the states the start moves simulate (single shooting).
+    pub start_states: Vec<Vec<f64>>,
     /// The run-time arrays' entries in use: per array, per entry, its fields.
     pub arrays: Vec<Vec<Vec<f64>>>,
 }
@@ -316,12 +319,18 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     // Stage k's parameters, which x_{k+1} and what is taken there see.
     let at: Vec<Vec<f64>> = (0..np).map(|k| at_stage(&d, p, k)).collect();
     let stage_input = |k: usize| &moves[d.move_of(k)];
+    // The linearisation points: simulated, or the given states (multiple shooting), where
+    // the model's step from the one before need not land.
     let mut xbar = vec![data.state.clone()];
-    let mut jac = Vec::with_capacity(np);
+    let (mut jac, mut stepped) = (Vec::with_capacity(np), Vec::with_capacity(np));
     for k in 0..np {
         let (next, a, b) = linearize::<M>(&xbar[k], stage_input(k), &at[k]);
         jac.push((a, b));
-        xbar.push(next);
+        xbar.push(match data.start_states.get(k) {
+            Some(node) => node.clone(),
+            None => next.clone(),
+        });
+        stepped.push(next);
     }
     // Variables.
     let nslack = d.slacks();
@@ -405,7 +414,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         let ubar = stage_input(k);
         for i in 0..ns {
             let mut entries = vec![(xi(k + 1, i), 1.0)];
-            let mut rhs = xbar[k + 1][i];
+            let mut rhs = stepped[k][i];
             for l in 0..ns {
                 if k == 0 {
                     // A x_0 - A xbar_0 vanishes: x_0 is the measured state.

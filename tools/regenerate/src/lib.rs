@@ -139,6 +139,41 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "horizon { prediction = 100, control = 5 } solver sqp(max_iter = 50, tol = 1e-8);",
     ),
     (
+        "inverted_pendulum",
+        "InvertedPendulumMultiple",
+        "solver rti(shooting = multiple);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumMultiple50",
+        "horizon { prediction = 50, control = 5 } solver rti(shooting = multiple);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumMultiple100",
+        "horizon { prediction = 100, control = 5 } solver rti(shooting = multiple);",
+    ),
+    (
+        "parking_unicycle",
+        "ParkingUnicycleMultiple",
+        "solver rti(shooting = multiple);",
+    ),
+    (
+        "parking_unicycle",
+        "ParkingUnicycleMultipleLooped",
+        "solver rti(shooting = multiple); unroll never;",
+    ),
+    (
+        "economic_unicycle",
+        "EconomicUnicycleMultiple",
+        "solver ltv(shooting = multiple);",
+    ),
+    (
+        "economic_unicycle",
+        "EconomicUnicycleMultipleLooped",
+        "solver ltv(shooting = multiple); unroll never;",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

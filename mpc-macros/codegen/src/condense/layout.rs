@@ -139,6 +139,8 @@ pub struct Layout {
     /// The exact Hessian (`sqp(hessian = exact)`): the stages carry second-order
     /// sensitivities and the model's curvature.
     pub exact_hessian: bool,
+    /// Multiple shooting (`shooting = multiple`): the stages carry the defects' drift.
+    pub multiple_shooting: bool,
 }
 
 impl Layout {
@@ -267,6 +269,7 @@ impl Layout {
             rate,
             input_bounds,
             exact_hessian: model.mode.exact_hessian(),
+            multiple_shooting: model.mode.shooting() == mpc_runtime::mpc::Shooting::Multiple,
         }
     }
 

@@ -53,6 +53,10 @@ pub enum Source {
     PenH(Stage, usize, usize),
     /// Penalty `j`'s gradient entry at a stage.
     PenG(Stage, usize, usize),
+    /// A stage's defect, by state (multiple shooting).
+    Defect(Stage, usize),
+    /// The running drift of the defects, by state (multiple shooting).
+    Drift(usize),
 }
 
 /// A row of a bound on a state or output: its side's first row plus the stage's place among
@@ -88,6 +92,8 @@ pub enum Place {
     Sensitivity(usize, usize),
     /// The loop's second-order sensitivities.
     Curvature(usize, usize),
+    /// The loop's running drift of the defects.
+    Drift(usize),
 }
 
 /// A graph output and where it is stored.
@@ -290,6 +296,12 @@ impl<'a> Builder<'a> {
             .map(|e| self.entry(e, |i| Source::ObsJac(stage, noj + i)))
             .collect();
         let penalties = self.stage_penalties(f, stage);
+        let defect = (0..l.ns)
+            .map(|i| match l.multiple_shooting {
+                true => self.input(Source::Defect(stage, i)),
+                false => self.c.graph.constant(0.0),
+            })
+            .collect();
         StageInputs {
             dynamics,
             observed,
@@ -300,6 +312,7 @@ impl<'a> Builder<'a> {
             penalties,
             dynamics_hess,
             observed_hess,
+            defect,
         }
     }
 
@@ -481,12 +494,19 @@ fn loop_body(layout: &Layout, f: &ModelFunctions, qp_mode: bool, terminal: bool)
         .filter(|_| layout.exact_hessian)
         .map(|x| g.input(Source::Curv(x / pairs, x % pairs)))
         .collect();
+    let drift = (0..ns)
+        .map(|i| match layout.multiple_shooting {
+            true => g.input(Source::Drift(i)),
+            false => zero,
+        })
+        .collect();
     let applies = (0..layout.nc)
         .map(|j| g.input(Source::Applies(j)))
         .collect();
     let input = g.stage_inputs(f, Stage::Loop, applies, terminal);
     let run = Running {
         sens,
+        drift,
         h,
         g: grad,
         curv,
@@ -497,6 +517,17 @@ fn loop_body(layout: &Layout, f: &ModelFunctions, qp_mode: bool, terminal: bool)
         stores.push(Store {
             id: *id,
             place: Place::Sensitivity(x / nuc, x % nuc),
+        });
+    }
+    for (i, id) in next
+        .drift
+        .iter()
+        .enumerate()
+        .filter(|_| layout.multiple_shooting)
+    {
+        stores.push(Store {
+            id: *id,
+            place: Place::Drift(i),
         });
     }
     for (x, id) in next.curv.iter().enumerate() {

@@ -29,6 +29,8 @@ pub struct StageInputs {
     pub dynamics_hess: Vec<Id>,
     /// With the exact Hessian: [`Jacobians::observed_hess`](super::Jacobians::observed_hess) at `xbar_{k+1}`.
     pub observed_hess: Vec<Id>,
+    /// The defect `F(xbar_k, ubar_k) - xbar_{k+1}` (zeros in single shooting).
+    pub defect: Vec<Id>,
 }
 
 /// The running state of the condensing: sensitivities and sums.
@@ -44,6 +46,9 @@ pub struct Running {
     /// With the exact Hessian, the second-order sensitivities `T_k`: per state, its Hessian
     /// in the moves (packed lower triangle, `ns x move_pairs`, state by state).
     pub curv: Vec<Id>,
+    /// The defects' drift `o_k`, by state: what the gaps of multiple shooting add to the
+    /// prediction, `o_0 = 0`, `o_{k+1} = A_k o_k + d_k` (zeros in single shooting).
+    pub drift: Vec<Id>,
 }
 
 /// A soft row at one stage: `coeffs . U` against `limit - offset`.
@@ -127,6 +132,7 @@ impl<'a> Condenser<'a> {
         }
         Running {
             sens: vec![zero; l.ns * l.nuc],
+            drift: vec![zero; l.ns],
             h,
             g: grad,
             curv: vec![
@@ -143,12 +149,62 @@ impl<'a> Condenser<'a> {
     /// Stage `k`'s share: `S_{k+1}`, the tracking terms at `x_{k+1}` added to the sums, and
     /// the rows of the bounds on states and outputs at `x_{k+1}` (one per side, soft then
     /// hard).
+    ///
+    /// With multiple shooting the prediction is `x_k = xbar_k + o_k + S_k (U - ubar)`: every
+    /// observed quantity's nominal value becomes `ybar + C o` and a penalty's gradient `q + P
+    /// o` (its quadratic model at `xbar`), so the terms below read the drifted values.
     pub fn stage(&mut self, input: &StageInputs, run: &Running) -> (Running, Vec<SoftRow>) {
         let l = self.layout;
         let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
         let g = &mut self.graph;
         let a = |i: usize, j: usize| input.dynamics[i * ns + j];
         let b = |i: usize, j: usize| input.dynamics[ns * ns + i * nu + j];
+        // o_{k+1} = A o_k + d_k.
+        let drift: Vec<Id> = (0..ns)
+            .map(|i| {
+                let mut acc = input.defect[i];
+                for m in 0..ns {
+                    let t = g.mul(a(i, m), run.drift[m]);
+                    acc = g.add(acc, t);
+                }
+                acc
+            })
+            .collect();
+        let no = l.observed.len();
+        let observed: Vec<Id> = (0..no)
+            .map(|o| {
+                let mut acc = input.observed[o];
+                for i in 0..ns {
+                    let t = g.mul(input.observed_dz[o * ns + i], drift[i]);
+                    acc = g.add(acc, t);
+                }
+                acc
+            })
+            .collect();
+        let penalty_gradients: Vec<Vec<Id>> = input
+            .penalties
+            .iter()
+            .map(|(args, hess, q)| {
+                let p = |i: usize, j: usize| hess[lower_index(i.max(j), i.min(j))];
+                (0..args.len())
+                    .map(|i| {
+                        let mut acc = q[i];
+                        for (j, v) in args.iter().enumerate().filter(|(_, v)| **v < ns) {
+                            let t = g.mul(p(i, j), drift[*v]);
+                            acc = g.add(acc, t);
+                        }
+                        acc
+                    })
+                    .collect()
+            })
+            .collect();
+        let input = &StageInputs {
+            observed,
+            penalties: (input.penalties.iter().zip(penalty_gradients))
+                .map(|((args, hess, _), q)| (args.clone(), hess.clone(), q))
+                .collect(),
+            ..input.clone()
+        };
         // S_{k+1} = A S_k + B E_m.
         let mut sens = Vec::with_capacity(ns * nuc);
         for i in 0..ns {
@@ -164,7 +220,6 @@ impl<'a> Condenser<'a> {
             }
         }
         // G = C S_{k+1} + D E_m and offset = ybar - G ubar, per observed quantity.
-        let no = l.observed.len();
         let mut coeffs = Vec::with_capacity(no);
         let mut offsets = Vec::with_capacity(no);
         for o in 0..no {
@@ -279,6 +334,7 @@ impl<'a> Condenser<'a> {
         (
             Running {
                 sens,
+                drift,
                 h,
                 g: grad,
                 curv,

@@ -71,6 +71,9 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
     let reset_curv = layout
         .exact_hessian
         .then(|| quote!(self.curv = [[#zero; #pairs]; #ns];));
+    let reset_drift = layout
+        .multiple_shooting
+        .then(|| quote!(self.drift = [#zero; #ns];));
     CondensingCode {
         unrolled: false,
         sums_hessian: l.sums_hessian,
@@ -80,6 +83,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
             #start_init
             self.sens = [[#zero; #nuc]; #ns];
             #reset_curv
+            #reset_drift
             for k in 0..#last_k #stage
             {
                 let k: usize = #last_k;
@@ -161,6 +165,10 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
         Place::Curvature(i, e) => {
             let (i, e) = (index(i), index(e));
             quote!(self.curv[#i][#e] = #v;)
+        }
+        Place::Drift(i) => {
+            let i = index(i);
+            quote!(self.drift[#i] = #v;)
         }
     }
 }
@@ -253,6 +261,14 @@ fn source(layout: &Layout, s: Source) -> TokenStream {
         Source::PenG(s, j, i) => {
             let (f, i) = (format_ident!("pen{}_g", j), index(i));
             quote!(self.#f[#s][#i])
+        }
+        Source::Defect(s, i) => {
+            let i = index(i);
+            quote!(self.defect[#s][#i])
+        }
+        Source::Drift(i) => {
+            let i = index(i);
+            quote!(self.drift[#i])
         }
     }
 }

@@ -36,6 +36,31 @@ pub(super) fn controller_methods(
     };
     let docs = Docs::new(model, layout, unroll);
     let (solve_doc, start_doc, set_moves_doc) = (&docs.solve, &docs.start, &docs.set_moves);
+    let np = x.np;
+    let shooting = layout.multiple_shooting.then(|| {
+        quote! {
+            /// The states the next solve linearises at (multiple shooting): the last answer's
+            /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+            /// set; `None` when it will simulate them (before the first solve, after
+            /// [`Self::reset`] or [`Self::set_moves`]).
+            pub fn start_states(&self) -> Option<[#state<T>; #np]> {
+                self.solver.start_states().map(|s| s.map(#state::from_array))
+            }
+
+            /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+            /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+            /// with the start moves are the QP's to close. A non-finite state is
+            /// `Err(NonFinite(State))` and sets nothing.
+            pub fn set_start_states(&mut self, states: &[#state<T>; #np]) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+                let states = states.map(|s| s.to_array());
+                if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v)) {
+                    return Err(::mpc_runtime::mpc::SolveError::NonFinite(::mpc_runtime::mpc::Argument::State));
+                }
+                self.solver.set_start_states(Some(states));
+                Ok(())
+            }
+        }
+    });
     quote! {
         impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #name<T> {
             /// Forgets the previous solution: the next solve starts cold, from zero moves.
@@ -101,6 +126,8 @@ pub(super) fn controller_methods(
                 self.solver.answer_residual(state, reference, params)
             }
 
+            #shooting
+
             #[doc = #solve_doc]
             pub fn solve(&mut self, #args) -> Result<#step<T>, ::mpc_runtime::mpc::SolveError> {
                 #solve_call.map(::mpc_runtime::__private::step)
@@ -150,6 +177,9 @@ impl Docs {
                 "solves the QP of the linear model, which is the problem (status `Converged`)"
                     .to_string()
             }
+            Mode::Ltv { .. } | Mode::Rti { .. } if layout.multiple_shooting => format!(
+                "linearises the model at {nominal} and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's)"
+            ),
             Mode::Ltv { .. } | Mode::Rti { .. } => format!(
                 "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's)"
             ),
@@ -230,6 +260,17 @@ pub(super) fn flat_impl(model: &Model, layout: &Layout, x: &Names) -> TokenStrea
     } else {
         TokenStream::new()
     };
+    let set_states = layout.multiple_shooting.then(|| {
+        quote! {
+            fn set_states_flat(&mut self, states: &[T]) -> Result<(), #rt::mpc::SolveError> {
+                if states.len() != #np * #ns {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                let states = ::core::array::from_fn(|k| #state::from_array(::core::array::from_fn(|i| states[k * #ns + i])));
+                self.set_start_states(&states)
+            }
+        }
+    });
     let flat = quote! {
         impl<T: #real + #rt::Scalar> #rt::mpc::Controller<T> for #name<T> {
             fn solve_flat(
@@ -284,6 +325,8 @@ pub(super) fn flat_impl(model: &Model, layout: &Layout, x: &Names) -> TokenStrea
                 self.solver.set_start(::core::array::from_fn(|j| ::core::array::from_fn(|i| moves[j * #nu + i])));
                 Ok(())
             }
+
+            #set_states
 
             fn reset(&mut self) {
                 #name::reset(self)

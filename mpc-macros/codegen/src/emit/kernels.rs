@@ -51,6 +51,7 @@ impl KernelCode<'_> {
             }
         });
         let gauss_newton = self.gauss_newton();
+        let shooting = self.shooting();
         let methods = [
             self.init(),
             self.check(),
@@ -92,6 +93,7 @@ impl KernelCode<'_> {
                 #( #methods )*
                 #gauss_newton
                 #factor
+                #shooting
 
                 fn states(&self) -> [[T; #ns]; #np] {
                     ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -99,6 +101,83 @@ impl KernelCode<'_> {
             }
         };
         (types, impls)
+    }
+
+    /// Multiple shooting: the largest defect of the last linearisation, and the next solve's
+    /// states, the last linearisation's prediction of the answer's moves (`xbar + o + S (U -
+    /// ubar)`, rolled out stage by stage with the stored Jacobians and defects), shifted by a
+    /// stage with the moves (the last node the model's step from the one before it).
+    fn shooting(&self) -> Option<TokenStream> {
+        if !self.layout.multiple_shooting {
+            return None;
+        }
+        let (x, f) = (self.x, self.f);
+        let (name, params, moves_ty) = (&x.name, &x.params, x.moves());
+        let (ns, nu, np) = (x.ns, x.nu, x.np);
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        let entry = |e: &Entry| match *e {
+            Entry::Constant(0.0) => None,
+            Entry::Constant(v) => Some(constant(&quote!(T), v)),
+            Entry::Variable(i) => Some(quote!(self.jac[k][#i])),
+        };
+        let rows = (0..ns).map(|i| {
+            let mut sum = quote!(self.defect[k][#i]);
+            for m in 0..ns + nu {
+                let (e, v) = if m < ns {
+                    (&f.jacobian.0[i * ns + m], quote!(dx[#m]))
+                } else {
+                    let j = m - ns;
+                    (&f.jacobian.0[ns * ns + i * nu + j], quote!(du[#j]))
+                };
+                if let Some(c) = entry(e) {
+                    sum = quote!(#sum + #c * #v);
+                }
+            }
+            sum
+        });
+        let (at_stage, stage_move) = (at_stage(self.model), stage_move(self.layout));
+        let last = np - 1;
+        Some(quote! {
+            fn max_defect(&self) -> T {
+                let mut worst = #zero;
+                for d in self.defect.as_flattened() {
+                    worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+                }
+                worst
+            }
+
+            fn nodes(&self) -> Option<[[T; #ns]; #np]> {
+                self.nodes
+            }
+
+            fn set_nodes(&mut self, nodes: Option<[[T; #ns]; #np]>) {
+                self.nodes = nodes;
+            }
+
+            fn keep_nodes(&mut self, ubar: &#moves_ty, moves: &#moves_ty, warm_start: ::mpc_runtime::mpc::WarmStart, params: &#params<T>) {
+                let p = params.scalars();
+                let mut dx = [#zero; #ns];
+                let mut nodes = [[#zero; #ns]; #np];
+                let mut after = [#zero; #ns];
+                for k in 0..#np {
+                    #at_stage
+                    let m = #stage_move;
+                    let du: [T; #nu] = ::core::array::from_fn(|i| moves[m][i] - ubar[m][i]);
+                    dx = [ #( #rows ),* ];
+                    nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                    if k == #last {
+                        after = #name::step(&nodes[k], &moves[m], &p);
+                    }
+                }
+                if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                    for k in 1..#np {
+                        nodes[k - 1] = nodes[k];
+                    }
+                    nodes[#last] = after;
+                }
+                self.nodes = Some(nodes);
+            }
+        })
     }
 
     /// The slacks of the pure exact penalty (`soft(w, l2 = 0)`), as runs, if any.
@@ -170,6 +249,14 @@ impl KernelCode<'_> {
             }
             fields.extend(quote!(#fg: [[T; #na]; #np],));
             defaults.extend(quote!(#fg: [[#zero; #na]; #np],));
+        }
+        if layout.multiple_shooting {
+            fields.extend(quote!(nodes: Option<[[T; #ns]; #np]>, defect: [[T; #ns]; #np],));
+            defaults.extend(quote!(nodes: None, defect: [[#zero; #ns]; #np],));
+            if !self.cond.unrolled {
+                fields.extend(quote!(drift: [T; #ns],));
+                defaults.extend(quote!(drift: [#zero; #ns],));
+            }
         }
         let nrows = layout.predicted_rows();
         if nrows > 0 {
@@ -295,15 +382,41 @@ impl KernelCode<'_> {
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
         let (prologue, before) = (pass_prologue(), &self.costs.before);
+        let ns = x.ns;
+        let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
+        // Multiple shooting: the stage's state is the given node, its defect kept.
+        let shoot = self.layout.multiple_shooting.then(|| {
+            quote! {
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [#zero; #ns];
+                        next
+                    }
+                };
+            }
+        });
+        let (at_nodes, nodes) = if self.layout.multiple_shooting {
+            (quote!(at_nodes), Some(quote!(let nodes = self.nodes;)))
+        } else {
+            (quote!(_at_nodes), None)
+        };
         quote! {
             #[inline(always)]
-            fn linearize(&mut self, moves: &#moves_ty, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            fn linearize(&mut self, moves: &#moves_ty, #at_nodes: bool, #args) -> Result<T, ::mpc_runtime::mpc::SolveError> {
                 #prologue
+                #nodes
                 #before
                 for k in 0..#np {
                     #at_stage
                     let u = moves[#stage_move];
                     #simulate
+                    #shoot
                     let (obs, obs_jac) = #name::observe(&next, &u, &p);
                     finite_model = finite_model & finite(&next) & finite(&obs) & finite(&obs_jac);
                     #stage

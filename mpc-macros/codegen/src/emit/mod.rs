@@ -17,7 +17,7 @@ use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
 use crate::condense::{Condensed, Layout};
-use crate::model::{Hessian, Limit, Mode, Model, Quantity, WarmStart};
+use crate::model::{Hessian, Limit, Mode, Model, Quantity, Shooting, WarmStart};
 
 pub use code::StraightLine;
 pub use stubs::stubs;
@@ -264,10 +264,14 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
 fn mode(mode: &Mode) -> TokenStream {
     let rt = quote!(::mpc_runtime::mpc);
     let warm_start = warm_start(mode.warm_start());
+    let shooting = match mode.shooting() {
+        Shooting::Single => quote!(#rt::Shooting::Single),
+        Shooting::Multiple => quote!(#rt::Shooting::Multiple),
+    };
     match *mode {
         Mode::Qp => quote!(#rt::Mode::Qp),
-        Mode::Ltv { .. } => quote!(#rt::Mode::Ltv { warm_start: #warm_start }),
-        Mode::Rti { .. } => quote!(#rt::Mode::Rti { warm_start: #warm_start }),
+        Mode::Ltv { .. } => quote!(#rt::Mode::Ltv { warm_start: #warm_start, shooting: #shooting }),
+        Mode::Rti { .. } => quote!(#rt::Mode::Rti { warm_start: #warm_start, shooting: #shooting }),
         Mode::Sqp {
             max_iter,
             tol,

@@ -19,7 +19,9 @@ use syn::{Attribute, Ident, Visibility};
 use crate::linalg::Matrix;
 use crate::parse::{self, CostTerm, Equation, Expr, Section, Setting, Spec};
 
-pub use mpc_runtime::mpc::{Bound, Hessian, Limit, Mode, Quantity, Soft, Stages, WarmStart};
+pub use mpc_runtime::mpc::{
+    Bound, Hessian, Limit, Mode, Quantity, Shooting, Soft, Stages, WarmStart,
+};
 
 /// A horizon's length as written: a whole number from 1 to 10,000.
 pub(crate) fn horizon_count(v: f64) -> Option<usize> {

@@ -4,7 +4,7 @@ use syn::Ident;
 
 use super::{Errors, Mode, WarmStart};
 use crate::parse::Setting;
-use mpc_runtime::mpc::Hessian;
+use mpc_runtime::mpc::{Hessian, Shooting};
 
 /// The mode `mode(options)` declares; a mistake is reported and the mode read as far as it
 /// goes.
@@ -23,21 +23,32 @@ pub(super) fn mode(mode: &Ident, options: &[Setting], errors: &mut Errors) -> Mo
             Mode::Qp
         }
         "ltv" | "rti" => {
-            let mut warm_start = WarmStart::Shift;
+            let (mut warm_start, mut shooting) = (WarmStart::Shift, Shooting::Single);
             for o in options {
                 if o.name == "warm_start" {
                     warm_start = read_warm_start(o, errors);
+                } else if o.name == "shooting" {
+                    shooting = read_shooting(o, errors);
                 } else {
                     errors.push(
                         o.name.span(),
-                        format!("unknown option `{}`: `{name}` takes `warm_start`", o.name),
+                        format!(
+                            "unknown option `{}`: `{name}` takes `warm_start` and `shooting`",
+                            o.name
+                        ),
                     );
                 }
             }
             if name == "ltv" {
-                Mode::Ltv { warm_start }
+                Mode::Ltv {
+                    warm_start,
+                    shooting,
+                }
             } else {
-                Mode::Rti { warm_start }
+                Mode::Rti {
+                    warm_start,
+                    shooting,
+                }
             }
         }
         "sqp" => sqp(options, errors),
@@ -57,6 +68,16 @@ fn sqp(options: &[Setting], errors: &mut Errors) -> Mode {
         let word = o.word.as_ref().map(|w| w.to_string());
         match o.name.to_string().as_str() {
             "warm_start" => warm_start = read_warm_start(o, errors),
+            "shooting" => {
+                if read_shooting(o, errors) == Shooting::Multiple {
+                    errors.push(
+                        o.value.span,
+                        "`sqp` shoots singly: its line search and stopping test are over the \
+                         moves; multiple shooting is an option of `ltv` and `rti` (`solver \
+                         rti(shooting = multiple);`)",
+                    )
+                }
+            }
             "hessian" => match word.as_deref() {
                 Some("exact") => hessian = Hessian::Exact,
                 Some("gauss_newton") => hessian = Hessian::GaussNewton,
@@ -72,7 +93,7 @@ fn sqp(options: &[Setting], errors: &mut Errors) -> Mode {
             other => errors.push(
                 o.name.span(),
                 format!(
-                    "unknown option `{other}`: `sqp` takes `max_iter`, `tol`, `hessian` and `warm_start`"
+                    "unknown option `{other}`: `sqp` takes `max_iter`, `tol`, `hessian`, `warm_start` and `shooting`"
                 ),
             ),
         }
@@ -82,6 +103,17 @@ fn sqp(options: &[Setting], errors: &mut Errors) -> Mode {
         tol,
         hessian,
         warm_start,
+    }
+}
+
+fn read_shooting(o: &Setting, errors: &mut Errors) -> Shooting {
+    match o.word.as_ref().map(|w| w.to_string()).as_deref() {
+        Some("single") => Shooting::Single,
+        Some("multiple") => Shooting::Multiple,
+        _ => {
+            errors.push(o.value.span, "`shooting` is `single` or `multiple`");
+            Shooting::Single
+        }
     }
 }
 

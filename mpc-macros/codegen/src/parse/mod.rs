@@ -476,7 +476,7 @@ fn braced_names(input: ParseStream) -> syn::Result<Vec<Ident>> {
 fn parse_setting(input: ParseStream) -> syn::Result<Setting> {
     let name: Ident = input.parse()?;
     input.parse::<Token![=]>()?;
-    if (name == "hessian" || name == "warm_start") && input.peek(Ident) {
+    if (name == "hessian" || name == "warm_start" || name == "shooting") && input.peek(Ident) {
         let word: Ident = input.parse()?;
         return Ok(Setting {
             name,

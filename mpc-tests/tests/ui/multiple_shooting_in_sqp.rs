@@ -1,0 +1,14 @@
+mpc_macros::mpc! {
+    controller Pendulum {
+        states { angle, rate }
+        inputs { torque }
+        dynamics continuous { angle = rate, rate = -9.81 * sin(angle) + torque }
+        discretize rk4(dt = 0.05, substeps = 1);
+        horizon { prediction = 10, control = 2 }
+        cost { track [angle] weight 1.0; input weight 0.1; }
+        constraints { -2 <= torque <= 2; }
+        solver sqp(max_iter = 20, tol = 1e-8, shooting = multiple);
+    }
+}
+
+fn main() {}
