@@ -132,7 +132,7 @@ fn panoc(
     let mut optimizer = PANOCOptimizer::new(problem, cache).with_max_iter(PANOC_MAX_ITER);
     // The re-planner starts from its previous moves as they were: `start_moves` are those.
     let mut u = r.start_moves.map(|m| m.r);
-    start.apply(&mut u);
+    start.apply(&mut u, <AsrReplanner as Model>::DESCRIPTION.blocks);
     let converged = optimizer
         .solve(&mut u)
         .is_ok_and(|s| s.exit_status() == ExitStatus::Converged);

@@ -246,7 +246,7 @@ fn vehicle<C: Model + Controller<f64> + Default>(
                 .chunks(nu)
                 .map(|m| m.to_vec())
                 .collect();
-            d.mode.warm_start().apply(&mut start_moves);
+            d.mode.warm_start().apply(&mut start_moves, d.blocks);
             steps.push(StepData {
                 start_states: Vec::new(),
                 state: t.states[k].clone(),

@@ -553,6 +553,7 @@ const _: () = {
         type Reference = AsrReplannerReference<T>;
         type Params = AsrReplannerParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 14usize];
         const LINEARIZATION_OPERATIONS: usize = AsrReplanner::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrReplanner::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrReplanner::OBJECTIVE_OPERATIONS;

@@ -2738,6 +2738,7 @@ const _: () = {
         type Reference = AsrTrackerReference<T>;
         type Params = AsrTrackerParams<T>;
         type States = [[T; 5usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 19usize];
         const LINEARIZATION_OPERATIONS: usize = AsrTracker::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTracker::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTracker::OBJECTIVE_OPERATIONS;
@@ -4240,7 +4241,7 @@ const _: () = {
         pub fn moves(&self) -> [AsrTrackerInput<T>; 2usize] {
             self.solver.moves().map(AsrTrackerInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [AsrTrackerInput<T>; 2usize] {
             self.solver.start_moves().map(AsrTrackerInput::from_array)
         }
@@ -4342,7 +4343,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &AsrTrackerState<T>,
@@ -7183,6 +7184,7 @@ const _: () = {
         type Reference = AsrTrackerUnrolledReference<T>;
         type Params = AsrTrackerUnrolledParams<T>;
         type States = [[T; 5usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 19usize];
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnrolled::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerUnrolled::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
@@ -11066,7 +11068,7 @@ const _: () = {
         pub fn moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
             self.solver.moves().map(AsrTrackerUnrolledInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [AsrTrackerUnrolledInput<T>; 2usize] {
             self.solver.start_moves().map(AsrTrackerUnrolledInput::from_array)
         }
@@ -11168,7 +11170,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &AsrTrackerUnrolledState<T>,

@@ -2735,6 +2735,7 @@ const _: () = {
         type Reference = AsrTrackerRtiReference<T>;
         type Params = AsrTrackerRtiParams<T>;
         type States = [[T; 5usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 19usize];
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerRti::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerRti::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerRti::OBJECTIVE_OPERATIONS;
@@ -4187,7 +4188,7 @@ const _: () = {
         pub fn moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
             self.solver.moves().map(AsrTrackerRtiInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [AsrTrackerRtiInput<T>; 2usize] {
             self.solver.start_moves().map(AsrTrackerRtiInput::from_array)
         }
@@ -4289,7 +4290,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &AsrTrackerRtiState<T>,
@@ -7109,6 +7110,7 @@ const _: () = {
         type Reference = AsrTrackerHardReference<T>;
         type Params = AsrTrackerHardParams<T>;
         type States = [[T; 5usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 19usize];
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerHard::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerHard::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerHard::OBJECTIVE_OPERATIONS;
@@ -8485,7 +8487,7 @@ const _: () = {
         pub fn moves(&self) -> [AsrTrackerHardInput<T>; 2usize] {
             self.solver.moves().map(AsrTrackerHardInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [AsrTrackerHardInput<T>; 2usize] {
             self.solver.start_moves().map(AsrTrackerHardInput::from_array)
         }
@@ -8587,7 +8589,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &AsrTrackerHardState<T>,

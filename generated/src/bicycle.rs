@@ -633,6 +633,7 @@ const _: () = {
         type Reference = BicycleReference<T>;
         type Params = BicycleParams<T>;
         type States = [[T; 4usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = Bicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Bicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Bicycle::OBJECTIVE_OPERATIONS;
@@ -2181,7 +2182,7 @@ const _: () = {
         pub fn moves(&self) -> [BicycleInput<T>; 3usize] {
             self.solver.moves().map(BicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [BicycleInput<T>; 3usize] {
             self.solver.start_moves().map(BicycleInput::from_array)
         }
@@ -2283,7 +2284,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &BicycleState<T>,

@@ -612,6 +612,7 @@ const _: () = {
         type Reference = CartpoleReference<T>;
         type Params = CartpoleParams<T>;
         type States = [[T; 4usize]; 30usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 26usize];
         const LINEARIZATION_OPERATIONS: usize = Cartpole::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Cartpole::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Cartpole::OBJECTIVE_OPERATIONS;
@@ -1689,7 +1690,7 @@ const _: () = {
         pub fn moves(&self) -> [CartpoleInput<T>; 5usize] {
             self.solver.moves().map(CartpoleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [CartpoleInput<T>; 5usize] {
             self.solver.start_moves().map(CartpoleInput::from_array)
         }
@@ -1791,7 +1792,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &CartpoleState<T>,

@@ -422,6 +422,11 @@ const _: () = {
         type Reference = CartpoleLqrReference<T>;
         type Params = CartpoleLqrParams<T>;
         type States = [[T; 4usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize,
+        ];
         const LINEARIZATION_OPERATIONS: usize = CartpoleLqr::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = CartpoleLqr::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = CartpoleLqr::OBJECTIVE_OPERATIONS;

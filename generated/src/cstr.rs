@@ -1760,6 +1760,11 @@ const _: () = {
         type Reference = CstrReference<T>;
         type Params = CstrParams<T>;
         type States = [[T; 4usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize,
+        ];
         const LINEARIZATION_OPERATIONS: usize = Cstr::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Cstr::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Cstr::OBJECTIVE_OPERATIONS;
@@ -9241,7 +9246,7 @@ const _: () = {
         pub fn moves(&self) -> [CstrInput<T>; 20usize] {
             self.solver.moves().map(CstrInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [CstrInput<T>; 20usize] {
             self.solver.start_moves().map(CstrInput::from_array)
         }
@@ -9343,7 +9348,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 100 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 100 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &CstrState<T>,

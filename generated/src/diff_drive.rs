@@ -539,6 +539,7 @@ const _: () = {
         type Reference = DiffDriveReference<T>;
         type Params = DiffDriveParams<T>;
         type States = [[T; 3usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 18usize];
         const LINEARIZATION_OPERATIONS: usize = DiffDrive::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DiffDrive::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DiffDrive::OBJECTIVE_OPERATIONS;
@@ -1976,7 +1977,7 @@ const _: () = {
         pub fn moves(&self) -> [DiffDriveInput<T>; 3usize] {
             self.solver.moves().map(DiffDriveInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [DiffDriveInput<T>; 3usize] {
             self.solver.start_moves().map(DiffDriveInput::from_array)
         }
@@ -2078,7 +2079,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &DiffDriveState<T>,

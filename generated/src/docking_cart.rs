@@ -399,6 +399,9 @@ const _: () = {
         type Reference = DockingCartReference<T>;
         type Params = DockingCartParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 2usize, 4usize, 4usize, 4usize, 4usize,
+        ];
         const LINEARIZATION_OPERATIONS: usize = DockingCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DockingCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCart::OBJECTIVE_OPERATIONS;
@@ -2105,6 +2108,9 @@ const _: () = {
         type Reference = DockingCartLoopedReference<T>;
         type Params = DockingCartLoopedParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 2usize, 4usize, 4usize, 4usize, 4usize,
+        ];
         const LINEARIZATION_OPERATIONS: usize = DockingCartLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DockingCartLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCartLooped::OBJECTIVE_OPERATIONS;

@@ -359,6 +359,7 @@ const _: () = {
         type Reference = DoubleIntegratorReference<T>;
         type Params = DoubleIntegratorParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 17usize];
         const LINEARIZATION_OPERATIONS: usize = DoubleIntegrator::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;

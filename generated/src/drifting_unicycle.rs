@@ -532,6 +532,7 @@ const _: () = {
         type Reference = DriftingUnicycleReference<T>;
         type Params = DriftingUnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = DriftingUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DriftingUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DriftingUnicycle::OBJECTIVE_OPERATIONS;
@@ -1784,7 +1785,7 @@ const _: () = {
         pub fn moves(&self) -> [DriftingUnicycleInput<T>; 3usize] {
             self.solver.moves().map(DriftingUnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [DriftingUnicycleInput<T>; 3usize] {
             self.solver.start_moves().map(DriftingUnicycleInput::from_array)
         }
@@ -1886,7 +1887,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &DriftingUnicycleState<T>,

@@ -657,6 +657,7 @@ const _: () = {
         type Reference = EconomicUnicycleReference<T>;
         type Params = EconomicUnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycle::OBJECTIVE_OPERATIONS;
@@ -2199,7 +2200,7 @@ const _: () = {
         pub fn moves(&self) -> [EconomicUnicycleInput<T>; 4usize] {
             self.solver.moves().map(EconomicUnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [EconomicUnicycleInput<T>; 4usize] {
             self.solver.start_moves().map(EconomicUnicycleInput::from_array)
         }
@@ -2301,7 +2302,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &EconomicUnicycleState<T>,
@@ -3059,6 +3060,7 @@ const _: () = {
         type Reference = EconomicUnicycleLoopedReference<T>;
         type Params = EconomicUnicycleLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleLooped::OBJECTIVE_OPERATIONS;
@@ -4211,7 +4213,7 @@ const _: () = {
         pub fn moves(&self) -> [EconomicUnicycleLoopedInput<T>; 4usize] {
             self.solver.moves().map(EconomicUnicycleLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [EconomicUnicycleLoopedInput<T>; 4usize] {
             self.solver.start_moves().map(EconomicUnicycleLoopedInput::from_array)
         }
@@ -4313,7 +4315,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &EconomicUnicycleLoopedState<T>,
@@ -5139,6 +5141,7 @@ const _: () = {
         type Reference = EconomicUnicycleSqpReference<T>;
         type Params = EconomicUnicycleSqpParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleSqp::OBJECTIVE_OPERATIONS;
@@ -7370,7 +7373,7 @@ const _: () = {
         pub fn moves(&self) -> [EconomicUnicycleSqpInput<T>; 4usize] {
             self.solver.moves().map(EconomicUnicycleSqpInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [EconomicUnicycleSqpInput<T>; 4usize] {
             self.solver.start_moves().map(EconomicUnicycleSqpInput::from_array)
         }
@@ -7472,7 +7475,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 100 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 100 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &EconomicUnicycleSqpState<T>,
@@ -8232,6 +8235,7 @@ const _: () = {
         type Reference = EconomicUnicycleMultipleReference<T>;
         type Params = EconomicUnicycleMultipleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultiple::OBJECTIVE_OPERATIONS;
@@ -9904,7 +9908,7 @@ const _: () = {
         pub fn moves(&self) -> [EconomicUnicycleMultipleInput<T>; 4usize] {
             self.solver.moves().map(EconomicUnicycleMultipleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [EconomicUnicycleMultipleInput<T>; 4usize] {
             self.solver.start_moves().map(EconomicUnicycleMultipleInput::from_array)
         }
@@ -10037,7 +10041,7 @@ const _: () = {
             self.solver.set_start_states(Some(states));
             Ok(())
         }
-        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model at the previous plan moved on by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &EconomicUnicycleMultipleState<T>,
@@ -10813,6 +10817,7 @@ const _: () = {
         type Reference = EconomicUnicycleMultipleLoopedReference<T>;
         type Params = EconomicUnicycleMultipleLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
@@ -12057,7 +12062,7 @@ const _: () = {
         pub fn moves(&self) -> [EconomicUnicycleMultipleLoopedInput<T>; 4usize] {
             self.solver.moves().map(EconomicUnicycleMultipleLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [EconomicUnicycleMultipleLoopedInput<T>; 4usize] {
             self.solver
                 .start_moves()
@@ -12195,7 +12200,7 @@ const _: () = {
             self.solver.set_start_states(Some(states));
             Ok(())
         }
-        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model at the previous plan moved on by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &EconomicUnicycleMultipleLoopedState<T>,

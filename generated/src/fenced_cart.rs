@@ -375,6 +375,7 @@ const _: () = {
         type Reference = FencedCartReference<T>;
         type Params = FencedCartParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
         const LINEARIZATION_OPERATIONS: usize = FencedCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedCart::OBJECTIVE_OPERATIONS;

@@ -488,6 +488,7 @@ const _: () = {
         type Reference = FencedUnicycleReference<T>;
         type Params = FencedUnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycle::OBJECTIVE_OPERATIONS;
@@ -1731,7 +1732,7 @@ const _: () = {
         pub fn moves(&self) -> [FencedUnicycleInput<T>; 3usize] {
             self.solver.moves().map(FencedUnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [FencedUnicycleInput<T>; 3usize] {
             self.solver.start_moves().map(FencedUnicycleInput::from_array)
         }
@@ -1833,7 +1834,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &FencedUnicycleState<T>,
@@ -2416,6 +2417,7 @@ const _: () = {
         type Reference = FencedUnicycleSqpReference<T>;
         type Params = FencedUnicycleSqpParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycleSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycleSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqp::OBJECTIVE_OPERATIONS;
@@ -3660,7 +3662,7 @@ const _: () = {
         pub fn moves(&self) -> [FencedUnicycleSqpInput<T>; 3usize] {
             self.solver.moves().map(FencedUnicycleSqpInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [FencedUnicycleSqpInput<T>; 3usize] {
             self.solver.start_moves().map(FencedUnicycleSqpInput::from_array)
         }
@@ -3762,7 +3764,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &FencedUnicycleSqpState<T>,

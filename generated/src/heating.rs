@@ -502,6 +502,9 @@ const _: () = {
         type Reference = HeatingReference<T>;
         type Params = HeatingParams<T>;
         type States = [[T; 2usize]; 24usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 2usize, 4usize, 8usize, 8usize,
+        ];
         const LINEARIZATION_OPERATIONS: usize = Heating::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Heating::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Heating::OBJECTIVE_OPERATIONS;

@@ -400,6 +400,7 @@ const _: () = {
         type Reference = MassSpringDamperReference<T>;
         type Params = MassSpringDamperParams<T>;
         type States = [[T; 2usize]; 30usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 27usize];
         const LINEARIZATION_OPERATIONS: usize = MassSpringDamper::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;

@@ -631,6 +631,7 @@ const _: () = {
         type Reference = ObstacleUnicycleReference<T>;
         type Params = ObstacleUnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ObstacleUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycle::OBJECTIVE_OPERATIONS;
@@ -2082,7 +2083,7 @@ const _: () = {
         pub fn moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
             self.solver.moves().map(ObstacleUnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ObstacleUnicycleInput<T>; 3usize] {
             self.solver.start_moves().map(ObstacleUnicycleInput::from_array)
         }
@@ -2184,7 +2185,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 200 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ObstacleUnicycleState<T>,
@@ -3011,6 +3012,7 @@ const _: () = {
         type Reference = ObstacleUnicycleExactReference<T>;
         type Params = ObstacleUnicycleExactParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleExact::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ObstacleUnicycleExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
@@ -4263,7 +4265,7 @@ const _: () = {
         pub fn moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
             self.solver.moves().map(ObstacleUnicycleExactInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ObstacleUnicycleExactInput<T>; 3usize] {
             self.solver.start_moves().map(ObstacleUnicycleExactInput::from_array)
         }
@@ -4365,7 +4367,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 200 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 200 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (the exact Hessian of the objective in the moves, the model's curvature carried by second-order sensitivities, its eigenvalues floored so the QP stays convex), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ObstacleUnicycleExactState<T>,

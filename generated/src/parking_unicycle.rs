@@ -518,6 +518,7 @@ const _: () = {
         type Reference = ParkingUnicycleReference<T>;
         type Params = ParkingUnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycle::OBJECTIVE_OPERATIONS;
@@ -1794,7 +1795,7 @@ const _: () = {
         pub fn moves(&self) -> [ParkingUnicycleInput<T>; 3usize] {
             self.solver.moves().map(ParkingUnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ParkingUnicycleInput<T>; 3usize] {
             self.solver.start_moves().map(ParkingUnicycleInput::from_array)
         }
@@ -1896,7 +1897,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ParkingUnicycleState<T>,
@@ -2515,6 +2516,7 @@ const _: () = {
         type Reference = ParkingUnicycleLoopedReference<T>;
         type Params = ParkingUnicycleLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleLooped::OBJECTIVE_OPERATIONS;
@@ -3391,7 +3393,7 @@ const _: () = {
         pub fn moves(&self) -> [ParkingUnicycleLoopedInput<T>; 3usize] {
             self.solver.moves().map(ParkingUnicycleLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ParkingUnicycleLoopedInput<T>; 3usize] {
             self.solver.start_moves().map(ParkingUnicycleLoopedInput::from_array)
         }
@@ -3493,7 +3495,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ParkingUnicycleLoopedState<T>,
@@ -4110,6 +4112,7 @@ const _: () = {
         type Reference = ParkingUnicycleMultipleReference<T>;
         type Params = ParkingUnicycleMultipleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultiple::OBJECTIVE_OPERATIONS;
@@ -5518,7 +5521,7 @@ const _: () = {
         pub fn moves(&self) -> [ParkingUnicycleMultipleInput<T>; 3usize] {
             self.solver.moves().map(ParkingUnicycleMultipleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ParkingUnicycleMultipleInput<T>; 3usize] {
             self.solver.start_moves().map(ParkingUnicycleMultipleInput::from_array)
         }
@@ -5651,7 +5654,7 @@ const _: () = {
             self.solver.set_start_states(Some(states));
             Ok(())
         }
-        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model at the previous plan moved on by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ParkingUnicycleMultipleState<T>,
@@ -6288,6 +6291,7 @@ const _: () = {
         type Reference = ParkingUnicycleMultipleLoopedReference<T>;
         type Params = ParkingUnicycleMultipleLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
@@ -7260,7 +7264,7 @@ const _: () = {
         pub fn moves(&self) -> [ParkingUnicycleMultipleLoopedInput<T>; 3usize] {
             self.solver.moves().map(ParkingUnicycleMultipleLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [ParkingUnicycleMultipleLoopedInput<T>; 3usize] {
             self.solver.start_moves().map(ParkingUnicycleMultipleLoopedInput::from_array)
         }
@@ -7396,7 +7400,7 @@ const _: () = {
             self.solver.set_start_states(Some(states));
             Ok(())
         }
-        ///Solves one step: linearises the model at the previous moves shifted by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model at the previous plan moved on by one stage and at the states kept from the last answer (multiple shooting: its QP's predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them), condenses with the defects between those states as offsets and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's, at least its largest defect; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &ParkingUnicycleMultipleLoopedState<T>,

@@ -375,6 +375,7 @@ const _: () = {
         type Reference = PoweredCartReference<T>;
         type Params = PoweredCartParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
         const LINEARIZATION_OPERATIONS: usize = PoweredCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCart::OBJECTIVE_OPERATIONS;
@@ -1251,7 +1252,7 @@ const _: () = {
         pub fn moves(&self) -> [PoweredCartInput<T>; 5usize] {
             self.solver.moves().map(PoweredCartInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [PoweredCartInput<T>; 5usize] {
             self.solver.start_moves().map(PoweredCartInput::from_array)
         }
@@ -1353,7 +1354,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &PoweredCartState<T>,
@@ -1823,6 +1824,7 @@ const _: () = {
         type Reference = PoweredCartSqpReference<T>;
         type Params = PoweredCartSqpParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
         const LINEARIZATION_OPERATIONS: usize = PoweredCartSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCartSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSqp::OBJECTIVE_OPERATIONS;
@@ -2703,7 +2705,7 @@ const _: () = {
         pub fn moves(&self) -> [PoweredCartSqpInput<T>; 5usize] {
             self.solver.moves().map(PoweredCartSqpInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [PoweredCartSqpInput<T>; 5usize] {
             self.solver.start_moves().map(PoweredCartSqpInput::from_array)
         }
@@ -2805,7 +2807,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &PoweredCartSqpState<T>,
@@ -3283,6 +3285,7 @@ const _: () = {
         type Reference = PoweredCartSoftReference<T>;
         type Params = PoweredCartSoftParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
         const LINEARIZATION_OPERATIONS: usize = PoweredCartSoft::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCartSoft::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSoft::OBJECTIVE_OPERATIONS;
@@ -4202,7 +4205,7 @@ const _: () = {
         pub fn moves(&self) -> [PoweredCartSoftInput<T>; 5usize] {
             self.solver.moves().map(PoweredCartSoftInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [PoweredCartSoftInput<T>; 5usize] {
             self.solver.start_moves().map(PoweredCartSoftInput::from_array)
         }
@@ -4304,7 +4307,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 50 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &PoweredCartSoftState<T>,

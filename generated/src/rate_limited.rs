@@ -403,6 +403,7 @@ const _: () = {
         type Reference = RateLimitedReference<T>;
         type Params = RateLimitedParams<T>;
         type States = [[T; 2usize]; 12usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 9usize];
         const LINEARIZATION_OPERATIONS: usize = RateLimited::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;

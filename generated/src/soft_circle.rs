@@ -399,6 +399,7 @@ const _: () = {
         type Reference = SoftCircleReference<T>;
         type Params = SoftCircleParams<T>;
         type States = [[T; 2usize]; 12usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 10usize];
         const LINEARIZATION_OPERATIONS: usize = SoftCircle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCircle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircle::OBJECTIVE_OPERATIONS;
@@ -1035,7 +1036,7 @@ const _: () = {
         pub fn moves(&self) -> [SoftCircleInput<T>; 3usize] {
             self.solver.moves().map(SoftCircleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [SoftCircleInput<T>; 3usize] {
             self.solver.start_moves().map(SoftCircleInput::from_array)
         }
@@ -1137,7 +1138,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 60 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &SoftCircleState<T>,
@@ -1635,6 +1636,7 @@ const _: () = {
         type Reference = SoftCirclePerHorizonReference<T>;
         type Params = SoftCirclePerHorizonParams<T>;
         type States = [[T; 2usize]; 12usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 10usize];
         const LINEARIZATION_OPERATIONS: usize = SoftCirclePerHorizon::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCirclePerHorizon::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCirclePerHorizon::OBJECTIVE_OPERATIONS;
@@ -2288,7 +2290,7 @@ const _: () = {
         pub fn moves(&self) -> [SoftCirclePerHorizonInput<T>; 3usize] {
             self.solver.moves().map(SoftCirclePerHorizonInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [SoftCirclePerHorizonInput<T>; 3usize] {
             self.solver.start_moves().map(SoftCirclePerHorizonInput::from_array)
         }
@@ -2390,7 +2392,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 60 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &SoftCirclePerHorizonState<T>,
@@ -2886,6 +2888,7 @@ const _: () = {
         type Reference = SoftCircleExactReference<T>;
         type Params = SoftCircleExactParams<T>;
         type States = [[T; 2usize]; 12usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 10usize];
         const LINEARIZATION_OPERATIONS: usize = SoftCircleExact::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCircleExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircleExact::OBJECTIVE_OPERATIONS;
@@ -3527,7 +3530,7 @@ const _: () = {
         pub fn moves(&self) -> [SoftCircleExactInput<T>; 3usize] {
             self.solver.moves().map(SoftCircleExactInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [SoftCircleExactInput<T>; 3usize] {
             self.solver.start_moves().map(SoftCircleExactInput::from_array)
         }
@@ -3629,7 +3632,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: runs up to 60 SQP iterations from the previous moves shifted by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: runs up to 60 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &SoftCircleExactState<T>,

@@ -482,6 +482,7 @@ const _: () = {
         type Reference = UnicycleReference<T>;
         type Params = UnicycleParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = Unicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Unicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Unicycle::OBJECTIVE_OPERATIONS;
@@ -1710,7 +1711,7 @@ const _: () = {
         pub fn moves(&self) -> [UnicycleInput<T>; 3usize] {
             self.solver.moves().map(UnicycleInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [UnicycleInput<T>; 3usize] {
             self.solver.start_moves().map(UnicycleInput::from_array)
         }
@@ -1812,7 +1813,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &UnicycleState<T>,
@@ -2394,6 +2395,7 @@ const _: () = {
         type Reference = UnicycleLoopedReference<T>;
         type Params = UnicycleLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
         const LINEARIZATION_OPERATIONS: usize = UnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleLooped::OBJECTIVE_OPERATIONS;
@@ -3157,7 +3159,7 @@ const _: () = {
         pub fn moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
             self.solver.moves().map(UnicycleLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [UnicycleLoopedInput<T>; 3usize] {
             self.solver.start_moves().map(UnicycleLoopedInput::from_array)
         }
@@ -3259,7 +3261,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &UnicycleLoopedState<T>,
@@ -3855,6 +3857,7 @@ const _: () = {
         type Reference = UnicycleBlockedReference<T>;
         type Params = UnicycleBlockedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = UnicycleBlocked::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleBlocked::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleBlocked::OBJECTIVE_OPERATIONS;
@@ -5401,7 +5404,7 @@ const _: () = {
         pub fn moves(&self) -> [UnicycleBlockedInput<T>; 4usize] {
             self.solver.moves().map(UnicycleBlockedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [UnicycleBlockedInput<T>; 4usize] {
             self.solver.start_moves().map(UnicycleBlockedInput::from_array)
         }
@@ -5503,7 +5506,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &UnicycleBlockedState<T>,
@@ -6107,6 +6110,7 @@ const _: () = {
         type Reference = UnicycleBlockedLoopedReference<T>;
         type Params = UnicycleBlockedLoopedParams<T>;
         type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 2usize, 4usize, 8usize];
         const LINEARIZATION_OPERATIONS: usize = UnicycleBlockedLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleBlockedLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleBlockedLooped::OBJECTIVE_OPERATIONS;
@@ -7165,7 +7169,7 @@ const _: () = {
         pub fn moves(&self) -> [UnicycleBlockedLoopedInput<T>; 4usize] {
             self.solver.moves().map(UnicycleBlockedLoopedInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [UnicycleBlockedLoopedInput<T>; 4usize] {
             self.solver.start_moves().map(UnicycleBlockedLoopedInput::from_array)
         }
@@ -7267,7 +7271,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &UnicycleBlockedLoopedState<T>,

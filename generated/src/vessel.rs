@@ -1417,6 +1417,7 @@ const _: () = {
         type Reference = VesselReference<T>;
         type Params = VesselParams<T>;
         type States = [[T; 6usize]; 25usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 23usize];
         const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
@@ -2429,7 +2430,7 @@ const _: () = {
         pub fn moves(&self) -> [VesselInput<T>; 3usize] {
             self.solver.moves().map(VesselInput::from_array)
         }
-        ///The moves the next solve starts from: the last answer's moves shifted by one stage, or exactly what [`Self::set_moves`] set since.
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
         pub fn start_moves(&self) -> [VesselInput<T>; 3usize] {
             self.solver.start_moves().map(VesselInput::from_array)
         }
@@ -2531,7 +2532,7 @@ const _: () = {
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
-        ///Solves one step: linearises the model along the trajectory simulated under the previous moves shifted by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
             state: &VesselState<T>,

@@ -390,6 +390,7 @@ const _: () = {
         type Reference = WindyCartReference<T>;
         type Params = WindyCartParams<T>;
         type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
         const LINEARIZATION_OPERATIONS: usize = WindyCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = WindyCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = WindyCart::OBJECTIVE_OPERATIONS;

@@ -54,9 +54,10 @@
 //! side (lower, then upper, where the side exists), then stage `k` in `K` (one slack for
 //! all of them with `per_horizon`, the same `s` in each stage's constraint). A linear model
 //! (mode `qp`) is solved exactly; a nonlinear one (mode `ltv`) is linearised once per call
-//! along the trajectory simulated from the current state with the previous moves shifted by
-//! one stage (`[u0, u1, .., u_{Nc-1}]` becomes `[u1, .., u_{Nc-1}, u_{Nc-1}]`), or as they
-//! were ([`WarmStart`]). With multiple shooting ([`Shooting::Multiple`], modes `ltv` and
+//! along the trajectory simulated from the current state with the previous plan moved on by
+//! one stage and blocked again (with `control = Nc`, `[u0, u1, .., u_{Nc-1}]` becomes `[u1,
+//! .., u_{Nc-1}, u_{Nc-1}]`; with longer blocks each move is the previous plan's input one
+//! stage after its block's first), or the previous moves as they were ([`WarmStart`]). With multiple shooting ([`Shooting::Multiple`], modes `ltv` and
 //! `rti`) the states `xbar_1 .. xbar_Np` it linearises at are the previous answer's
 //! predicted states, shifted as its moves are: the QP's prediction is then `x_k = xbar_k +
 //! o_k + S_k (U - ubar)` with the defects' drift `o_0 = 0`, `o_{k+1} = A_k o_k + d_k`, `d_k =
@@ -320,19 +321,33 @@ pub struct OperatingPoint {
 /// 0.17 rad/s from them shifted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WarmStart {
-    /// The previous moves shifted by one stage, the last held (the default).
+    /// The previous plan moved on by one stage and blocked again, the last move held (the
+    /// default; see [`WarmStart::apply`]).
     Shift,
     /// The previous moves as they were.
     Previous,
 }
 
 impl WarmStart {
-    /// Turns the previous answer's moves into the moves the next solve starts from, in
-    /// place.
-    pub fn apply<U: Clone>(self, moves: &mut [U]) {
+    /// Turns the previous answer's moves, held `blocks[j]` stages each, into the moves the
+    /// next solve starts from, in place. `Shift` moves the plan on by one stage and blocks it
+    /// again: each move becomes the previous plan's input one stage after its block's first
+    /// (the move held there), the last move held. Where every block but the last is one
+    /// stage (`control = Nc`) that is the moves shifted by one; with longer blocks a move
+    /// shifted whole would jump its block's length ahead of the stage the plan moved on.
+    pub fn apply<U: Clone>(self, moves: &mut [U], blocks: &[usize]) {
         if self == WarmStart::Shift {
-            for j in 1..moves.len() {
-                moves[j - 1] = moves[j].clone();
+            let mut first = 0;
+            for j in 0..moves.len() {
+                // The move whose block holds stage `first + 1` (the last past the horizon):
+                // at least `j`, so the copy reads no move it has overwritten.
+                let (mut from, mut end) = (0, blocks.first().copied().unwrap_or(1));
+                while end <= first + 1 && from + 1 < moves.len() {
+                    from += 1;
+                    end += blocks.get(from).copied().unwrap_or(1);
+                }
+                moves[j] = moves[from].clone();
+                first += blocks.get(j).copied().unwrap_or(1);
             }
         }
     }
@@ -739,5 +754,29 @@ impl<T: Copy + Default, const N: usize> Slots<T, N> {
     /// Whether no entry is in use.
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WarmStart;
+
+    /// The shifted plan, blocked again: the moves shifted by one where each block but the
+    /// last is one stage; a move held over the stage the plan moves on to where blocks are
+    /// longer; the previous moves kept where every block is longer than a stage.
+    #[test]
+    fn the_shift_moves_the_plan_one_stage_on() {
+        let shifted = |mut moves: [u8; 4], blocks: &[usize]| {
+            WarmStart::Shift.apply(&mut moves, blocks);
+            moves
+        };
+        assert_eq!(shifted([0, 1, 2, 3], &[1, 1, 1, 12]), [1, 2, 3, 3]);
+        assert_eq!(shifted([0, 1, 2, 3], &[1, 1, 1, 1]), [1, 2, 3, 3]);
+        assert_eq!(shifted([0, 1, 2, 3], &[1, 2, 4, 8]), [1, 1, 2, 3]);
+        assert_eq!(shifted([0, 1, 2, 3], &[5, 5, 5, 5]), [0, 1, 2, 3]);
+        assert_eq!(shifted([0, 1, 2, 3], &[2, 1, 1, 4]), [0, 2, 3, 3]);
+        let mut kept = [0, 1, 2, 3];
+        WarmStart::Previous.apply(&mut kept, &[1, 2, 4, 8]);
+        assert_eq!(kept, [0, 1, 2, 3]);
     }
 }

@@ -199,14 +199,16 @@ fn sqp_at_30_stages_settles() {
     assert!(r.settled(), "{r:?}");
 }
 
-/// SQP with 5 moves over 50 (at `tol = 1e-10`) and 100 stages: each `Converged` step is
-/// optimal for the witness, whatever the loop does (printed: the converged problem itself
-/// lets the cart drift, the last move held for 46 and 96 stages).
+/// SQP with 5 moves over 50 (at `tol = 1e-10`) and 100 stages, and over 50 in growing blocks
+/// `[1, 2, 4, 8, 35]`: each `Converged` step is optimal for the witness, whatever the loop
+/// does (printed: the converged problem itself lets the cart drift, the last move held for
+/// 46, 96 and 35 stages).
 #[test]
 fn sqp_at_long_blocked_horizons_says_what_it_solved() {
     for r in [
         closed_loop(&mut *Box::new(InvertedPendulumSqp50::new())),
         closed_loop(&mut *Box::new(InvertedPendulumSqp100::new())),
+        closed_loop(&mut *Box::new(InvertedPendulumSqpGrowing50::new())),
     ] {
         assert_converged_is_optimal(&r);
     }
@@ -226,7 +228,8 @@ macro_rules! kept {
     };
 }
 
-/// Multiple shooting, the real-time iteration at 30, 50 and 100 stages with 5 moves: every
+/// Multiple shooting, the real-time iteration at 30, 50 and 100 stages with 5 moves (and at
+/// 50 in growing blocks `[1, 2, 4, 8, 35]`): every
 /// answer is the witness's QP at the same states and moves, and says it made one iteration
 /// (what the loops do is printed: at 30 stages it comes close to settling; at 50 and 100 the
 /// QP's prediction of the held last move, kept as the next states, runs away and the solves
@@ -245,6 +248,10 @@ fn multiple_shooting_real_time_iterations_say_so() {
         closed_loop_checked(
             &mut *Box::new(InvertedPendulumMultiple100::new()),
             Some(kept!(InvertedPendulumMultiple100)),
+        ),
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumMultipleGrowing50::new()),
+            Some(kept!(InvertedPendulumMultipleGrowing50)),
         ),
     ] {
         let errors: usize = (r.statuses.iter())

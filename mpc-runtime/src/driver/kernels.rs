@@ -22,6 +22,9 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// The predicted states `x_1 .. x_Np`.
     type States: Copy;
 
+    /// The stages each move is held, in order (as [`crate::mpc::Description::blocks`]): the
+    /// warm start re-blocks the shifted plan with them.
+    const BLOCKS: &'static [usize];
     /// Arithmetic operations of one linearisation and condensing, counted in the macro.
     const LINEARIZATION_OPERATIONS: usize;
     /// Arithmetic operations of one objective with its adjoint gradient.

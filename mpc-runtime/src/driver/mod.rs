@@ -350,7 +350,7 @@ where
     /// The next solve's start from this one's answer.
     fn keep_start(&mut self, warm_start: WarmStart) {
         self.start = self.moves;
-        warm_start.apply(&mut self.start);
+        warm_start.apply(&mut self.start, K::BLOCKS);
     }
 }
 

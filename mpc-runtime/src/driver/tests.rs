@@ -53,6 +53,7 @@ impl<const EXACT: bool> Kernels<f64, 1, 2, 2, 0> for Valley<EXACT> {
     type Reference = f64;
     type Params = ();
     type States = [[f64; 2]; 1];
+    const BLOCKS: &'static [usize] = &[1, 1];
     const LINEARIZATION_OPERATIONS: usize = 10;
     const GRADIENT_OPERATIONS: usize = 7;
     const OBJECTIVE_OPERATIONS: usize = 5;

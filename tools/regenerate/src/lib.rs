@@ -154,6 +154,16 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "horizon { prediction = 100, control = 5 } solver rti(shooting = multiple);",
     ),
     (
+        "inverted_pendulum",
+        "InvertedPendulumMultipleGrowing50",
+        "horizon { prediction = 50, control = [1, 2, 4, 8, 35] } solver rti(shooting = multiple);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqpGrowing50",
+        "horizon { prediction = 50, control = [1, 2, 4, 8, 35] } solver sqp(max_iter = 50, tol = 1e-10);",
+    ),
+    (
         "parking_unicycle",
         "ParkingUnicycleMultiple",
         "solver rti(shooting = multiple);",

@@ -147,8 +147,8 @@ impl Docs {
     fn new(model: &Model, layout: &Layout, unroll: bool) -> Docs {
         let (nominal, taken) = match model.mode.warm_start() {
             WarmStart::Shift => (
-                "the previous moves shifted by one stage",
-                "shifted by one stage",
+                "the previous plan moved on by one stage",
+                "moved on by one stage (and blocked again)",
             ),
             WarmStart::Previous => ("the previous moves as they were", "as they were"),
         };

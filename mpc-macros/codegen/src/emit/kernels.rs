@@ -33,6 +33,7 @@ impl KernelCode<'_> {
         let (state, reference, params) = (&x.state, &x.reference, &x.params);
         let (ns, np, n) = (x.ns, x.np, x.n);
         let (fields, defaults) = self.workspace();
+        let blocks = self.model.blocks.iter();
         let doc = format!("The kernels of [`{name}`]'s problem and their workspace.");
         let exact = self.layout.exact_hessian.then(|| {
             quote!(
@@ -82,6 +83,7 @@ impl KernelCode<'_> {
                 type Reference = #reference<T>;
                 type Params = #params<T>;
                 type States = [[T; #ns]; #np];
+                const BLOCKS: &'static [usize] = &[ #( #blocks ),* ];
                 const LINEARIZATION_OPERATIONS: usize = #name::GENERATED_OPERATIONS;
                 const GRADIENT_OPERATIONS: usize = #name::GRADIENT_OPERATIONS;
                 const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
