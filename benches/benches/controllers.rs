@@ -11,9 +11,10 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_generated::asr_tracker::*;
+use mpc_generated::inverted_pendulum::*;
 use mpc_generated::unicycle::*;
 use mpc_runtime::mpc::{Arguments, Controller, Model};
-use mpc_runtime::reference::mpc::{StepData, solve as witness};
+use mpc_runtime::reference::mpc::{StepData, discrete_step, solve as witness};
 use mpc_vehicles::{Setup, closed_loop};
 
 /// Closed-loop steps replayed per group.
@@ -348,10 +349,106 @@ fn vehicles(c: &mut Criterion) {
     vehicle::<mass_spring_damper::MassSpringDamper>(c, "mass_spring_damper_step", &setup, &s, 100);
 }
 
+/// The cart-pole of the unstable-plants issue from `(0, 0, 0.3, 0)`, the model as the plant:
+/// one step of a controller's own closed loop per iteration (after 200 steps, or a failed
+/// one, the loop starts again), so each meets the problems its loop makes. The data a step
+/// starts from, for the generic path.
+struct CartPoleLoop<C> {
+    controller: Box<C>,
+    x: Vec<f64>,
+    previous: f64,
+    steps: usize,
+}
+
+impl<C: Model + Controller<f64> + Default> CartPoleLoop<C> {
+    const START: [f64; 4] = [0.0, 0.0, 0.3, 0.0];
+
+    fn new() -> Self {
+        CartPoleLoop {
+            controller: Box::default(),
+            x: Self::START.to_vec(),
+            previous: 0.0,
+            steps: 0,
+        }
+    }
+
+    /// One step: the solve, then the plant moved by the input it applies.
+    fn step(&mut self) -> f64 {
+        let d = C::DESCRIPTION;
+        let track = vec![0.0; d.prediction * d.reference.len()];
+        let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+        let args = Arguments {
+            state: black_box(&self.x),
+            track: &track,
+            input_reference: &[0.0],
+            previous_input: &[self.previous],
+            params: &[],
+            arrays: &[],
+        };
+        let solved = self.controller.solve_flat(&args, &mut z);
+        let mut u = [0.0];
+        let applied = solved.and_then(|_| self.controller.input_flat(&mut u));
+        self.steps += 1;
+        if applied.is_err() || self.steps == 200 {
+            self.controller.reset();
+            (self.x, self.previous, self.steps) = (Self::START.to_vec(), 0.0, 0);
+        } else {
+            self.x = discrete_step::<C>(&self.x, &u, &[]);
+            self.previous = u[0];
+        }
+        u[0]
+    }
+
+    /// The step's data for the generic path (the start moves the controller holds).
+    fn data(&self, start_moves: Vec<Vec<f64>>) -> StepData {
+        let d = C::DESCRIPTION;
+        StepData {
+            start_states: Vec::new(),
+            state: self.x.clone(),
+            track: vec![vec![0.0; d.reference.len()]; d.prediction],
+            input_reference: vec![0.0],
+            previous_input: vec![self.previous],
+            params: vec![],
+            start_moves,
+            arrays: vec![],
+        }
+    }
+}
+
+/// `cartpole_step`: single shooting (`rti`, 30 stages, 5 moves), multiple shooting (30 / 5),
+/// the pre-stabilising feedback (`feedback lqr`, 50 / 5), and the generic path on the
+/// feedback loop's steps.
+fn cartpole(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cartpole_step");
+    let mut single = CartPoleLoop::<InvertedPendulum>::new();
+    g.bench_function("rti_single_30_5", |b| b.iter(|| single.step()));
+    let mut multiple = CartPoleLoop::<InvertedPendulumMultiple>::new();
+    g.bench_function("rti_multiple_30_5", |b| b.iter(|| multiple.step()));
+    let mut feedback = CartPoleLoop::<InvertedPendulumFeedback50>::new();
+    g.bench_function("rti_feedback_50_5", |b| b.iter(|| feedback.step()));
+    let mut recorded = CartPoleLoop::<InvertedPendulumFeedback50>::new();
+    let steps: Vec<StepData> = (0..200)
+        .map(|_| {
+            let moves = recorded.controller.start_moves().map(|m| vec![m.f]);
+            let data = recorded.data(moves.to_vec());
+            recorded.step();
+            data
+        })
+        .collect();
+    let mut k = 0;
+    g.bench_function("generic_clarabel_feedback_50_5", |b| {
+        b.iter(|| {
+            k = (k + 1) % steps.len();
+            witness::<InvertedPendulumFeedback50>(black_box(&steps[k])).z[0]
+        })
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .measurement_time(std::time::Duration::from_secs(5));
-    targets = asr_tracker, unicycle, vehicles
+    targets = asr_tracker, unicycle, vehicles, cartpole
 }
 criterion_main!(benches);

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (2 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrReplanner::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrReplanner<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         AsrReplannerKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 2usize, 0usize>,
@@ -455,6 +455,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64],
             input_per_stage: false,
@@ -547,7 +548,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 2usize, 2usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 2usize, 2usize, 0usize>
     for AsrReplannerKernels<T> {
         type State = AsrReplannerState<T>;
         type Reference = AsrReplannerReference<T>;
@@ -1430,7 +1431,7 @@ const _: () = {
                 for i in 2usize..4usize {
                     self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                self.pen0_h[k] = ::mpc_runtime::__private_0_1_0::clip_psd::<
                     T,
                     2usize,
                     3usize,
@@ -1461,7 +1462,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     AsrReplannerKernels::default(),
                 ),
             }
@@ -1516,7 +1517,7 @@ const _: () = {
         ) -> T {
             <AsrReplannerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 2usize,
@@ -1539,7 +1540,7 @@ const _: () = {
         ) -> Result<[T; 2usize], ::mpc_runtime::mpc::SolveError> {
             <AsrReplannerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 2usize,
@@ -1548,7 +1549,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <AsrReplannerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 2usize,
@@ -1587,7 +1588,7 @@ const _: () = {
         ) -> Result<AsrReplannerStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.00000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
@@ -1596,7 +1597,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1667,6 +1668,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

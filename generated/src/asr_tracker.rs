@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (88 variables, 82 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTracker::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTracker<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         AsrTrackerKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
@@ -2572,6 +2572,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
             input_per_stage: false,
@@ -2732,7 +2733,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 82usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 88usize, 82usize>
     for AsrTrackerKernels<T> {
         type State = AsrTrackerState<T>;
         type Reference = AsrTrackerReference<T>;
@@ -4226,7 +4227,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     AsrTrackerKernels::default(),
                 ),
             }
@@ -4281,7 +4282,7 @@ const _: () = {
         ) -> T {
             <AsrTrackerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4304,7 +4305,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <AsrTrackerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4313,7 +4314,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <AsrTrackerKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4357,7 +4358,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -4429,6 +4430,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -4455,7 +4466,7 @@ const _: () = {
 ///The controller's workspace: its QP (88 variables, 82 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerUnrolled::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTrackerUnrolled<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         AsrTrackerUnrolledKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 82usize>,
@@ -7021,6 +7032,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
             input_per_stage: false,
@@ -7178,7 +7190,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 82usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 88usize, 82usize>
     for AsrTrackerUnrolledKernels<T> {
         type State = AsrTrackerUnrolledState<T>;
         type Reference = AsrTrackerUnrolledReference<T>;
@@ -11053,7 +11065,7 @@ const _: () = {
     for AsrTrackerUnrolled<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     AsrTrackerUnrolledKernels::default(),
                 ),
             }
@@ -11108,7 +11120,7 @@ const _: () = {
         ) -> T {
             <AsrTrackerUnrolledKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -11131,7 +11143,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <AsrTrackerUnrolledKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -11140,7 +11152,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <AsrTrackerUnrolledKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -11184,7 +11196,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -11255,6 +11267,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (88 variables, 80 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerRti::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTrackerRti<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         AsrTrackerRtiKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 88usize, 8usize, 80usize>,
@@ -2583,6 +2583,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
             input_per_stage: false,
@@ -2729,7 +2730,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 88usize, 80usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 88usize, 80usize>
     for AsrTrackerRtiKernels<T> {
         type State = AsrTrackerRtiState<T>;
         type Reference = AsrTrackerRtiReference<T>;
@@ -4173,7 +4174,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerRti<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     AsrTrackerRtiKernels::default(),
                 ),
             }
@@ -4228,7 +4229,7 @@ const _: () = {
         ) -> T {
             <AsrTrackerRtiKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4251,7 +4252,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <AsrTrackerRtiKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4260,7 +4261,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <AsrTrackerRtiKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -4304,7 +4305,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -4364,6 +4365,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -4390,7 +4401,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 80 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerHard::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct AsrTrackerHard<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         AsrTrackerHardKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 80usize>,
@@ -6966,6 +6977,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
             input_per_stage: false,
@@ -7104,7 +7116,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 4usize, 2usize, 8usize, 80usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 8usize, 80usize>
     for AsrTrackerHardKernels<T> {
         type State = AsrTrackerHardState<T>;
         type Reference = AsrTrackerHardReference<T>;
@@ -8472,7 +8484,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTrackerHard<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     AsrTrackerHardKernels::default(),
                 ),
             }
@@ -8527,7 +8539,7 @@ const _: () = {
         ) -> T {
             <AsrTrackerHardKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -8550,7 +8562,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <AsrTrackerHardKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -8559,7 +8571,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <AsrTrackerHardKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 4usize,
                 2usize,
@@ -8603,7 +8615,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -8662,6 +8674,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

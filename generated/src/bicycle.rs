@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (6 variables, 2 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Bicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Bicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         BicycleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 2usize>,
@@ -536,6 +536,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.5f64],
             input_per_stage: false,
@@ -627,7 +628,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 2usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 2usize>
     for BicycleKernels<T> {
         type State = BicycleState<T>;
         type Reference = BicycleReference<T>;
@@ -2169,7 +2170,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Bicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(BicycleKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    BicycleKernels::default(),
+                ),
             }
         }
     }
@@ -2222,7 +2225,7 @@ const _: () = {
         ) -> T {
             <BicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2245,7 +2248,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <BicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2254,7 +2257,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <BicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2298,7 +2301,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2355,6 +2358,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

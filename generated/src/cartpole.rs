@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Cartpole::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Cartpole<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         CartpoleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -530,6 +530,7 @@ const _: () = {
                 state: &[0f64, 0f64, 0f64, 0f64],
                 input: &[0f64],
             }),
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -606,7 +607,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for CartpoleKernels<T> {
         type State = CartpoleState<T>;
         type Reference = CartpoleReference<T>;
@@ -1677,7 +1678,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Cartpole<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(CartpoleKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    CartpoleKernels::default(),
+                ),
             }
         }
     }
@@ -1730,7 +1733,7 @@ const _: () = {
         ) -> T {
             <CartpoleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1753,7 +1756,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <CartpoleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1762,7 +1765,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <CartpoleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1801,7 +1804,7 @@ const _: () = {
         ) -> Result<CartpoleStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.00000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -1810,7 +1813,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1869,6 +1872,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -8,7 +8,7 @@
 ///The controller's workspace: its QP (20 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`CartpoleLqr::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct CartpoleLqr<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         CartpoleLqrKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 20usize, 0usize>,
@@ -330,6 +330,7 @@ const _: () = {
                 state: &[0f64, 0f64, 0f64, 0f64],
                 input: &[0f64],
             }),
+            feedback: None,
             zero_order_hold: Some(0.05f64),
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -407,7 +408,7 @@ const _: () = {
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 sens: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 4usize],
                 gsum: [<T as ::mpc_runtime::Real>::ZERO; 20usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &CartpoleLqr::FACTOR,
                     CartpoleLqr::SLACK_FACTOR,
                 ),
@@ -416,7 +417,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 20usize, 20usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 20usize, 20usize, 0usize>
     for CartpoleLqrKernels<T> {
         type State = CartpoleLqrState<T>;
         type Reference = CartpoleLqrReference<T>;
@@ -3395,7 +3396,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for CartpoleLqr<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     CartpoleLqrKernels::default(),
                 ),
             }
@@ -3450,7 +3451,7 @@ const _: () = {
         ) -> T {
             <CartpoleLqrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 20usize,
@@ -3473,7 +3474,7 @@ const _: () = {
         ) -> Result<[T; 20usize], ::mpc_runtime::mpc::SolveError> {
             <CartpoleLqrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 20usize,
@@ -3482,7 +3483,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <CartpoleLqrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 20usize,
@@ -3521,7 +3522,7 @@ const _: () = {
         ) -> Result<CartpoleLqrStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3580,6 +3581,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

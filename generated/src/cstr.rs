@@ -8,7 +8,7 @@
 ///The controller's workspace: its QP (200 variables, 160 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Cstr::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Cstr<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         CstrKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 200usize, 40usize, 160usize>,
@@ -1611,6 +1611,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0f64, 0f64],
             input_per_stage: false,
@@ -1754,7 +1755,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 20usize, 200usize, 160usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 20usize, 200usize, 160usize>
     for CstrKernels<T> {
         type State = CstrState<T>;
         type Reference = CstrReference<T>;
@@ -9233,7 +9234,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Cstr<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(CstrKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    CstrKernels::default(),
+                ),
             }
         }
     }
@@ -9286,7 +9289,7 @@ const _: () = {
         ) -> T {
             <CstrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 20usize,
@@ -9309,7 +9312,7 @@ const _: () = {
         ) -> Result<[T; 40usize], ::mpc_runtime::mpc::SolveError> {
             <CstrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 20usize,
@@ -9318,7 +9321,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <CstrKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 20usize,
@@ -9357,7 +9360,7 @@ const _: () = {
         ) -> Result<CstrStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 100usize,
                         tol: 0.000000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -9366,7 +9369,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -9423,6 +9426,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -8,7 +8,7 @@
 ///The controller's workspace: its QP (6 variables, 4 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DiffDrive::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DiffDrive<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         DiffDriveKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 4usize>,
@@ -431,6 +431,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.001f64, 0.001f64],
             input_per_stage: false,
@@ -533,7 +534,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 4usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 4usize>
     for DiffDriveKernels<T> {
         type State = DiffDriveState<T>;
         type Reference = DiffDriveReference<T>;
@@ -1962,7 +1963,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DiffDrive<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     DiffDriveKernels::default(),
                 ),
             }
@@ -2017,7 +2018,7 @@ const _: () = {
         ) -> T {
             <DiffDriveKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2040,7 +2041,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <DiffDriveKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2049,7 +2050,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <DiffDriveKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2093,7 +2094,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2152,6 +2153,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (27 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DockingCart::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DockingCart<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         DockingCartKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 27usize, 7usize, 40usize>,
@@ -264,6 +264,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: Some(0.1f64),
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -384,7 +385,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &DockingCart::FACTOR,
                     DockingCart::SLACK_FACTOR,
                 ),
@@ -393,7 +394,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 7usize, 27usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 7usize, 27usize, 40usize>
     for DockingCartKernels<T> {
         type State = DockingCartState<T>;
         type Reference = DockingCartReference<T>;
@@ -1500,7 +1501,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DockingCart<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     DockingCartKernels::default(),
                 ),
             }
@@ -1555,7 +1556,7 @@ const _: () = {
         ) -> T {
             <DockingCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -1578,7 +1579,7 @@ const _: () = {
         ) -> Result<[T; 7usize], ::mpc_runtime::mpc::SolveError> {
             <DockingCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -1587,7 +1588,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <DockingCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -1626,7 +1627,7 @@ const _: () = {
         ) -> Result<DockingCartStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1686,6 +1687,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1712,7 +1723,7 @@ const _: () = {
 ///The controller's workspace: its QP (27 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DockingCartLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DockingCartLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         DockingCartLoopedKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 27usize, 7usize, 40usize>,
@@ -1971,6 +1982,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: Some(0.1f64),
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -2093,7 +2105,7 @@ const _: () = {
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
                 sens: [[<T as ::mpc_runtime::Real>::ZERO; 7usize]; 2usize],
                 gsum: [<T as ::mpc_runtime::Real>::ZERO; 7usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &DockingCartLooped::FACTOR,
                     DockingCartLooped::SLACK_FACTOR,
                 ),
@@ -2102,7 +2114,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 7usize, 27usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 7usize, 27usize, 40usize>
     for DockingCartLoopedKernels<T> {
         type State = DockingCartLoopedState<T>;
         type Reference = DockingCartLoopedReference<T>;
@@ -3213,7 +3225,7 @@ const _: () = {
     for DockingCartLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     DockingCartLoopedKernels::default(),
                 ),
             }
@@ -3268,7 +3280,7 @@ const _: () = {
         ) -> T {
             <DockingCartLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -3291,7 +3303,7 @@ const _: () = {
         ) -> Result<[T; 7usize], ::mpc_runtime::mpc::SolveError> {
             <DockingCartLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -3300,7 +3312,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <DockingCartLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 7usize,
@@ -3339,7 +3351,7 @@ const _: () = {
         ) -> Result<DockingCartLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3398,6 +3410,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

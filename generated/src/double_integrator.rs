@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (4 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DoubleIntegrator::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DoubleIntegrator<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         DoubleIntegratorKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 4usize, 0usize>,
@@ -280,6 +280,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64],
             input_per_stage: false,
@@ -344,7 +345,7 @@ const _: () = {
                 jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &DoubleIntegrator::FACTOR,
                     DoubleIntegrator::SLACK_FACTOR,
                 ),
@@ -353,7 +354,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 4usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 4usize, 4usize, 0usize>
     for DoubleIntegratorKernels<T> {
         type State = DoubleIntegratorState<T>;
         type Reference = DoubleIntegratorReference<T>;
@@ -853,7 +854,7 @@ const _: () = {
     for DoubleIntegrator<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     DoubleIntegratorKernels::default(),
                 ),
             }
@@ -908,7 +909,7 @@ const _: () = {
         ) -> T {
             <DoubleIntegratorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -931,7 +932,7 @@ const _: () = {
         ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
             <DoubleIntegratorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -940,7 +941,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <DoubleIntegratorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -979,7 +980,7 @@ const _: () = {
         ) -> Result<DoubleIntegratorStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1038,6 +1039,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

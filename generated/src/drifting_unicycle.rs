@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (36 variables, 30 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`DriftingUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct DriftingUnicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         DriftingUnicycleKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 36usize, 6usize, 30usize>,
@@ -426,6 +426,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -526,7 +527,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 36usize, 30usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 36usize, 30usize>
     for DriftingUnicycleKernels<T> {
         type State = DriftingUnicycleState<T>;
         type Reference = DriftingUnicycleReference<T>;
@@ -1770,7 +1771,7 @@ const _: () = {
     for DriftingUnicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     DriftingUnicycleKernels::default(),
                 ),
             }
@@ -1825,7 +1826,7 @@ const _: () = {
         ) -> T {
             <DriftingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1848,7 +1849,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <DriftingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1857,7 +1858,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <DriftingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1901,7 +1902,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1969,6 +1970,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct EconomicUnicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         EconomicUnicycleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
@@ -522,6 +522,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -651,7 +652,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
     for EconomicUnicycleKernels<T> {
         type State = EconomicUnicycleState<T>;
         type Reference = EconomicUnicycleReference<T>;
@@ -727,7 +728,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         2usize,
                         3usize,
@@ -773,7 +774,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         1usize,
                         1usize,
@@ -2185,7 +2186,7 @@ const _: () = {
     for EconomicUnicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     EconomicUnicycleKernels::default(),
                 ),
             }
@@ -2240,7 +2241,7 @@ const _: () = {
         ) -> T {
             <EconomicUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -2263,7 +2264,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <EconomicUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -2272,7 +2273,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <EconomicUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -2316,7 +2317,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2376,6 +2377,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -2402,7 +2413,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct EconomicUnicycleLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         EconomicUnicycleLoopedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
@@ -2922,6 +2933,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -3054,7 +3066,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
     for EconomicUnicycleLoopedKernels<T> {
         type State = EconomicUnicycleLoopedState<T>;
         type Reference = EconomicUnicycleLoopedReference<T>;
@@ -3134,7 +3146,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         2usize,
                         3usize,
@@ -3180,7 +3192,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         1usize,
                         1usize,
@@ -4198,7 +4210,7 @@ const _: () = {
     for EconomicUnicycleLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     EconomicUnicycleLoopedKernels::default(),
                 ),
             }
@@ -4253,7 +4265,7 @@ const _: () = {
         ) -> T {
             <EconomicUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -4276,7 +4288,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <EconomicUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -4285,7 +4297,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <EconomicUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -4329,7 +4341,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -4389,6 +4401,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -4415,7 +4437,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleSqp::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct EconomicUnicycleSqp<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         EconomicUnicycleSqpKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
@@ -5004,6 +5026,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -5135,7 +5158,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
     for EconomicUnicycleSqpKernels<T> {
         type State = EconomicUnicycleSqpState<T>;
         type Reference = EconomicUnicycleSqpReference<T>;
@@ -7321,12 +7344,12 @@ const _: () = {
                 for i in 6usize..16usize {
                     self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                self.pen0_h[k] = ::mpc_runtime::__private_0_1_0::clip_psd::<
                     T,
                     2usize,
                     3usize,
                 >(&self.pen0_h[k]);
-                self.pen2_h[k] = ::mpc_runtime::__private::clip_psd::<
+                self.pen2_h[k] = ::mpc_runtime::__private_0_1_0::clip_psd::<
                     T,
                     1usize,
                     1usize,
@@ -7358,7 +7381,7 @@ const _: () = {
     for EconomicUnicycleSqp<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     EconomicUnicycleSqpKernels::default(),
                 ),
             }
@@ -7413,7 +7436,7 @@ const _: () = {
         ) -> T {
             <EconomicUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7436,7 +7459,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <EconomicUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7445,7 +7468,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <EconomicUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7484,7 +7507,7 @@ const _: () = {
         ) -> Result<EconomicUnicycleSqpStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 100usize,
                         tol: 0.000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -7493,7 +7516,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -7553,6 +7576,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -7579,7 +7612,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleMultiple::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct EconomicUnicycleMultiple<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         EconomicUnicycleMultipleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
@@ -8098,6 +8131,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -8229,7 +8263,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
     for EconomicUnicycleMultipleKernels<T> {
         type State = EconomicUnicycleMultipleState<T>;
         type Reference = EconomicUnicycleMultipleReference<T>;
@@ -8322,7 +8356,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         2usize,
                         3usize,
@@ -8368,7 +8402,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         1usize,
                         1usize,
@@ -9893,7 +9927,7 @@ const _: () = {
     for EconomicUnicycleMultiple<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     EconomicUnicycleMultipleKernels::default(),
                 ),
             }
@@ -9948,7 +9982,7 @@ const _: () = {
         ) -> T {
             <EconomicUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -9971,7 +10005,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <EconomicUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -9980,7 +10014,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <EconomicUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -10055,7 +10089,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -10115,6 +10149,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -10153,7 +10197,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`EconomicUnicycleMultipleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct EconomicUnicycleMultipleLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         EconomicUnicycleMultipleLoopedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 0usize>,
@@ -10676,6 +10720,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -10811,7 +10856,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
     for EconomicUnicycleMultipleLoopedKernels<T> {
         type State = EconomicUnicycleMultipleLoopedState<T>;
         type Reference = EconomicUnicycleMultipleLoopedReference<T>;
@@ -10908,7 +10953,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         2usize,
                         3usize,
@@ -10954,7 +10999,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         1usize,
                         1usize,
@@ -12045,7 +12090,7 @@ const _: () = {
     for EconomicUnicycleMultipleLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     EconomicUnicycleMultipleLoopedKernels::default(),
                 ),
             }
@@ -12107,7 +12152,7 @@ const _: () = {
         ) -> T {
             <EconomicUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -12130,7 +12175,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <EconomicUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -12139,7 +12184,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <EconomicUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -12217,7 +12262,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -12276,6 +12321,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

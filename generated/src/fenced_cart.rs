@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (5 variables, 80 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`FencedCart::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct FencedCart<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         FencedCartKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 80usize>,
@@ -264,6 +264,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: Some(0.1f64),
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -360,7 +361,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &FencedCart::FACTOR,
                     FencedCart::SLACK_FACTOR,
                 ),
@@ -369,7 +370,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 80usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 80usize>
     for FencedCartKernels<T> {
         type State = FencedCartState<T>;
         type Reference = FencedCartReference<T>;
@@ -1477,7 +1478,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for FencedCart<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     FencedCartKernels::default(),
                 ),
             }
@@ -1532,7 +1533,7 @@ const _: () = {
         ) -> T {
             <FencedCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1555,7 +1556,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <FencedCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1564,7 +1565,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <FencedCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1603,7 +1604,7 @@ const _: () = {
         ) -> Result<FencedCartStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1662,6 +1663,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

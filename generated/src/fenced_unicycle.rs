@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (6 variables, 15 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`FencedUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct FencedUnicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         FencedUnicycleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 15usize>,
@@ -389,6 +389,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -482,7 +483,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 15usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
     for FencedUnicycleKernels<T> {
         type State = FencedUnicycleState<T>;
         type Reference = FencedUnicycleReference<T>;
@@ -1717,7 +1718,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for FencedUnicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     FencedUnicycleKernels::default(),
                 ),
             }
@@ -1772,7 +1773,7 @@ const _: () = {
         ) -> T {
             <FencedUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1795,7 +1796,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <FencedUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1804,7 +1805,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <FencedUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1848,7 +1849,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1908,6 +1909,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1934,7 +1945,7 @@ const _: () = {
 ///The controller's workspace: its QP (6 variables, 15 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`FencedUnicycleSqp::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct FencedUnicycleSqp<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         FencedUnicycleSqpKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 15usize>,
@@ -2316,6 +2327,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -2411,7 +2423,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 15usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
     for FencedUnicycleSqpKernels<T> {
         type State = FencedUnicycleSqpState<T>;
         type Reference = FencedUnicycleSqpReference<T>;
@@ -3647,7 +3659,7 @@ const _: () = {
     for FencedUnicycleSqp<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     FencedUnicycleSqpKernels::default(),
                 ),
             }
@@ -3702,7 +3714,7 @@ const _: () = {
         ) -> T {
             <FencedUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3725,7 +3737,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <FencedUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3734,7 +3746,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <FencedUnicycleSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3773,7 +3785,7 @@ const _: () = {
         ) -> Result<FencedUnicycleSqpStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.00000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -3782,7 +3794,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3841,6 +3853,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

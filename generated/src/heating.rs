@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (30 variables, 24 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Heating::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Heating<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         HeatingKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 30usize, 6usize, 24usize>,
@@ -367,6 +367,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: Some(0.5f64),
             input_weight: &[0.05f64],
             input_per_stage: true,
@@ -487,7 +488,7 @@ const _: () = {
                 pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
                 pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &Heating::FACTOR,
                     Heating::SLACK_FACTOR,
                 ),
@@ -496,7 +497,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 6usize, 30usize, 24usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 6usize, 30usize, 24usize>
     for HeatingKernels<T> {
         type State = HeatingState<T>;
         type Reference = HeatingReference<T>;
@@ -1832,7 +1833,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Heating<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(HeatingKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    HeatingKernels::default(),
+                ),
             }
         }
     }
@@ -1885,7 +1888,7 @@ const _: () = {
         ) -> T {
             <HeatingKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 6usize,
@@ -1908,7 +1911,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <HeatingKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 6usize,
@@ -1917,7 +1920,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <HeatingKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 6usize,
@@ -1956,7 +1959,7 @@ const _: () = {
         ) -> Result<HeatingStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2013,6 +2016,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

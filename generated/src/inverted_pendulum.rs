@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulum::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulum<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -548,6 +548,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -623,7 +624,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumKernels<T> {
         type State = InvertedPendulumState<T>;
         type Reference = InvertedPendulumReference<T>;
@@ -1398,7 +1399,7 @@ const _: () = {
     for InvertedPendulum<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumKernels::default(),
                 ),
             }
@@ -1453,7 +1454,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1476,7 +1477,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1485,7 +1486,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1529,7 +1530,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1589,6 +1590,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1615,7 +1626,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumPrevious::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumPrevious<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumPreviousKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -2158,6 +2169,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -2233,7 +2245,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumPreviousKernels<T> {
         type State = InvertedPendulumPreviousState<T>;
         type Reference = InvertedPendulumPreviousReference<T>;
@@ -3014,7 +3026,7 @@ const _: () = {
     for InvertedPendulumPrevious<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumPreviousKernels::default(),
                 ),
             }
@@ -3069,7 +3081,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumPreviousKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -3092,7 +3104,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumPreviousKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -3101,7 +3113,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumPreviousKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -3145,7 +3157,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3205,6 +3217,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -3231,7 +3253,7 @@ const _: () = {
 ///The controller's workspace: its QP (30 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumUnblocked::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumUnblocked<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumUnblockedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 30usize, 0usize>,
@@ -3779,6 +3801,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -3854,7 +3877,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 30usize, 30usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 30usize, 30usize, 0usize>
     for InvertedPendulumUnblockedKernels<T> {
         type State = InvertedPendulumUnblockedState<T>;
         type Reference = InvertedPendulumUnblockedReference<T>;
@@ -9060,7 +9083,7 @@ const _: () = {
     for InvertedPendulumUnblocked<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumUnblockedKernels::default(),
                 ),
             }
@@ -9118,7 +9141,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumUnblockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 30usize,
@@ -9141,7 +9164,7 @@ const _: () = {
         ) -> Result<[T; 30usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumUnblockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 30usize,
@@ -9150,7 +9173,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumUnblockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 30usize,
@@ -9194,7 +9217,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -9254,6 +9277,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -9280,7 +9313,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulum50::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulum50<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulum50Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -9821,6 +9854,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -9896,7 +9930,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulum50Kernels<T> {
         type State = InvertedPendulum50State<T>;
         type Reference = InvertedPendulum50Reference<T>;
@@ -10671,7 +10705,7 @@ const _: () = {
     for InvertedPendulum50<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulum50Kernels::default(),
                 ),
             }
@@ -10726,7 +10760,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulum50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -10749,7 +10783,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulum50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -10758,7 +10792,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulum50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -10802,7 +10836,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -10862,6 +10896,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -10888,7 +10932,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulum100::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulum100<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulum100Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -11429,6 +11473,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -11504,7 +11549,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulum100Kernels<T> {
         type State = InvertedPendulum100State<T>;
         type Reference = InvertedPendulum100Reference<T>;
@@ -12279,7 +12324,7 @@ const _: () = {
     for InvertedPendulum100<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulum100Kernels::default(),
                 ),
             }
@@ -12334,7 +12379,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulum100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -12357,7 +12402,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulum100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -12366,7 +12411,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulum100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -12410,7 +12455,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -12470,6 +12515,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -12496,7 +12551,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqp::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumSqp<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumSqpKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -13037,6 +13092,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -13114,7 +13170,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumSqpKernels<T> {
         type State = InvertedPendulumSqpState<T>;
         type Reference = InvertedPendulumSqpReference<T>;
@@ -13889,7 +13945,7 @@ const _: () = {
     for InvertedPendulumSqp<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumSqpKernels::default(),
                 ),
             }
@@ -13944,7 +14000,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -13967,7 +14023,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -13976,7 +14032,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -14015,7 +14071,7 @@ const _: () = {
         ) -> Result<InvertedPendulumSqpStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.00000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -14024,7 +14080,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -14084,6 +14140,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -14110,7 +14176,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqp50::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumSqp50<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumSqp50Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -14653,6 +14719,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -14730,7 +14797,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumSqp50Kernels<T> {
         type State = InvertedPendulumSqp50State<T>;
         type Reference = InvertedPendulumSqp50Reference<T>;
@@ -15511,7 +15578,7 @@ const _: () = {
     for InvertedPendulumSqp50<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumSqp50Kernels::default(),
                 ),
             }
@@ -15566,7 +15633,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumSqp50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -15589,7 +15656,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumSqp50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -15598,7 +15665,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumSqp50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -15637,7 +15704,7 @@ const _: () = {
         ) -> Result<InvertedPendulumSqp50Step<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.0000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -15646,7 +15713,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -15706,6 +15773,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -15732,7 +15809,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqp100::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumSqp100<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumSqp100Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -16275,6 +16352,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -16352,7 +16430,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumSqp100Kernels<T> {
         type State = InvertedPendulumSqp100State<T>;
         type Reference = InvertedPendulumSqp100Reference<T>;
@@ -17133,7 +17211,7 @@ const _: () = {
     for InvertedPendulumSqp100<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumSqp100Kernels::default(),
                 ),
             }
@@ -17188,7 +17266,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumSqp100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -17211,7 +17289,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumSqp100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -17220,7 +17298,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumSqp100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -17259,7 +17337,7 @@ const _: () = {
         ) -> Result<InvertedPendulumSqp100Step<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.00000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -17268,7 +17346,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -17328,6 +17406,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -17354,7 +17442,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumMultiple::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumMultiple<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumMultipleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -17900,6 +17988,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -17978,7 +18067,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumMultipleKernels<T> {
         type State = InvertedPendulumMultipleState<T>;
         type Reference = InvertedPendulumMultipleReference<T>;
@@ -18856,7 +18945,7 @@ const _: () = {
     for InvertedPendulumMultiple<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumMultipleKernels::default(),
                 ),
             }
@@ -18911,7 +19000,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -18934,7 +19023,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -18943,7 +19032,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -19018,7 +19107,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -19078,6 +19167,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -19116,7 +19215,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumMultiple50::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumMultiple50<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumMultiple50Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -19662,6 +19761,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -19740,7 +19840,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumMultiple50Kernels<T> {
         type State = InvertedPendulumMultiple50State<T>;
         type Reference = InvertedPendulumMultiple50Reference<T>;
@@ -20618,7 +20718,7 @@ const _: () = {
     for InvertedPendulumMultiple50<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumMultiple50Kernels::default(),
                 ),
             }
@@ -20676,7 +20776,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumMultiple50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -20699,7 +20799,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumMultiple50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -20708,7 +20808,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumMultiple50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -20783,7 +20883,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -20843,6 +20943,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -20881,7 +20991,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumMultiple100::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumMultiple100<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumMultiple100Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -21427,6 +21537,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -21505,7 +21616,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumMultiple100Kernels<T> {
         type State = InvertedPendulumMultiple100State<T>;
         type Reference = InvertedPendulumMultiple100Reference<T>;
@@ -22387,7 +22498,7 @@ const _: () = {
     for InvertedPendulumMultiple100<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumMultiple100Kernels::default(),
                 ),
             }
@@ -22445,7 +22556,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumMultiple100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -22468,7 +22579,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumMultiple100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -22477,7 +22588,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumMultiple100Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -22552,7 +22663,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -22612,6 +22723,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -22650,7 +22771,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumMultipleGrowing50::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumMultipleGrowing50<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumMultipleGrowing50Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -23196,6 +23317,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -23274,7 +23396,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumMultipleGrowing50Kernels<T> {
         type State = InvertedPendulumMultipleGrowing50State<T>;
         type Reference = InvertedPendulumMultipleGrowing50Reference<T>;
@@ -24246,7 +24368,7 @@ const _: () = {
     for InvertedPendulumMultipleGrowing50<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumMultipleGrowing50Kernels::default(),
                 ),
             }
@@ -24310,7 +24432,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumMultipleGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -24333,7 +24455,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumMultipleGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -24342,7 +24464,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumMultipleGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -24420,7 +24542,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -24480,6 +24602,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -24518,7 +24650,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqpGrowing50::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct InvertedPendulumSqpGrowing50<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         InvertedPendulumSqpGrowing50Kernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
@@ -25061,6 +25193,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -25138,7 +25271,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
     for InvertedPendulumSqpGrowing50Kernels<T> {
         type State = InvertedPendulumSqpGrowing50State<T>;
         type Reference = InvertedPendulumSqpGrowing50Reference<T>;
@@ -26005,7 +26138,7 @@ const _: () = {
     for InvertedPendulumSqpGrowing50<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     InvertedPendulumSqpGrowing50Kernels::default(),
                 ),
             }
@@ -26065,7 +26198,7 @@ const _: () = {
         ) -> T {
             <InvertedPendulumSqpGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -26088,7 +26221,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <InvertedPendulumSqpGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -26097,7 +26230,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <InvertedPendulumSqpGrowing50Kernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -26139,7 +26272,7 @@ const _: () = {
         > {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.0000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -26148,7 +26281,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -26208,6 +26341,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -26225,6 +26368,8072 @@ const _: () = {
         }
         fn reset(&mut self) {
             InvertedPendulumSqpGrowing50::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 60 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumFeedback::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumFeedback<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumFeedbackKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 60usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        60usize,
+    >,
+}
+///The states of [`InvertedPendulumFeedback`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedbackState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumFeedback`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedbackInput<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumFeedback`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedbackParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumFeedback`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..30`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedbackReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 30usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumFeedbackInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumFeedbackInput<S>,
+}
+///The answer of [`InvertedPendulumFeedback::solve`].
+pub type InvertedPendulumFeedbackStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumFeedbackInput<T>,
+    [InvertedPendulumFeedbackState<T>; 30usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumFeedback`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumFeedbackKernels<T> {
+    xbar: [[T; 4usize]; 31usize],
+    jac: [[T; 20usize]; 30usize],
+    obs: [[T; 4usize]; 30usize],
+    obs_jac: [[T; 0usize]; 30usize],
+    offset: [T; 60usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumFeedbackState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumFeedbackState<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumFeedbackState::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumFeedbackState::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedbackInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumFeedbackInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumFeedbackInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumFeedbackInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedbackParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedbackParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedbackParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumFeedbackParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedbackReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 30usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedbackReference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 30usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumFeedback {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 30usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 60usize;
+        /// The input a stage applies under `feedback` at state `x` with move `v`: `K (x -
+        /// x*) + v`.
+        #[inline(always)]
+        pub fn applied_input<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            v: &[S; 1usize],
+        ) -> [S; 1usize] {
+            [
+                v[0] + S::constant(6.506037462316075) * x[0]
+                    + S::constant(7.8758776112494795) * x[1]
+                    + S::constant(57.55593870893537) * x[2]
+                    + S::constant(10.973539402999549) * x[3],
+            ]
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The closed loop's step, `F(x, K (x - x*) + u, p)` in the move `u`: what the
+        /// prediction takes under `feedback`.
+        #[inline]
+        pub fn closed_step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t5 * S::constant(0.05) * (t3 * t3) + t142
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t157: S = (t142 + S::constant(0.05) * t38 * (t152 * t152)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t181: S = (t142 + S::constant(0.05) * t169 * (t168 * t168)
+                - t170 * (S::constant(0.9810000000000001) * t169))
+                / (S::constant(1.0) + S::constant(0.1) * (t169 * t169));
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t206: S = (t142 + S::constant(0.05) * t194 * (t193 * t193)
+                - t195 * (S::constant(0.9810000000000001) * t194))
+                / (S::constant(1.0) + S::constant(0.1) * (t194 * t194));
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            [t216, t222, t228, t234]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 20 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing) of the closed loop's step (`feedback`), `u` the move `v`.
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 20usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t10 * t11 + t142 - t6 * t16) * t22_inv;
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t153: S = t152 * t152;
+            let t157: S = (t142 + t40 * t153 - t39 * t44) * t49_inv;
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t171: S = S::constant(0.05) * t169;
+            let t172: S = t168 * t168;
+            let t175: S = S::constant(0.9810000000000001) * t169;
+            let t180: S = S::constant(1.0) + S::constant(0.1) * (t169 * t169);
+            let t180_inv: S = S::constant(1.0) / t180;
+            let t181: S = (t142 + t171 * t172 - t170 * t175) * t180_inv;
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t196: S = S::constant(0.05) * t194;
+            let t197: S = t193 * t193;
+            let t200: S = S::constant(0.9810000000000001) * t194;
+            let t205: S = S::constant(1.0) + S::constant(0.1) * (t194 * t194);
+            let t205_inv: S = S::constant(1.0) / t205;
+            let t206: S = (t142 + t196 * t197 - t195 * t200) * t205_inv;
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            let t235: S = S::constant(6.506037462316075) * t22_inv;
+            let t237: S = -(t6 * t235);
+            let t240: S = S::constant(0.05) * t237;
+            let t241: S = S::constant(2.0) * t152;
+            let t245: S = (S::constant(6.506037462316075) + t40 * (t240 * t241))
+                * t49_inv;
+            let t247: S = -(t39 * t245);
+            let t254: S = t237 * S::constant(0.0012500000000000002);
+            let t255: S = S::constant(0.05) * t247;
+            let t256: S = t170 * t254;
+            let t257: S = -t169;
+            let t258: S = t254 * t257;
+            let t260: S = S::constant(2.0) * t168;
+            let t271: S = S::constant(2.0) * t169;
+            let t276: S = (S::constant(6.506037462316075)
+                + (t172 * (S::constant(0.05) * t256) + t171 * (t255 * t260))
+                - (t175 * t258 + t170 * (S::constant(0.9810000000000001) * t256))
+                - t181 * (S::constant(0.1) * (t256 * t271))) * t180_inv;
+            let t281: S = S::constant(9.81) * t256 - (t181 * t258 + t170 * t276);
+            let t287: S = t247 * S::constant(0.0025000000000000005);
+            let t288: S = S::constant(0.1) * t281;
+            let t289: S = t195 * t287;
+            let t290: S = -t194;
+            let t291: S = t287 * t290;
+            let t293: S = S::constant(2.0) * t193;
+            let t304: S = S::constant(2.0) * t194;
+            let t309: S = (S::constant(6.506037462316075)
+                + (t197 * (S::constant(0.05) * t289) + t196 * (t288 * t293))
+                - (t200 * t291 + t195 * (S::constant(0.9810000000000001) * t289))
+                - t206 * (S::constant(0.1) * (t289 * t304))) * t205_inv;
+            let t320: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.05) * t276
+                        + S::constant(2.0)
+                            * (S::constant(0.025) * t235 + S::constant(0.025) * t245));
+            let t325: S = S::constant(0.008333333333333333)
+                * (t309 + (t235 + S::constant(2.0) * (t245 + t276)));
+            let t329: S = S::constant(0.008333333333333333)
+                * (t288 + S::constant(2.0) * (t240 + t255));
+            let t334: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t289 - (t206 * t291 + t195 * t309))
+                    + (S::constant(2.0) * t237
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t247 + S::constant(2.0) * t281)));
+            let t338: S = S::constant(7.8758776112494795) * t22_inv;
+            let t340: S = -(t6 * t338);
+            let t344: S = S::constant(0.05) * t340;
+            let t348: S = (S::constant(7.8758776112494795) + t40 * (t241 * t344))
+                * t49_inv;
+            let t350: S = -(t39 * t348);
+            let t355: S = S::constant(0.0012500000000000002) * t340;
+            let t356: S = S::constant(0.05) * t350;
+            let t357: S = t170 * t355;
+            let t358: S = t257 * t355;
+            let t374: S = (S::constant(7.8758776112494795)
+                + (t172 * (S::constant(0.05) * t357) + t171 * (t260 * t356))
+                - (t175 * t358 + t170 * (S::constant(0.9810000000000001) * t357))
+                - t181 * (S::constant(0.1) * (t271 * t357))) * t180_inv;
+            let t379: S = S::constant(9.81) * t357 - (t181 * t358 + t170 * t374);
+            let t384: S = S::constant(0.0025000000000000005) * t350;
+            let t385: S = S::constant(0.1) * t379;
+            let t386: S = t195 * t384;
+            let t387: S = t290 * t384;
+            let t403: S = (S::constant(7.8758776112494795)
+                + (t197 * (S::constant(0.05) * t386) + t196 * (t293 * t385))
+                - (t200 * t387 + t195 * (S::constant(0.9810000000000001) * t386))
+                - t206 * (S::constant(0.1) * (t304 * t386))) * t205_inv;
+            let t414: S = S::constant(0.008333333333333333)
+                * (S::constant(1.0) + S::constant(0.05) * t374
+                    + (S::constant(1.0)
+                        + S::constant(2.0)
+                            * (S::constant(1.0) + S::constant(0.025) * t338
+                                + (S::constant(1.0) + S::constant(0.025) * t348))));
+            let t420: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t403 + (t338 + S::constant(2.0) * (t348 + t374)));
+            let t424: S = S::constant(0.008333333333333333)
+                * (t385 + S::constant(2.0) * (t344 + t356));
+            let t429: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t386 - (t206 * t387 + t195 * t403))
+                    + (S::constant(2.0) * t340
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t350 + S::constant(2.0) * t379)));
+            let t430: S = -t5;
+            let t452: S = -t38;
+            let t464: S = S::constant(2.0) * t38;
+            let t561: S = (S::constant(57.55593870893537)
+                + t11 * (t6 * S::constant(0.05))
+                - (t16 * t430 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t145 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t565: S = t6 * S::constant(9.81) - (t145 * t430 + t6 * t561);
+            let t568: S = S::constant(0.05) * t565;
+            let t577: S = (S::constant(57.55593870893537)
+                + (t153 * (S::constant(0.05) * t39) + t40 * (t241 * t568))
+                - (t44 * t452 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t157 * (S::constant(0.1) * (t39 * t464))) * t49_inv;
+            let t581: S = S::constant(9.81) * t39 - (t157 * t452 + t39 * t577);
+            let t586: S = S::constant(1.0) + S::constant(0.0012500000000000002) * t565;
+            let t587: S = S::constant(0.05) * t581;
+            let t588: S = t170 * t586;
+            let t589: S = t257 * t586;
+            let t605: S = (S::constant(57.55593870893537)
+                + (t172 * (S::constant(0.05) * t588) + t171 * (t260 * t587))
+                - (t175 * t589 + t170 * (S::constant(0.9810000000000001) * t588))
+                - t181 * (S::constant(0.1) * (t271 * t588))) * t180_inv;
+            let t610: S = S::constant(9.81) * t588 - (t181 * t589 + t170 * t605);
+            let t615: S = S::constant(1.0) + S::constant(0.0025000000000000005) * t581;
+            let t616: S = S::constant(0.1) * t610;
+            let t617: S = t195 * t615;
+            let t618: S = t290 * t615;
+            let t634: S = (S::constant(57.55593870893537)
+                + (t197 * (S::constant(0.05) * t617) + t196 * (t293 * t616))
+                - (t200 * t618 + t195 * (S::constant(0.9810000000000001) * t617))
+                - t206 * (S::constant(0.1) * (t304 * t617))) * t205_inv;
+            let t644: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t605
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t561 + S::constant(0.025) * t577));
+            let t649: S = S::constant(0.008333333333333333)
+                * (t634 + (t561 + S::constant(2.0) * (t577 + t605)));
+            let t654: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t616 + S::constant(2.0) * (t568 + t587));
+            let t659: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t617 - (t206 * t618 + t195 * t634))
+                    + (S::constant(2.0) * t565
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t581 + S::constant(2.0) * t610)));
+            let t670: S = S::constant(0.025) * t452;
+            let t771: S = (S::constant(10.973539402999549)
+                + t10 * (t3 * S::constant(2.0))) * t22_inv;
+            let t773: S = -(t6 * t771);
+            let t777: S = S::constant(1.0) + S::constant(0.05) * t773;
+            let t786: S = (S::constant(10.973539402999549)
+                + (t153 * (t39 * S::constant(0.0012500000000000002))
+                    + t40 * (t241 * t777))
+                - (t44 * t670 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t157 * (S::constant(0.1) * (t464 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t790: S = t39 * S::constant(0.24525000000000002)
+                - (t157 * t670 + t39 * t786);
+            let t794: S = S::constant(0.025) * t777;
+            let t796: S = S::constant(1.0) + S::constant(0.05) * t790;
+            let t797: S = t170 * t794;
+            let t798: S = t257 * t794;
+            let t814: S = (S::constant(10.973539402999549)
+                + (t172 * (S::constant(0.05) * t797) + t171 * (t260 * t796))
+                - (t175 * t798 + t170 * (S::constant(0.9810000000000001) * t797))
+                - t181 * (S::constant(0.1) * (t271 * t797))) * t180_inv;
+            let t819: S = S::constant(9.81) * t797 - (t181 * t798 + t170 * t814);
+            let t823: S = S::constant(0.05) * t796;
+            let t825: S = S::constant(1.0) + S::constant(0.1) * t819;
+            let t826: S = t195 * t823;
+            let t827: S = t290 * t823;
+            let t843: S = (S::constant(10.973539402999549)
+                + (t197 * (S::constant(0.05) * t826) + t196 * (t293 * t825))
+                - (t200 * t827 + t195 * (S::constant(0.9810000000000001) * t826))
+                - t206 * (S::constant(0.1) * (t304 * t826))) * t205_inv;
+            let t853: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t814
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t771 + S::constant(0.025) * t786));
+            let t858: S = S::constant(0.008333333333333333)
+                * (t843 + (t771 + S::constant(2.0) * (t786 + t814)));
+            let t863: S = S::constant(0.008333333333333333)
+                * (t825 + (S::constant(1.0) + S::constant(2.0) * (t777 + t796)));
+            let t869: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t826 - (t206 * t827 + t195 * t843))
+                        + (S::constant(2.0) * t773
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t790 + S::constant(2.0) * t819)));
+            let t870: S = t22_inv;
+            let t872: S = -(t6 * t870);
+            let t875: S = S::constant(0.05) * t872;
+            let t885: S = S::constant(0.0012500000000000002) * t872;
+            let t960: S = (S::constant(1.0) + t40 * (t241 * t875)) * t49_inv;
+            let t962: S = -(t39 * t960);
+            let t965: S = S::constant(0.05) * t962;
+            let t966: S = t170 * t885;
+            let t967: S = t257 * t885;
+            let t983: S = (S::constant(1.0)
+                + (t172 * (S::constant(0.05) * t966) + t171 * (t260 * t965))
+                - (t175 * t967 + t170 * (S::constant(0.9810000000000001) * t966))
+                - t181 * (S::constant(0.1) * (t271 * t966))) * t180_inv;
+            let t988: S = S::constant(9.81) * t966 - (t181 * t967 + t170 * t983);
+            let t992: S = S::constant(0.0025000000000000005) * t962;
+            let t993: S = S::constant(0.1) * t988;
+            let t994: S = t195 * t992;
+            let t995: S = t290 * t992;
+            let t1011: S = (S::constant(1.0)
+                + (t197 * (S::constant(0.05) * t994) + t196 * (t293 * t993))
+                - (t200 * t995 + t195 * (S::constant(0.9810000000000001) * t994))
+                - t206 * (S::constant(0.1) * (t304 * t994))) * t205_inv;
+            let t1021: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t983
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t870 + S::constant(0.025) * t960));
+            let t1026: S = S::constant(0.008333333333333333)
+                * (t1011 + (t870 + S::constant(2.0) * (t960 + t983)));
+            let t1030: S = S::constant(0.008333333333333333)
+                * (t993 + S::constant(2.0) * (t875 + t965));
+            let t1035: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t994 - (t206 * t995 + t195 * t1011))
+                    + (S::constant(2.0) * t872
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t962 + S::constant(2.0) * t988)));
+            (
+                [t216, t222, t228, t234],
+                [
+                    t320,
+                    t414,
+                    t644,
+                    t853,
+                    t325,
+                    t420,
+                    t649,
+                    t858,
+                    t329,
+                    t424,
+                    t654,
+                    t863,
+                    t334,
+                    t429,
+                    t659,
+                    t869,
+                    t1021,
+                    t1026,
+                    t1030,
+                    t1035,
+                ],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumFeedback<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumFeedback",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 30usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 26usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: Some(::mpc_runtime::mpc::OperatingPoint {
+                state: &[0f64, 0f64, 0f64, 0f64],
+                input: &[0f64],
+            }),
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumFeedback::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumFeedback::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumFeedback")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedbackKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 30usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 60usize>
+    for InvertedPendulumFeedbackKernels<T> {
+        type State = InvertedPendulumFeedbackState<T>;
+        type Reference = InvertedPendulumFeedbackReference<T>;
+        type Params = InvertedPendulumFeedbackParams<T>;
+        type States = [[T; 4usize]; 30usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 26usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 60usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 60usize>) {}
+        fn check(
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumFeedback::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 60usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            for k in 0..29usize {
+                {
+                    let c6: T = self.sens[0][0];
+                    let c7: T = self.sens[0][1];
+                    let c8: T = self.sens[0][2];
+                    let c9: T = self.sens[0][3];
+                    let c10: T = self.sens[0][4];
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c46: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c47: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c48: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c49: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c50: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = self.jac[k][0];
+                    let c52: T = self.jac[k][1];
+                    let c53: T = self.jac[k][2];
+                    let c54: T = self.jac[k][3];
+                    let c55: T = self.jac[k][4];
+                    let c56: T = self.jac[k][5];
+                    let c57: T = self.jac[k][6];
+                    let c58: T = self.jac[k][7];
+                    let c59: T = self.jac[k][8];
+                    let c60: T = self.jac[k][9];
+                    let c61: T = self.jac[k][10];
+                    let c62: T = self.jac[k][11];
+                    let c63: T = self.jac[k][12];
+                    let c64: T = self.jac[k][13];
+                    let c65: T = self.jac[k][14];
+                    let c66: T = self.jac[k][15];
+                    let c67: T = self.jac[k][16];
+                    let c68: T = self.jac[k][17];
+                    let c69: T = self.jac[k][18];
+                    let c70: T = self.jac[k][19];
+                    let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                        + c46 * c67;
+                    let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                        + c47 * c67;
+                    let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                        + c48 * c67;
+                    let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                        + c49 * c67;
+                    let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                        + c50 * c67;
+                    let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                        + c46 * c68;
+                    let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                        + c47 * c68;
+                    let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                        + c48 * c68;
+                    let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                        + c49 * c68;
+                    let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                        + c50 * c68;
+                    let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                        + c46 * c69;
+                    let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                        + c47 * c69;
+                    let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                        + c48 * c69;
+                    let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                        + c49 * c69;
+                    let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                        + c50 * c69;
+                    let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                        + c46 * c70;
+                    let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                        + c47 * c70;
+                    let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                        + c48 * c70;
+                    let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                        + c49 * c70;
+                    let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                        + c50 * c70;
+                    let c304: T = self.obs[k][0] - reference.track[k][0];
+                    let c306: T = c92 * T::constant(2.0);
+                    let c311: T = c101 * T::constant(2.0);
+                    let c318: T = c110 * T::constant(2.0);
+                    let c327: T = c119 * T::constant(2.0);
+                    let c338: T = c128 * T::constant(2.0);
+                    let c351: T = self.obs[k][1] - reference.track[k][1];
+                    let c353: T = c182 * T::constant(40.0);
+                    let c355: T = self.gsum[0] + c304 * c306 + c351 * c353;
+                    let c357: T = self.hsum[0][0] + c92 * c306 + c182 * c353;
+                    let c358: T = c191 * T::constant(40.0);
+                    let c360: T = self.gsum[1] + c304 * c311 + c351 * c358;
+                    let c362: T = self.hsum[1][0] + c92 * c311 + c182 * c358;
+                    let c364: T = self.hsum[1][1] + c101 * c311 + c191 * c358;
+                    let c365: T = c200 * T::constant(40.0);
+                    let c367: T = self.gsum[2] + c304 * c318 + c351 * c365;
+                    let c369: T = self.hsum[2][0] + c92 * c318 + c182 * c365;
+                    let c371: T = self.hsum[2][1] + c101 * c318 + c191 * c365;
+                    let c373: T = self.hsum[2][2] + c110 * c318 + c200 * c365;
+                    let c374: T = c209 * T::constant(40.0);
+                    let c376: T = self.gsum[3] + c304 * c327 + c351 * c374;
+                    let c378: T = self.hsum[3][0] + c92 * c327 + c182 * c374;
+                    let c380: T = self.hsum[3][1] + c101 * c327 + c191 * c374;
+                    let c382: T = self.hsum[3][2] + c110 * c327 + c200 * c374;
+                    let c384: T = self.hsum[3][3] + c119 * c327 + c209 * c374;
+                    let c385: T = c218 * T::constant(40.0);
+                    let c387: T = self.gsum[4] + c304 * c338 + c351 * c385;
+                    let c389: T = self.hsum[4][0] + c92 * c338 + c182 * c385;
+                    let c391: T = self.hsum[4][1] + c101 * c338 + c191 * c385;
+                    let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
+                    let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
+                    let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
+                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                        + c11 * T::constant(7.8758776112494795)
+                        + c16 * T::constant(57.55593870893537)
+                        + c21 * T::constant(10.973539402999549);
+                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                        + c12 * T::constant(7.8758776112494795)
+                        + c17 * T::constant(57.55593870893537)
+                        + c22 * T::constant(10.973539402999549);
+                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                        + c13 * T::constant(7.8758776112494795)
+                        + c18 * T::constant(57.55593870893537)
+                        + c23 * T::constant(10.973539402999549);
+                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                        + c14 * T::constant(7.8758776112494795)
+                        + c19 * T::constant(57.55593870893537)
+                        + c24 * T::constant(10.973539402999549);
+                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                        + c15 * T::constant(7.8758776112494795)
+                        + c20 * T::constant(57.55593870893537)
+                        + c25 * T::constant(10.973539402999549);
+                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        + self.xbar[k][1] * T::constant(7.8758776112494795)
+                        + self.xbar[k][2] * T::constant(57.55593870893537)
+                        + self.xbar[k][3] * T::constant(10.973539402999549)
+                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
+                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
+                        - moves[4][0] * (c441 - c50);
+                    self.sens[0][0] = c92;
+                    self.sens[0][1] = c101;
+                    self.sens[0][2] = c110;
+                    self.sens[0][3] = c119;
+                    self.sens[0][4] = c128;
+                    self.sens[1][0] = c137;
+                    self.sens[1][1] = c146;
+                    self.sens[1][2] = c155;
+                    self.sens[1][3] = c164;
+                    self.sens[1][4] = c173;
+                    self.sens[2][0] = c182;
+                    self.sens[2][1] = c191;
+                    self.sens[2][2] = c200;
+                    self.sens[2][3] = c209;
+                    self.sens[2][4] = c218;
+                    self.sens[3][0] = c227;
+                    self.sens[3][1] = c236;
+                    self.sens[3][2] = c245;
+                    self.sens[3][3] = c254;
+                    self.sens[3][4] = c263;
+                    self.hsum[0][0] = c357;
+                    self.hsum[1][0] = c362;
+                    self.hsum[1][1] = c364;
+                    self.hsum[2][0] = c369;
+                    self.hsum[2][1] = c371;
+                    self.hsum[2][2] = c373;
+                    self.hsum[3][0] = c378;
+                    self.hsum[3][1] = c380;
+                    self.hsum[3][2] = c382;
+                    self.hsum[3][3] = c384;
+                    self.hsum[4][0] = c389;
+                    self.hsum[4][1] = c391;
+                    self.hsum[4][2] = c393;
+                    self.hsum[4][3] = c395;
+                    self.hsum[4][4] = c397;
+                    self.gsum[0] = c355;
+                    self.gsum[1] = c360;
+                    self.gsum[2] = c367;
+                    self.gsum[3] = c376;
+                    self.gsum[4] = c387;
+                    qp.a[k][0] = c409;
+                    qp.a[k][1] = c417;
+                    qp.a[k][2] = c425;
+                    qp.a[k][3] = c433;
+                    qp.a[k][4] = c441;
+                    self.offset[k] = c463;
+                    qp.a[30 + k][0] = c409;
+                    qp.a[30 + k][1] = c417;
+                    qp.a[30 + k][2] = c425;
+                    qp.a[30 + k][3] = c433;
+                    qp.a[30 + k][4] = c441;
+                    self.offset[30 + k] = c463;
+                }
+            }
+            {
+                let k: usize = 29usize;
+                {
+                    {
+                        let c6: T = self.sens[0][0];
+                        let c7: T = self.sens[0][1];
+                        let c8: T = self.sens[0][2];
+                        let c9: T = self.sens[0][3];
+                        let c10: T = self.sens[0][4];
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c46: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c47: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c48: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c49: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c50: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = self.jac[k][0];
+                        let c52: T = self.jac[k][1];
+                        let c53: T = self.jac[k][2];
+                        let c54: T = self.jac[k][3];
+                        let c55: T = self.jac[k][4];
+                        let c56: T = self.jac[k][5];
+                        let c57: T = self.jac[k][6];
+                        let c58: T = self.jac[k][7];
+                        let c59: T = self.jac[k][8];
+                        let c60: T = self.jac[k][9];
+                        let c61: T = self.jac[k][10];
+                        let c62: T = self.jac[k][11];
+                        let c63: T = self.jac[k][12];
+                        let c64: T = self.jac[k][13];
+                        let c65: T = self.jac[k][14];
+                        let c66: T = self.jac[k][15];
+                        let c67: T = self.jac[k][16];
+                        let c68: T = self.jac[k][17];
+                        let c69: T = self.jac[k][18];
+                        let c70: T = self.jac[k][19];
+                        let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                            + c46 * c67;
+                        let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                            + c47 * c67;
+                        let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                            + c48 * c67;
+                        let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                            + c49 * c67;
+                        let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                            + c50 * c67;
+                        let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                            + c46 * c68;
+                        let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                            + c47 * c68;
+                        let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                            + c48 * c68;
+                        let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                            + c49 * c68;
+                        let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                            + c50 * c68;
+                        let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                            + c46 * c69;
+                        let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                            + c47 * c69;
+                        let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                            + c48 * c69;
+                        let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                            + c49 * c69;
+                        let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                            + c50 * c69;
+                        let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                            + c46 * c70;
+                        let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                            + c47 * c70;
+                        let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                            + c48 * c70;
+                        let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                            + c49 * c70;
+                        let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                            + c50 * c70;
+                        let c304: T = self.obs[k][0] - reference.track[k][0];
+                        let c306: T = c92 * T::constant(2.0);
+                        let c311: T = c101 * T::constant(2.0);
+                        let c318: T = c110 * T::constant(2.0);
+                        let c327: T = c119 * T::constant(2.0);
+                        let c338: T = c128 * T::constant(2.0);
+                        let c351: T = self.obs[k][1] - reference.track[k][1];
+                        let c353: T = c182 * T::constant(40.0);
+                        let c358: T = c191 * T::constant(40.0);
+                        let c365: T = c200 * T::constant(40.0);
+                        let c374: T = c209 * T::constant(40.0);
+                        let c385: T = c218 * T::constant(40.0);
+                        let c399: T = c92 * T::constant(20.0);
+                        let c404: T = c101 * T::constant(20.0);
+                        let c411: T = c110 * T::constant(20.0);
+                        let c420: T = c119 * T::constant(20.0);
+                        let c431: T = c128 * T::constant(20.0);
+                        let c444: T = self.obs[k][2] - reference.track[k][2];
+                        let c445: T = c137 * T::constant(2.0);
+                        let c450: T = c146 * T::constant(2.0);
+                        let c457: T = c155 * T::constant(2.0);
+                        let c466: T = c164 * T::constant(2.0);
+                        let c477: T = c173 * T::constant(2.0);
+                        let c491: T = c182 * T::constant(200.0);
+                        let c496: T = c191 * T::constant(200.0);
+                        let c503: T = c200 * T::constant(200.0);
+                        let c512: T = c209 * T::constant(200.0);
+                        let c523: T = c218 * T::constant(200.0);
+                        let c536: T = self.obs[k][3] - reference.track[k][3];
+                        let c537: T = c227 * T::constant(20.0);
+                        let c539: T = self.gsum[0] + c304 * c306 + c351 * c353
+                            + c304 * c399 + c444 * c445 + c351 * c491 + c536 * c537;
+                        let c541: T = self.hsum[0][0] + c92 * c306 + c182 * c353
+                            + c92 * c399 + c137 * c445 + c182 * c491 + c227 * c537;
+                        let c542: T = c236 * T::constant(20.0);
+                        let c544: T = self.gsum[1] + c304 * c311 + c351 * c358
+                            + c304 * c404 + c444 * c450 + c351 * c496 + c536 * c542;
+                        let c546: T = self.hsum[1][0] + c92 * c311 + c182 * c358
+                            + c92 * c404 + c137 * c450 + c182 * c496 + c227 * c542;
+                        let c548: T = self.hsum[1][1] + c101 * c311 + c191 * c358
+                            + c101 * c404 + c146 * c450 + c191 * c496 + c236 * c542;
+                        let c549: T = c245 * T::constant(20.0);
+                        let c551: T = self.gsum[2] + c304 * c318 + c351 * c365
+                            + c304 * c411 + c444 * c457 + c351 * c503 + c536 * c549;
+                        let c553: T = self.hsum[2][0] + c92 * c318 + c182 * c365
+                            + c92 * c411 + c137 * c457 + c182 * c503 + c227 * c549;
+                        let c555: T = self.hsum[2][1] + c101 * c318 + c191 * c365
+                            + c101 * c411 + c146 * c457 + c191 * c503 + c236 * c549;
+                        let c557: T = self.hsum[2][2] + c110 * c318 + c200 * c365
+                            + c110 * c411 + c155 * c457 + c200 * c503 + c245 * c549;
+                        let c558: T = c254 * T::constant(20.0);
+                        let c560: T = self.gsum[3] + c304 * c327 + c351 * c374
+                            + c304 * c420 + c444 * c466 + c351 * c512 + c536 * c558;
+                        let c562: T = self.hsum[3][0] + c92 * c327 + c182 * c374
+                            + c92 * c420 + c137 * c466 + c182 * c512 + c227 * c558;
+                        let c564: T = self.hsum[3][1] + c101 * c327 + c191 * c374
+                            + c101 * c420 + c146 * c466 + c191 * c512 + c236 * c558;
+                        let c566: T = self.hsum[3][2] + c110 * c327 + c200 * c374
+                            + c110 * c420 + c155 * c466 + c200 * c512 + c245 * c558;
+                        let c568: T = self.hsum[3][3] + c119 * c327 + c209 * c374
+                            + c119 * c420 + c164 * c466 + c209 * c512 + c254 * c558;
+                        let c569: T = c263 * T::constant(20.0);
+                        let c571: T = self.gsum[4] + c304 * c338 + c351 * c385
+                            + c304 * c431 + c444 * c477 + c351 * c523 + c536 * c569;
+                        let c573: T = self.hsum[4][0] + c92 * c338 + c182 * c385
+                            + c92 * c431 + c137 * c477 + c182 * c523 + c227 * c569;
+                        let c575: T = self.hsum[4][1] + c101 * c338 + c191 * c385
+                            + c101 * c431 + c146 * c477 + c191 * c523 + c236 * c569;
+                        let c577: T = self.hsum[4][2] + c110 * c338 + c200 * c385
+                            + c110 * c431 + c155 * c477 + c200 * c523 + c245 * c569;
+                        let c579: T = self.hsum[4][3] + c119 * c338 + c209 * c385
+                            + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
+                        let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
+                            + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
+                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                            + c11 * T::constant(7.8758776112494795)
+                            + c16 * T::constant(57.55593870893537)
+                            + c21 * T::constant(10.973539402999549);
+                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                            + c12 * T::constant(7.8758776112494795)
+                            + c17 * T::constant(57.55593870893537)
+                            + c22 * T::constant(10.973539402999549);
+                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                            + c13 * T::constant(7.8758776112494795)
+                            + c18 * T::constant(57.55593870893537)
+                            + c23 * T::constant(10.973539402999549);
+                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                            + c14 * T::constant(7.8758776112494795)
+                            + c19 * T::constant(57.55593870893537)
+                            + c24 * T::constant(10.973539402999549);
+                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                            + c15 * T::constant(7.8758776112494795)
+                            + c20 * T::constant(57.55593870893537)
+                            + c25 * T::constant(10.973539402999549);
+                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                            + self.xbar[k][1] * T::constant(7.8758776112494795)
+                            + self.xbar[k][2] * T::constant(57.55593870893537)
+                            + self.xbar[k][3] * T::constant(10.973539402999549)
+                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
+                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
+                            - moves[4][0] * (c625 - c50);
+                        self.sens[0][0] = c92;
+                        self.sens[0][1] = c101;
+                        self.sens[0][2] = c110;
+                        self.sens[0][3] = c119;
+                        self.sens[0][4] = c128;
+                        self.sens[1][0] = c137;
+                        self.sens[1][1] = c146;
+                        self.sens[1][2] = c155;
+                        self.sens[1][3] = c164;
+                        self.sens[1][4] = c173;
+                        self.sens[2][0] = c182;
+                        self.sens[2][1] = c191;
+                        self.sens[2][2] = c200;
+                        self.sens[2][3] = c209;
+                        self.sens[2][4] = c218;
+                        self.sens[3][0] = c227;
+                        self.sens[3][1] = c236;
+                        self.sens[3][2] = c245;
+                        self.sens[3][3] = c254;
+                        self.sens[3][4] = c263;
+                        self.hsum[0][0] = c541;
+                        self.hsum[1][0] = c546;
+                        self.hsum[1][1] = c548;
+                        self.hsum[2][0] = c553;
+                        self.hsum[2][1] = c555;
+                        self.hsum[2][2] = c557;
+                        self.hsum[3][0] = c562;
+                        self.hsum[3][1] = c564;
+                        self.hsum[3][2] = c566;
+                        self.hsum[3][3] = c568;
+                        self.hsum[4][0] = c573;
+                        self.hsum[4][1] = c575;
+                        self.hsum[4][2] = c577;
+                        self.hsum[4][3] = c579;
+                        self.hsum[4][4] = c581;
+                        self.gsum[0] = c539;
+                        self.gsum[1] = c544;
+                        self.gsum[2] = c551;
+                        self.gsum[3] = c560;
+                        self.gsum[4] = c571;
+                        qp.a[k][0] = c593;
+                        qp.a[k][1] = c601;
+                        qp.a[k][2] = c609;
+                        qp.a[k][3] = c617;
+                        qp.a[k][4] = c625;
+                        self.offset[k] = c647;
+                        qp.a[30 + k][0] = c593;
+                        qp.a[30 + k][1] = c601;
+                        qp.a[30 + k][2] = c609;
+                        qp.a[30 + k][3] = c617;
+                        qp.a[30 + k][4] = c625;
+                        self.offset[30 + k] = c647;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 60usize>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-<T as ::mpc_runtime::Real>::INFINITY];
+            let hi: [T; 1usize] = [<T as ::mpc_runtime::Real>::INFINITY];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..30usize {
+                qp.lba[r] = T::constant(-10.0) - self.offset[r];
+            }
+            for r in 30usize..60usize {
+                qp.uba[r] = T::constant(10.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let (next, jac) = InvertedPendulumFeedback::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..30usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 29usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][16usize]],
+                    [self.jac[k][17usize]],
+                    [self.jac[k][18usize]],
+                    [self.jac[k][19usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        self.jac[k][8usize],
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                        self.jac[k][11usize],
+                    ],
+                    [
+                        self.jac[k][12usize],
+                        self.jac[k][13usize],
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackReference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> (T, T, [[T; 4usize]; 30usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
+            for k in 0..30usize {
+                let applied = InvertedPendulumFeedback::applied_input(
+                    &x,
+                    &moves[k.min(4)],
+                );
+                x = InvertedPendulumFeedback::closed_step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumFeedback::observed(&x, &moves[k.min(4)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-10.0) - applied[0usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        applied[0usize] - T::constant(10.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn applied_input(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackState<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> [T; 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [T::constant(-10.0)],
+                [T::constant(10.0)],
+            );
+            let u = InvertedPendulumFeedback::applied_input(
+                &state.to_array(),
+                &moves[0],
+            );
+            ::core::array::from_fn(|i| ::mpc_runtime::Real::min(
+                ::mpc_runtime::Real::max(u[i], lo[i]),
+                hi[i],
+            ))
+        }
+        fn states(&self) -> [[T; 4usize]; 30usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumFeedback {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 28923usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 21100usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 3690usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+        /// `feedback lqr`'s gain `K` (`inputs x states`): stage `k` applies `K (x_k - x*) +
+        /// v`, computed in the macro from the discretised model's Riccati equation.
+        pub const FEEDBACK_GAIN: [[f64; 4usize]; 1usize] = [
+            [
+                6.506037462316075f64,
+                7.8758776112494795f64,
+                57.55593870893537f64,
+                10.973539402999549f64,
+            ],
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedback<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumFeedbackKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumFeedbackInput<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumFeedbackInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumFeedbackInput<T>; 5usize] {
+            self.solver.start_moves().map(InvertedPendulumFeedbackInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[InvertedPendulumFeedbackInput<T>; 5usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 60usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumFeedbackState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 60usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumFeedbackState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> T {
+            <InvertedPendulumFeedbackKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                60usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumFeedbackState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumFeedbackKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                60usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumFeedbackKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                60usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumFeedbackState<T>,
+            reference: &InvertedPendulumFeedbackReference<T>,
+            params: &InvertedPendulumFeedbackParams<T>,
+        ) -> Result<InvertedPendulumFeedbackStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumFeedback<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 120usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumFeedbackReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumFeedbackInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumFeedbackInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumFeedbackState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumFeedbackParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            InvertedPendulumFeedback::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 100 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumFeedback50::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumFeedback50<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumFeedback50Kernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 100usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        100usize,
+    >,
+}
+///The states of [`InvertedPendulumFeedback50`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedback50State<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumFeedback50`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedback50Input<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumFeedback50`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedback50Params<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumFeedback50`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..50`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedback50Reference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 50usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumFeedback50Input<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumFeedback50Input<S>,
+}
+///The answer of [`InvertedPendulumFeedback50::solve`].
+pub type InvertedPendulumFeedback50Step<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumFeedback50Input<T>,
+    [InvertedPendulumFeedback50State<T>; 50usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumFeedback50`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumFeedback50Kernels<T> {
+    xbar: [[T; 4usize]; 51usize],
+    jac: [[T; 20usize]; 50usize],
+    obs: [[T; 4usize]; 50usize],
+    obs_jac: [[T; 0usize]; 50usize],
+    offset: [T; 100usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumFeedback50State<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumFeedback50State<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumFeedback50State::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumFeedback50State::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedback50Input<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumFeedback50Input<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumFeedback50Input::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumFeedback50Input::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedback50Params<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedback50Params<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedback50Params<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumFeedback50Params<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedback50Reference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 50usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedback50Reference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 50usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumFeedback50 {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 50usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 100usize;
+        /// The input a stage applies under `feedback` at state `x` with move `v`: `K (x -
+        /// x*) + v`.
+        #[inline(always)]
+        pub fn applied_input<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            v: &[S; 1usize],
+        ) -> [S; 1usize] {
+            [
+                v[0] + S::constant(6.506037462316075) * x[0]
+                    + S::constant(7.8758776112494795) * x[1]
+                    + S::constant(57.55593870893537) * x[2]
+                    + S::constant(10.973539402999549) * x[3],
+            ]
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The closed loop's step, `F(x, K (x - x*) + u, p)` in the move `u`: what the
+        /// prediction takes under `feedback`.
+        #[inline]
+        pub fn closed_step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t5 * S::constant(0.05) * (t3 * t3) + t142
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t157: S = (t142 + S::constant(0.05) * t38 * (t152 * t152)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t181: S = (t142 + S::constant(0.05) * t169 * (t168 * t168)
+                - t170 * (S::constant(0.9810000000000001) * t169))
+                / (S::constant(1.0) + S::constant(0.1) * (t169 * t169));
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t206: S = (t142 + S::constant(0.05) * t194 * (t193 * t193)
+                - t195 * (S::constant(0.9810000000000001) * t194))
+                / (S::constant(1.0) + S::constant(0.1) * (t194 * t194));
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            [t216, t222, t228, t234]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 20 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing) of the closed loop's step (`feedback`), `u` the move `v`.
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 20usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t10 * t11 + t142 - t6 * t16) * t22_inv;
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t153: S = t152 * t152;
+            let t157: S = (t142 + t40 * t153 - t39 * t44) * t49_inv;
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t171: S = S::constant(0.05) * t169;
+            let t172: S = t168 * t168;
+            let t175: S = S::constant(0.9810000000000001) * t169;
+            let t180: S = S::constant(1.0) + S::constant(0.1) * (t169 * t169);
+            let t180_inv: S = S::constant(1.0) / t180;
+            let t181: S = (t142 + t171 * t172 - t170 * t175) * t180_inv;
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t196: S = S::constant(0.05) * t194;
+            let t197: S = t193 * t193;
+            let t200: S = S::constant(0.9810000000000001) * t194;
+            let t205: S = S::constant(1.0) + S::constant(0.1) * (t194 * t194);
+            let t205_inv: S = S::constant(1.0) / t205;
+            let t206: S = (t142 + t196 * t197 - t195 * t200) * t205_inv;
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            let t235: S = S::constant(6.506037462316075) * t22_inv;
+            let t237: S = -(t6 * t235);
+            let t240: S = S::constant(0.05) * t237;
+            let t241: S = S::constant(2.0) * t152;
+            let t245: S = (S::constant(6.506037462316075) + t40 * (t240 * t241))
+                * t49_inv;
+            let t247: S = -(t39 * t245);
+            let t254: S = t237 * S::constant(0.0012500000000000002);
+            let t255: S = S::constant(0.05) * t247;
+            let t256: S = t170 * t254;
+            let t257: S = -t169;
+            let t258: S = t254 * t257;
+            let t260: S = S::constant(2.0) * t168;
+            let t271: S = S::constant(2.0) * t169;
+            let t276: S = (S::constant(6.506037462316075)
+                + (t172 * (S::constant(0.05) * t256) + t171 * (t255 * t260))
+                - (t175 * t258 + t170 * (S::constant(0.9810000000000001) * t256))
+                - t181 * (S::constant(0.1) * (t256 * t271))) * t180_inv;
+            let t281: S = S::constant(9.81) * t256 - (t181 * t258 + t170 * t276);
+            let t287: S = t247 * S::constant(0.0025000000000000005);
+            let t288: S = S::constant(0.1) * t281;
+            let t289: S = t195 * t287;
+            let t290: S = -t194;
+            let t291: S = t287 * t290;
+            let t293: S = S::constant(2.0) * t193;
+            let t304: S = S::constant(2.0) * t194;
+            let t309: S = (S::constant(6.506037462316075)
+                + (t197 * (S::constant(0.05) * t289) + t196 * (t288 * t293))
+                - (t200 * t291 + t195 * (S::constant(0.9810000000000001) * t289))
+                - t206 * (S::constant(0.1) * (t289 * t304))) * t205_inv;
+            let t320: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.05) * t276
+                        + S::constant(2.0)
+                            * (S::constant(0.025) * t235 + S::constant(0.025) * t245));
+            let t325: S = S::constant(0.008333333333333333)
+                * (t309 + (t235 + S::constant(2.0) * (t245 + t276)));
+            let t329: S = S::constant(0.008333333333333333)
+                * (t288 + S::constant(2.0) * (t240 + t255));
+            let t334: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t289 - (t206 * t291 + t195 * t309))
+                    + (S::constant(2.0) * t237
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t247 + S::constant(2.0) * t281)));
+            let t338: S = S::constant(7.8758776112494795) * t22_inv;
+            let t340: S = -(t6 * t338);
+            let t344: S = S::constant(0.05) * t340;
+            let t348: S = (S::constant(7.8758776112494795) + t40 * (t241 * t344))
+                * t49_inv;
+            let t350: S = -(t39 * t348);
+            let t355: S = S::constant(0.0012500000000000002) * t340;
+            let t356: S = S::constant(0.05) * t350;
+            let t357: S = t170 * t355;
+            let t358: S = t257 * t355;
+            let t374: S = (S::constant(7.8758776112494795)
+                + (t172 * (S::constant(0.05) * t357) + t171 * (t260 * t356))
+                - (t175 * t358 + t170 * (S::constant(0.9810000000000001) * t357))
+                - t181 * (S::constant(0.1) * (t271 * t357))) * t180_inv;
+            let t379: S = S::constant(9.81) * t357 - (t181 * t358 + t170 * t374);
+            let t384: S = S::constant(0.0025000000000000005) * t350;
+            let t385: S = S::constant(0.1) * t379;
+            let t386: S = t195 * t384;
+            let t387: S = t290 * t384;
+            let t403: S = (S::constant(7.8758776112494795)
+                + (t197 * (S::constant(0.05) * t386) + t196 * (t293 * t385))
+                - (t200 * t387 + t195 * (S::constant(0.9810000000000001) * t386))
+                - t206 * (S::constant(0.1) * (t304 * t386))) * t205_inv;
+            let t414: S = S::constant(0.008333333333333333)
+                * (S::constant(1.0) + S::constant(0.05) * t374
+                    + (S::constant(1.0)
+                        + S::constant(2.0)
+                            * (S::constant(1.0) + S::constant(0.025) * t338
+                                + (S::constant(1.0) + S::constant(0.025) * t348))));
+            let t420: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t403 + (t338 + S::constant(2.0) * (t348 + t374)));
+            let t424: S = S::constant(0.008333333333333333)
+                * (t385 + S::constant(2.0) * (t344 + t356));
+            let t429: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t386 - (t206 * t387 + t195 * t403))
+                    + (S::constant(2.0) * t340
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t350 + S::constant(2.0) * t379)));
+            let t430: S = -t5;
+            let t452: S = -t38;
+            let t464: S = S::constant(2.0) * t38;
+            let t561: S = (S::constant(57.55593870893537)
+                + t11 * (t6 * S::constant(0.05))
+                - (t16 * t430 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t145 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t565: S = t6 * S::constant(9.81) - (t145 * t430 + t6 * t561);
+            let t568: S = S::constant(0.05) * t565;
+            let t577: S = (S::constant(57.55593870893537)
+                + (t153 * (S::constant(0.05) * t39) + t40 * (t241 * t568))
+                - (t44 * t452 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t157 * (S::constant(0.1) * (t39 * t464))) * t49_inv;
+            let t581: S = S::constant(9.81) * t39 - (t157 * t452 + t39 * t577);
+            let t586: S = S::constant(1.0) + S::constant(0.0012500000000000002) * t565;
+            let t587: S = S::constant(0.05) * t581;
+            let t588: S = t170 * t586;
+            let t589: S = t257 * t586;
+            let t605: S = (S::constant(57.55593870893537)
+                + (t172 * (S::constant(0.05) * t588) + t171 * (t260 * t587))
+                - (t175 * t589 + t170 * (S::constant(0.9810000000000001) * t588))
+                - t181 * (S::constant(0.1) * (t271 * t588))) * t180_inv;
+            let t610: S = S::constant(9.81) * t588 - (t181 * t589 + t170 * t605);
+            let t615: S = S::constant(1.0) + S::constant(0.0025000000000000005) * t581;
+            let t616: S = S::constant(0.1) * t610;
+            let t617: S = t195 * t615;
+            let t618: S = t290 * t615;
+            let t634: S = (S::constant(57.55593870893537)
+                + (t197 * (S::constant(0.05) * t617) + t196 * (t293 * t616))
+                - (t200 * t618 + t195 * (S::constant(0.9810000000000001) * t617))
+                - t206 * (S::constant(0.1) * (t304 * t617))) * t205_inv;
+            let t644: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t605
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t561 + S::constant(0.025) * t577));
+            let t649: S = S::constant(0.008333333333333333)
+                * (t634 + (t561 + S::constant(2.0) * (t577 + t605)));
+            let t654: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t616 + S::constant(2.0) * (t568 + t587));
+            let t659: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t617 - (t206 * t618 + t195 * t634))
+                    + (S::constant(2.0) * t565
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t581 + S::constant(2.0) * t610)));
+            let t670: S = S::constant(0.025) * t452;
+            let t771: S = (S::constant(10.973539402999549)
+                + t10 * (t3 * S::constant(2.0))) * t22_inv;
+            let t773: S = -(t6 * t771);
+            let t777: S = S::constant(1.0) + S::constant(0.05) * t773;
+            let t786: S = (S::constant(10.973539402999549)
+                + (t153 * (t39 * S::constant(0.0012500000000000002))
+                    + t40 * (t241 * t777))
+                - (t44 * t670 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t157 * (S::constant(0.1) * (t464 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t790: S = t39 * S::constant(0.24525000000000002)
+                - (t157 * t670 + t39 * t786);
+            let t794: S = S::constant(0.025) * t777;
+            let t796: S = S::constant(1.0) + S::constant(0.05) * t790;
+            let t797: S = t170 * t794;
+            let t798: S = t257 * t794;
+            let t814: S = (S::constant(10.973539402999549)
+                + (t172 * (S::constant(0.05) * t797) + t171 * (t260 * t796))
+                - (t175 * t798 + t170 * (S::constant(0.9810000000000001) * t797))
+                - t181 * (S::constant(0.1) * (t271 * t797))) * t180_inv;
+            let t819: S = S::constant(9.81) * t797 - (t181 * t798 + t170 * t814);
+            let t823: S = S::constant(0.05) * t796;
+            let t825: S = S::constant(1.0) + S::constant(0.1) * t819;
+            let t826: S = t195 * t823;
+            let t827: S = t290 * t823;
+            let t843: S = (S::constant(10.973539402999549)
+                + (t197 * (S::constant(0.05) * t826) + t196 * (t293 * t825))
+                - (t200 * t827 + t195 * (S::constant(0.9810000000000001) * t826))
+                - t206 * (S::constant(0.1) * (t304 * t826))) * t205_inv;
+            let t853: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t814
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t771 + S::constant(0.025) * t786));
+            let t858: S = S::constant(0.008333333333333333)
+                * (t843 + (t771 + S::constant(2.0) * (t786 + t814)));
+            let t863: S = S::constant(0.008333333333333333)
+                * (t825 + (S::constant(1.0) + S::constant(2.0) * (t777 + t796)));
+            let t869: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t826 - (t206 * t827 + t195 * t843))
+                        + (S::constant(2.0) * t773
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t790 + S::constant(2.0) * t819)));
+            let t870: S = t22_inv;
+            let t872: S = -(t6 * t870);
+            let t875: S = S::constant(0.05) * t872;
+            let t885: S = S::constant(0.0012500000000000002) * t872;
+            let t960: S = (S::constant(1.0) + t40 * (t241 * t875)) * t49_inv;
+            let t962: S = -(t39 * t960);
+            let t965: S = S::constant(0.05) * t962;
+            let t966: S = t170 * t885;
+            let t967: S = t257 * t885;
+            let t983: S = (S::constant(1.0)
+                + (t172 * (S::constant(0.05) * t966) + t171 * (t260 * t965))
+                - (t175 * t967 + t170 * (S::constant(0.9810000000000001) * t966))
+                - t181 * (S::constant(0.1) * (t271 * t966))) * t180_inv;
+            let t988: S = S::constant(9.81) * t966 - (t181 * t967 + t170 * t983);
+            let t992: S = S::constant(0.0025000000000000005) * t962;
+            let t993: S = S::constant(0.1) * t988;
+            let t994: S = t195 * t992;
+            let t995: S = t290 * t992;
+            let t1011: S = (S::constant(1.0)
+                + (t197 * (S::constant(0.05) * t994) + t196 * (t293 * t993))
+                - (t200 * t995 + t195 * (S::constant(0.9810000000000001) * t994))
+                - t206 * (S::constant(0.1) * (t304 * t994))) * t205_inv;
+            let t1021: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t983
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t870 + S::constant(0.025) * t960));
+            let t1026: S = S::constant(0.008333333333333333)
+                * (t1011 + (t870 + S::constant(2.0) * (t960 + t983)));
+            let t1030: S = S::constant(0.008333333333333333)
+                * (t993 + S::constant(2.0) * (t875 + t965));
+            let t1035: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t994 - (t206 * t995 + t195 * t1011))
+                    + (S::constant(2.0) * t872
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t962 + S::constant(2.0) * t988)));
+            (
+                [t216, t222, t228, t234],
+                [
+                    t320,
+                    t414,
+                    t644,
+                    t853,
+                    t325,
+                    t420,
+                    t649,
+                    t858,
+                    t329,
+                    t424,
+                    t654,
+                    t863,
+                    t334,
+                    t429,
+                    t659,
+                    t869,
+                    t1021,
+                    t1026,
+                    t1030,
+                    t1035,
+                ],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumFeedback50<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumFeedback50",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 50usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 46usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: Some(::mpc_runtime::mpc::OperatingPoint {
+                state: &[0f64, 0f64, 0f64, 0f64],
+                input: &[0f64],
+            }),
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 50usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumFeedback50::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumFeedback50::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumFeedback50")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedback50Kernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 50usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 100usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 100usize>
+    for InvertedPendulumFeedback50Kernels<T> {
+        type State = InvertedPendulumFeedback50State<T>;
+        type Reference = InvertedPendulumFeedback50Reference<T>;
+        type Params = InvertedPendulumFeedback50Params<T>;
+        type States = [[T; 4usize]; 50usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 46usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback50::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback50::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback50::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 100usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>) {}
+        fn check(
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..50usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumFeedback50::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback50::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 49usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback50Reference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            for k in 0..49usize {
+                {
+                    let c6: T = self.sens[0][0];
+                    let c7: T = self.sens[0][1];
+                    let c8: T = self.sens[0][2];
+                    let c9: T = self.sens[0][3];
+                    let c10: T = self.sens[0][4];
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c46: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c47: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c48: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c49: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c50: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = self.jac[k][0];
+                    let c52: T = self.jac[k][1];
+                    let c53: T = self.jac[k][2];
+                    let c54: T = self.jac[k][3];
+                    let c55: T = self.jac[k][4];
+                    let c56: T = self.jac[k][5];
+                    let c57: T = self.jac[k][6];
+                    let c58: T = self.jac[k][7];
+                    let c59: T = self.jac[k][8];
+                    let c60: T = self.jac[k][9];
+                    let c61: T = self.jac[k][10];
+                    let c62: T = self.jac[k][11];
+                    let c63: T = self.jac[k][12];
+                    let c64: T = self.jac[k][13];
+                    let c65: T = self.jac[k][14];
+                    let c66: T = self.jac[k][15];
+                    let c67: T = self.jac[k][16];
+                    let c68: T = self.jac[k][17];
+                    let c69: T = self.jac[k][18];
+                    let c70: T = self.jac[k][19];
+                    let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                        + c46 * c67;
+                    let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                        + c47 * c67;
+                    let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                        + c48 * c67;
+                    let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                        + c49 * c67;
+                    let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                        + c50 * c67;
+                    let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                        + c46 * c68;
+                    let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                        + c47 * c68;
+                    let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                        + c48 * c68;
+                    let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                        + c49 * c68;
+                    let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                        + c50 * c68;
+                    let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                        + c46 * c69;
+                    let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                        + c47 * c69;
+                    let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                        + c48 * c69;
+                    let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                        + c49 * c69;
+                    let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                        + c50 * c69;
+                    let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                        + c46 * c70;
+                    let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                        + c47 * c70;
+                    let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                        + c48 * c70;
+                    let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                        + c49 * c70;
+                    let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                        + c50 * c70;
+                    let c304: T = self.obs[k][0] - reference.track[k][0];
+                    let c306: T = c92 * T::constant(2.0);
+                    let c311: T = c101 * T::constant(2.0);
+                    let c318: T = c110 * T::constant(2.0);
+                    let c327: T = c119 * T::constant(2.0);
+                    let c338: T = c128 * T::constant(2.0);
+                    let c351: T = self.obs[k][1] - reference.track[k][1];
+                    let c353: T = c182 * T::constant(40.0);
+                    let c355: T = self.gsum[0] + c304 * c306 + c351 * c353;
+                    let c357: T = self.hsum[0][0] + c92 * c306 + c182 * c353;
+                    let c358: T = c191 * T::constant(40.0);
+                    let c360: T = self.gsum[1] + c304 * c311 + c351 * c358;
+                    let c362: T = self.hsum[1][0] + c92 * c311 + c182 * c358;
+                    let c364: T = self.hsum[1][1] + c101 * c311 + c191 * c358;
+                    let c365: T = c200 * T::constant(40.0);
+                    let c367: T = self.gsum[2] + c304 * c318 + c351 * c365;
+                    let c369: T = self.hsum[2][0] + c92 * c318 + c182 * c365;
+                    let c371: T = self.hsum[2][1] + c101 * c318 + c191 * c365;
+                    let c373: T = self.hsum[2][2] + c110 * c318 + c200 * c365;
+                    let c374: T = c209 * T::constant(40.0);
+                    let c376: T = self.gsum[3] + c304 * c327 + c351 * c374;
+                    let c378: T = self.hsum[3][0] + c92 * c327 + c182 * c374;
+                    let c380: T = self.hsum[3][1] + c101 * c327 + c191 * c374;
+                    let c382: T = self.hsum[3][2] + c110 * c327 + c200 * c374;
+                    let c384: T = self.hsum[3][3] + c119 * c327 + c209 * c374;
+                    let c385: T = c218 * T::constant(40.0);
+                    let c387: T = self.gsum[4] + c304 * c338 + c351 * c385;
+                    let c389: T = self.hsum[4][0] + c92 * c338 + c182 * c385;
+                    let c391: T = self.hsum[4][1] + c101 * c338 + c191 * c385;
+                    let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
+                    let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
+                    let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
+                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                        + c11 * T::constant(7.8758776112494795)
+                        + c16 * T::constant(57.55593870893537)
+                        + c21 * T::constant(10.973539402999549);
+                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                        + c12 * T::constant(7.8758776112494795)
+                        + c17 * T::constant(57.55593870893537)
+                        + c22 * T::constant(10.973539402999549);
+                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                        + c13 * T::constant(7.8758776112494795)
+                        + c18 * T::constant(57.55593870893537)
+                        + c23 * T::constant(10.973539402999549);
+                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                        + c14 * T::constant(7.8758776112494795)
+                        + c19 * T::constant(57.55593870893537)
+                        + c24 * T::constant(10.973539402999549);
+                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                        + c15 * T::constant(7.8758776112494795)
+                        + c20 * T::constant(57.55593870893537)
+                        + c25 * T::constant(10.973539402999549);
+                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        + self.xbar[k][1] * T::constant(7.8758776112494795)
+                        + self.xbar[k][2] * T::constant(57.55593870893537)
+                        + self.xbar[k][3] * T::constant(10.973539402999549)
+                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
+                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
+                        - moves[4][0] * (c441 - c50);
+                    self.sens[0][0] = c92;
+                    self.sens[0][1] = c101;
+                    self.sens[0][2] = c110;
+                    self.sens[0][3] = c119;
+                    self.sens[0][4] = c128;
+                    self.sens[1][0] = c137;
+                    self.sens[1][1] = c146;
+                    self.sens[1][2] = c155;
+                    self.sens[1][3] = c164;
+                    self.sens[1][4] = c173;
+                    self.sens[2][0] = c182;
+                    self.sens[2][1] = c191;
+                    self.sens[2][2] = c200;
+                    self.sens[2][3] = c209;
+                    self.sens[2][4] = c218;
+                    self.sens[3][0] = c227;
+                    self.sens[3][1] = c236;
+                    self.sens[3][2] = c245;
+                    self.sens[3][3] = c254;
+                    self.sens[3][4] = c263;
+                    self.hsum[0][0] = c357;
+                    self.hsum[1][0] = c362;
+                    self.hsum[1][1] = c364;
+                    self.hsum[2][0] = c369;
+                    self.hsum[2][1] = c371;
+                    self.hsum[2][2] = c373;
+                    self.hsum[3][0] = c378;
+                    self.hsum[3][1] = c380;
+                    self.hsum[3][2] = c382;
+                    self.hsum[3][3] = c384;
+                    self.hsum[4][0] = c389;
+                    self.hsum[4][1] = c391;
+                    self.hsum[4][2] = c393;
+                    self.hsum[4][3] = c395;
+                    self.hsum[4][4] = c397;
+                    self.gsum[0] = c355;
+                    self.gsum[1] = c360;
+                    self.gsum[2] = c367;
+                    self.gsum[3] = c376;
+                    self.gsum[4] = c387;
+                    qp.a[k][0] = c409;
+                    qp.a[k][1] = c417;
+                    qp.a[k][2] = c425;
+                    qp.a[k][3] = c433;
+                    qp.a[k][4] = c441;
+                    self.offset[k] = c463;
+                    qp.a[50 + k][0] = c409;
+                    qp.a[50 + k][1] = c417;
+                    qp.a[50 + k][2] = c425;
+                    qp.a[50 + k][3] = c433;
+                    qp.a[50 + k][4] = c441;
+                    self.offset[50 + k] = c463;
+                }
+            }
+            {
+                let k: usize = 49usize;
+                {
+                    {
+                        let c6: T = self.sens[0][0];
+                        let c7: T = self.sens[0][1];
+                        let c8: T = self.sens[0][2];
+                        let c9: T = self.sens[0][3];
+                        let c10: T = self.sens[0][4];
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c46: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c47: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c48: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c49: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c50: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = self.jac[k][0];
+                        let c52: T = self.jac[k][1];
+                        let c53: T = self.jac[k][2];
+                        let c54: T = self.jac[k][3];
+                        let c55: T = self.jac[k][4];
+                        let c56: T = self.jac[k][5];
+                        let c57: T = self.jac[k][6];
+                        let c58: T = self.jac[k][7];
+                        let c59: T = self.jac[k][8];
+                        let c60: T = self.jac[k][9];
+                        let c61: T = self.jac[k][10];
+                        let c62: T = self.jac[k][11];
+                        let c63: T = self.jac[k][12];
+                        let c64: T = self.jac[k][13];
+                        let c65: T = self.jac[k][14];
+                        let c66: T = self.jac[k][15];
+                        let c67: T = self.jac[k][16];
+                        let c68: T = self.jac[k][17];
+                        let c69: T = self.jac[k][18];
+                        let c70: T = self.jac[k][19];
+                        let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                            + c46 * c67;
+                        let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                            + c47 * c67;
+                        let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                            + c48 * c67;
+                        let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                            + c49 * c67;
+                        let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                            + c50 * c67;
+                        let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                            + c46 * c68;
+                        let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                            + c47 * c68;
+                        let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                            + c48 * c68;
+                        let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                            + c49 * c68;
+                        let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                            + c50 * c68;
+                        let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                            + c46 * c69;
+                        let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                            + c47 * c69;
+                        let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                            + c48 * c69;
+                        let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                            + c49 * c69;
+                        let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                            + c50 * c69;
+                        let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                            + c46 * c70;
+                        let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                            + c47 * c70;
+                        let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                            + c48 * c70;
+                        let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                            + c49 * c70;
+                        let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                            + c50 * c70;
+                        let c304: T = self.obs[k][0] - reference.track[k][0];
+                        let c306: T = c92 * T::constant(2.0);
+                        let c311: T = c101 * T::constant(2.0);
+                        let c318: T = c110 * T::constant(2.0);
+                        let c327: T = c119 * T::constant(2.0);
+                        let c338: T = c128 * T::constant(2.0);
+                        let c351: T = self.obs[k][1] - reference.track[k][1];
+                        let c353: T = c182 * T::constant(40.0);
+                        let c358: T = c191 * T::constant(40.0);
+                        let c365: T = c200 * T::constant(40.0);
+                        let c374: T = c209 * T::constant(40.0);
+                        let c385: T = c218 * T::constant(40.0);
+                        let c399: T = c92 * T::constant(20.0);
+                        let c404: T = c101 * T::constant(20.0);
+                        let c411: T = c110 * T::constant(20.0);
+                        let c420: T = c119 * T::constant(20.0);
+                        let c431: T = c128 * T::constant(20.0);
+                        let c444: T = self.obs[k][2] - reference.track[k][2];
+                        let c445: T = c137 * T::constant(2.0);
+                        let c450: T = c146 * T::constant(2.0);
+                        let c457: T = c155 * T::constant(2.0);
+                        let c466: T = c164 * T::constant(2.0);
+                        let c477: T = c173 * T::constant(2.0);
+                        let c491: T = c182 * T::constant(200.0);
+                        let c496: T = c191 * T::constant(200.0);
+                        let c503: T = c200 * T::constant(200.0);
+                        let c512: T = c209 * T::constant(200.0);
+                        let c523: T = c218 * T::constant(200.0);
+                        let c536: T = self.obs[k][3] - reference.track[k][3];
+                        let c537: T = c227 * T::constant(20.0);
+                        let c539: T = self.gsum[0] + c304 * c306 + c351 * c353
+                            + c304 * c399 + c444 * c445 + c351 * c491 + c536 * c537;
+                        let c541: T = self.hsum[0][0] + c92 * c306 + c182 * c353
+                            + c92 * c399 + c137 * c445 + c182 * c491 + c227 * c537;
+                        let c542: T = c236 * T::constant(20.0);
+                        let c544: T = self.gsum[1] + c304 * c311 + c351 * c358
+                            + c304 * c404 + c444 * c450 + c351 * c496 + c536 * c542;
+                        let c546: T = self.hsum[1][0] + c92 * c311 + c182 * c358
+                            + c92 * c404 + c137 * c450 + c182 * c496 + c227 * c542;
+                        let c548: T = self.hsum[1][1] + c101 * c311 + c191 * c358
+                            + c101 * c404 + c146 * c450 + c191 * c496 + c236 * c542;
+                        let c549: T = c245 * T::constant(20.0);
+                        let c551: T = self.gsum[2] + c304 * c318 + c351 * c365
+                            + c304 * c411 + c444 * c457 + c351 * c503 + c536 * c549;
+                        let c553: T = self.hsum[2][0] + c92 * c318 + c182 * c365
+                            + c92 * c411 + c137 * c457 + c182 * c503 + c227 * c549;
+                        let c555: T = self.hsum[2][1] + c101 * c318 + c191 * c365
+                            + c101 * c411 + c146 * c457 + c191 * c503 + c236 * c549;
+                        let c557: T = self.hsum[2][2] + c110 * c318 + c200 * c365
+                            + c110 * c411 + c155 * c457 + c200 * c503 + c245 * c549;
+                        let c558: T = c254 * T::constant(20.0);
+                        let c560: T = self.gsum[3] + c304 * c327 + c351 * c374
+                            + c304 * c420 + c444 * c466 + c351 * c512 + c536 * c558;
+                        let c562: T = self.hsum[3][0] + c92 * c327 + c182 * c374
+                            + c92 * c420 + c137 * c466 + c182 * c512 + c227 * c558;
+                        let c564: T = self.hsum[3][1] + c101 * c327 + c191 * c374
+                            + c101 * c420 + c146 * c466 + c191 * c512 + c236 * c558;
+                        let c566: T = self.hsum[3][2] + c110 * c327 + c200 * c374
+                            + c110 * c420 + c155 * c466 + c200 * c512 + c245 * c558;
+                        let c568: T = self.hsum[3][3] + c119 * c327 + c209 * c374
+                            + c119 * c420 + c164 * c466 + c209 * c512 + c254 * c558;
+                        let c569: T = c263 * T::constant(20.0);
+                        let c571: T = self.gsum[4] + c304 * c338 + c351 * c385
+                            + c304 * c431 + c444 * c477 + c351 * c523 + c536 * c569;
+                        let c573: T = self.hsum[4][0] + c92 * c338 + c182 * c385
+                            + c92 * c431 + c137 * c477 + c182 * c523 + c227 * c569;
+                        let c575: T = self.hsum[4][1] + c101 * c338 + c191 * c385
+                            + c101 * c431 + c146 * c477 + c191 * c523 + c236 * c569;
+                        let c577: T = self.hsum[4][2] + c110 * c338 + c200 * c385
+                            + c110 * c431 + c155 * c477 + c200 * c523 + c245 * c569;
+                        let c579: T = self.hsum[4][3] + c119 * c338 + c209 * c385
+                            + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
+                        let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
+                            + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
+                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                            + c11 * T::constant(7.8758776112494795)
+                            + c16 * T::constant(57.55593870893537)
+                            + c21 * T::constant(10.973539402999549);
+                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                            + c12 * T::constant(7.8758776112494795)
+                            + c17 * T::constant(57.55593870893537)
+                            + c22 * T::constant(10.973539402999549);
+                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                            + c13 * T::constant(7.8758776112494795)
+                            + c18 * T::constant(57.55593870893537)
+                            + c23 * T::constant(10.973539402999549);
+                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                            + c14 * T::constant(7.8758776112494795)
+                            + c19 * T::constant(57.55593870893537)
+                            + c24 * T::constant(10.973539402999549);
+                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                            + c15 * T::constant(7.8758776112494795)
+                            + c20 * T::constant(57.55593870893537)
+                            + c25 * T::constant(10.973539402999549);
+                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                            + self.xbar[k][1] * T::constant(7.8758776112494795)
+                            + self.xbar[k][2] * T::constant(57.55593870893537)
+                            + self.xbar[k][3] * T::constant(10.973539402999549)
+                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
+                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
+                            - moves[4][0] * (c625 - c50);
+                        self.sens[0][0] = c92;
+                        self.sens[0][1] = c101;
+                        self.sens[0][2] = c110;
+                        self.sens[0][3] = c119;
+                        self.sens[0][4] = c128;
+                        self.sens[1][0] = c137;
+                        self.sens[1][1] = c146;
+                        self.sens[1][2] = c155;
+                        self.sens[1][3] = c164;
+                        self.sens[1][4] = c173;
+                        self.sens[2][0] = c182;
+                        self.sens[2][1] = c191;
+                        self.sens[2][2] = c200;
+                        self.sens[2][3] = c209;
+                        self.sens[2][4] = c218;
+                        self.sens[3][0] = c227;
+                        self.sens[3][1] = c236;
+                        self.sens[3][2] = c245;
+                        self.sens[3][3] = c254;
+                        self.sens[3][4] = c263;
+                        self.hsum[0][0] = c541;
+                        self.hsum[1][0] = c546;
+                        self.hsum[1][1] = c548;
+                        self.hsum[2][0] = c553;
+                        self.hsum[2][1] = c555;
+                        self.hsum[2][2] = c557;
+                        self.hsum[3][0] = c562;
+                        self.hsum[3][1] = c564;
+                        self.hsum[3][2] = c566;
+                        self.hsum[3][3] = c568;
+                        self.hsum[4][0] = c573;
+                        self.hsum[4][1] = c575;
+                        self.hsum[4][2] = c577;
+                        self.hsum[4][3] = c579;
+                        self.hsum[4][4] = c581;
+                        self.gsum[0] = c539;
+                        self.gsum[1] = c544;
+                        self.gsum[2] = c551;
+                        self.gsum[3] = c560;
+                        self.gsum[4] = c571;
+                        qp.a[k][0] = c593;
+                        qp.a[k][1] = c601;
+                        qp.a[k][2] = c609;
+                        qp.a[k][3] = c617;
+                        qp.a[k][4] = c625;
+                        self.offset[k] = c647;
+                        qp.a[50 + k][0] = c593;
+                        qp.a[50 + k][1] = c601;
+                        qp.a[50 + k][2] = c609;
+                        qp.a[50 + k][3] = c617;
+                        qp.a[50 + k][4] = c625;
+                        self.offset[50 + k] = c647;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-<T as ::mpc_runtime::Real>::INFINITY];
+            let hi: [T; 1usize] = [<T as ::mpc_runtime::Real>::INFINITY];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..50usize {
+                qp.lba[r] = T::constant(-10.0) - self.offset[r];
+            }
+            for r in 50usize..100usize {
+                qp.uba[r] = T::constant(10.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..50usize {
+                let (next, jac) = InvertedPendulumFeedback50::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback50::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 49usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..50usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 49usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][16usize]],
+                    [self.jac[k][17usize]],
+                    [self.jac[k][18usize]],
+                    [self.jac[k][19usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        self.jac[k][8usize],
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                        self.jac[k][11usize],
+                    ],
+                    [
+                        self.jac[k][12usize],
+                        self.jac[k][13usize],
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback50Reference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> (T, T, [[T; 4usize]; 50usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize];
+            for k in 0..50usize {
+                let applied = InvertedPendulumFeedback50::applied_input(
+                    &x,
+                    &moves[k.min(4)],
+                );
+                x = InvertedPendulumFeedback50::closed_step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumFeedback50::observed(&x, &moves[k.min(4)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 49usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-10.0) - applied[0usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        applied[0usize] - T::constant(10.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn applied_input(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback50State<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> [T; 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [T::constant(-10.0)],
+                [T::constant(10.0)],
+            );
+            let u = InvertedPendulumFeedback50::applied_input(
+                &state.to_array(),
+                &moves[0],
+            );
+            ::core::array::from_fn(|i| ::mpc_runtime::Real::min(
+                ::mpc_runtime::Real::max(u[i], lo[i]),
+                hi[i],
+            ))
+        }
+        fn states(&self) -> [[T; 4usize]; 50usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumFeedback50 {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 48043usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 35140usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 6130usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+        /// `feedback lqr`'s gain `K` (`inputs x states`): stage `k` applies `K (x_k - x*) +
+        /// v`, computed in the macro from the discretised model's Riccati equation.
+        pub const FEEDBACK_GAIN: [[f64; 4usize]; 1usize] = [
+            [
+                6.506037462316075f64,
+                7.8758776112494795f64,
+                57.55593870893537f64,
+                10.973539402999549f64,
+            ],
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedback50<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumFeedback50Kernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback50<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumFeedback50Input<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumFeedback50Input::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumFeedback50Input<T>; 5usize] {
+            self.solver.start_moves().map(InvertedPendulumFeedback50Input::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[InvertedPendulumFeedback50Input<T>; 5usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 100usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumFeedback50State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumFeedback50State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> T {
+            <InvertedPendulumFeedback50Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                100usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumFeedback50State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumFeedback50Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                100usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumFeedback50Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                100usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumFeedback50State<T>,
+            reference: &InvertedPendulumFeedback50Reference<T>,
+            params: &InvertedPendulumFeedback50Params<T>,
+        ) -> Result<InvertedPendulumFeedback50Step<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumFeedback50<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 200usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumFeedback50Reference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumFeedback50Input::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumFeedback50Input::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumFeedback50State::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumFeedback50Params::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            InvertedPendulumFeedback50::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 200 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumFeedback100::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumFeedback100<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumFeedback100Kernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 200usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        200usize,
+    >,
+}
+///The states of [`InvertedPendulumFeedback100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedback100State<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumFeedback100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedback100Input<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumFeedback100`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedback100Params<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumFeedback100`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..100`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedback100Reference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 100usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumFeedback100Input<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumFeedback100Input<S>,
+}
+///The answer of [`InvertedPendulumFeedback100::solve`].
+pub type InvertedPendulumFeedback100Step<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumFeedback100Input<T>,
+    [InvertedPendulumFeedback100State<T>; 100usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumFeedback100`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumFeedback100Kernels<T> {
+    xbar: [[T; 4usize]; 101usize],
+    jac: [[T; 20usize]; 100usize],
+    obs: [[T; 4usize]; 100usize],
+    obs_jac: [[T; 0usize]; 100usize],
+    offset: [T; 200usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumFeedback100State<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumFeedback100State<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumFeedback100State::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumFeedback100State::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedback100Input<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumFeedback100Input<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumFeedback100Input::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumFeedback100Input::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedback100Params<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedback100Params<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedback100Params<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumFeedback100Params<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedback100Reference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 100usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedback100Reference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 100usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumFeedback100 {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 100usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 200usize;
+        /// The input a stage applies under `feedback` at state `x` with move `v`: `K (x -
+        /// x*) + v`.
+        #[inline(always)]
+        pub fn applied_input<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            v: &[S; 1usize],
+        ) -> [S; 1usize] {
+            [
+                v[0] + S::constant(6.506037462316075) * x[0]
+                    + S::constant(7.8758776112494795) * x[1]
+                    + S::constant(57.55593870893537) * x[2]
+                    + S::constant(10.973539402999549) * x[3],
+            ]
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The closed loop's step, `F(x, K (x - x*) + u, p)` in the move `u`: what the
+        /// prediction takes under `feedback`.
+        #[inline]
+        pub fn closed_step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t5 * S::constant(0.05) * (t3 * t3) + t142
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t157: S = (t142 + S::constant(0.05) * t38 * (t152 * t152)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t181: S = (t142 + S::constant(0.05) * t169 * (t168 * t168)
+                - t170 * (S::constant(0.9810000000000001) * t169))
+                / (S::constant(1.0) + S::constant(0.1) * (t169 * t169));
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t206: S = (t142 + S::constant(0.05) * t194 * (t193 * t193)
+                - t195 * (S::constant(0.9810000000000001) * t194))
+                / (S::constant(1.0) + S::constant(0.1) * (t194 * t194));
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            [t216, t222, t228, t234]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 20 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing) of the closed loop's step (`feedback`), `u` the move `v`.
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 20usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t10 * t11 + t142 - t6 * t16) * t22_inv;
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t153: S = t152 * t152;
+            let t157: S = (t142 + t40 * t153 - t39 * t44) * t49_inv;
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t171: S = S::constant(0.05) * t169;
+            let t172: S = t168 * t168;
+            let t175: S = S::constant(0.9810000000000001) * t169;
+            let t180: S = S::constant(1.0) + S::constant(0.1) * (t169 * t169);
+            let t180_inv: S = S::constant(1.0) / t180;
+            let t181: S = (t142 + t171 * t172 - t170 * t175) * t180_inv;
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t196: S = S::constant(0.05) * t194;
+            let t197: S = t193 * t193;
+            let t200: S = S::constant(0.9810000000000001) * t194;
+            let t205: S = S::constant(1.0) + S::constant(0.1) * (t194 * t194);
+            let t205_inv: S = S::constant(1.0) / t205;
+            let t206: S = (t142 + t196 * t197 - t195 * t200) * t205_inv;
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            let t235: S = S::constant(6.506037462316075) * t22_inv;
+            let t237: S = -(t6 * t235);
+            let t240: S = S::constant(0.05) * t237;
+            let t241: S = S::constant(2.0) * t152;
+            let t245: S = (S::constant(6.506037462316075) + t40 * (t240 * t241))
+                * t49_inv;
+            let t247: S = -(t39 * t245);
+            let t254: S = t237 * S::constant(0.0012500000000000002);
+            let t255: S = S::constant(0.05) * t247;
+            let t256: S = t170 * t254;
+            let t257: S = -t169;
+            let t258: S = t254 * t257;
+            let t260: S = S::constant(2.0) * t168;
+            let t271: S = S::constant(2.0) * t169;
+            let t276: S = (S::constant(6.506037462316075)
+                + (t172 * (S::constant(0.05) * t256) + t171 * (t255 * t260))
+                - (t175 * t258 + t170 * (S::constant(0.9810000000000001) * t256))
+                - t181 * (S::constant(0.1) * (t256 * t271))) * t180_inv;
+            let t281: S = S::constant(9.81) * t256 - (t181 * t258 + t170 * t276);
+            let t287: S = t247 * S::constant(0.0025000000000000005);
+            let t288: S = S::constant(0.1) * t281;
+            let t289: S = t195 * t287;
+            let t290: S = -t194;
+            let t291: S = t287 * t290;
+            let t293: S = S::constant(2.0) * t193;
+            let t304: S = S::constant(2.0) * t194;
+            let t309: S = (S::constant(6.506037462316075)
+                + (t197 * (S::constant(0.05) * t289) + t196 * (t288 * t293))
+                - (t200 * t291 + t195 * (S::constant(0.9810000000000001) * t289))
+                - t206 * (S::constant(0.1) * (t289 * t304))) * t205_inv;
+            let t320: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.05) * t276
+                        + S::constant(2.0)
+                            * (S::constant(0.025) * t235 + S::constant(0.025) * t245));
+            let t325: S = S::constant(0.008333333333333333)
+                * (t309 + (t235 + S::constant(2.0) * (t245 + t276)));
+            let t329: S = S::constant(0.008333333333333333)
+                * (t288 + S::constant(2.0) * (t240 + t255));
+            let t334: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t289 - (t206 * t291 + t195 * t309))
+                    + (S::constant(2.0) * t237
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t247 + S::constant(2.0) * t281)));
+            let t338: S = S::constant(7.8758776112494795) * t22_inv;
+            let t340: S = -(t6 * t338);
+            let t344: S = S::constant(0.05) * t340;
+            let t348: S = (S::constant(7.8758776112494795) + t40 * (t241 * t344))
+                * t49_inv;
+            let t350: S = -(t39 * t348);
+            let t355: S = S::constant(0.0012500000000000002) * t340;
+            let t356: S = S::constant(0.05) * t350;
+            let t357: S = t170 * t355;
+            let t358: S = t257 * t355;
+            let t374: S = (S::constant(7.8758776112494795)
+                + (t172 * (S::constant(0.05) * t357) + t171 * (t260 * t356))
+                - (t175 * t358 + t170 * (S::constant(0.9810000000000001) * t357))
+                - t181 * (S::constant(0.1) * (t271 * t357))) * t180_inv;
+            let t379: S = S::constant(9.81) * t357 - (t181 * t358 + t170 * t374);
+            let t384: S = S::constant(0.0025000000000000005) * t350;
+            let t385: S = S::constant(0.1) * t379;
+            let t386: S = t195 * t384;
+            let t387: S = t290 * t384;
+            let t403: S = (S::constant(7.8758776112494795)
+                + (t197 * (S::constant(0.05) * t386) + t196 * (t293 * t385))
+                - (t200 * t387 + t195 * (S::constant(0.9810000000000001) * t386))
+                - t206 * (S::constant(0.1) * (t304 * t386))) * t205_inv;
+            let t414: S = S::constant(0.008333333333333333)
+                * (S::constant(1.0) + S::constant(0.05) * t374
+                    + (S::constant(1.0)
+                        + S::constant(2.0)
+                            * (S::constant(1.0) + S::constant(0.025) * t338
+                                + (S::constant(1.0) + S::constant(0.025) * t348))));
+            let t420: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t403 + (t338 + S::constant(2.0) * (t348 + t374)));
+            let t424: S = S::constant(0.008333333333333333)
+                * (t385 + S::constant(2.0) * (t344 + t356));
+            let t429: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t386 - (t206 * t387 + t195 * t403))
+                    + (S::constant(2.0) * t340
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t350 + S::constant(2.0) * t379)));
+            let t430: S = -t5;
+            let t452: S = -t38;
+            let t464: S = S::constant(2.0) * t38;
+            let t561: S = (S::constant(57.55593870893537)
+                + t11 * (t6 * S::constant(0.05))
+                - (t16 * t430 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t145 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t565: S = t6 * S::constant(9.81) - (t145 * t430 + t6 * t561);
+            let t568: S = S::constant(0.05) * t565;
+            let t577: S = (S::constant(57.55593870893537)
+                + (t153 * (S::constant(0.05) * t39) + t40 * (t241 * t568))
+                - (t44 * t452 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t157 * (S::constant(0.1) * (t39 * t464))) * t49_inv;
+            let t581: S = S::constant(9.81) * t39 - (t157 * t452 + t39 * t577);
+            let t586: S = S::constant(1.0) + S::constant(0.0012500000000000002) * t565;
+            let t587: S = S::constant(0.05) * t581;
+            let t588: S = t170 * t586;
+            let t589: S = t257 * t586;
+            let t605: S = (S::constant(57.55593870893537)
+                + (t172 * (S::constant(0.05) * t588) + t171 * (t260 * t587))
+                - (t175 * t589 + t170 * (S::constant(0.9810000000000001) * t588))
+                - t181 * (S::constant(0.1) * (t271 * t588))) * t180_inv;
+            let t610: S = S::constant(9.81) * t588 - (t181 * t589 + t170 * t605);
+            let t615: S = S::constant(1.0) + S::constant(0.0025000000000000005) * t581;
+            let t616: S = S::constant(0.1) * t610;
+            let t617: S = t195 * t615;
+            let t618: S = t290 * t615;
+            let t634: S = (S::constant(57.55593870893537)
+                + (t197 * (S::constant(0.05) * t617) + t196 * (t293 * t616))
+                - (t200 * t618 + t195 * (S::constant(0.9810000000000001) * t617))
+                - t206 * (S::constant(0.1) * (t304 * t617))) * t205_inv;
+            let t644: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t605
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t561 + S::constant(0.025) * t577));
+            let t649: S = S::constant(0.008333333333333333)
+                * (t634 + (t561 + S::constant(2.0) * (t577 + t605)));
+            let t654: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t616 + S::constant(2.0) * (t568 + t587));
+            let t659: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t617 - (t206 * t618 + t195 * t634))
+                    + (S::constant(2.0) * t565
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t581 + S::constant(2.0) * t610)));
+            let t670: S = S::constant(0.025) * t452;
+            let t771: S = (S::constant(10.973539402999549)
+                + t10 * (t3 * S::constant(2.0))) * t22_inv;
+            let t773: S = -(t6 * t771);
+            let t777: S = S::constant(1.0) + S::constant(0.05) * t773;
+            let t786: S = (S::constant(10.973539402999549)
+                + (t153 * (t39 * S::constant(0.0012500000000000002))
+                    + t40 * (t241 * t777))
+                - (t44 * t670 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t157 * (S::constant(0.1) * (t464 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t790: S = t39 * S::constant(0.24525000000000002)
+                - (t157 * t670 + t39 * t786);
+            let t794: S = S::constant(0.025) * t777;
+            let t796: S = S::constant(1.0) + S::constant(0.05) * t790;
+            let t797: S = t170 * t794;
+            let t798: S = t257 * t794;
+            let t814: S = (S::constant(10.973539402999549)
+                + (t172 * (S::constant(0.05) * t797) + t171 * (t260 * t796))
+                - (t175 * t798 + t170 * (S::constant(0.9810000000000001) * t797))
+                - t181 * (S::constant(0.1) * (t271 * t797))) * t180_inv;
+            let t819: S = S::constant(9.81) * t797 - (t181 * t798 + t170 * t814);
+            let t823: S = S::constant(0.05) * t796;
+            let t825: S = S::constant(1.0) + S::constant(0.1) * t819;
+            let t826: S = t195 * t823;
+            let t827: S = t290 * t823;
+            let t843: S = (S::constant(10.973539402999549)
+                + (t197 * (S::constant(0.05) * t826) + t196 * (t293 * t825))
+                - (t200 * t827 + t195 * (S::constant(0.9810000000000001) * t826))
+                - t206 * (S::constant(0.1) * (t304 * t826))) * t205_inv;
+            let t853: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t814
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t771 + S::constant(0.025) * t786));
+            let t858: S = S::constant(0.008333333333333333)
+                * (t843 + (t771 + S::constant(2.0) * (t786 + t814)));
+            let t863: S = S::constant(0.008333333333333333)
+                * (t825 + (S::constant(1.0) + S::constant(2.0) * (t777 + t796)));
+            let t869: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t826 - (t206 * t827 + t195 * t843))
+                        + (S::constant(2.0) * t773
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t790 + S::constant(2.0) * t819)));
+            let t870: S = t22_inv;
+            let t872: S = -(t6 * t870);
+            let t875: S = S::constant(0.05) * t872;
+            let t885: S = S::constant(0.0012500000000000002) * t872;
+            let t960: S = (S::constant(1.0) + t40 * (t241 * t875)) * t49_inv;
+            let t962: S = -(t39 * t960);
+            let t965: S = S::constant(0.05) * t962;
+            let t966: S = t170 * t885;
+            let t967: S = t257 * t885;
+            let t983: S = (S::constant(1.0)
+                + (t172 * (S::constant(0.05) * t966) + t171 * (t260 * t965))
+                - (t175 * t967 + t170 * (S::constant(0.9810000000000001) * t966))
+                - t181 * (S::constant(0.1) * (t271 * t966))) * t180_inv;
+            let t988: S = S::constant(9.81) * t966 - (t181 * t967 + t170 * t983);
+            let t992: S = S::constant(0.0025000000000000005) * t962;
+            let t993: S = S::constant(0.1) * t988;
+            let t994: S = t195 * t992;
+            let t995: S = t290 * t992;
+            let t1011: S = (S::constant(1.0)
+                + (t197 * (S::constant(0.05) * t994) + t196 * (t293 * t993))
+                - (t200 * t995 + t195 * (S::constant(0.9810000000000001) * t994))
+                - t206 * (S::constant(0.1) * (t304 * t994))) * t205_inv;
+            let t1021: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t983
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t870 + S::constant(0.025) * t960));
+            let t1026: S = S::constant(0.008333333333333333)
+                * (t1011 + (t870 + S::constant(2.0) * (t960 + t983)));
+            let t1030: S = S::constant(0.008333333333333333)
+                * (t993 + S::constant(2.0) * (t875 + t965));
+            let t1035: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t994 - (t206 * t995 + t195 * t1011))
+                    + (S::constant(2.0) * t872
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t962 + S::constant(2.0) * t988)));
+            (
+                [t216, t222, t228, t234],
+                [
+                    t320,
+                    t414,
+                    t644,
+                    t853,
+                    t325,
+                    t420,
+                    t649,
+                    t858,
+                    t329,
+                    t424,
+                    t654,
+                    t863,
+                    t334,
+                    t429,
+                    t659,
+                    t869,
+                    t1021,
+                    t1026,
+                    t1030,
+                    t1035,
+                ],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumFeedback100<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumFeedback100",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 100usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 96usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: Some(::mpc_runtime::mpc::OperatingPoint {
+                state: &[0f64, 0f64, 0f64, 0f64],
+                input: &[0f64],
+            }),
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 100usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumFeedback100::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumFeedback100::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumFeedback100")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedback100Kernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 200usize>
+    for InvertedPendulumFeedback100Kernels<T> {
+        type State = InvertedPendulumFeedback100State<T>;
+        type Reference = InvertedPendulumFeedback100Reference<T>;
+        type Params = InvertedPendulumFeedback100Params<T>;
+        type States = [[T; 4usize]; 100usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 96usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback100::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback100::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback100::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 200usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>) {}
+        fn check(
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..100usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumFeedback100::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback100::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback100Reference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            for k in 0..99usize {
+                {
+                    let c6: T = self.sens[0][0];
+                    let c7: T = self.sens[0][1];
+                    let c8: T = self.sens[0][2];
+                    let c9: T = self.sens[0][3];
+                    let c10: T = self.sens[0][4];
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c46: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c47: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c48: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c49: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c50: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = self.jac[k][0];
+                    let c52: T = self.jac[k][1];
+                    let c53: T = self.jac[k][2];
+                    let c54: T = self.jac[k][3];
+                    let c55: T = self.jac[k][4];
+                    let c56: T = self.jac[k][5];
+                    let c57: T = self.jac[k][6];
+                    let c58: T = self.jac[k][7];
+                    let c59: T = self.jac[k][8];
+                    let c60: T = self.jac[k][9];
+                    let c61: T = self.jac[k][10];
+                    let c62: T = self.jac[k][11];
+                    let c63: T = self.jac[k][12];
+                    let c64: T = self.jac[k][13];
+                    let c65: T = self.jac[k][14];
+                    let c66: T = self.jac[k][15];
+                    let c67: T = self.jac[k][16];
+                    let c68: T = self.jac[k][17];
+                    let c69: T = self.jac[k][18];
+                    let c70: T = self.jac[k][19];
+                    let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                        + c46 * c67;
+                    let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                        + c47 * c67;
+                    let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                        + c48 * c67;
+                    let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                        + c49 * c67;
+                    let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                        + c50 * c67;
+                    let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                        + c46 * c68;
+                    let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                        + c47 * c68;
+                    let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                        + c48 * c68;
+                    let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                        + c49 * c68;
+                    let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                        + c50 * c68;
+                    let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                        + c46 * c69;
+                    let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                        + c47 * c69;
+                    let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                        + c48 * c69;
+                    let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                        + c49 * c69;
+                    let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                        + c50 * c69;
+                    let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                        + c46 * c70;
+                    let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                        + c47 * c70;
+                    let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                        + c48 * c70;
+                    let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                        + c49 * c70;
+                    let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                        + c50 * c70;
+                    let c304: T = self.obs[k][0] - reference.track[k][0];
+                    let c306: T = c92 * T::constant(2.0);
+                    let c311: T = c101 * T::constant(2.0);
+                    let c318: T = c110 * T::constant(2.0);
+                    let c327: T = c119 * T::constant(2.0);
+                    let c338: T = c128 * T::constant(2.0);
+                    let c351: T = self.obs[k][1] - reference.track[k][1];
+                    let c353: T = c182 * T::constant(40.0);
+                    let c355: T = self.gsum[0] + c304 * c306 + c351 * c353;
+                    let c357: T = self.hsum[0][0] + c92 * c306 + c182 * c353;
+                    let c358: T = c191 * T::constant(40.0);
+                    let c360: T = self.gsum[1] + c304 * c311 + c351 * c358;
+                    let c362: T = self.hsum[1][0] + c92 * c311 + c182 * c358;
+                    let c364: T = self.hsum[1][1] + c101 * c311 + c191 * c358;
+                    let c365: T = c200 * T::constant(40.0);
+                    let c367: T = self.gsum[2] + c304 * c318 + c351 * c365;
+                    let c369: T = self.hsum[2][0] + c92 * c318 + c182 * c365;
+                    let c371: T = self.hsum[2][1] + c101 * c318 + c191 * c365;
+                    let c373: T = self.hsum[2][2] + c110 * c318 + c200 * c365;
+                    let c374: T = c209 * T::constant(40.0);
+                    let c376: T = self.gsum[3] + c304 * c327 + c351 * c374;
+                    let c378: T = self.hsum[3][0] + c92 * c327 + c182 * c374;
+                    let c380: T = self.hsum[3][1] + c101 * c327 + c191 * c374;
+                    let c382: T = self.hsum[3][2] + c110 * c327 + c200 * c374;
+                    let c384: T = self.hsum[3][3] + c119 * c327 + c209 * c374;
+                    let c385: T = c218 * T::constant(40.0);
+                    let c387: T = self.gsum[4] + c304 * c338 + c351 * c385;
+                    let c389: T = self.hsum[4][0] + c92 * c338 + c182 * c385;
+                    let c391: T = self.hsum[4][1] + c101 * c338 + c191 * c385;
+                    let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
+                    let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
+                    let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
+                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                        + c11 * T::constant(7.8758776112494795)
+                        + c16 * T::constant(57.55593870893537)
+                        + c21 * T::constant(10.973539402999549);
+                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                        + c12 * T::constant(7.8758776112494795)
+                        + c17 * T::constant(57.55593870893537)
+                        + c22 * T::constant(10.973539402999549);
+                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                        + c13 * T::constant(7.8758776112494795)
+                        + c18 * T::constant(57.55593870893537)
+                        + c23 * T::constant(10.973539402999549);
+                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                        + c14 * T::constant(7.8758776112494795)
+                        + c19 * T::constant(57.55593870893537)
+                        + c24 * T::constant(10.973539402999549);
+                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                        + c15 * T::constant(7.8758776112494795)
+                        + c20 * T::constant(57.55593870893537)
+                        + c25 * T::constant(10.973539402999549);
+                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        + self.xbar[k][1] * T::constant(7.8758776112494795)
+                        + self.xbar[k][2] * T::constant(57.55593870893537)
+                        + self.xbar[k][3] * T::constant(10.973539402999549)
+                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
+                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
+                        - moves[4][0] * (c441 - c50);
+                    self.sens[0][0] = c92;
+                    self.sens[0][1] = c101;
+                    self.sens[0][2] = c110;
+                    self.sens[0][3] = c119;
+                    self.sens[0][4] = c128;
+                    self.sens[1][0] = c137;
+                    self.sens[1][1] = c146;
+                    self.sens[1][2] = c155;
+                    self.sens[1][3] = c164;
+                    self.sens[1][4] = c173;
+                    self.sens[2][0] = c182;
+                    self.sens[2][1] = c191;
+                    self.sens[2][2] = c200;
+                    self.sens[2][3] = c209;
+                    self.sens[2][4] = c218;
+                    self.sens[3][0] = c227;
+                    self.sens[3][1] = c236;
+                    self.sens[3][2] = c245;
+                    self.sens[3][3] = c254;
+                    self.sens[3][4] = c263;
+                    self.hsum[0][0] = c357;
+                    self.hsum[1][0] = c362;
+                    self.hsum[1][1] = c364;
+                    self.hsum[2][0] = c369;
+                    self.hsum[2][1] = c371;
+                    self.hsum[2][2] = c373;
+                    self.hsum[3][0] = c378;
+                    self.hsum[3][1] = c380;
+                    self.hsum[3][2] = c382;
+                    self.hsum[3][3] = c384;
+                    self.hsum[4][0] = c389;
+                    self.hsum[4][1] = c391;
+                    self.hsum[4][2] = c393;
+                    self.hsum[4][3] = c395;
+                    self.hsum[4][4] = c397;
+                    self.gsum[0] = c355;
+                    self.gsum[1] = c360;
+                    self.gsum[2] = c367;
+                    self.gsum[3] = c376;
+                    self.gsum[4] = c387;
+                    qp.a[k][0] = c409;
+                    qp.a[k][1] = c417;
+                    qp.a[k][2] = c425;
+                    qp.a[k][3] = c433;
+                    qp.a[k][4] = c441;
+                    self.offset[k] = c463;
+                    qp.a[100 + k][0] = c409;
+                    qp.a[100 + k][1] = c417;
+                    qp.a[100 + k][2] = c425;
+                    qp.a[100 + k][3] = c433;
+                    qp.a[100 + k][4] = c441;
+                    self.offset[100 + k] = c463;
+                }
+            }
+            {
+                let k: usize = 99usize;
+                {
+                    {
+                        let c6: T = self.sens[0][0];
+                        let c7: T = self.sens[0][1];
+                        let c8: T = self.sens[0][2];
+                        let c9: T = self.sens[0][3];
+                        let c10: T = self.sens[0][4];
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c46: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c47: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c48: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c49: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c50: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = self.jac[k][0];
+                        let c52: T = self.jac[k][1];
+                        let c53: T = self.jac[k][2];
+                        let c54: T = self.jac[k][3];
+                        let c55: T = self.jac[k][4];
+                        let c56: T = self.jac[k][5];
+                        let c57: T = self.jac[k][6];
+                        let c58: T = self.jac[k][7];
+                        let c59: T = self.jac[k][8];
+                        let c60: T = self.jac[k][9];
+                        let c61: T = self.jac[k][10];
+                        let c62: T = self.jac[k][11];
+                        let c63: T = self.jac[k][12];
+                        let c64: T = self.jac[k][13];
+                        let c65: T = self.jac[k][14];
+                        let c66: T = self.jac[k][15];
+                        let c67: T = self.jac[k][16];
+                        let c68: T = self.jac[k][17];
+                        let c69: T = self.jac[k][18];
+                        let c70: T = self.jac[k][19];
+                        let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                            + c46 * c67;
+                        let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                            + c47 * c67;
+                        let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                            + c48 * c67;
+                        let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                            + c49 * c67;
+                        let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                            + c50 * c67;
+                        let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                            + c46 * c68;
+                        let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                            + c47 * c68;
+                        let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                            + c48 * c68;
+                        let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                            + c49 * c68;
+                        let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                            + c50 * c68;
+                        let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                            + c46 * c69;
+                        let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                            + c47 * c69;
+                        let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                            + c48 * c69;
+                        let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                            + c49 * c69;
+                        let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                            + c50 * c69;
+                        let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                            + c46 * c70;
+                        let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                            + c47 * c70;
+                        let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                            + c48 * c70;
+                        let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                            + c49 * c70;
+                        let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                            + c50 * c70;
+                        let c304: T = self.obs[k][0] - reference.track[k][0];
+                        let c306: T = c92 * T::constant(2.0);
+                        let c311: T = c101 * T::constant(2.0);
+                        let c318: T = c110 * T::constant(2.0);
+                        let c327: T = c119 * T::constant(2.0);
+                        let c338: T = c128 * T::constant(2.0);
+                        let c351: T = self.obs[k][1] - reference.track[k][1];
+                        let c353: T = c182 * T::constant(40.0);
+                        let c358: T = c191 * T::constant(40.0);
+                        let c365: T = c200 * T::constant(40.0);
+                        let c374: T = c209 * T::constant(40.0);
+                        let c385: T = c218 * T::constant(40.0);
+                        let c399: T = c92 * T::constant(20.0);
+                        let c404: T = c101 * T::constant(20.0);
+                        let c411: T = c110 * T::constant(20.0);
+                        let c420: T = c119 * T::constant(20.0);
+                        let c431: T = c128 * T::constant(20.0);
+                        let c444: T = self.obs[k][2] - reference.track[k][2];
+                        let c445: T = c137 * T::constant(2.0);
+                        let c450: T = c146 * T::constant(2.0);
+                        let c457: T = c155 * T::constant(2.0);
+                        let c466: T = c164 * T::constant(2.0);
+                        let c477: T = c173 * T::constant(2.0);
+                        let c491: T = c182 * T::constant(200.0);
+                        let c496: T = c191 * T::constant(200.0);
+                        let c503: T = c200 * T::constant(200.0);
+                        let c512: T = c209 * T::constant(200.0);
+                        let c523: T = c218 * T::constant(200.0);
+                        let c536: T = self.obs[k][3] - reference.track[k][3];
+                        let c537: T = c227 * T::constant(20.0);
+                        let c539: T = self.gsum[0] + c304 * c306 + c351 * c353
+                            + c304 * c399 + c444 * c445 + c351 * c491 + c536 * c537;
+                        let c541: T = self.hsum[0][0] + c92 * c306 + c182 * c353
+                            + c92 * c399 + c137 * c445 + c182 * c491 + c227 * c537;
+                        let c542: T = c236 * T::constant(20.0);
+                        let c544: T = self.gsum[1] + c304 * c311 + c351 * c358
+                            + c304 * c404 + c444 * c450 + c351 * c496 + c536 * c542;
+                        let c546: T = self.hsum[1][0] + c92 * c311 + c182 * c358
+                            + c92 * c404 + c137 * c450 + c182 * c496 + c227 * c542;
+                        let c548: T = self.hsum[1][1] + c101 * c311 + c191 * c358
+                            + c101 * c404 + c146 * c450 + c191 * c496 + c236 * c542;
+                        let c549: T = c245 * T::constant(20.0);
+                        let c551: T = self.gsum[2] + c304 * c318 + c351 * c365
+                            + c304 * c411 + c444 * c457 + c351 * c503 + c536 * c549;
+                        let c553: T = self.hsum[2][0] + c92 * c318 + c182 * c365
+                            + c92 * c411 + c137 * c457 + c182 * c503 + c227 * c549;
+                        let c555: T = self.hsum[2][1] + c101 * c318 + c191 * c365
+                            + c101 * c411 + c146 * c457 + c191 * c503 + c236 * c549;
+                        let c557: T = self.hsum[2][2] + c110 * c318 + c200 * c365
+                            + c110 * c411 + c155 * c457 + c200 * c503 + c245 * c549;
+                        let c558: T = c254 * T::constant(20.0);
+                        let c560: T = self.gsum[3] + c304 * c327 + c351 * c374
+                            + c304 * c420 + c444 * c466 + c351 * c512 + c536 * c558;
+                        let c562: T = self.hsum[3][0] + c92 * c327 + c182 * c374
+                            + c92 * c420 + c137 * c466 + c182 * c512 + c227 * c558;
+                        let c564: T = self.hsum[3][1] + c101 * c327 + c191 * c374
+                            + c101 * c420 + c146 * c466 + c191 * c512 + c236 * c558;
+                        let c566: T = self.hsum[3][2] + c110 * c327 + c200 * c374
+                            + c110 * c420 + c155 * c466 + c200 * c512 + c245 * c558;
+                        let c568: T = self.hsum[3][3] + c119 * c327 + c209 * c374
+                            + c119 * c420 + c164 * c466 + c209 * c512 + c254 * c558;
+                        let c569: T = c263 * T::constant(20.0);
+                        let c571: T = self.gsum[4] + c304 * c338 + c351 * c385
+                            + c304 * c431 + c444 * c477 + c351 * c523 + c536 * c569;
+                        let c573: T = self.hsum[4][0] + c92 * c338 + c182 * c385
+                            + c92 * c431 + c137 * c477 + c182 * c523 + c227 * c569;
+                        let c575: T = self.hsum[4][1] + c101 * c338 + c191 * c385
+                            + c101 * c431 + c146 * c477 + c191 * c523 + c236 * c569;
+                        let c577: T = self.hsum[4][2] + c110 * c338 + c200 * c385
+                            + c110 * c431 + c155 * c477 + c200 * c523 + c245 * c569;
+                        let c579: T = self.hsum[4][3] + c119 * c338 + c209 * c385
+                            + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
+                        let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
+                            + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
+                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                            + c11 * T::constant(7.8758776112494795)
+                            + c16 * T::constant(57.55593870893537)
+                            + c21 * T::constant(10.973539402999549);
+                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                            + c12 * T::constant(7.8758776112494795)
+                            + c17 * T::constant(57.55593870893537)
+                            + c22 * T::constant(10.973539402999549);
+                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                            + c13 * T::constant(7.8758776112494795)
+                            + c18 * T::constant(57.55593870893537)
+                            + c23 * T::constant(10.973539402999549);
+                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                            + c14 * T::constant(7.8758776112494795)
+                            + c19 * T::constant(57.55593870893537)
+                            + c24 * T::constant(10.973539402999549);
+                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                            + c15 * T::constant(7.8758776112494795)
+                            + c20 * T::constant(57.55593870893537)
+                            + c25 * T::constant(10.973539402999549);
+                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                            + self.xbar[k][1] * T::constant(7.8758776112494795)
+                            + self.xbar[k][2] * T::constant(57.55593870893537)
+                            + self.xbar[k][3] * T::constant(10.973539402999549)
+                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
+                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
+                            - moves[4][0] * (c625 - c50);
+                        self.sens[0][0] = c92;
+                        self.sens[0][1] = c101;
+                        self.sens[0][2] = c110;
+                        self.sens[0][3] = c119;
+                        self.sens[0][4] = c128;
+                        self.sens[1][0] = c137;
+                        self.sens[1][1] = c146;
+                        self.sens[1][2] = c155;
+                        self.sens[1][3] = c164;
+                        self.sens[1][4] = c173;
+                        self.sens[2][0] = c182;
+                        self.sens[2][1] = c191;
+                        self.sens[2][2] = c200;
+                        self.sens[2][3] = c209;
+                        self.sens[2][4] = c218;
+                        self.sens[3][0] = c227;
+                        self.sens[3][1] = c236;
+                        self.sens[3][2] = c245;
+                        self.sens[3][3] = c254;
+                        self.sens[3][4] = c263;
+                        self.hsum[0][0] = c541;
+                        self.hsum[1][0] = c546;
+                        self.hsum[1][1] = c548;
+                        self.hsum[2][0] = c553;
+                        self.hsum[2][1] = c555;
+                        self.hsum[2][2] = c557;
+                        self.hsum[3][0] = c562;
+                        self.hsum[3][1] = c564;
+                        self.hsum[3][2] = c566;
+                        self.hsum[3][3] = c568;
+                        self.hsum[4][0] = c573;
+                        self.hsum[4][1] = c575;
+                        self.hsum[4][2] = c577;
+                        self.hsum[4][3] = c579;
+                        self.hsum[4][4] = c581;
+                        self.gsum[0] = c539;
+                        self.gsum[1] = c544;
+                        self.gsum[2] = c551;
+                        self.gsum[3] = c560;
+                        self.gsum[4] = c571;
+                        qp.a[k][0] = c593;
+                        qp.a[k][1] = c601;
+                        qp.a[k][2] = c609;
+                        qp.a[k][3] = c617;
+                        qp.a[k][4] = c625;
+                        self.offset[k] = c647;
+                        qp.a[100 + k][0] = c593;
+                        qp.a[100 + k][1] = c601;
+                        qp.a[100 + k][2] = c609;
+                        qp.a[100 + k][3] = c617;
+                        qp.a[100 + k][4] = c625;
+                        self.offset[100 + k] = c647;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-<T as ::mpc_runtime::Real>::INFINITY];
+            let hi: [T; 1usize] = [<T as ::mpc_runtime::Real>::INFINITY];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..100usize {
+                qp.lba[r] = T::constant(-10.0) - self.offset[r];
+            }
+            for r in 100usize..200usize {
+                qp.uba[r] = T::constant(10.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..100usize {
+                let (next, jac) = InvertedPendulumFeedback100::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedback100::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..100usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 99usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][16usize]],
+                    [self.jac[k][17usize]],
+                    [self.jac[k][18usize]],
+                    [self.jac[k][19usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        self.jac[k][8usize],
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                        self.jac[k][11usize],
+                    ],
+                    [
+                        self.jac[k][12usize],
+                        self.jac[k][13usize],
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback100Reference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> (T, T, [[T; 4usize]; 100usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize];
+            for k in 0..100usize {
+                let applied = InvertedPendulumFeedback100::applied_input(
+                    &x,
+                    &moves[k.min(4)],
+                );
+                x = InvertedPendulumFeedback100::closed_step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumFeedback100::observed(
+                    &x,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-10.0) - applied[0usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        applied[0usize] - T::constant(10.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn applied_input(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedback100State<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> [T; 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [T::constant(-10.0)],
+                [T::constant(10.0)],
+            );
+            let u = InvertedPendulumFeedback100::applied_input(
+                &state.to_array(),
+                &moves[0],
+            );
+            ::core::array::from_fn(|i| ::mpc_runtime::Real::min(
+                ::mpc_runtime::Real::max(u[i], lo[i]),
+                hi[i],
+            ))
+        }
+        fn states(&self) -> [[T; 4usize]; 100usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumFeedback100 {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 95843usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 70240usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 12230usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+        /// `feedback lqr`'s gain `K` (`inputs x states`): stage `k` applies `K (x_k - x*) +
+        /// v`, computed in the macro from the discretised model's Riccati equation.
+        pub const FEEDBACK_GAIN: [[f64; 4usize]; 1usize] = [
+            [
+                6.506037462316075f64,
+                7.8758776112494795f64,
+                57.55593870893537f64,
+                10.973539402999549f64,
+            ],
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedback100<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumFeedback100Kernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback100<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumFeedback100Input<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumFeedback100Input::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumFeedback100Input<T>; 5usize] {
+            self.solver.start_moves().map(InvertedPendulumFeedback100Input::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[InvertedPendulumFeedback100Input<T>; 5usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 200usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumFeedback100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumFeedback100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> T {
+            <InvertedPendulumFeedback100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumFeedback100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumFeedback100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumFeedback100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumFeedback100State<T>,
+            reference: &InvertedPendulumFeedback100Reference<T>,
+            params: &InvertedPendulumFeedback100Params<T>,
+        ) -> Result<InvertedPendulumFeedback100Step<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumFeedback100<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 400usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumFeedback100Reference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumFeedback100Input::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumFeedback100Input::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumFeedback100State::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumFeedback100Params::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            InvertedPendulumFeedback100::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 200 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumFeedbackSqp100::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumFeedbackSqp100<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumFeedbackSqp100Kernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 200usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        200usize,
+    >,
+}
+///The states of [`InvertedPendulumFeedbackSqp100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedbackSqp100State<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumFeedbackSqp100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumFeedbackSqp100Input<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumFeedbackSqp100`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedbackSqp100Params<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumFeedbackSqp100`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..100`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumFeedbackSqp100Reference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 100usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumFeedbackSqp100Input<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumFeedbackSqp100Input<S>,
+}
+///The answer of [`InvertedPendulumFeedbackSqp100::solve`].
+pub type InvertedPendulumFeedbackSqp100Step<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumFeedbackSqp100Input<T>,
+    [InvertedPendulumFeedbackSqp100State<T>; 100usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumFeedbackSqp100`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumFeedbackSqp100Kernels<T> {
+    xbar: [[T; 4usize]; 101usize],
+    jac: [[T; 20usize]; 100usize],
+    obs: [[T; 4usize]; 100usize],
+    obs_jac: [[T; 0usize]; 100usize],
+    offset: [T; 200usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumFeedbackSqp100State<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumFeedbackSqp100State<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumFeedbackSqp100State::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumFeedbackSqp100State::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedbackSqp100Input<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumFeedbackSqp100Input<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumFeedbackSqp100Input::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumFeedbackSqp100Input::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedbackSqp100Params<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumFeedbackSqp100Params<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedbackSqp100Params<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumFeedbackSqp100Params<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumFeedbackSqp100Reference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 100usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumFeedbackSqp100Reference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 100usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumFeedbackSqp100 {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 100usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 200usize;
+        /// The input a stage applies under `feedback` at state `x` with move `v`: `K (x -
+        /// x*) + v`.
+        #[inline(always)]
+        pub fn applied_input<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            v: &[S; 1usize],
+        ) -> [S; 1usize] {
+            [
+                v[0] + S::constant(6.506037462316075) * x[0]
+                    + S::constant(7.8758776112494795) * x[1]
+                    + S::constant(57.55593870893537) * x[2]
+                    + S::constant(10.973539402999549) * x[3],
+            ]
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The closed loop's step, `F(x, K (x - x*) + u, p)` in the move `u`: what the
+        /// prediction takes under `feedback`.
+        #[inline]
+        pub fn closed_step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t5 * S::constant(0.05) * (t3 * t3) + t142
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t157: S = (t142 + S::constant(0.05) * t38 * (t152 * t152)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t181: S = (t142 + S::constant(0.05) * t169 * (t168 * t168)
+                - t170 * (S::constant(0.9810000000000001) * t169))
+                / (S::constant(1.0) + S::constant(0.1) * (t169 * t169));
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t206: S = (t142 + S::constant(0.05) * t194 * (t193 * t193)
+                - t195 * (S::constant(0.9810000000000001) * t194))
+                / (S::constant(1.0) + S::constant(0.1) * (t194 * t194));
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            [t216, t222, t228, t234]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 20 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing) of the closed loop's step (`feedback`), `u` the move `v`.
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 20usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t142: S = u[0] + t0 * S::constant(6.506037462316075)
+                + t1 * S::constant(7.8758776112494795)
+                + t2 * S::constant(57.55593870893537)
+                + t3 * S::constant(10.973539402999549);
+            let t145: S = (t10 * t11 + t142 - t6 * t16) * t22_inv;
+            let t147: S = t5 * S::constant(9.81) - t6 * t145;
+            let t152: S = t3 + S::constant(0.05) * t147;
+            let t153: S = t152 * t152;
+            let t157: S = (t142 + t40 * t153 - t39 * t44) * t49_inv;
+            let t159: S = S::constant(9.81) * t38 - t39 * t157;
+            let t166: S = t2 + S::constant(0.025) * t152;
+            let t168: S = t3 + S::constant(0.05) * t159;
+            let t169: S = ::mpc_runtime::Scalar::sin(t166);
+            let t170: S = ::mpc_runtime::Scalar::cos(t166);
+            let t171: S = S::constant(0.05) * t169;
+            let t172: S = t168 * t168;
+            let t175: S = S::constant(0.9810000000000001) * t169;
+            let t180: S = S::constant(1.0) + S::constant(0.1) * (t169 * t169);
+            let t180_inv: S = S::constant(1.0) / t180;
+            let t181: S = (t142 + t171 * t172 - t170 * t175) * t180_inv;
+            let t184: S = S::constant(9.81) * t169 - t170 * t181;
+            let t191: S = t2 + S::constant(0.05) * t168;
+            let t193: S = t3 + S::constant(0.1) * t184;
+            let t194: S = ::mpc_runtime::Scalar::sin(t191);
+            let t195: S = ::mpc_runtime::Scalar::cos(t191);
+            let t196: S = S::constant(0.05) * t194;
+            let t197: S = t193 * t193;
+            let t200: S = S::constant(0.9810000000000001) * t194;
+            let t205: S = S::constant(1.0) + S::constant(0.1) * (t194 * t194);
+            let t205_inv: S = S::constant(1.0) / t205;
+            let t206: S = (t142 + t196 * t197 - t195 * t200) * t205_inv;
+            let t216: S = t0
+                + S::constant(0.008333333333333333)
+                    * (t1 + S::constant(0.05) * t181
+                        + (t1
+                            + S::constant(2.0)
+                                * (t1 + S::constant(0.025) * t145
+                                    + (t1 + S::constant(0.025) * t157))));
+            let t222: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t206 + (t145 + S::constant(2.0) * (t157 + t181)));
+            let t228: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t193 + (t3 + S::constant(2.0) * (t152 + t168)));
+            let t234: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t194 - t195 * t206)
+                        + (S::constant(2.0) * t147
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t159 + S::constant(2.0) * t184)));
+            let t235: S = S::constant(6.506037462316075) * t22_inv;
+            let t237: S = -(t6 * t235);
+            let t240: S = S::constant(0.05) * t237;
+            let t241: S = S::constant(2.0) * t152;
+            let t245: S = (S::constant(6.506037462316075) + t40 * (t240 * t241))
+                * t49_inv;
+            let t247: S = -(t39 * t245);
+            let t254: S = t237 * S::constant(0.0012500000000000002);
+            let t255: S = S::constant(0.05) * t247;
+            let t256: S = t170 * t254;
+            let t257: S = -t169;
+            let t258: S = t254 * t257;
+            let t260: S = S::constant(2.0) * t168;
+            let t271: S = S::constant(2.0) * t169;
+            let t276: S = (S::constant(6.506037462316075)
+                + (t172 * (S::constant(0.05) * t256) + t171 * (t255 * t260))
+                - (t175 * t258 + t170 * (S::constant(0.9810000000000001) * t256))
+                - t181 * (S::constant(0.1) * (t256 * t271))) * t180_inv;
+            let t281: S = S::constant(9.81) * t256 - (t181 * t258 + t170 * t276);
+            let t287: S = t247 * S::constant(0.0025000000000000005);
+            let t288: S = S::constant(0.1) * t281;
+            let t289: S = t195 * t287;
+            let t290: S = -t194;
+            let t291: S = t287 * t290;
+            let t293: S = S::constant(2.0) * t193;
+            let t304: S = S::constant(2.0) * t194;
+            let t309: S = (S::constant(6.506037462316075)
+                + (t197 * (S::constant(0.05) * t289) + t196 * (t288 * t293))
+                - (t200 * t291 + t195 * (S::constant(0.9810000000000001) * t289))
+                - t206 * (S::constant(0.1) * (t289 * t304))) * t205_inv;
+            let t320: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(0.05) * t276
+                        + S::constant(2.0)
+                            * (S::constant(0.025) * t235 + S::constant(0.025) * t245));
+            let t325: S = S::constant(0.008333333333333333)
+                * (t309 + (t235 + S::constant(2.0) * (t245 + t276)));
+            let t329: S = S::constant(0.008333333333333333)
+                * (t288 + S::constant(2.0) * (t240 + t255));
+            let t334: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t289 - (t206 * t291 + t195 * t309))
+                    + (S::constant(2.0) * t237
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t247 + S::constant(2.0) * t281)));
+            let t338: S = S::constant(7.8758776112494795) * t22_inv;
+            let t340: S = -(t6 * t338);
+            let t344: S = S::constant(0.05) * t340;
+            let t348: S = (S::constant(7.8758776112494795) + t40 * (t241 * t344))
+                * t49_inv;
+            let t350: S = -(t39 * t348);
+            let t355: S = S::constant(0.0012500000000000002) * t340;
+            let t356: S = S::constant(0.05) * t350;
+            let t357: S = t170 * t355;
+            let t358: S = t257 * t355;
+            let t374: S = (S::constant(7.8758776112494795)
+                + (t172 * (S::constant(0.05) * t357) + t171 * (t260 * t356))
+                - (t175 * t358 + t170 * (S::constant(0.9810000000000001) * t357))
+                - t181 * (S::constant(0.1) * (t271 * t357))) * t180_inv;
+            let t379: S = S::constant(9.81) * t357 - (t181 * t358 + t170 * t374);
+            let t384: S = S::constant(0.0025000000000000005) * t350;
+            let t385: S = S::constant(0.1) * t379;
+            let t386: S = t195 * t384;
+            let t387: S = t290 * t384;
+            let t403: S = (S::constant(7.8758776112494795)
+                + (t197 * (S::constant(0.05) * t386) + t196 * (t293 * t385))
+                - (t200 * t387 + t195 * (S::constant(0.9810000000000001) * t386))
+                - t206 * (S::constant(0.1) * (t304 * t386))) * t205_inv;
+            let t414: S = S::constant(0.008333333333333333)
+                * (S::constant(1.0) + S::constant(0.05) * t374
+                    + (S::constant(1.0)
+                        + S::constant(2.0)
+                            * (S::constant(1.0) + S::constant(0.025) * t338
+                                + (S::constant(1.0) + S::constant(0.025) * t348))));
+            let t420: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t403 + (t338 + S::constant(2.0) * (t348 + t374)));
+            let t424: S = S::constant(0.008333333333333333)
+                * (t385 + S::constant(2.0) * (t344 + t356));
+            let t429: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t386 - (t206 * t387 + t195 * t403))
+                    + (S::constant(2.0) * t340
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t350 + S::constant(2.0) * t379)));
+            let t430: S = -t5;
+            let t452: S = -t38;
+            let t464: S = S::constant(2.0) * t38;
+            let t561: S = (S::constant(57.55593870893537)
+                + t11 * (t6 * S::constant(0.05))
+                - (t16 * t430 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t145 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t565: S = t6 * S::constant(9.81) - (t145 * t430 + t6 * t561);
+            let t568: S = S::constant(0.05) * t565;
+            let t577: S = (S::constant(57.55593870893537)
+                + (t153 * (S::constant(0.05) * t39) + t40 * (t241 * t568))
+                - (t44 * t452 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t157 * (S::constant(0.1) * (t39 * t464))) * t49_inv;
+            let t581: S = S::constant(9.81) * t39 - (t157 * t452 + t39 * t577);
+            let t586: S = S::constant(1.0) + S::constant(0.0012500000000000002) * t565;
+            let t587: S = S::constant(0.05) * t581;
+            let t588: S = t170 * t586;
+            let t589: S = t257 * t586;
+            let t605: S = (S::constant(57.55593870893537)
+                + (t172 * (S::constant(0.05) * t588) + t171 * (t260 * t587))
+                - (t175 * t589 + t170 * (S::constant(0.9810000000000001) * t588))
+                - t181 * (S::constant(0.1) * (t271 * t588))) * t180_inv;
+            let t610: S = S::constant(9.81) * t588 - (t181 * t589 + t170 * t605);
+            let t615: S = S::constant(1.0) + S::constant(0.0025000000000000005) * t581;
+            let t616: S = S::constant(0.1) * t610;
+            let t617: S = t195 * t615;
+            let t618: S = t290 * t615;
+            let t634: S = (S::constant(57.55593870893537)
+                + (t197 * (S::constant(0.05) * t617) + t196 * (t293 * t616))
+                - (t200 * t618 + t195 * (S::constant(0.9810000000000001) * t617))
+                - t206 * (S::constant(0.1) * (t304 * t617))) * t205_inv;
+            let t644: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t605
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t561 + S::constant(0.025) * t577));
+            let t649: S = S::constant(0.008333333333333333)
+                * (t634 + (t561 + S::constant(2.0) * (t577 + t605)));
+            let t654: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t616 + S::constant(2.0) * (t568 + t587));
+            let t659: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t617 - (t206 * t618 + t195 * t634))
+                    + (S::constant(2.0) * t565
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t581 + S::constant(2.0) * t610)));
+            let t670: S = S::constant(0.025) * t452;
+            let t771: S = (S::constant(10.973539402999549)
+                + t10 * (t3 * S::constant(2.0))) * t22_inv;
+            let t773: S = -(t6 * t771);
+            let t777: S = S::constant(1.0) + S::constant(0.05) * t773;
+            let t786: S = (S::constant(10.973539402999549)
+                + (t153 * (t39 * S::constant(0.0012500000000000002))
+                    + t40 * (t241 * t777))
+                - (t44 * t670 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t157 * (S::constant(0.1) * (t464 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t790: S = t39 * S::constant(0.24525000000000002)
+                - (t157 * t670 + t39 * t786);
+            let t794: S = S::constant(0.025) * t777;
+            let t796: S = S::constant(1.0) + S::constant(0.05) * t790;
+            let t797: S = t170 * t794;
+            let t798: S = t257 * t794;
+            let t814: S = (S::constant(10.973539402999549)
+                + (t172 * (S::constant(0.05) * t797) + t171 * (t260 * t796))
+                - (t175 * t798 + t170 * (S::constant(0.9810000000000001) * t797))
+                - t181 * (S::constant(0.1) * (t271 * t797))) * t180_inv;
+            let t819: S = S::constant(9.81) * t797 - (t181 * t798 + t170 * t814);
+            let t823: S = S::constant(0.05) * t796;
+            let t825: S = S::constant(1.0) + S::constant(0.1) * t819;
+            let t826: S = t195 * t823;
+            let t827: S = t290 * t823;
+            let t843: S = (S::constant(10.973539402999549)
+                + (t197 * (S::constant(0.05) * t826) + t196 * (t293 * t825))
+                - (t200 * t827 + t195 * (S::constant(0.9810000000000001) * t826))
+                - t206 * (S::constant(0.1) * (t304 * t826))) * t205_inv;
+            let t853: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t814
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t771 + S::constant(0.025) * t786));
+            let t858: S = S::constant(0.008333333333333333)
+                * (t843 + (t771 + S::constant(2.0) * (t786 + t814)));
+            let t863: S = S::constant(0.008333333333333333)
+                * (t825 + (S::constant(1.0) + S::constant(2.0) * (t777 + t796)));
+            let t869: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t826 - (t206 * t827 + t195 * t843))
+                        + (S::constant(2.0) * t773
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t790 + S::constant(2.0) * t819)));
+            let t870: S = t22_inv;
+            let t872: S = -(t6 * t870);
+            let t875: S = S::constant(0.05) * t872;
+            let t885: S = S::constant(0.0012500000000000002) * t872;
+            let t960: S = (S::constant(1.0) + t40 * (t241 * t875)) * t49_inv;
+            let t962: S = -(t39 * t960);
+            let t965: S = S::constant(0.05) * t962;
+            let t966: S = t170 * t885;
+            let t967: S = t257 * t885;
+            let t983: S = (S::constant(1.0)
+                + (t172 * (S::constant(0.05) * t966) + t171 * (t260 * t965))
+                - (t175 * t967 + t170 * (S::constant(0.9810000000000001) * t966))
+                - t181 * (S::constant(0.1) * (t271 * t966))) * t180_inv;
+            let t988: S = S::constant(9.81) * t966 - (t181 * t967 + t170 * t983);
+            let t992: S = S::constant(0.0025000000000000005) * t962;
+            let t993: S = S::constant(0.1) * t988;
+            let t994: S = t195 * t992;
+            let t995: S = t290 * t992;
+            let t1011: S = (S::constant(1.0)
+                + (t197 * (S::constant(0.05) * t994) + t196 * (t293 * t993))
+                - (t200 * t995 + t195 * (S::constant(0.9810000000000001) * t994))
+                - t206 * (S::constant(0.1) * (t304 * t994))) * t205_inv;
+            let t1021: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t983
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t870 + S::constant(0.025) * t960));
+            let t1026: S = S::constant(0.008333333333333333)
+                * (t1011 + (t870 + S::constant(2.0) * (t960 + t983)));
+            let t1030: S = S::constant(0.008333333333333333)
+                * (t993 + S::constant(2.0) * (t875 + t965));
+            let t1035: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t994 - (t206 * t995 + t195 * t1011))
+                    + (S::constant(2.0) * t872
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t962 + S::constant(2.0) * t988)));
+            (
+                [t216, t222, t228, t234],
+                [
+                    t320,
+                    t414,
+                    t644,
+                    t853,
+                    t325,
+                    t420,
+                    t649,
+                    t858,
+                    t329,
+                    t424,
+                    t654,
+                    t863,
+                    t334,
+                    t429,
+                    t659,
+                    t869,
+                    t1021,
+                    t1026,
+                    t1030,
+                    t1035,
+                ],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumFeedbackSqp100<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumFeedbackSqp100",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 100usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 96usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: Some(::mpc_runtime::mpc::OperatingPoint {
+                state: &[0f64, 0f64, 0f64, 0f64],
+                input: &[0f64],
+            }),
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 100usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumFeedbackSqp100::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumFeedbackSqp100::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumFeedbackSqp100")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedbackSqp100Kernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 200usize>
+    for InvertedPendulumFeedbackSqp100Kernels<T> {
+        type State = InvertedPendulumFeedbackSqp100State<T>;
+        type Reference = InvertedPendulumFeedbackSqp100Reference<T>;
+        type Params = InvertedPendulumFeedbackSqp100Params<T>;
+        type States = [[T; 4usize]; 100usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 96usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 200usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>) {}
+        fn check(
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..100usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumFeedbackSqp100::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedbackSqp100::observe(
+                    &next,
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            for k in 0..99usize {
+                {
+                    let c6: T = self.sens[0][0];
+                    let c7: T = self.sens[0][1];
+                    let c8: T = self.sens[0][2];
+                    let c9: T = self.sens[0][3];
+                    let c10: T = self.sens[0][4];
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c46: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c47: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c48: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c49: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c50: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = self.jac[k][0];
+                    let c52: T = self.jac[k][1];
+                    let c53: T = self.jac[k][2];
+                    let c54: T = self.jac[k][3];
+                    let c55: T = self.jac[k][4];
+                    let c56: T = self.jac[k][5];
+                    let c57: T = self.jac[k][6];
+                    let c58: T = self.jac[k][7];
+                    let c59: T = self.jac[k][8];
+                    let c60: T = self.jac[k][9];
+                    let c61: T = self.jac[k][10];
+                    let c62: T = self.jac[k][11];
+                    let c63: T = self.jac[k][12];
+                    let c64: T = self.jac[k][13];
+                    let c65: T = self.jac[k][14];
+                    let c66: T = self.jac[k][15];
+                    let c67: T = self.jac[k][16];
+                    let c68: T = self.jac[k][17];
+                    let c69: T = self.jac[k][18];
+                    let c70: T = self.jac[k][19];
+                    let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                        + c46 * c67;
+                    let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                        + c47 * c67;
+                    let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                        + c48 * c67;
+                    let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                        + c49 * c67;
+                    let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                        + c50 * c67;
+                    let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                        + c46 * c68;
+                    let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                        + c47 * c68;
+                    let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                        + c48 * c68;
+                    let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                        + c49 * c68;
+                    let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                        + c50 * c68;
+                    let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                        + c46 * c69;
+                    let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                        + c47 * c69;
+                    let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                        + c48 * c69;
+                    let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                        + c49 * c69;
+                    let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                        + c50 * c69;
+                    let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                        + c46 * c70;
+                    let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                        + c47 * c70;
+                    let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                        + c48 * c70;
+                    let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                        + c49 * c70;
+                    let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                        + c50 * c70;
+                    let c304: T = self.obs[k][0] - reference.track[k][0];
+                    let c306: T = c92 * T::constant(2.0);
+                    let c311: T = c101 * T::constant(2.0);
+                    let c318: T = c110 * T::constant(2.0);
+                    let c327: T = c119 * T::constant(2.0);
+                    let c338: T = c128 * T::constant(2.0);
+                    let c351: T = self.obs[k][1] - reference.track[k][1];
+                    let c353: T = c182 * T::constant(40.0);
+                    let c355: T = self.gsum[0] + c304 * c306 + c351 * c353;
+                    let c357: T = self.hsum[0][0] + c92 * c306 + c182 * c353;
+                    let c358: T = c191 * T::constant(40.0);
+                    let c360: T = self.gsum[1] + c304 * c311 + c351 * c358;
+                    let c362: T = self.hsum[1][0] + c92 * c311 + c182 * c358;
+                    let c364: T = self.hsum[1][1] + c101 * c311 + c191 * c358;
+                    let c365: T = c200 * T::constant(40.0);
+                    let c367: T = self.gsum[2] + c304 * c318 + c351 * c365;
+                    let c369: T = self.hsum[2][0] + c92 * c318 + c182 * c365;
+                    let c371: T = self.hsum[2][1] + c101 * c318 + c191 * c365;
+                    let c373: T = self.hsum[2][2] + c110 * c318 + c200 * c365;
+                    let c374: T = c209 * T::constant(40.0);
+                    let c376: T = self.gsum[3] + c304 * c327 + c351 * c374;
+                    let c378: T = self.hsum[3][0] + c92 * c327 + c182 * c374;
+                    let c380: T = self.hsum[3][1] + c101 * c327 + c191 * c374;
+                    let c382: T = self.hsum[3][2] + c110 * c327 + c200 * c374;
+                    let c384: T = self.hsum[3][3] + c119 * c327 + c209 * c374;
+                    let c385: T = c218 * T::constant(40.0);
+                    let c387: T = self.gsum[4] + c304 * c338 + c351 * c385;
+                    let c389: T = self.hsum[4][0] + c92 * c338 + c182 * c385;
+                    let c391: T = self.hsum[4][1] + c101 * c338 + c191 * c385;
+                    let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
+                    let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
+                    let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
+                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                        + c11 * T::constant(7.8758776112494795)
+                        + c16 * T::constant(57.55593870893537)
+                        + c21 * T::constant(10.973539402999549);
+                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                        + c12 * T::constant(7.8758776112494795)
+                        + c17 * T::constant(57.55593870893537)
+                        + c22 * T::constant(10.973539402999549);
+                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                        + c13 * T::constant(7.8758776112494795)
+                        + c18 * T::constant(57.55593870893537)
+                        + c23 * T::constant(10.973539402999549);
+                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                        + c14 * T::constant(7.8758776112494795)
+                        + c19 * T::constant(57.55593870893537)
+                        + c24 * T::constant(10.973539402999549);
+                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                        + c15 * T::constant(7.8758776112494795)
+                        + c20 * T::constant(57.55593870893537)
+                        + c25 * T::constant(10.973539402999549);
+                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        + self.xbar[k][1] * T::constant(7.8758776112494795)
+                        + self.xbar[k][2] * T::constant(57.55593870893537)
+                        + self.xbar[k][3] * T::constant(10.973539402999549)
+                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
+                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
+                        - moves[4][0] * (c441 - c50);
+                    self.sens[0][0] = c92;
+                    self.sens[0][1] = c101;
+                    self.sens[0][2] = c110;
+                    self.sens[0][3] = c119;
+                    self.sens[0][4] = c128;
+                    self.sens[1][0] = c137;
+                    self.sens[1][1] = c146;
+                    self.sens[1][2] = c155;
+                    self.sens[1][3] = c164;
+                    self.sens[1][4] = c173;
+                    self.sens[2][0] = c182;
+                    self.sens[2][1] = c191;
+                    self.sens[2][2] = c200;
+                    self.sens[2][3] = c209;
+                    self.sens[2][4] = c218;
+                    self.sens[3][0] = c227;
+                    self.sens[3][1] = c236;
+                    self.sens[3][2] = c245;
+                    self.sens[3][3] = c254;
+                    self.sens[3][4] = c263;
+                    self.hsum[0][0] = c357;
+                    self.hsum[1][0] = c362;
+                    self.hsum[1][1] = c364;
+                    self.hsum[2][0] = c369;
+                    self.hsum[2][1] = c371;
+                    self.hsum[2][2] = c373;
+                    self.hsum[3][0] = c378;
+                    self.hsum[3][1] = c380;
+                    self.hsum[3][2] = c382;
+                    self.hsum[3][3] = c384;
+                    self.hsum[4][0] = c389;
+                    self.hsum[4][1] = c391;
+                    self.hsum[4][2] = c393;
+                    self.hsum[4][3] = c395;
+                    self.hsum[4][4] = c397;
+                    self.gsum[0] = c355;
+                    self.gsum[1] = c360;
+                    self.gsum[2] = c367;
+                    self.gsum[3] = c376;
+                    self.gsum[4] = c387;
+                    qp.a[k][0] = c409;
+                    qp.a[k][1] = c417;
+                    qp.a[k][2] = c425;
+                    qp.a[k][3] = c433;
+                    qp.a[k][4] = c441;
+                    self.offset[k] = c463;
+                    qp.a[100 + k][0] = c409;
+                    qp.a[100 + k][1] = c417;
+                    qp.a[100 + k][2] = c425;
+                    qp.a[100 + k][3] = c433;
+                    qp.a[100 + k][4] = c441;
+                    self.offset[100 + k] = c463;
+                }
+            }
+            {
+                let k: usize = 99usize;
+                {
+                    {
+                        let c6: T = self.sens[0][0];
+                        let c7: T = self.sens[0][1];
+                        let c8: T = self.sens[0][2];
+                        let c9: T = self.sens[0][3];
+                        let c10: T = self.sens[0][4];
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c46: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c47: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c48: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c49: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c50: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = self.jac[k][0];
+                        let c52: T = self.jac[k][1];
+                        let c53: T = self.jac[k][2];
+                        let c54: T = self.jac[k][3];
+                        let c55: T = self.jac[k][4];
+                        let c56: T = self.jac[k][5];
+                        let c57: T = self.jac[k][6];
+                        let c58: T = self.jac[k][7];
+                        let c59: T = self.jac[k][8];
+                        let c60: T = self.jac[k][9];
+                        let c61: T = self.jac[k][10];
+                        let c62: T = self.jac[k][11];
+                        let c63: T = self.jac[k][12];
+                        let c64: T = self.jac[k][13];
+                        let c65: T = self.jac[k][14];
+                        let c66: T = self.jac[k][15];
+                        let c67: T = self.jac[k][16];
+                        let c68: T = self.jac[k][17];
+                        let c69: T = self.jac[k][18];
+                        let c70: T = self.jac[k][19];
+                        let c92: T = c6 * c51 + c11 * c52 + c16 * c53 + c21 * c54
+                            + c46 * c67;
+                        let c101: T = c7 * c51 + c12 * c52 + c17 * c53 + c22 * c54
+                            + c47 * c67;
+                        let c110: T = c8 * c51 + c13 * c52 + c18 * c53 + c23 * c54
+                            + c48 * c67;
+                        let c119: T = c9 * c51 + c14 * c52 + c19 * c53 + c24 * c54
+                            + c49 * c67;
+                        let c128: T = c10 * c51 + c15 * c52 + c20 * c53 + c25 * c54
+                            + c50 * c67;
+                        let c137: T = c6 * c55 + c11 * c56 + c16 * c57 + c21 * c58
+                            + c46 * c68;
+                        let c146: T = c7 * c55 + c12 * c56 + c17 * c57 + c22 * c58
+                            + c47 * c68;
+                        let c155: T = c8 * c55 + c13 * c56 + c18 * c57 + c23 * c58
+                            + c48 * c68;
+                        let c164: T = c9 * c55 + c14 * c56 + c19 * c57 + c24 * c58
+                            + c49 * c68;
+                        let c173: T = c10 * c55 + c15 * c56 + c20 * c57 + c25 * c58
+                            + c50 * c68;
+                        let c182: T = c6 * c59 + c11 * c60 + c16 * c61 + c21 * c62
+                            + c46 * c69;
+                        let c191: T = c7 * c59 + c12 * c60 + c17 * c61 + c22 * c62
+                            + c47 * c69;
+                        let c200: T = c8 * c59 + c13 * c60 + c18 * c61 + c23 * c62
+                            + c48 * c69;
+                        let c209: T = c9 * c59 + c14 * c60 + c19 * c61 + c24 * c62
+                            + c49 * c69;
+                        let c218: T = c10 * c59 + c15 * c60 + c20 * c61 + c25 * c62
+                            + c50 * c69;
+                        let c227: T = c6 * c63 + c11 * c64 + c16 * c65 + c21 * c66
+                            + c46 * c70;
+                        let c236: T = c7 * c63 + c12 * c64 + c17 * c65 + c22 * c66
+                            + c47 * c70;
+                        let c245: T = c8 * c63 + c13 * c64 + c18 * c65 + c23 * c66
+                            + c48 * c70;
+                        let c254: T = c9 * c63 + c14 * c64 + c19 * c65 + c24 * c66
+                            + c49 * c70;
+                        let c263: T = c10 * c63 + c15 * c64 + c20 * c65 + c25 * c66
+                            + c50 * c70;
+                        let c304: T = self.obs[k][0] - reference.track[k][0];
+                        let c306: T = c92 * T::constant(2.0);
+                        let c311: T = c101 * T::constant(2.0);
+                        let c318: T = c110 * T::constant(2.0);
+                        let c327: T = c119 * T::constant(2.0);
+                        let c338: T = c128 * T::constant(2.0);
+                        let c351: T = self.obs[k][1] - reference.track[k][1];
+                        let c353: T = c182 * T::constant(40.0);
+                        let c358: T = c191 * T::constant(40.0);
+                        let c365: T = c200 * T::constant(40.0);
+                        let c374: T = c209 * T::constant(40.0);
+                        let c385: T = c218 * T::constant(40.0);
+                        let c399: T = c92 * T::constant(20.0);
+                        let c404: T = c101 * T::constant(20.0);
+                        let c411: T = c110 * T::constant(20.0);
+                        let c420: T = c119 * T::constant(20.0);
+                        let c431: T = c128 * T::constant(20.0);
+                        let c444: T = self.obs[k][2] - reference.track[k][2];
+                        let c445: T = c137 * T::constant(2.0);
+                        let c450: T = c146 * T::constant(2.0);
+                        let c457: T = c155 * T::constant(2.0);
+                        let c466: T = c164 * T::constant(2.0);
+                        let c477: T = c173 * T::constant(2.0);
+                        let c491: T = c182 * T::constant(200.0);
+                        let c496: T = c191 * T::constant(200.0);
+                        let c503: T = c200 * T::constant(200.0);
+                        let c512: T = c209 * T::constant(200.0);
+                        let c523: T = c218 * T::constant(200.0);
+                        let c536: T = self.obs[k][3] - reference.track[k][3];
+                        let c537: T = c227 * T::constant(20.0);
+                        let c539: T = self.gsum[0] + c304 * c306 + c351 * c353
+                            + c304 * c399 + c444 * c445 + c351 * c491 + c536 * c537;
+                        let c541: T = self.hsum[0][0] + c92 * c306 + c182 * c353
+                            + c92 * c399 + c137 * c445 + c182 * c491 + c227 * c537;
+                        let c542: T = c236 * T::constant(20.0);
+                        let c544: T = self.gsum[1] + c304 * c311 + c351 * c358
+                            + c304 * c404 + c444 * c450 + c351 * c496 + c536 * c542;
+                        let c546: T = self.hsum[1][0] + c92 * c311 + c182 * c358
+                            + c92 * c404 + c137 * c450 + c182 * c496 + c227 * c542;
+                        let c548: T = self.hsum[1][1] + c101 * c311 + c191 * c358
+                            + c101 * c404 + c146 * c450 + c191 * c496 + c236 * c542;
+                        let c549: T = c245 * T::constant(20.0);
+                        let c551: T = self.gsum[2] + c304 * c318 + c351 * c365
+                            + c304 * c411 + c444 * c457 + c351 * c503 + c536 * c549;
+                        let c553: T = self.hsum[2][0] + c92 * c318 + c182 * c365
+                            + c92 * c411 + c137 * c457 + c182 * c503 + c227 * c549;
+                        let c555: T = self.hsum[2][1] + c101 * c318 + c191 * c365
+                            + c101 * c411 + c146 * c457 + c191 * c503 + c236 * c549;
+                        let c557: T = self.hsum[2][2] + c110 * c318 + c200 * c365
+                            + c110 * c411 + c155 * c457 + c200 * c503 + c245 * c549;
+                        let c558: T = c254 * T::constant(20.0);
+                        let c560: T = self.gsum[3] + c304 * c327 + c351 * c374
+                            + c304 * c420 + c444 * c466 + c351 * c512 + c536 * c558;
+                        let c562: T = self.hsum[3][0] + c92 * c327 + c182 * c374
+                            + c92 * c420 + c137 * c466 + c182 * c512 + c227 * c558;
+                        let c564: T = self.hsum[3][1] + c101 * c327 + c191 * c374
+                            + c101 * c420 + c146 * c466 + c191 * c512 + c236 * c558;
+                        let c566: T = self.hsum[3][2] + c110 * c327 + c200 * c374
+                            + c110 * c420 + c155 * c466 + c200 * c512 + c245 * c558;
+                        let c568: T = self.hsum[3][3] + c119 * c327 + c209 * c374
+                            + c119 * c420 + c164 * c466 + c209 * c512 + c254 * c558;
+                        let c569: T = c263 * T::constant(20.0);
+                        let c571: T = self.gsum[4] + c304 * c338 + c351 * c385
+                            + c304 * c431 + c444 * c477 + c351 * c523 + c536 * c569;
+                        let c573: T = self.hsum[4][0] + c92 * c338 + c182 * c385
+                            + c92 * c431 + c137 * c477 + c182 * c523 + c227 * c569;
+                        let c575: T = self.hsum[4][1] + c101 * c338 + c191 * c385
+                            + c101 * c431 + c146 * c477 + c191 * c523 + c236 * c569;
+                        let c577: T = self.hsum[4][2] + c110 * c338 + c200 * c385
+                            + c110 * c431 + c155 * c477 + c200 * c523 + c245 * c569;
+                        let c579: T = self.hsum[4][3] + c119 * c338 + c209 * c385
+                            + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
+                        let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
+                            + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
+                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                            + c11 * T::constant(7.8758776112494795)
+                            + c16 * T::constant(57.55593870893537)
+                            + c21 * T::constant(10.973539402999549);
+                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                            + c12 * T::constant(7.8758776112494795)
+                            + c17 * T::constant(57.55593870893537)
+                            + c22 * T::constant(10.973539402999549);
+                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                            + c13 * T::constant(7.8758776112494795)
+                            + c18 * T::constant(57.55593870893537)
+                            + c23 * T::constant(10.973539402999549);
+                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                            + c14 * T::constant(7.8758776112494795)
+                            + c19 * T::constant(57.55593870893537)
+                            + c24 * T::constant(10.973539402999549);
+                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                            + c15 * T::constant(7.8758776112494795)
+                            + c20 * T::constant(57.55593870893537)
+                            + c25 * T::constant(10.973539402999549);
+                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                            + self.xbar[k][1] * T::constant(7.8758776112494795)
+                            + self.xbar[k][2] * T::constant(57.55593870893537)
+                            + self.xbar[k][3] * T::constant(10.973539402999549)
+                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
+                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
+                            - moves[4][0] * (c625 - c50);
+                        self.sens[0][0] = c92;
+                        self.sens[0][1] = c101;
+                        self.sens[0][2] = c110;
+                        self.sens[0][3] = c119;
+                        self.sens[0][4] = c128;
+                        self.sens[1][0] = c137;
+                        self.sens[1][1] = c146;
+                        self.sens[1][2] = c155;
+                        self.sens[1][3] = c164;
+                        self.sens[1][4] = c173;
+                        self.sens[2][0] = c182;
+                        self.sens[2][1] = c191;
+                        self.sens[2][2] = c200;
+                        self.sens[2][3] = c209;
+                        self.sens[2][4] = c218;
+                        self.sens[3][0] = c227;
+                        self.sens[3][1] = c236;
+                        self.sens[3][2] = c245;
+                        self.sens[3][3] = c254;
+                        self.sens[3][4] = c263;
+                        self.hsum[0][0] = c541;
+                        self.hsum[1][0] = c546;
+                        self.hsum[1][1] = c548;
+                        self.hsum[2][0] = c553;
+                        self.hsum[2][1] = c555;
+                        self.hsum[2][2] = c557;
+                        self.hsum[3][0] = c562;
+                        self.hsum[3][1] = c564;
+                        self.hsum[3][2] = c566;
+                        self.hsum[3][3] = c568;
+                        self.hsum[4][0] = c573;
+                        self.hsum[4][1] = c575;
+                        self.hsum[4][2] = c577;
+                        self.hsum[4][3] = c579;
+                        self.hsum[4][4] = c581;
+                        self.gsum[0] = c539;
+                        self.gsum[1] = c544;
+                        self.gsum[2] = c551;
+                        self.gsum[3] = c560;
+                        self.gsum[4] = c571;
+                        qp.a[k][0] = c593;
+                        qp.a[k][1] = c601;
+                        qp.a[k][2] = c609;
+                        qp.a[k][3] = c617;
+                        qp.a[k][4] = c625;
+                        self.offset[k] = c647;
+                        qp.a[100 + k][0] = c593;
+                        qp.a[100 + k][1] = c601;
+                        qp.a[100 + k][2] = c609;
+                        qp.a[100 + k][3] = c617;
+                        qp.a[100 + k][4] = c625;
+                        self.offset[100 + k] = c647;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [-<T as ::mpc_runtime::Real>::INFINITY];
+            let hi: [T; 1usize] = [<T as ::mpc_runtime::Real>::INFINITY];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..100usize {
+                qp.lba[r] = T::constant(-10.0) - self.offset[r];
+            }
+            for r in 100usize..200usize {
+                qp.uba[r] = T::constant(10.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..100usize {
+                let (next, jac) = InvertedPendulumFeedbackSqp100::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumFeedbackSqp100::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..100usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 99usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][16usize]],
+                    [self.jac[k][17usize]],
+                    [self.jac[k][18usize]],
+                    [self.jac[k][19usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                    [
+                        self.jac[k][8usize],
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                        self.jac[k][11usize],
+                    ],
+                    [
+                        self.jac[k][12usize],
+                        self.jac[k][13usize],
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> (T, T, [[T; 4usize]; 100usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize];
+            for k in 0..100usize {
+                let applied = InvertedPendulumFeedbackSqp100::applied_input(
+                    &x,
+                    &moves[k.min(4)],
+                );
+                x = InvertedPendulumFeedbackSqp100::closed_step(
+                    &x,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                states[k] = x;
+                let obs = InvertedPendulumFeedbackSqp100::observed(
+                    &x,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                violation
+                    += ::mpc_runtime::Real::max(
+                        T::constant(-10.0) - applied[0usize],
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+                violation
+                    += ::mpc_runtime::Real::max(
+                        applied[0usize] - T::constant(10.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn applied_input(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> [T; 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [T::constant(-10.0)],
+                [T::constant(10.0)],
+            );
+            let u = InvertedPendulumFeedbackSqp100::applied_input(
+                &state.to_array(),
+                &moves[0],
+            );
+            ::core::array::from_fn(|i| ::mpc_runtime::Real::min(
+                ::mpc_runtime::Real::max(u[i], lo[i]),
+                hi[i],
+            ))
+        }
+        fn states(&self) -> [[T; 4usize]; 100usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumFeedbackSqp100 {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 95843usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 70240usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 12230usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+        /// `feedback lqr`'s gain `K` (`inputs x states`): stage `k` applies `K (x_k - x*) +
+        /// v`, computed in the macro from the discretised model's Riccati equation.
+        pub const FEEDBACK_GAIN: [[f64; 4usize]; 1usize] = [
+            [
+                6.506037462316075f64,
+                7.8758776112494795f64,
+                57.55593870893537f64,
+                10.973539402999549f64,
+            ],
+        ];
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumFeedbackSqp100<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumFeedbackSqp100Kernels::default(),
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumFeedbackSqp100<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumFeedbackSqp100Input<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumFeedbackSqp100Input::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumFeedbackSqp100Input<T>; 5usize] {
+            self.solver
+                .start_moves()
+                .map(InvertedPendulumFeedbackSqp100Input::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[InvertedPendulumFeedbackSqp100Input<T>; 5usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 200usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> T {
+            <InvertedPendulumFeedbackSqp100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumFeedbackSqp100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumFeedbackSqp100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                200usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumFeedbackSqp100State<T>,
+            reference: &InvertedPendulumFeedbackSqp100Reference<T>,
+            params: &InvertedPendulumFeedbackSqp100Params<T>,
+        ) -> Result<
+            InvertedPendulumFeedbackSqp100Step<T>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumFeedbackSqp100<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 400usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumFeedbackSqp100Reference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumFeedbackSqp100Input::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumFeedbackSqp100Input::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumFeedbackSqp100State::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumFeedbackSqp100Params::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            InvertedPendulumFeedbackSqp100::reset(self)
         }
     }
 };

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (48 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpring::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpring<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         MassSpringKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
@@ -285,6 +285,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -390,7 +391,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &MassSpring::FACTOR,
                     MassSpring::SLACK_FACTOR,
                 ),
@@ -399,7 +400,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
     for MassSpringKernels<T> {
         type State = MassSpringState<T>;
         type Reference = MassSpringReference<T>;
@@ -1124,7 +1125,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     MassSpringKernels::default(),
                 ),
             }
@@ -1179,7 +1180,7 @@ const _: () = {
         ) -> T {
             <MassSpringKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -1202,7 +1203,7 @@ const _: () = {
         ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
             <MassSpringKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -1211,7 +1212,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <MassSpringKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -1250,7 +1251,7 @@ const _: () = {
         ) -> Result<MassSpringStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1310,6 +1311,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1336,7 +1347,7 @@ const _: () = {
 ///The controller's workspace: its QP (48 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpringExact<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         MassSpringExactKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
@@ -1614,6 +1625,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -1719,7 +1731,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &MassSpringExact::FACTOR,
                     MassSpringExact::SLACK_FACTOR,
                 ),
@@ -1728,7 +1740,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
     for MassSpringExactKernels<T> {
         type State = MassSpringExactState<T>;
         type Reference = MassSpringExactReference<T>;
@@ -2461,7 +2473,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringExact<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     MassSpringExactKernels::default(),
                 ),
             }
@@ -2516,7 +2528,7 @@ const _: () = {
         ) -> T {
             <MassSpringExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -2539,7 +2551,7 @@ const _: () = {
         ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
             <MassSpringExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -2548,7 +2560,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <MassSpringExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -2587,7 +2599,7 @@ const _: () = {
         ) -> Result<MassSpringExactStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2647,6 +2659,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -2673,7 +2695,7 @@ const _: () = {
 ///The controller's workspace: its QP (48 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringRegularised::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpringRegularised<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         MassSpringRegularisedKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 48usize, 3usize, 45usize>,
@@ -2953,6 +2975,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -3058,7 +3081,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &MassSpringRegularised::FACTOR,
                     MassSpringRegularised::SLACK_FACTOR,
                 ),
@@ -3067,7 +3090,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 48usize, 45usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
     for MassSpringRegularisedKernels<T> {
         type State = MassSpringRegularisedState<T>;
         type Reference = MassSpringRegularisedReference<T>;
@@ -3799,7 +3822,7 @@ const _: () = {
     for MassSpringRegularised<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     MassSpringRegularisedKernels::default(),
                 ),
             }
@@ -3854,7 +3877,7 @@ const _: () = {
         ) -> T {
             <MassSpringRegularisedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -3877,7 +3900,7 @@ const _: () = {
         ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
             <MassSpringRegularisedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -3886,7 +3909,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <MassSpringRegularisedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -3925,7 +3948,7 @@ const _: () = {
         ) -> Result<MassSpringRegularisedStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3985,6 +4008,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -4011,7 +4044,7 @@ const _: () = {
 ///The controller's workspace: its QP (20 variables, 45 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringPerHorizon::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpringPerHorizon<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         MassSpringPerHorizonKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 20usize, 3usize, 45usize>,
@@ -4291,6 +4324,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -4396,7 +4430,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &MassSpringPerHorizon::FACTOR,
                     MassSpringPerHorizon::SLACK_FACTOR,
                 ),
@@ -4405,7 +4439,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 3usize, 20usize, 45usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 20usize, 45usize>
     for MassSpringPerHorizonKernels<T> {
         type State = MassSpringPerHorizonState<T>;
         type Reference = MassSpringPerHorizonReference<T>;
@@ -5157,7 +5191,7 @@ const _: () = {
     for MassSpringPerHorizon<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     MassSpringPerHorizonKernels::default(),
                 ),
             }
@@ -5212,7 +5246,7 @@ const _: () = {
         ) -> T {
             <MassSpringPerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -5235,7 +5269,7 @@ const _: () = {
         ) -> Result<[T; 3usize], ::mpc_runtime::mpc::SolveError> {
             <MassSpringPerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -5244,7 +5278,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <MassSpringPerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 3usize,
@@ -5283,7 +5317,7 @@ const _: () = {
         ) -> Result<MassSpringPerHorizonStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -5342,6 +5376,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

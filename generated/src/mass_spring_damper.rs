@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (64 variables, 60 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`MassSpringDamper::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct MassSpringDamper<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         MassSpringDamperKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 64usize, 4usize, 60usize>,
@@ -306,6 +306,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -385,7 +386,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 30usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &MassSpringDamper::FACTOR,
                     MassSpringDamper::SLACK_FACTOR,
                 ),
@@ -394,7 +395,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 4usize, 64usize, 60usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 4usize, 64usize, 60usize>
     for MassSpringDamperKernels<T> {
         type State = MassSpringDamperState<T>;
         type Reference = MassSpringDamperReference<T>;
@@ -1389,7 +1390,7 @@ const _: () = {
     for MassSpringDamper<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     MassSpringDamperKernels::default(),
                 ),
             }
@@ -1444,7 +1445,7 @@ const _: () = {
         ) -> T {
             <MassSpringDamperKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -1467,7 +1468,7 @@ const _: () = {
         ) -> Result<[T; 4usize], ::mpc_runtime::mpc::SolveError> {
             <MassSpringDamperKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -1476,7 +1477,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <MassSpringDamperKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 4usize,
@@ -1515,7 +1516,7 @@ const _: () = {
         ) -> Result<MassSpringDamperStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1574,6 +1575,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ObstacleUnicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ObstacleUnicycleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
@@ -523,6 +523,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -625,7 +626,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
     for ObstacleUnicycleKernels<T> {
         type State = ObstacleUnicycleState<T>;
         type Reference = ObstacleUnicycleReference<T>;
@@ -701,7 +702,7 @@ const _: () = {
                         &e,
                     );
                     cost += value;
-                    let hess = ::mpc_runtime::__private::clip_psd::<
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
                         T,
                         2usize,
                         3usize,
@@ -2068,7 +2069,7 @@ const _: () = {
     for ObstacleUnicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ObstacleUnicycleKernels::default(),
                 ),
             }
@@ -2123,7 +2124,7 @@ const _: () = {
         ) -> T {
             <ObstacleUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2146,7 +2147,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ObstacleUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2155,7 +2156,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ObstacleUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2194,7 +2195,7 @@ const _: () = {
         ) -> Result<ObstacleUnicycleStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 200usize,
                         tol: 0.000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -2203,7 +2204,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2275,6 +2276,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -2301,7 +2312,7 @@ const _: () = {
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycleExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ObstacleUnicycleExact<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ObstacleUnicycleExactKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
@@ -2900,6 +2911,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -3006,7 +3018,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
     for ObstacleUnicycleExactKernels<T> {
         type State = ObstacleUnicycleExactState<T>;
         type Reference = ObstacleUnicycleExactReference<T>;
@@ -4218,7 +4230,7 @@ const _: () = {
                 for i in 6usize..16usize {
                     self.jac[k][i] = <T as ::mpc_runtime::Real>::ZERO;
                 }
-                self.pen0_h[k] = ::mpc_runtime::__private::clip_psd::<
+                self.pen0_h[k] = ::mpc_runtime::__private_0_1_0::clip_psd::<
                     T,
                     2usize,
                     3usize,
@@ -4250,7 +4262,7 @@ const _: () = {
     for ObstacleUnicycleExact<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ObstacleUnicycleExactKernels::default(),
                 ),
             }
@@ -4305,7 +4317,7 @@ const _: () = {
         ) -> T {
             <ObstacleUnicycleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -4328,7 +4340,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ObstacleUnicycleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -4337,7 +4349,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ObstacleUnicycleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -4376,7 +4388,7 @@ const _: () = {
         ) -> Result<ObstacleUnicycleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 200usize,
                         tol: 0.000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -4385,7 +4397,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -4456,6 +4468,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ParkingUnicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ParkingUnicycleKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
@@ -391,6 +391,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -512,7 +513,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
     for ParkingUnicycleKernels<T> {
         type State = ParkingUnicycleState<T>;
         type Reference = ParkingUnicycleReference<T>;
@@ -1780,7 +1781,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ParkingUnicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ParkingUnicycleKernels::default(),
                 ),
             }
@@ -1835,7 +1836,7 @@ const _: () = {
         ) -> T {
             <ParkingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1858,7 +1859,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ParkingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1867,7 +1868,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ParkingUnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1911,7 +1912,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1971,6 +1972,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1997,7 +2008,7 @@ const _: () = {
 ///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ParkingUnicycleLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ParkingUnicycleLoopedKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
@@ -2386,6 +2397,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -2510,7 +2522,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
     for ParkingUnicycleLoopedKernels<T> {
         type State = ParkingUnicycleLoopedState<T>;
         type Reference = ParkingUnicycleLoopedReference<T>;
@@ -3378,7 +3390,7 @@ const _: () = {
     for ParkingUnicycleLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ParkingUnicycleLoopedKernels::default(),
                 ),
             }
@@ -3433,7 +3445,7 @@ const _: () = {
         ) -> T {
             <ParkingUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3456,7 +3468,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ParkingUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3465,7 +3477,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ParkingUnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3509,7 +3521,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3569,6 +3581,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -3595,7 +3617,7 @@ const _: () = {
 ///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycleMultiple::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ParkingUnicycleMultiple<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ParkingUnicycleMultipleKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
@@ -3983,6 +4005,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -4106,7 +4129,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
     for ParkingUnicycleMultipleKernels<T> {
         type State = ParkingUnicycleMultipleState<T>;
         type Reference = ParkingUnicycleMultipleReference<T>;
@@ -5506,7 +5529,7 @@ const _: () = {
     for ParkingUnicycleMultiple<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ParkingUnicycleMultipleKernels::default(),
                 ),
             }
@@ -5561,7 +5584,7 @@ const _: () = {
         ) -> T {
             <ParkingUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -5584,7 +5607,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ParkingUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -5593,7 +5616,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ParkingUnicycleMultipleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -5668,7 +5691,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -5728,6 +5751,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -5766,7 +5799,7 @@ const _: () = {
 ///The controller's workspace: its QP (16 variables, 11 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ParkingUnicycleMultipleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ParkingUnicycleMultipleLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         ParkingUnicycleMultipleLoopedKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 16usize, 6usize, 11usize>,
@@ -6158,6 +6191,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -6285,7 +6319,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 16usize, 11usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
     for ParkingUnicycleMultipleLoopedKernels<T> {
         type State = ParkingUnicycleMultipleLoopedState<T>;
         type Reference = ParkingUnicycleMultipleLoopedReference<T>;
@@ -7247,7 +7281,7 @@ const _: () = {
     for ParkingUnicycleMultipleLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     ParkingUnicycleMultipleLoopedKernels::default(),
                 ),
             }
@@ -7307,7 +7341,7 @@ const _: () = {
         ) -> T {
             <ParkingUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -7330,7 +7364,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <ParkingUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -7339,7 +7373,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <ParkingUnicycleMultipleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -7417,7 +7451,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -7476,6 +7510,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (5 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`PoweredCart::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct PoweredCart<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         PoweredCartKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 40usize>,
@@ -286,6 +286,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -369,7 +370,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 40usize>
     for PoweredCartKernels<T> {
         type State = PoweredCartState<T>;
         type Reference = PoweredCartReference<T>;
@@ -1237,7 +1238,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCart<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     PoweredCartKernels::default(),
                 ),
             }
@@ -1292,7 +1293,7 @@ const _: () = {
         ) -> T {
             <PoweredCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1315,7 +1316,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <PoweredCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1324,7 +1325,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <PoweredCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1368,7 +1369,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1428,6 +1429,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1454,7 +1465,7 @@ const _: () = {
 ///The controller's workspace: its QP (5 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`PoweredCartSqp::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct PoweredCartSqp<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         PoweredCartSqpKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 40usize>,
@@ -1733,6 +1744,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -1818,7 +1830,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 5usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 40usize>
     for PoweredCartSqpKernels<T> {
         type State = PoweredCartSqpState<T>;
         type Reference = PoweredCartSqpReference<T>;
@@ -2690,7 +2702,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCartSqp<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     PoweredCartSqpKernels::default(),
                 ),
             }
@@ -2745,7 +2757,7 @@ const _: () = {
         ) -> T {
             <PoweredCartSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -2768,7 +2780,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <PoweredCartSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -2777,7 +2789,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <PoweredCartSqpKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -2816,7 +2828,7 @@ const _: () = {
         ) -> Result<PoweredCartSqpStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -2825,7 +2837,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2885,6 +2897,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -2911,7 +2933,7 @@ const _: () = {
 ///The controller's workspace: its QP (45 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`PoweredCartSoft::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct PoweredCartSoft<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         PoweredCartSoftKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 45usize, 5usize, 40usize>,
@@ -3190,6 +3212,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64],
             input_per_stage: false,
@@ -3279,7 +3302,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 45usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 45usize, 40usize>
     for PoweredCartSoftKernels<T> {
         type State = PoweredCartSoftState<T>;
         type Reference = PoweredCartSoftReference<T>;
@@ -4190,7 +4213,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCartSoft<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     PoweredCartSoftKernels::default(),
                 ),
             }
@@ -4245,7 +4268,7 @@ const _: () = {
         ) -> T {
             <PoweredCartSoftKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -4268,7 +4291,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <PoweredCartSoftKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -4277,7 +4300,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <PoweredCartSoftKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -4316,7 +4339,7 @@ const _: () = {
         ) -> Result<PoweredCartSoftStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 50usize,
                         tol: 0.000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -4325,7 +4348,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -4384,6 +4407,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

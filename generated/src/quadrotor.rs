@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (46 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Quadrotor::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Quadrotor<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         QuadrotorKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 46usize, 6usize, 40usize>,
@@ -738,6 +738,7 @@ const _: () = {
                 ),
             ],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64, 0.05f64],
             input_per_stage: false,
@@ -838,7 +839,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 46usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 46usize, 40usize>
     for QuadrotorKernels<T> {
         type State = QuadrotorState<T>;
         type Reference = QuadrotorReference<T>;
@@ -1972,7 +1973,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Quadrotor<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     QuadrotorKernels::default(),
                 ),
             }
@@ -2027,7 +2028,7 @@ const _: () = {
         ) -> T {
             <QuadrotorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2050,7 +2051,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <QuadrotorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2059,7 +2060,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <QuadrotorKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2103,7 +2104,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2162,6 +2163,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`RateLimited::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct RateLimited<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         RateLimitedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
@@ -282,6 +282,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.01f64, 0.01f64],
             input_per_stage: false,
@@ -388,7 +389,7 @@ const _: () = {
                 jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &RateLimited::FACTOR,
                     RateLimited::SLACK_FACTOR,
                 ),
@@ -397,7 +398,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
     for RateLimitedKernels<T> {
         type State = RateLimitedState<T>;
         type Reference = RateLimitedReference<T>;
@@ -1103,7 +1104,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     RateLimitedKernels::default(),
                 ),
             }
@@ -1158,7 +1159,7 @@ const _: () = {
         ) -> T {
             <RateLimitedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -1181,7 +1182,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <RateLimitedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -1190,7 +1191,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <RateLimitedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -1229,7 +1230,7 @@ const _: () = {
         ) -> Result<RateLimitedStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1288,6 +1289,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (18 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCircle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct SoftCircle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         SoftCircleKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 18usize, 6usize, 12usize>,
@@ -291,6 +291,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -393,7 +394,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 18usize, 12usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 18usize, 12usize>
     for SoftCircleKernels<T> {
         type State = SoftCircleState<T>;
         type Reference = SoftCircleReference<T>;
@@ -1021,7 +1022,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     SoftCircleKernels::default(),
                 ),
             }
@@ -1076,7 +1077,7 @@ const _: () = {
         ) -> T {
             <SoftCircleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1099,7 +1100,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <SoftCircleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1108,7 +1109,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <SoftCircleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1147,7 +1148,7 @@ const _: () = {
         ) -> Result<SoftCircleStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 60usize,
                         tol: 0.0000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -1156,7 +1157,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1216,6 +1217,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1242,7 +1253,7 @@ const _: () = {
 ///The controller's workspace: its QP (7 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCirclePerHorizon::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct SoftCirclePerHorizon<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         SoftCirclePerHorizonKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 7usize, 6usize, 12usize>,
@@ -1528,6 +1539,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -1630,7 +1642,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 7usize, 12usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 7usize, 12usize>
     for SoftCirclePerHorizonKernels<T> {
         type State = SoftCirclePerHorizonState<T>;
         type Reference = SoftCirclePerHorizonReference<T>;
@@ -2275,7 +2287,7 @@ const _: () = {
     for SoftCirclePerHorizon<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     SoftCirclePerHorizonKernels::default(),
                 ),
             }
@@ -2330,7 +2342,7 @@ const _: () = {
         ) -> T {
             <SoftCirclePerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2353,7 +2365,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <SoftCirclePerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2362,7 +2374,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <SoftCirclePerHorizonKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2401,7 +2413,7 @@ const _: () = {
         ) -> Result<SoftCirclePerHorizonStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 60usize,
                         tol: 0.0000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -2410,7 +2422,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2470,6 +2482,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -2496,7 +2518,7 @@ const _: () = {
 ///The controller's workspace: its QP (18 variables, 12 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`SoftCircleExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct SoftCircleExact<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         SoftCircleExactKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 18usize, 6usize, 12usize>,
@@ -2780,6 +2802,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -2882,7 +2905,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 18usize, 12usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 18usize, 12usize>
     for SoftCircleExactKernels<T> {
         type State = SoftCircleExactState<T>;
         type Reference = SoftCircleExactReference<T>;
@@ -3515,7 +3538,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircleExact<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     SoftCircleExactKernels::default(),
                 ),
             }
@@ -3570,7 +3593,7 @@ const _: () = {
         ) -> T {
             <SoftCircleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3593,7 +3616,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <SoftCircleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3602,7 +3625,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <SoftCircleExactKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3641,7 +3664,7 @@ const _: () = {
         ) -> Result<SoftCircleExactStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_sqp(
-                    &::mpc_runtime::__private::SqpSettings {
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
                         max_iter: 60usize,
                         tol: 0.0000000001f64,
                         warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
@@ -3650,7 +3673,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3709,6 +3732,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

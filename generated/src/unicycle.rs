@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Unicycle::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Unicycle<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         UnicycleKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
@@ -395,6 +395,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -476,7 +477,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
     for UnicycleKernels<T> {
         type State = UnicycleState<T>;
         type Reference = UnicycleReference<T>;
@@ -1698,7 +1699,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(UnicycleKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    UnicycleKernels::default(),
+                ),
             }
         }
     }
@@ -1751,7 +1754,7 @@ const _: () = {
         ) -> T {
             <UnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1774,7 +1777,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <UnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1783,7 +1786,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <UnicycleKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -1827,7 +1830,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1887,6 +1890,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -1913,7 +1926,7 @@ const _: () = {
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct UnicycleLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         UnicycleLoopedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
@@ -2304,6 +2317,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: false,
@@ -2389,7 +2403,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
     for UnicycleLoopedKernels<T> {
         type State = UnicycleLoopedState<T>;
         type Reference = UnicycleLoopedReference<T>;
@@ -3144,7 +3158,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     UnicycleLoopedKernels::default(),
                 ),
             }
@@ -3199,7 +3213,7 @@ const _: () = {
         ) -> T {
             <UnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3222,7 +3236,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <UnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3231,7 +3245,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <UnicycleLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -3275,7 +3289,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -3335,6 +3349,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -3361,7 +3385,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleBlocked::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct UnicycleBlocked<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         UnicycleBlockedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
@@ -3749,6 +3773,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: true,
@@ -3851,7 +3876,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
     for UnicycleBlockedKernels<T> {
         type State = UnicycleBlockedState<T>;
         type Reference = UnicycleBlockedReference<T>;
@@ -5389,7 +5414,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleBlocked<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     UnicycleBlockedKernels::default(),
                 ),
             }
@@ -5444,7 +5469,7 @@ const _: () = {
         ) -> T {
             <UnicycleBlockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -5467,7 +5492,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <UnicycleBlockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -5476,7 +5501,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <UnicycleBlockedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -5520,7 +5545,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -5580,6 +5605,16 @@ const _: () = {
                 step_length: step.step_length,
             })
         }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
         fn set_moves_flat(
             &mut self,
             moves: &[T],
@@ -5606,7 +5641,7 @@ const _: () = {
 ///The controller's workspace: its QP (8 variables, 6 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`UnicycleBlockedLooped::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct UnicycleBlockedLooped<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         UnicycleBlockedLoopedKernels<T>,
         ::mpc_runtime::qp::DenseQpSolver<T, 8usize, 6usize>,
@@ -5999,6 +6034,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.1f64, 0.1f64],
             input_per_stage: true,
@@ -6104,7 +6140,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 4usize, 8usize, 6usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
     for UnicycleBlockedLoopedKernels<T> {
         type State = UnicycleBlockedLoopedState<T>;
         type Reference = UnicycleBlockedLoopedReference<T>;
@@ -7154,7 +7190,7 @@ const _: () = {
     for UnicycleBlockedLooped<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     UnicycleBlockedLoopedKernels::default(),
                 ),
             }
@@ -7209,7 +7245,7 @@ const _: () = {
         ) -> T {
             <UnicycleBlockedLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7232,7 +7268,7 @@ const _: () = {
         ) -> Result<[T; 8usize], ::mpc_runtime::mpc::SolveError> {
             <UnicycleBlockedLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7241,7 +7277,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <UnicycleBlockedLoopedKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 4usize,
@@ -7285,7 +7321,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -7344,6 +7380,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

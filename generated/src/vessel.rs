@@ -8,7 +8,7 @@
 ///The controller's workspace: its QP (56 variables, 50 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`Vessel::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct Vessel<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         VesselKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 56usize, 6usize, 50usize>,
@@ -1312,6 +1312,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.001f64, 0.01f64],
             input_per_stage: false,
@@ -1411,7 +1412,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 2usize, 3usize, 56usize, 50usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 56usize, 50usize>
     for VesselKernels<T> {
         type State = VesselState<T>;
         type Reference = VesselReference<T>;
@@ -2417,7 +2418,9 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(VesselKernels::default()),
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    VesselKernels::default(),
+                ),
             }
         }
     }
@@ -2470,7 +2473,7 @@ const _: () = {
         ) -> T {
             <VesselKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2493,7 +2496,7 @@ const _: () = {
         ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
             <VesselKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2502,7 +2505,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <VesselKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 2usize,
                 3usize,
@@ -2546,7 +2549,7 @@ const _: () = {
                     reference,
                     params,
                 )
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -2603,6 +2606,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

@@ -7,7 +7,7 @@
 ///The controller's workspace: its QP (45 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`WindyCart::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct WindyCart<T = f64> {
-    solver: ::mpc_runtime::__private::Solver<
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
         T,
         WindyCartKernels<T>,
         ::mpc_runtime::qp::SoftQpSolver<T, 45usize, 5usize, 40usize>,
@@ -296,6 +296,7 @@ const _: () = {
             ],
             terminal: &[],
             terminal_lqr: None,
+            feedback: None,
             zero_order_hold: None,
             input_weight: &[0.05f64],
             input_per_stage: false,
@@ -375,7 +376,7 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-                factor: ::mpc_runtime::__private::block_factor(
+                factor: ::mpc_runtime::__private_0_1_0::block_factor(
                     &WindyCart::FACTOR,
                     WindyCart::SLACK_FACTOR,
                 ),
@@ -384,7 +385,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::__private::Kernels<T, 1usize, 5usize, 45usize, 40usize>
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 45usize, 40usize>
     for WindyCartKernels<T> {
         type State = WindyCartState<T>;
         type Reference = WindyCartReference<T>;
@@ -1244,7 +1245,7 @@ const _: () = {
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for WindyCart<T> {
         fn default() -> Self {
             Self {
-                solver: ::mpc_runtime::__private::Solver::new(
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
                     WindyCartKernels::default(),
                 ),
             }
@@ -1299,7 +1300,7 @@ const _: () = {
         ) -> T {
             <WindyCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1322,7 +1323,7 @@ const _: () = {
         ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
             <WindyCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1331,7 +1332,7 @@ const _: () = {
             >>::check(state, reference, params)?;
             let (_, grad) = <WindyCartKernels<
                 T,
-            > as ::mpc_runtime::__private::Kernels<
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
                 1usize,
                 5usize,
@@ -1370,7 +1371,7 @@ const _: () = {
         ) -> Result<WindyCartStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_exact(state, reference, params)
-                .map(::mpc_runtime::__private::step)
+                .map(::mpc_runtime::__private_0_1_0::step)
         }
     }
     impl<
@@ -1432,6 +1433,16 @@ const _: () = {
                 objective: step.objective,
                 step_length: step.step_length,
             })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
         }
         fn set_moves_flat(
             &mut self,

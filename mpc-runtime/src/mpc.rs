@@ -483,6 +483,15 @@ pub struct Description {
     /// model's Jacobians, `C` the tracked quantities' gradients, `Q` the `track` weights, `R`
     /// the `input` weights. [`Description::terminal`] is empty then.
     pub terminal_lqr: Option<OperatingPoint>,
+    /// `feedback lqr`: a pre-stabilising feedback, linearised at this point. Stage `k`
+    /// applies `u_k = K (x_k - x*) + v_{m(k)}`, the moves `v` the corrections to the feedback,
+    /// held over their blocks while the feedback keeps acting on each stage's state. `K =
+    /// -(R + B'PB)^-1 B'PA` is the LQR gain of the discretised model at the point, `P` the
+    /// stabilising solution of the Riccati equation of `(A, B, C'QC, R)` (as for
+    /// [`Description::terminal_lqr`]), so `A + BK` is stable and the predicted states do
+    /// not grow with an unstable mode over a held move. The input bounds hold on `u_k` at
+    /// every stage (rows in the states and moves), and the input weights weigh the moves.
+    pub feedback: Option<OperatingPoint>,
     /// The sample time, when the discrete model is the exact zero-order hold of the linear
     /// continuous one ([`Model::derivative_into`]).
     pub zero_order_hold: Option<f64>,
@@ -677,6 +686,10 @@ pub trait Controller<T> {
         args: &Arguments<'_, T>,
         decision: &mut [T],
     ) -> Result<Outcome<T>, SolveError>;
+    /// The input the last successful solve applies now (its `Step::input`: the first move,
+    /// or under `feedback` the feedback's input with it; zeros before any solve), into
+    /// `input` (`INPUTS` values; else `Err(Dimensions)`).
+    fn input_flat(&self, input: &mut [T]) -> Result<(), SolveError>;
     /// Sets the moves the next solve starts from (`MOVES` moves of `INPUTS` values, flat).
     fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), SolveError>;
     /// Sets the states `x_1 .. x_Np` the next solve linearises at (`Np` states, flat), for

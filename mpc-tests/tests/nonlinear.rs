@@ -450,7 +450,7 @@ proptest! {
 /// sweeps for 3 x 3.
 #[test]
 fn semidefinite_parts_match_an_eigendecomposition() {
-    use mpc_runtime::__private::psd::floor_eigenvalues;
+    use mpc_runtime::__private_0_1_0::psd::floor_eigenvalues;
     use nalgebra::DMatrix;
     fn expected(a: &DMatrix<f64>, floor: f64) -> DMatrix<f64> {
         let eig = a.clone().symmetric_eigen();
@@ -497,7 +497,7 @@ fn semidefinite_parts_match_an_eigendecomposition() {
     // clip_psd is the floor at zero.
     let packed = [1.0, 2.0, -1.0];
     assert_eq!(
-        mpc_runtime::__private::psd::clip_psd::<f64, 2, 3>(&packed),
+        mpc_runtime::__private_0_1_0::psd::clip_psd::<f64, 2, 3>(&packed),
         floor_eigenvalues::<f64, 2, 3>(&packed, 0.0)
     );
 }
@@ -508,7 +508,7 @@ fn semidefinite_parts_match_an_eigendecomposition() {
 /// skipped), only the leading block counting.
 #[test]
 fn indefinite_blocks_are_the_ones_with_an_eigenvalue_below_the_floor() {
-    use mpc_runtime::__private::psd::{RELATIVE_FLOOR, indefinite_block};
+    use mpc_runtime::__private_0_1_0::psd::{RELATIVE_FLOOR, indefinite_block};
     use nalgebra::DMatrix;
     let mut runner = TestRunner::new(config::cases(2000));
     let counts = std::cell::Cell::new([0usize; 2]);

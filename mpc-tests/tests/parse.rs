@@ -113,9 +113,26 @@ fn full_specification_parses() {
                 assert_eq!(choice, "never");
                 kinds.push("unroll");
             }
+            Section::Feedback { .. } => panic!("the tracker declares no feedback"),
         }
     }
     assert_eq!(kinds.iter().filter(|k| **k == "let").count(), 2);
+}
+
+/// `feedback lqr(point);` parses into its law and operating point, `feedback lqr;` without.
+#[test]
+fn feedback_parses() {
+    for (tokens, point) in [
+        (quote!(feedback lqr(theta = 0, f = 0.5);), 2),
+        (quote!(feedback lqr;), 0),
+    ] {
+        let spec = parse(quote!(controller C { #tokens })).expect("parses");
+        let Section::Feedback { law, point: p, .. } = &spec.sections[0] else {
+            panic!("not a feedback section: {:?}", spec.sections[0]);
+        };
+        assert_eq!(law, "lqr");
+        assert_eq!(p.len(), point);
+    }
 }
 
 /// Evaluates a parsed expression with `x = 2`, `y = 3`.

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use mpc_generated::inverted_pendulum::*;
 use mpc_runtime::mpc::{Controller, Model, Status};
-use mpc_runtime::reference::mpc::{discrete_step, kkt_residual, solve as witness};
+use mpc_runtime::reference::mpc::{discrete_step, feedback_gain, kkt_residual, solve as witness};
 
 use crate::controllers::{Case, solve_warm};
 
@@ -113,7 +113,9 @@ fn closed_loop_checked<C: Model + Controller<f64>>(
                     let kkt = kkt_residual::<C>(&case.data(), &moves);
                     report.worst_converged_kkt = report.worst_converged_kkt.max(kkt);
                 }
-                z[0]
+                let mut u = [0.0];
+                c.input_flat(&mut u).expect("one input");
+                u[0]
             }
             Err(e) => {
                 *report.statuses.entry(format!("Err({e:?})")).or_default() += 1;
@@ -272,4 +274,95 @@ fn multiple_shooting_real_time_iterations_say_so() {
             r.worst_witness_gap
         );
     }
+}
+
+/// The start moves of a cart-pole of single shooting, as the witness takes them.
+macro_rules! start_moves {
+    ($c:ty) => {
+        &|c: &$c| {
+            (
+                c.start_moves().iter().map(|m| vec![m.f]).collect(),
+                Vec::new(),
+            )
+        }
+    };
+}
+
+/// The gain the macro computed for `feedback lqr` is the witness's own (from its Riccati
+/// recursion on dual-number Jacobians), and a step applies it: `input` (and
+/// `Controller::input_flat`) is `K x + v` within the bounds.
+#[test]
+fn the_feedback_is_the_lqr_gain_and_is_applied() {
+    let k = feedback_gain::<InvertedPendulumFeedback>(&[]).expect("a feedback");
+    let gain = InvertedPendulumFeedback::FEEDBACK_GAIN;
+    for j in 0..4 {
+        let rel = (gain[0][j] - k[(0, j)]).abs() / k[(0, j)].abs().max(1.0);
+        assert!(
+            rel <= 1e-9,
+            "K[{j}]: macro {} witness {}",
+            gain[0][j],
+            k[(0, j)]
+        );
+    }
+    let mut c = InvertedPendulumFeedback::new();
+    for theta in [0.01, 0.05, 0.3] {
+        let x = [0.1, -0.2, theta, 0.1];
+        let state = InvertedPendulumFeedbackState::from_array(x);
+        let step = c
+            .solve(&state, &Default::default(), &Default::default())
+            .expect("a step");
+        let v = step.moves[0].f;
+        let u = v + (0..4).map(|j| gain[0][j] * x[j]).sum::<f64>();
+        assert_eq!(step.input.f, u.clamp(-10.0, 10.0), "theta {theta}");
+        assert!(step.input.f.abs() <= 10.0);
+        let mut flat = [f64::NAN];
+        c.input_flat(&mut flat).expect("one input");
+        assert_eq!(
+            flat[0], step.input.f,
+            "what code for any controller applies"
+        );
+    }
+}
+
+/// A pre-stabilising feedback `u = K x + v` (`feedback lqr`, the moves its corrections) with
+/// 5 moves, the real-time iteration: at 30 and 50 stages the cart-pole settles; every
+/// answer is the witness's QP (the same feedback, its own gain, the input bounds rows in the
+/// states and moves) at the same moves, and says it made one iteration. At 100 stages (what
+/// it does is printed and asserted below).
+#[test]
+fn pre_stabilised_real_time_iterations_settle() {
+    let runs = [
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumFeedback::new()),
+            Some(start_moves!(InvertedPendulumFeedback)),
+        ),
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumFeedback50::new()),
+            Some(start_moves!(InvertedPendulumFeedback50)),
+        ),
+        closed_loop_checked(
+            &mut *Box::new(InvertedPendulumFeedback100::new()),
+            Some(start_moves!(InvertedPendulumFeedback100)),
+        ),
+    ];
+    for r in &runs {
+        assert_one_iteration(r);
+        assert!(
+            r.worst_witness_gap <= 1e-6,
+            "{}: gap {:e}",
+            r.name,
+            r.worst_witness_gap
+        );
+    }
+    for r in &runs[..2] {
+        assert!(r.settled(), "{r:?}");
+    }
+}
+
+/// SQP with the feedback at 100 stages and 5 moves: each `Converged` step optimal for the
+/// witness (printed: what the loop does).
+#[test]
+fn pre_stabilised_sqp_at_100_stages() {
+    let r = closed_loop(&mut *Box::new(InvertedPendulumFeedbackSqp100::new()));
+    assert_converged_is_optimal(&r);
 }

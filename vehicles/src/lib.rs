@@ -86,7 +86,8 @@ pub fn closed_loop<C: Model + Controller<f64>>(
             arrays: &[],
         };
         controller.solve_flat(&args, &mut z)?;
-        let u = z[..d.inputs.len()].to_vec();
+        let mut u = vec![0.0; d.inputs.len()];
+        controller.input_flat(&mut u)?;
         out.moves.push(z[..d.inputs.len() * d.control].to_vec());
         out.states.push(x.clone());
         x = (setup.plant)(&x, &u);

@@ -147,8 +147,9 @@ where
             (run.objective, self.kernels.states())
         };
         self.keep_start(warm_start);
+        self.input = K::applied_input(&self.moves, state, params);
         Step {
-            input: self.moves[0],
+            input: self.input,
             moves: self.moves,
             states,
             slacks: core::array::from_fn(|s| point[NUC + s]),

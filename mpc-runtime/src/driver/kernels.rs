@@ -133,6 +133,14 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
         params: &Self::Params,
     ) -> (T, T, Self::States);
 
+    /// The input the first stage applies with `moves` at `state`: the first move, or under
+    /// `feedback` the feedback's input with it (within the input bounds, which the QP holds
+    /// as rows to its tolerance).
+    fn applied_input(moves: &[[T; NU]; NC], state: &Self::State, params: &Self::Params) -> [T; NU] {
+        let _ = (state, params);
+        moves[0]
+    }
+
     /// The states of the last linearisation.
     fn states(&self) -> Self::States;
 

@@ -48,6 +48,8 @@ pub struct Solver<
     backend: Q,
     /// The moves of the last successful solve.
     moves: [[T; NU]; NC],
+    /// The input it applies now ([`Kernels::applied_input`]).
+    input: [T; NU],
     /// The moves the next solve starts from.
     start: [[T; NU]; NC],
     /// The moves the current QP is linearised at.
@@ -76,6 +78,7 @@ where
             qp,
             backend: Q::default(),
             moves: [[T::ZERO; NU]; NC],
+            input: [T::ZERO; NU],
             start: [[T::ZERO; NU]; NC],
             ubar: [[T::ZERO; NU]; NC],
             z: [T::ZERO; N],
@@ -93,6 +96,12 @@ where
     /// The moves of the last successful solve.
     pub fn moves(&self) -> &[[T; NU]; NC] {
         &self.moves
+    }
+
+    /// The input the last successful solve applies now: its first move, or under `feedback`
+    /// the feedback's input with it (zeros before any solve).
+    pub fn input(&self) -> &[T; NU] {
+        &self.input
     }
 
     /// The moves the next solve starts from.
@@ -124,6 +133,7 @@ where
     /// simulation).
     pub fn reset(&mut self) {
         self.moves = [[T::ZERO; NU]; NC];
+        self.input = [T::ZERO; NU];
         self.start = [[T::ZERO; NU]; NC];
         self.kernels.set_nodes(None);
         self.backend.forget();

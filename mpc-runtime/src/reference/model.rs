@@ -80,6 +80,24 @@ pub fn terminal_weights<M: Model>(p: &[f64]) -> Vec<Weighted> {
         .collect()
 }
 
+/// The witness's own gain of `feedback lqr`, `K = -(R + B'PB)^-1 B'PA` (`inputs x states`)
+/// from the same Riccati equation as [`terminal_weights`]' (see
+/// [`crate::mpc::Description::feedback`]); none without a feedback.
+pub fn feedback_gain<M: Model>(p: &[f64]) -> Option<DMatrix<f64>> {
+    let d = M::DESCRIPTION;
+    let point = d.feedback?;
+    let (a, b) = jacobians::<M>(&point, p);
+    let q = state_weight::<M>(&point, p);
+    let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(d.input_weight));
+    let pm = riccati(&a, &b, &q, &r);
+    let s = &r + b.transpose() * &pm * &b;
+    let k = s
+        .lu()
+        .solve(&(b.transpose() * &pm * &a))
+        .expect("R + B'PB is invertible");
+    Some(-k)
+}
+
 /// `A = dF/dx`, `B = dF/du` of the discrete model at the operating point.
 fn jacobians<M: Model>(point: &OperatingPoint, p: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
     let (ns, nu) = (point.state.len(), point.input.len());

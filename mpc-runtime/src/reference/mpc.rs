@@ -7,7 +7,8 @@
 //! states `x_1..x_Np`, one input per stage `u_0..u_{Np-1}` and the slacks are all
 //! variables; the dynamics, linearised with forward-mode dual numbers through the model's
 //! `step`, are equality rows, and so is the move blocking (each stage's input equals its
-//! block's first).
+//! block's first; under `feedback`, `u_k = K (x_k - x*) + v_{m(k)}` with the moves `v`
+//! variables of their own and the witness's own gain `K`).
 //! The first increment bound is a row on `u_0` against the previous input. The resulting
 //! sparse QP goes to Clarabel through [`super::qp::solve`].
 
@@ -15,7 +16,7 @@ use std::vec;
 use std::vec::Vec;
 
 use super::model::step;
-pub use super::model::terminal_weights;
+pub use super::model::{feedback_gain, terminal_weights};
 use super::qp::{DenseQpData, ReferenceQpSolution, ReferenceStatus, solve as solve_qp};
 use crate::Dual;
 use crate::mpc::{Description, Model, Quantity};
@@ -182,7 +183,7 @@ pub fn solve_at<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> StepSolution {
     let states = (1..=layout.np)
         .map(|k| (0..layout.ns).map(|i| zq[layout.xi(k, i)]).collect())
         .collect();
-    let active = active_counts(&M::DESCRIPTION, &qp, zq, data);
+    let active = active_counts(&layout, &qp, zq, data);
     StepSolution {
         status: solution.status.clone(),
         z,
@@ -205,12 +206,21 @@ struct Layout {
     description: Description,
     /// The rows of the hard bounds on states and outputs.
     hard_rows: Vec<usize>,
+    /// `feedback`: the moves are variables of their own (after the slacks), each stage's
+    /// input tied to its move and state by a row.
+    feedback: bool,
+    /// The first row after the dynamics and the rows that tie the inputs to the moves.
+    first_bound_row: usize,
 }
 
 impl Layout {
-    /// Input `i` of move `j`: the variable of its block's first stage.
+    /// Input `i` of move `j`: the variable of its block's first stage (under `feedback`, its
+    /// own variable).
     fn mi(&self, j: usize, i: usize) -> usize {
-        self.ui(self.description.first_stage(j), i)
+        match self.feedback {
+            true => self.si(self.nslack) + j * self.nu + i,
+            false => self.ui(self.description.first_stage(j), i),
+        }
     }
     /// State `i` of `x_k`, `k = 1..Np`.
     fn xi(&self, k: usize, i: usize) -> usize {
@@ -232,6 +242,36 @@ pub(super) fn at_stage(d: &Description, params: &[f64], k: usize) -> Vec<f64> {
     let (scalars, n) = (d.params.len(), d.stage_params.len());
     let row = &params[scalars + k * n..scalars + (k + 1) * n];
     params[..scalars].iter().chain(row).copied().collect()
+}
+
+/// The input each stage applies: its move, or under `feedback` `K (x - x*) + v` with the
+/// witness's own gain ([`feedback_gain`]).
+struct Applied {
+    gain: Option<(nalgebra::DMatrix<f64>, &'static [f64])>,
+}
+
+impl Applied {
+    fn of<M: Model>(data: &StepData) -> Applied {
+        let d = M::DESCRIPTION;
+        let gain = feedback_gain::<M>(&at_stage(&d, &data.params, 0));
+        Applied {
+            gain: gain.zip(d.feedback.map(|f| f.state)),
+        }
+    }
+
+    /// The input applied at state `x` with move `v`.
+    fn at(&self, x: &[f64], v: &[f64]) -> Vec<f64> {
+        let Some((k, xs)) = &self.gain else {
+            return v.to_vec();
+        };
+        (0..v.len())
+            .map(|i| {
+                v[i] + (0..x.len())
+                    .map(|j| k[(i, j)] * (x[j] - xs[j]))
+                    .sum::<f64>()
+            })
+            .collect()
+    }
 }
 
 /// Penalty `j`'s value and gradient in `z = (x, u)` (dual numbers) for one entry.
@@ -318,13 +358,15 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     let p = &data.params;
     // Stage k's parameters, which x_{k+1} and what is taken there see.
     let at: Vec<Vec<f64>> = (0..np).map(|k| at_stage(&d, p, k)).collect();
-    let stage_input = |k: usize| &moves[d.move_of(k)];
+    let applied = Applied::of::<M>(data);
     // The linearisation points: simulated, or the given states (multiple shooting), where
-    // the model's step from the one before need not land.
+    // the model's step from the one before need not land; the inputs applied there.
     let mut xbar = vec![data.state.clone()];
+    let mut ubar = Vec::with_capacity(np);
     let (mut jac, mut stepped) = (Vec::with_capacity(np), Vec::with_capacity(np));
     for k in 0..np {
-        let (next, a, b) = linearize::<M>(&xbar[k], stage_input(k), &at[k]);
+        ubar.push(applied.at(&xbar[k], &moves[d.move_of(k)]));
+        let (next, a, b) = linearize::<M>(&xbar[k], &ubar[k], &at[k]);
         jac.push((a, b));
         xbar.push(match data.start_states.get(k) {
             Some(node) => node.clone(),
@@ -332,8 +374,10 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         });
         stepped.push(next);
     }
+    let stage_input = |k: usize| &ubar[k];
     // Variables.
     let nslack = d.slacks();
+    let feedback = applied.gain.is_some();
     let layout = Layout {
         ns,
         nu,
@@ -342,12 +386,14 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         nslack,
         description: d,
         hard_rows: Vec::new(),
+        feedback,
+        first_bound_row: 0,
     };
     let xi = |k: usize, i: usize| layout.xi(k, i);
     let ui = |k: usize, i: usize| layout.ui(k, i);
     let mi = |j: usize, i: usize| layout.mi(j, i);
     let si = |s: usize| layout.si(s);
-    let n = ns * np + nu * np + nslack;
+    let n = ns * np + nu * np + nslack + if feedback { nu * nc } else { 0 };
     let mut h = vec![vec![0.0; n]; n];
     let mut g = vec![0.0; n];
     let mut lb = vec![f64::NEG_INFINITY; n];
@@ -430,16 +476,10 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
             row(&entries, rhs, rhs);
         }
     }
-    // Move blocking: each stage's input is its block's first.
-    for k in 0..np {
-        let first = d.first_stage(d.move_of(k));
-        if k == first {
-            continue;
-        }
-        for i in 0..nu {
-            row(&[(ui(k, i), 1.0), (ui(first, i), -1.0)], 0.0, 0.0);
-        }
+    for (entries, rhs) in input_rows(&layout, data, &applied) {
+        row(&entries, rhs, rhs);
     }
+    let first_bound_row = ns * np + nu * if feedback { np } else { np - nc };
     // Bounds, in declaration order; slacks in description order.
     let mut s = 0;
     for b in d.bounds {
@@ -447,12 +487,17 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         let hi = b.upper.value(p);
         match b.quantity {
             Quantity::Input(i) => {
-                for j in 0..nc {
+                // Under `feedback`, on the input of every stage; else on the moves.
+                let bounded: Vec<usize> = match feedback {
+                    true => (0..np).map(|k| ui(k, i)).collect(),
+                    false => (0..nc).map(|j| mi(j, i)).collect(),
+                };
+                for v in bounded {
                     if let Some(lo) = lo {
-                        lb[mi(j, i)] = lb[mi(j, i)].max(lo);
+                        lb[v] = lb[v].max(lo);
                     }
                     if let Some(hi) = hi {
-                        ub[mi(j, i)] = ub[mi(j, i)].min(hi);
+                        ub[v] = ub[v].min(hi);
                     }
                 }
             }
@@ -509,6 +554,7 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
     debug_assert_eq!(s, nslack);
     let layout = Layout {
         hard_rows,
+        first_bound_row,
         ..layout
     };
     let qp = DenseQpData {
@@ -521,6 +567,40 @@ fn build<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> (DenseQpData, Layout)
         uba: rows.iter().map(|r| r.2).collect(),
     };
     (qp, layout)
+}
+
+/// The equality rows that give each stage its input, as entries and right-hand side: move
+/// blocking (each stage's input is its block's first), or under `feedback` `u_k - K x_k -
+/// v_{m(k)} = -K x*` (`x_0` the measured state, on the right).
+fn input_rows(l: &Layout, data: &StepData, applied: &Applied) -> Vec<(Vec<(usize, f64)>, f64)> {
+    let (d, ns, nu, np) = (&l.description, l.ns, l.nu, l.np);
+    let mut rows = Vec::new();
+    let Some((gain, xs)) = &applied.gain else {
+        for k in 0..np {
+            let first = d.first_stage(d.move_of(k));
+            for i in (0..nu).filter(|_| k != first) {
+                rows.push((vec![(l.ui(k, i), 1.0), (l.ui(first, i), -1.0)], 0.0));
+            }
+        }
+        return rows;
+    };
+    for k in 0..np {
+        for i in 0..nu {
+            let mut entries = vec![(l.ui(k, i), 1.0), (l.mi(d.move_of(k), i), -1.0)];
+            let mut rhs = 0.0;
+            for j in 0..ns {
+                match k {
+                    0 => rhs += gain[(i, j)] * (data.state[j] - xs[j]),
+                    _ => {
+                        entries.push((l.xi(k, j), -gain[(i, j)]));
+                        rhs -= gain[(i, j)] * xs[j];
+                    }
+                }
+            }
+            rows.push((entries, rhs));
+        }
+    }
+    rows
 }
 
 /// The input terms, per move, and the increment terms, into the witness's `h` and `g`.
@@ -552,14 +632,15 @@ fn move_terms(
     }
 }
 
-fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) -> ActiveCounts {
-    let (ns, nu, np, nc) = (d.states.len(), d.inputs.len(), d.prediction, d.control);
+fn active_counts(l: &Layout, qp: &DenseQpData, z: &[f64], data: &StepData) -> ActiveCounts {
+    let (d, ns, nu, np, nc) = (&l.description, l.ns, l.nu, l.np, l.nc);
     let tol = 1e-7;
     let near = |v: f64, b: f64| b.is_finite() && (v - b).abs() <= tol * b.abs().max(1.0);
     let mut counts = ActiveCounts::default();
-    for j in 0..nc {
+    // The inputs of the first `nc` stages (under `feedback`, of every stage).
+    for k in 0..if l.feedback { np } else { nc } {
         for i in 0..nu {
-            let k = ns * np + j * nu + i;
+            let k = ns * np + k * nu + i;
             if near(z[k], qp.lb[k]) || near(z[k], qp.ub[k]) {
                 counts.input += 1;
             }
@@ -568,7 +649,7 @@ fn active_counts(d: &Description, qp: &DenseQpData, z: &[f64], data: &StepData) 
     let dot = |r: &[f64]| r.iter().zip(z).map(|(a, b)| a * b).sum::<f64>();
     // Rows after the dynamics and blocking rows: increments (one per move per rate bound)
     // and soft rows, in declaration order.
-    let mut r = ns * np + nu * (np - nc);
+    let mut r = l.first_bound_row;
     for b in d.bounds {
         match b.quantity {
             Quantity::Input(_) => {}
@@ -626,12 +707,13 @@ pub fn objective<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let mut x = data.state.clone();
     let mut cost = 0.0;
     let terminal = terminal_weights::<M>(&at_stage(&d, &data.params, np - 1));
+    let applied = Applied::of::<M>(data);
     // Per bound and side, the worst violation over its stages (its term, `per_horizon`).
     let mut worst = vec![[0.0f64; 2]; d.bounds.len()];
     for k in 1..=np {
         // Stage k - 1's parameters, which make x_k.
         let p = &at_stage(&d, &data.params, k - 1);
-        let u = &moves[d.move_of(k - 1)];
+        let u = &applied.at(&x, &moves[d.move_of(k - 1)]);
         let mut next = vec![0.0; ns];
         step::<M, _>(&x, u, p, &mut next);
         x = next;
@@ -708,8 +790,14 @@ fn qp_at<M: Model>(
     let n = qp.n();
     let mut z0 = vec![0.0; n];
     let mut x = data.state.clone();
+    let applied = Applied::of::<M>(data);
+    for (j, m) in moves.iter().enumerate() {
+        for i in 0..l.nu {
+            z0[l.mi(j, i)] = m[i];
+        }
+    }
     for k in 0..l.np {
-        let u = &moves[M::DESCRIPTION.move_of(k)];
+        let u = &applied.at(&x, &moves[M::DESCRIPTION.move_of(k)]);
         for i in 0..l.nu {
             z0[l.ui(k, i)] = u[i];
         }
@@ -861,16 +949,28 @@ pub fn sqp<M: Model>(
     }
 }
 
-/// How far `moves` leave the hard bounds on states and outputs: the sum over bounds, sides
-/// and the stages each holds at of the distance outside (the model simulated).
+/// How far `moves` leave the hard bounds on states and outputs (and under `feedback` the
+/// input bounds, rows then): the sum over bounds, sides and the stages each holds at of the
+/// distance outside (the model simulated).
 pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
     let d = M::DESCRIPTION;
     let mut x = data.state.clone();
     let mut total = 0.0;
+    let applied = Applied::of::<M>(data);
     for k in 1..=d.prediction {
         let p = &at_stage(&d, &data.params, k - 1);
+        let u = applied.at(&x, &moves[d.move_of(k - 1)]);
+        if applied.gain.is_some() {
+            // The inputs' bounds are rows in the states and moves under `feedback`.
+            for b in d.bounds {
+                if let Quantity::Input(i) = b.quantity {
+                    total += b.lower.value(p).map_or(0.0, |lo| (lo - u[i]).max(0.0));
+                    total += b.upper.value(p).map_or(0.0, |hi| (u[i] - hi).max(0.0));
+                }
+            }
+        }
         let mut next = vec![0.0; x.len()];
-        step::<M, _>(&x, &moves[d.move_of(k - 1)], p, &mut next);
+        step::<M, _>(&x, &u, p, &mut next);
         x = next;
         for b in d
             .bounds
@@ -880,7 +980,7 @@ pub fn hard_violation<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> f64 {
             if !matches!(b.quantity, Quantity::State(_) | Quantity::Output(_)) {
                 continue;
             }
-            let y = value_of::<M>(b.quantity, &x, &moves[d.move_of(k - 1)], p);
+            let y = value_of::<M>(b.quantity, &x, &u, p);
             total += b.lower.value(p).map_or(0.0, |lo| (lo - y).max(0.0));
             total += b.upper.value(p).map_or(0.0, |hi| (y - hi).max(0.0));
         }
@@ -908,24 +1008,32 @@ pub fn condensed<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> CondensedView
     let (qp, l) = build::<M>(data, moves);
     let nw = qp.n();
     let nz = l.nu * l.nc + l.nslack;
-    // w(z): inputs by blocking, slacks as given, states by the dynamics rows.
+    // w(z): the moves and slacks as given; stage by stage, the inputs by blocking (under
+    // `feedback`, by their rows from the state), the next states by the dynamics rows (each
+    // row's coefficient of the variable it gives is 1).
     let expand = |z: &[f64]| -> Vec<f64> {
         let mut w = vec![0.0; nw];
-        for k in 0..l.np {
-            let j = M::DESCRIPTION.move_of(k);
-            for i in 0..l.nu {
-                w[l.ui(k, i)] = z[j * l.nu + i];
-            }
-        }
         for s in 0..l.nslack {
             w[l.si(s)] = z[l.nu * l.nc + s];
         }
+        for j in (0..l.nc).filter(|_| l.feedback) {
+            for i in 0..l.nu {
+                w[l.mi(j, i)] = z[j * l.nu + i];
+            }
+        }
+        let by_row = |w: &mut Vec<f64>, r: usize, v: usize| {
+            let others: f64 = (0..nw).filter(|c| *c != v).map(|c| qp.a[r][c] * w[c]).sum();
+            w[v] = qp.lba[r] - others;
+        };
         for k in 0..l.np {
+            for i in 0..l.nu {
+                match l.feedback {
+                    true => by_row(&mut w, l.ns * l.np + k * l.nu + i, l.ui(k, i)),
+                    false => w[l.ui(k, i)] = z[M::DESCRIPTION.move_of(k) * l.nu + i],
+                }
+            }
             for i in 0..l.ns {
-                let r = k * l.ns + i;
-                let v = l.xi(k + 1, i);
-                let others: f64 = (0..nw).filter(|c| *c != v).map(|c| qp.a[r][c] * w[c]).sum();
-                w[v] = qp.lba[r] - others;
+                by_row(&mut w, k * l.ns + i, l.xi(k + 1, i));
             }
         }
         w
@@ -962,8 +1070,7 @@ pub fn condensed<M: Model>(data: &StepData, moves: &[Vec<f64>]) -> CondensedView
         })
         .collect();
     let mut rate: Vec<(usize, usize)> = Vec::new();
-    let first_bound_row = l.ns * l.np + l.nu * (l.np - l.nc);
-    for (r, row) in qp.a.iter().enumerate().skip(first_bound_row) {
+    for (r, row) in qp.a.iter().enumerate().skip(l.first_bound_row) {
         let slack = (0..l.nslack).any(|s| row[l.si(s)] != 0.0);
         let moves_touched: Vec<usize> = (0..l.nc)
             .filter(|j| (0..l.nu).any(|i| row[l.ui(*j, i)] != 0.0))

@@ -164,6 +164,26 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "horizon { prediction = 50, control = [1, 2, 4, 8, 35] } solver sqp(max_iter = 50, tol = 1e-10);",
     ),
     (
+        "inverted_pendulum",
+        "InvertedPendulumFeedback",
+        "feedback lqr(theta = 0, f = 0);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumFeedback50",
+        "horizon { prediction = 50, control = 5 } feedback lqr(theta = 0, f = 0);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumFeedback100",
+        "horizon { prediction = 100, control = 5 } feedback lqr(theta = 0, f = 0);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumFeedbackSqp100",
+        "horizon { prediction = 100, control = 5 } feedback lqr(theta = 0, f = 0); solver sqp(max_iter = 50, tol = 1e-8);",
+    ),
+    (
         "parking_unicycle",
         "ParkingUnicycleMultiple",
         "solver rti(shooting = multiple);",

@@ -24,8 +24,10 @@ pub struct ModelFunctions {
     pub params: usize,
     /// The declared right-hand side.
     pub rhs: Vec<Id>,
-    /// The discrete step.
+    /// The discrete step (the plant's).
     pub step: Vec<Id>,
+    /// With `feedback`, the step the prediction takes: the closed loop's, in the moves.
+    pub closed_step: Option<Vec<Id>>,
     /// The declared outputs.
     pub outputs: Vec<Id>,
     /// The step's Jacobian: the entry map of `A` then `B`.
@@ -145,7 +147,8 @@ impl ModelFunctions {
             inputs: lowered.inputs.len(),
             params: lowered.runtime.len(),
             rhs: lowered.rhs,
-            step: lowered.next,
+            closed_step: model.feedback.is_some().then(|| lowered.next.clone()),
+            step: lowered.plant,
             outputs: lowered.outputs,
             jacobian,
             curvature,

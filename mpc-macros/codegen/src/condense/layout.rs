@@ -9,8 +9,12 @@ use crate::model::Model;
 /// bound a slack per row.
 #[derive(Clone, Copy, Debug)]
 pub struct SoftSide {
-    /// Index into the observed quantities.
+    /// Index into the observed quantities; for a side of an applied input, the input's.
     pub observed: usize,
+    /// A bound on the input stage `k` applies under `feedback`, `u_k = K (x_k - x*) +
+    /// v_{m(k)}` (its row at stage `k` is taken at the state the stage starts from, not the
+    /// one it makes).
+    pub applied: bool,
     /// The upper side (else the lower).
     pub upper: bool,
     /// The limit.
@@ -134,13 +138,16 @@ pub struct Layout {
     /// Increment bounds: input, lower, upper, and whether the first is against the previous
     /// input (else between moves only).
     pub rate: Vec<(usize, Limit, Limit, bool)>,
-    /// Input bounds: input, lower, upper.
+    /// Input bounds: input, lower, upper (none under `feedback`, whose input bounds are rows).
     pub input_bounds: Vec<(usize, Limit, Limit)>,
     /// The exact Hessian (`sqp(hessian = exact)`): the stages carry second-order
     /// sensitivities and the model's curvature.
     pub exact_hessian: bool,
     /// Multiple shooting (`shooting = multiple`): the stages carry the defects' drift.
     pub multiple_shooting: bool,
+    /// `feedback`: the gain `K` (`inputs x states`) and the operating point's states; the
+    /// input bounds are then rows (hard sides of applied inputs), the moves unbounded.
+    pub feedback: Option<(Vec<Vec<f64>>, Vec<f64>)>,
 }
 
 impl Layout {
@@ -213,6 +220,7 @@ impl Layout {
                         if limit != Limit::None {
                             sides.push(SoftSide {
                                 observed: o,
+                                applied: false,
                                 upper,
                                 limit,
                                 weight,
@@ -220,6 +228,23 @@ impl Layout {
                                 per_horizon,
                                 first: b.stages.first - 1,
                                 last: b.stages.last - 1,
+                            });
+                        }
+                    }
+                }
+                Quantity::Input(i) if model.feedback.is_some() => {
+                    for (upper, limit) in [(false, b.lower), (true, b.upper)] {
+                        if limit != Limit::None {
+                            hard.push(SoftSide {
+                                observed: i,
+                                applied: true,
+                                upper,
+                                limit,
+                                weight: 0.0,
+                                l2: 0.0,
+                                per_horizon: false,
+                                first: 0,
+                                last: model.prediction - 1,
                             });
                         }
                     }
@@ -270,6 +295,7 @@ impl Layout {
             input_bounds,
             exact_hessian: model.mode.exact_hessian(),
             multiple_shooting: model.mode.shooting() == mpc_runtime::mpc::Shooting::Multiple,
+            feedback: (model.feedback.as_ref()).map(|f| (f.gain.clone(), f.point.state.clone())),
         }
     }
 

@@ -57,6 +57,8 @@ pub enum Source {
     Defect(Stage, usize),
     /// The running drift of the defects, by state (multiple shooting).
     Drift(usize),
+    /// The state a stage starts from, by state (`feedback`: its applied input's row).
+    Start(Stage, usize),
 }
 
 /// A row of a bound on a state or output: its side's first row plus the stage's place among
@@ -302,7 +304,12 @@ impl<'a> Builder<'a> {
                 false => self.c.graph.constant(0.0),
             })
             .collect();
+        let start = (0..l.ns)
+            .filter(|_| l.feedback.is_some())
+            .map(|i| self.input(Source::Start(stage, i)))
+            .collect();
         StageInputs {
+            start,
             dynamics,
             observed,
             observed_dz,

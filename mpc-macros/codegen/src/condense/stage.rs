@@ -31,6 +31,8 @@ pub struct StageInputs {
     pub observed_hess: Vec<Id>,
     /// The defect `F(xbar_k, ubar_k) - xbar_{k+1}` (zeros in single shooting).
     pub defect: Vec<Id>,
+    /// With `feedback`, `xbar_k`: the state the stage starts from (empty otherwise).
+    pub start: Vec<Id>,
 }
 
 /// The running state of the condensing: sensitivities and sums.
@@ -324,11 +326,15 @@ impl<'a> Condenser<'a> {
         } else {
             Vec::new()
         };
+        let applied = self.applied_rows(input, run);
         let rows = l
             .sides()
-            .map(|s| SoftRow {
-                coeffs: coeffs[s.observed].clone(),
-                offset: offsets[s.observed],
+            .map(|s| match s.applied {
+                true => applied[s.observed].clone(),
+                false => SoftRow {
+                    coeffs: coeffs[s.observed].clone(),
+                    offset: offsets[s.observed],
+                },
             })
             .collect();
         (
@@ -341,6 +347,55 @@ impl<'a> Condenser<'a> {
             },
             rows,
         )
+    }
+
+    /// With `feedback`, per input the row of the input stage `k` applies, `u_k = v_{m(k)} +
+    /// K (x_k - x*)`, in the moves: `K S_k + E_m` and the offset `K (xbar_k + o_k - x*) - K
+    /// S_k ubar` (none without feedback).
+    fn applied_rows(&mut self, input: &StageInputs, run: &Running) -> Vec<SoftRow> {
+        let l = self.layout;
+        let Some((gain, point)) = &l.feedback else {
+            return Vec::new();
+        };
+        let (ns, nu, nuc) = (l.ns, l.nu, l.nuc);
+        let g = &mut self.graph;
+        (0..nu)
+            .map(|i| {
+                let coeffs: Vec<Id> = (0..nuc)
+                    .map(|c| {
+                        let mut acc = match c % nu == i {
+                            true => input.applies[c / nu],
+                            false => g.constant(0.0),
+                        };
+                        for j in (0..ns).filter(|j| gain[i][*j] != 0.0) {
+                            let t = g.scale(gain[i][j], run.sens[j * nuc + c]);
+                            acc = g.add(acc, t);
+                        }
+                        acc
+                    })
+                    .collect();
+                let mut offset = g.constant(0.0);
+                for j in (0..ns).filter(|j| gain[i][*j] != 0.0) {
+                    let x = g.add(input.start[j], run.drift[j]);
+                    let c = g.constant(point[j]);
+                    let e = g.sub(x, c);
+                    let t = g.scale(gain[i][j], e);
+                    offset = g.add(offset, t);
+                }
+                for c in 0..nuc {
+                    // The move's own coefficient is taken out with the feedback's: `- E_m ubar`
+                    // cancels the `+ ubar_m` of the value.
+                    let e = match c % nu == i {
+                        true => input.applies[c / nu],
+                        false => g.constant(0.0),
+                    };
+                    let k_s = g.sub(coeffs[c], e);
+                    let t = g.mul(k_s, self.ubar[c]);
+                    offset = g.sub(offset, t);
+                }
+                SoftRow { coeffs, offset }
+            })
+            .collect()
     }
 
     /// The exact Hessian's curvature terms at stage `k` (on top of the Gauss-Newton terms

@@ -270,5 +270,9 @@ fn source(layout: &Layout, s: Source) -> TokenStream {
             let i = index(i);
             quote!(self.drift[#i])
         }
+        Source::Start(s, i) => {
+            let i = index(i);
+            quote!(self.xbar[#s][#i])
+        }
     }
 }

@@ -20,12 +20,13 @@ pub(super) fn controller_methods(
     let (state, input, params, reference, step) =
         (&x.state, &x.input, &x.params, &x.reference, &x.step);
     let (nu, nc, nuc, n, m) = (x.nu, x.nc, x.nuc, x.n, x.m);
+    let private = super::private();
     let args = x.arguments();
     let warm_start = super::warm_start(model.mode.warm_start());
     let solve_call = match model.mode {
         Mode::Sqp { max_iter, tol, .. } => quote! {
             self.solver.solve_sqp(
-                &::mpc_runtime::__private::SqpSettings { max_iter: #max_iter, tol: #tol, warm_start: #warm_start },
+                &#private::SqpSettings { max_iter: #max_iter, tol: #tol, warm_start: #warm_start },
                 state, reference, params,
             )
         },
@@ -130,7 +131,7 @@ pub(super) fn controller_methods(
 
             #[doc = #solve_doc]
             pub fn solve(&mut self, #args) -> Result<#step<T>, ::mpc_runtime::mpc::SolveError> {
-                #solve_call.map(::mpc_runtime::__private::step)
+                #solve_call.map(#private::step)
             }
         }
     }
@@ -316,6 +317,14 @@ pub(super) fn flat_impl(model: &Model, layout: &Layout, x: &Names) -> TokenStrea
                     objective: step.objective,
                     step_length: step.step_length,
                 })
+            }
+
+            fn input_flat(&self, input: &mut [T]) -> Result<(), #rt::mpc::SolveError> {
+                if input.len() != #nu {
+                    return Err(#rt::mpc::SolveError::Dimensions);
+                }
+                input.copy_from_slice(self.solver.input());
+                Ok(())
             }
 
             fn set_moves_flat(&mut self, moves: &[T]) -> Result<(), #rt::mpc::SolveError> {

@@ -25,8 +25,9 @@ pub(super) struct Costs {
     pub(super) moves: TokenStream,
     /// Their gradient in the moves, into the flat `grad`.
     pub(super) moves_gradient: TokenStream,
-    /// Stage `k`'s violation of the hard bounds on states and outputs, at `obs`, added to
-    /// `violation` (the SQP's merit weighs it).
+    /// Stage `k`'s violation of the hard bounds on states and outputs, at `obs` (and of the
+    /// applied inputs under `feedback`, at `applied`), added to `violation` (the SQP's merit
+    /// weighs it).
     pub(super) hard_violation: TokenStream,
     /// Before the stages: the worst violation so far of each soft side with one slack for
     /// all its stages (`per_horizon`), and where (the terms `moves` adds after the stages).
@@ -185,15 +186,20 @@ impl Costs {
     }
 }
 
-/// How far the observed value lies beyond `side`'s limit (negative inside), and the sign of
-/// its derivative in that value; none for a side without a limit.
+/// How far the observed value (for a side of an applied input, `applied`, the input the
+/// stage applies) lies beyond `side`'s limit (negative inside), and the sign of its
+/// derivative in that value; none for a side without a limit.
 fn violation(side: &SoftSide) -> Option<(TokenStream, TokenStream)> {
     let (o, limit) = (side.observed, limit_expr(&side.limit)?);
     let real = quote!(::mpc_runtime::Real);
+    let value = match side.applied {
+        true => quote!(applied[#o]),
+        false => quote!(obs[#o]),
+    };
     Some(if side.upper {
-        (quote!(obs[#o] - #limit), quote!(<T as #real>::ONE))
+        (quote!(#value - #limit), quote!(<T as #real>::ONE))
     } else {
-        (quote!(#limit - obs[#o]), quote!(-<T as #real>::ONE))
+        (quote!(#limit - #value), quote!(-<T as #real>::ONE))
     })
 }
 

@@ -5,7 +5,7 @@
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
-use super::code::{StraightLine, index, straight_line};
+use super::code::{StraightLine, constant, index, straight_line};
 use crate::condense::ModelFunctions;
 use crate::model::{Discretization, Model};
 use crate::symbolic::Id;
@@ -82,8 +82,13 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
     };
     let lin_doc = format!(
         "The step and its Jacobian's {} non-constant entries (of `d x+ / d x`, \
-         row-major, then `d x+ / d u`; the constant ones are folded into the condensing){}.",
+         row-major, then `d x+ / d u`; the constant ones are folded into the condensing){}{}.",
         f.jacobian.1.len(),
+        if f.closed_step.is_some() {
+            " of the closed loop's step (`feedback`), `u` the move `v`"
+        } else {
+            ""
+        },
         if f.curvature.1.is_empty() {
             String::new()
         } else {
@@ -111,6 +116,15 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
     // objective's stage loop calls it and a long one is better left a call.
     let inline = quote!(#[inline]);
     let inline_step = (step_code.operations <= INLINE_STEP_OPERATIONS).then(|| inline.clone());
+    let closed_step = f.closed_step.as_ref().map(|c| {
+        let code = body(&code0(c), ns);
+        quote! {
+            /// The closed loop's step, `F(x, K (x - x*) + u, p)` in the move `u`: what the
+            /// prediction takes under `feedback`.
+            #inline_step
+            pub fn closed_step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #code
+        }
+    });
     let penalties = f.penalties.iter().enumerate().map(|(j, pf)| {
         let fname = format_ident!("penalty{}", j);
         let (na, nf) = (pf.args.len(), pf.fields);
@@ -162,8 +176,11 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
             }
         }
     });
+    let applied_input = applied_input(model);
     quote! {
         #( #penalties )*
+
+        #applied_input
 
         #[doc = #rhs_doc]
         pub fn dynamics<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #rhs
@@ -171,6 +188,8 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         /// The discrete model over one sample: the declared dynamics, discretised.
         #inline_step
         pub fn step<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #ns] #step
+
+        #closed_step
 
         /// The declared outputs at a state and the input that makes it.
         #inline
@@ -188,4 +207,35 @@ pub fn model_functions(model: &Model, f: &ModelFunctions) -> TokenStream {
         #inline
         pub fn observed<S: ::mpc_runtime::Scalar>(x: &[S; #ns], u: &[S; #nu], p: &[S; #np]) -> [S; #no] #observed
     }
+}
+
+/// Under `feedback`, the input a stage applies: `K (x - x*) + v`.
+fn applied_input(model: &Model) -> Option<TokenStream> {
+    let law = model.feedback.as_ref()?;
+    let (ns, nu) = (model.states.len(), model.inputs.len());
+    let s = quote!(S);
+    let rows = law.gain.iter().enumerate().map(|(i, k)| {
+        let i = index(i);
+        let terms = (k.iter().zip(&law.point.state).enumerate())
+            .filter(|(_, (kj, _))| **kj != 0.0)
+            .map(|(j, (kj, xs))| {
+                let (j, kj) = (index(j), constant(&s, *kj));
+                match *xs == 0.0 {
+                    true => quote!(+ #kj * x[#j]),
+                    false => {
+                        let xs = constant(&s, *xs);
+                        quote!(+ #kj * (x[#j] - #xs))
+                    }
+                }
+            });
+        quote!(v[#i] #( #terms )*)
+    });
+    Some(quote! {
+        /// The input a stage applies under `feedback` at state `x` with move `v`: `K (x -
+        /// x*) + v`.
+        #[inline(always)]
+        pub fn applied_input<S: ::mpc_runtime::Scalar>(x: &[S; #ns], v: &[S; #nu]) -> [S; #nu] {
+            [ #( #rows ),* ]
+        }
+    })
 }

@@ -11,7 +11,7 @@ use super::condensing::{CondensingCode, stage_move, starts_block};
 use super::costs::Costs;
 use super::solver::Names;
 use crate::condense::{Entry, Layout, ModelFunctions, PenaltyFunction};
-use crate::model::{Limit, Mode, Model};
+use crate::model::{Limit, Mode, Model, Quantity};
 
 /// The kernels of one controller: their workspace struct and their `Kernels` impl.
 pub(super) struct KernelCode<'a> {
@@ -26,6 +26,14 @@ pub(super) struct KernelCode<'a> {
 }
 
 impl KernelCode<'_> {
+    /// The step the prediction takes: the plant's, or the closed loop's under `feedback`.
+    fn step(&self) -> syn::Ident {
+        match self.f.closed_step {
+            Some(_) => format_ident!("closed_step"),
+            None => format_ident!("step"),
+        }
+    }
+
     /// The workspace struct, and its impls.
     pub(super) fn emit(&self) -> (TokenStream, TokenStream) {
         let x = self.x;
@@ -53,6 +61,7 @@ impl KernelCode<'_> {
         });
         let gauss_newton = self.gauss_newton();
         let shooting = self.shooting();
+        let applied_input = self.applied_input();
         let methods = [
             self.init(),
             self.check(),
@@ -96,6 +105,7 @@ impl KernelCode<'_> {
                 #gauss_newton
                 #factor
                 #shooting
+                #applied_input
 
                 fn states(&self) -> [[T; #ns]; #np] {
                     ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -116,6 +126,7 @@ impl KernelCode<'_> {
         let (x, f) = (self.x, self.f);
         let (name, params, moves_ty) = (&x.name, &x.params, x.moves());
         let (ns, nu, np) = (x.ns, x.nu, x.np);
+        let step = self.step();
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let entry = |e: &Entry| match *e {
             Entry::Constant(0.0) => None,
@@ -168,7 +179,7 @@ impl KernelCode<'_> {
                     dx = [ #( #rows ),* ];
                     nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
                     if k == #last {
-                        after = #name::step(&nodes[k], &moves[m], &p);
+                        after = #name::#step(&nodes[k], &moves[m], &p);
                     }
                 }
                 if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
@@ -221,6 +232,7 @@ impl KernelCode<'_> {
 
     /// The workspace's fields and their zero values.
     fn workspace(&self) -> (TokenStream, TokenStream) {
+        let private = super::private();
         let (layout, f, x) = (self.layout, self.f, self.x);
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let (ns, np, nuc, n) = (x.ns, x.np, x.nuc, x.n);
@@ -284,7 +296,7 @@ impl KernelCode<'_> {
             let name = &x.name;
             fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
             defaults.extend(quote! {
-                factor: ::mpc_runtime::__private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
+                factor: #private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
             });
         }
         (fields, defaults)
@@ -368,8 +380,9 @@ impl KernelCode<'_> {
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (np, stage_move) = (x.np, stage_move(self.layout));
+        let step = self.step();
         let simulate = if model.mode == Mode::Qp {
-            quote!(let next = #name::step(&self.xbar[k], &u, &p);)
+            quote!(let next = #name::#step(&self.xbar[k], &u, &p);)
         } else {
             quote! {
                 let (next, jac) = #name::linearize(&self.xbar[k], &u, &p);
@@ -442,6 +455,7 @@ impl KernelCode<'_> {
     /// to its semidefinite part unless the Hessian is exact). A penalty taken once per move
     /// stores zeros at the other stages.
     fn penalty_derivatives(&self, j: usize, pf: &PenaltyFunction) -> TokenStream {
+        let private = super::private();
         let (model, layout, name) = (self.model, self.layout, &self.x.name);
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let (fh, fg) = (format_ident!("pen{}_h", j), format_ident!("pen{}_g", j));
@@ -452,9 +466,8 @@ impl KernelCode<'_> {
         } else {
             let fname = format_ident!("penalty{}", j);
             // The exact Hessian takes the penalty's own; Gauss-Newton its semidefinite part.
-            let clip = (!layout.exact_hessian).then(
-                || quote!(let hess = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&hess);),
-            );
+            let clip = (!layout.exact_hessian)
+                .then(|| quote!(let hess = #private::clip_psd::<T, #na, #nh>(&hess);));
             quote! {
                 for e in #entries {
                     let (value, grad, hess) = #name::#fname(&next, &u, &p, &e);
@@ -502,6 +515,7 @@ impl KernelCode<'_> {
     /// With the exact Hessian: the model's curvature entries zeroed, each stage's penalty
     /// Hessian clipped to its semidefinite part.
     fn gauss_newton(&self) -> Option<TokenStream> {
+        let private = super::private();
         let (layout, f, x) = (self.layout, self.f, self.x);
         if !layout.exact_hessian {
             return None;
@@ -523,7 +537,7 @@ impl KernelCode<'_> {
             }
             let fh = format_ident!("pen{}_h", j);
             let (na, nh) = (pf.args.len(), pf.hessian_entries());
-            body.extend(quote!(self.#fh[k] = ::mpc_runtime::__private::clip_psd::<T, #na, #nh>(&self.#fh[k]);));
+            body.extend(quote!(self.#fh[k] = #private::clip_psd::<T, #na, #nh>(&self.#fh[k]);));
         }
         Some(quote! {
             fn gauss_newton(&mut self) {
@@ -597,6 +611,27 @@ impl KernelCode<'_> {
                 #body
             }
         }
+    }
+
+    /// Under `feedback`, the input the first stage applies, within the input bounds.
+    fn applied_input(&self) -> Option<TokenStream> {
+        self.layout.feedback.as_ref()?;
+        let x = self.x;
+        let (name, nu, moves_ty) = (&x.name, x.nu, x.moves());
+        let (state, params) = (&x.state, &x.params);
+        let bounds = self.model.bounds.iter().filter_map(|b| match b.quantity {
+            Quantity::Input(i) => Some((i, &b.lower, &b.upper)),
+            _ => None,
+        });
+        let (lo, hi) = per_input(bounds, nu);
+        Some(quote! {
+            fn applied_input(moves: &#moves_ty, state: &#state<T>, params: &#params<T>) -> [T; #nu] {
+                let p = params.scalars();
+                let (lo, hi): ([T; #nu], [T; #nu]) = (#lo, #hi);
+                let u = #name::applied_input(&state.to_array(), &moves[0]);
+                ::core::array::from_fn(|i| ::mpc_runtime::Real::min(::mpc_runtime::Real::max(u[i], lo[i]), hi[i]))
+            }
+        })
     }
 
     /// Per input, the limits of its increments between moves.
@@ -789,6 +824,7 @@ impl KernelCode<'_> {
         let (model, f, x) = (self.model, self.f, self.x);
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
         let (ns, np, stage_move) = (x.ns, x.np, stage_move(self.layout));
+        let step = self.step();
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let penalties: TokenStream = f
             .penalties
@@ -807,6 +843,11 @@ impl KernelCode<'_> {
             .collect();
         let (stage, moves) = (&self.costs.stage, &self.costs.moves);
         let (hard, before) = (&self.costs.hard_violation, &self.costs.before);
+        let applied = self
+            .layout
+            .feedback
+            .as_ref()
+            .map(|_| quote!(let applied = #name::applied_input(&x, &moves[#stage_move]);));
         let terminal = Costs::at_terminal(&self.costs.terminal, np);
         quote! {
             #[inline(always)]
@@ -821,7 +862,8 @@ impl KernelCode<'_> {
                 let mut states = [[#zero; #ns]; #np];
                 for k in 0..#np {
                     #at_stage
-                    x = #name::step(&x, &moves[#stage_move], &p);
+                    #applied
+                    x = #name::#step(&x, &moves[#stage_move], &p);
                     states[k] = x;
                     let obs = #name::observed(&x, &moves[#stage_move], &p);
                     #stage

@@ -212,6 +212,13 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
         }
         None => (weighted(&layout.terminal), quote!(None)),
     };
+    let feedback = match &model.feedback {
+        Some(law) => {
+            let (x, u) = (&law.point.state, &law.point.input);
+            quote!(Some(#rt::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] }))
+        }
+        None => quote!(None),
+    };
     let zero_order_hold = match model.discretization {
         crate::model::Discretization::Zoh { dt, .. } => quote!(Some(#dt)),
         _ => quote!(None),
@@ -247,6 +254,7 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
             track: #track,
             terminal: #terminal,
             terminal_lqr: #terminal_lqr,
+            feedback: #feedback,
             zero_order_hold: #zero_order_hold,
             input_weight: &[ #( #iw ),* ],
             input_per_stage: #per_stage,
@@ -296,6 +304,18 @@ pub(crate) fn warm_start(warm_start: WarmStart) -> TokenStream {
 }
 
 /// The identifier `{name}{suffix}`.
+/// The runtime's module of items only expansions name, `::mpc_runtime::__private_X_Y_Z`
+/// after this crate's version: the three library crates are released together with exact
+/// requirements between them, and an expansion that met another runtime version would fail
+/// to compile at this path rather than misbehave (serde's scheme).
+pub(crate) fn private() -> TokenStream {
+    let module = format_ident!(
+        "__private_{}",
+        env!("CARGO_PKG_VERSION").replace(['.', '-', '+'], "_")
+    );
+    quote!(::mpc_runtime::#module)
+}
+
 pub(crate) fn type_name(model: &Model, suffix: &str) -> syn::Ident {
     format_ident!("{}{}", model.name, suffix)
 }

@@ -1,6 +1,6 @@
 //! The controller: its kernels ([`kernels`]), their workspace, and the thin methods
 //! ([`controller`]) that hand them to the runtime's driver
-//! (`mpc_runtime::__private::Solver`), which holds the algorithms: the QP, the SQP, the warm
+//! (`mpc_runtime::__private_X_Y_Z::Solver`, after the version), which holds the algorithms: the QP, the SQP, the warm
 //! start, the answer.
 
 use proc_macro2::TokenStream;
@@ -46,6 +46,7 @@ pub(super) struct Names {
 
 impl Names {
     pub(super) fn new(model: &Model, layout: &Layout) -> Names {
+        let private = super::private();
         let (nu, nc, n, m) = (layout.nu, layout.nc, layout.n(), layout.m());
         Names {
             name: model.name.clone(),
@@ -55,7 +56,7 @@ impl Names {
             params: type_name(model, "Params"),
             reference: type_name(model, "Reference"),
             step: type_name(model, "Step"),
-            kernels_trait: quote!(::mpc_runtime::__private::Kernels<T, #nu, #nc, #n, #m>),
+            kernels_trait: quote!(#private::Kernels<T, #nu, #nc, #n, #m>),
             ns: layout.ns,
             nu,
             nc,
@@ -80,6 +81,7 @@ impl Names {
 
 /// The controller's fields and methods.
 pub fn solver(model: &Model, c: &Condensed) -> Solver {
+    let private = super::private();
     let (layout, f) = (&c.layout, &c.functions);
     let nuc = layout.nuc;
     let cond = condensing(layout, &c.condensing);
@@ -104,7 +106,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
     };
     let (nu, nc, n, m) = (x.nu, x.nc, x.n, x.m);
     let fields = quote! {
-        solver: ::mpc_runtime::__private::Solver<T, #kernel_ty<T>, #backend, #nu, #nc, #nuc, #n, #m>,
+        solver: #private::Solver<T, #kernel_ty<T>, #backend, #nu, #nc, #nuc, #n, #m>,
     };
     let (types, kernel_items) = kernels.emit();
     let constants = controller_constants(model, c);
@@ -116,7 +118,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
 
         impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #name<T> {
             fn default() -> Self {
-                Self { solver: ::mpc_runtime::__private::Solver::new(#kernel_ty::default()) }
+                Self { solver: #private::Solver::new(#kernel_ty::default()) }
             }
         }
 
@@ -157,6 +159,15 @@ fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
             const SLACK_FACTOR: &[(usize, f64)] = &[ #( #runs ),* ];
         }
     });
+    let feedback_gain = model.feedback.as_ref().map(|law| {
+        let (ns, nu) = (layout.ns, layout.nu);
+        let rows = law.gain.iter().map(|r| quote!([ #( #r ),* ]));
+        quote! {
+            /// `feedback lqr`'s gain `K` (`inputs x states`): stage `k` applies `K (x_k - x*) +
+            /// v`, computed in the macro from the discretised model's Riccati equation.
+            pub const FEEDBACK_GAIN: [[f64; #ns]; #nu] = [ #( #rows ),* ];
+        }
+    });
     quote! {
         impl #name {
             /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
@@ -180,6 +191,7 @@ fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
             pub const UNROLLED: bool = #unroll;
 
             #factor_const
+            #feedback_gain
         }
     }
 }

@@ -69,16 +69,47 @@ impl Model {
         let Some(point) = self.cost.terminal_lqr.clone() else {
             return;
         };
-        match self.lqr_weight(&point) {
-            Ok(weights) => {
+        match self.lqr(&point, "terminal lqr") {
+            Ok(lqr) => {
                 let targets = (0..self.states.len()).map(Quantity::State).collect();
-                self.cost.terminal = Some(Tracking { targets, weights });
+                let w = lqr.p.add_scaled(-1.0, &lqr.q).symmetric_part();
+                self.cost.terminal = Some(Tracking {
+                    targets,
+                    weights: rows(&w),
+                });
             }
             Err(message) => errors.push(point.span, message),
         }
     }
 
-    fn lqr_weight(&self, point: &super::OperatingPoint) -> Result<Vec<Vec<f64>>, String> {
+    /// `feedback lqr`: the gain `K = -(R + B'PB)^-1 B'PA` of the same Riccati equation as
+    /// `terminal lqr`'s, for `u = K (x - x*) + v`.
+    pub(super) fn set_feedback_gain(&mut self, errors: &mut Errors) {
+        // The LQR problem is the model's without the feedback.
+        let Some(mut law) = self.feedback.take() else {
+            return;
+        };
+        match self.lqr(&law.point, "feedback lqr") {
+            Ok(lqr) => {
+                let pb = lqr.p.mul(&lqr.b);
+                let s = lqr.r.add_scaled(1.0, &lqr.b.transpose().mul(&pb));
+                match s.solve(&pb.transpose().mul(&lqr.a)) {
+                    Some(k) => law.gain = rows(&k.scale(-1.0)),
+                    None => errors.push(law.point.span, "`feedback lqr`: `R + B'PB` is singular"),
+                }
+            }
+            Err(message) => errors.push(law.point.span, message),
+        }
+        self.feedback = Some(law);
+    }
+
+    /// The discretised model's LQR problem at `point` and its Riccati solution; `what` names
+    /// the declaration in the errors.
+    fn lqr(&self, point: &super::OperatingPoint, what: &str) -> Result<Lqr, String> {
+        let noun = match what {
+            "terminal lqr" => "the LQR cost",
+            _ => "the feedback",
+        };
         let mut lowered = self.lower();
         // The graph grows by the derivatives; the rest of `lowered` names its nodes.
         let mut g = std::mem::take(&mut lowered.graph);
@@ -91,21 +122,18 @@ impl Model {
             .chain(c_nodes.iter().flatten())
             .all(|d| independent(&mut g, *d, runtime));
         if !constant_in_params {
-            return Err(
-                "`terminal lqr` needs a model and tracked outputs whose Jacobians do \
-                        not depend on run-time parameters: give the terminal weights instead \
-                        (`terminal [..] weight ..`)"
-                    .into(),
-            );
+            return Err(format!(
+                "`{what}` needs a model and tracked outputs whose Jacobians do not depend on \
+                 run-time parameters: give the terminal weights instead (`terminal [..] weight \
+                 ..`)"
+            ));
         }
         let linear = jac.iter().all(|d| g.as_constant(*d).is_some());
         if !linear && !point.declared {
-            return Err(
-                "the model is nonlinear: say where the LQR cost is linearised, an \
-                        equilibrium, e.g. `terminal lqr(theta = 0, f = 0);` (names not given \
-                        are 0)"
-                    .into(),
-            );
+            return Err(format!(
+                "the model is nonlinear: say where {noun} is linearised, an equilibrium, e.g. \
+                 `{what}(theta = 0, f = 0);` (names not given are 0)"
+            ));
         }
         let mut at: Vec<f64> = point.state.iter().chain(&point.input).copied().collect();
         at.resize(g.inputs() as usize, 0.0);
@@ -130,22 +158,21 @@ impl Model {
         let input = self.cost.input.clone().unwrap_or_else(|| vec![0.0; nu]);
         let r = Matrix::from_fn(nu, nu, |i, j| if i == j { input[i] } else { 0.0 });
         let p = dare(&a, &b, &q, &r).map_err(|e| match e {
-            RiccatiError::SingularInputWeight => "`terminal lqr` needs `R + B'PB` invertible: \
-                give every input a weight (`input weight ...;`)"
-                .to_string(),
-            RiccatiError::NotStabilisable => "`terminal lqr`: the linearised model is not \
-                stabilisable (the Riccati recursion diverges: a mode the `track` weights see \
-                cannot be steered by the inputs)"
-                .to_string(),
-            RiccatiError::NotDetectable => "`terminal lqr`: the linearised model is not \
-                detectable through the `track` weights (the LQR feedback leaves an unstable \
-                mode they do not see): track the quantities that show it"
-                .to_string(),
+            RiccatiError::SingularInputWeight => format!(
+                "`{what}` needs `R + B'PB` invertible: give every input a weight (`input \
+                 weight ...;`)"
+            ),
+            RiccatiError::NotStabilisable => format!(
+                "`{what}`: the linearised model is not stabilisable (the Riccati recursion \
+                 diverges: a mode the `track` weights see cannot be steered by the inputs)"
+            ),
+            RiccatiError::NotDetectable => format!(
+                "`{what}`: the linearised model is not detectable through the `track` weights \
+                 (the LQR feedback leaves an unstable mode they do not see): track the \
+                 quantities that show it"
+            ),
         })?;
-        let w = p.add_scaled(-1.0, &q).symmetric_part();
-        Ok((0..ns)
-            .map(|i| (0..ns).map(|j| w[(i, j)]).collect())
-            .collect())
+        Ok(Lqr { a, b, q, r, p })
     }
 
     /// The tracked quantities' gradients in the states, as graph nodes (one row each).
@@ -177,4 +204,21 @@ impl Model {
         let q = Matrix::from_fn(nt, nt, |a, b| track.weights[a][b]);
         c.transpose().mul(&q).mul(&c).symmetric_part()
     }
+}
+
+/// The LQR problem of a linearised model and its Riccati solution.
+struct Lqr {
+    a: Matrix,
+    b: Matrix,
+    /// `C'QC`.
+    q: Matrix,
+    r: Matrix,
+    p: Matrix,
+}
+
+/// A matrix as rows.
+fn rows(m: &Matrix) -> Vec<Vec<f64>> {
+    (0..m.rows())
+        .map(|i| (0..m.cols()).map(|j| m[(i, j)]).collect())
+        .collect()
 }

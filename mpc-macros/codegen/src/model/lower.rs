@@ -22,7 +22,10 @@ pub struct Lowered {
     pub runtime: Vec<Id>,
     /// The right-hand sides as declared: `x'` for continuous dynamics, `x+` for discrete.
     pub rhs: Vec<Id>,
-    /// The discrete map `x+ = F(x, u, p)` over one sample.
+    /// The discrete map `x+ = F(x, u, p)` over one sample: the plant's.
+    pub plant: Vec<Id>,
+    /// The map the prediction steps by: the plant's, or with `feedback` the closed loop's
+    /// `F(x, K (x - x*) + v, p)` in the moves `v` (the graph's input nodes).
     pub next: Vec<Id>,
     /// The declared outputs.
     pub outputs: Vec<Id>,
@@ -48,15 +51,20 @@ impl Model {
         let runtime: Vec<Id> = self.parameters().map(|_| g.input()).collect();
         let rhs = self.right_hand_side(&mut g, &states, &inputs, &runtime);
         let f = |g: &mut Graph, x: &[Id], u: &[Id]| self.right_hand_side(g, x, u, &runtime);
-        let next = match &self.discretization {
-            Discretization::Discrete => rhs.clone(),
+        let discrete = |g: &mut Graph, u: &[Id]| match &self.discretization {
+            Discretization::Discrete => f(g, &states, u),
             Discretization::Euler { dt, substeps } => {
-                symbolic::euler(&mut g, &f, &states, &inputs, *dt, *substeps)
+                symbolic::euler(g, &f, &states, u, *dt, *substeps)
             }
             Discretization::Rk4 { dt, substeps } => {
-                symbolic::rk4(&mut g, &f, &states, &inputs, *dt, *substeps)
+                symbolic::rk4(g, &f, &states, u, *dt, *substeps)
             }
-            Discretization::Zoh { map, .. } => affine(&mut g, map, &states, &inputs),
+            Discretization::Zoh { map, .. } => affine(g, map, &states, u),
+        };
+        let plant = discrete(&mut g, &inputs);
+        let next = match self.applied_inputs(&mut g, &states, &inputs) {
+            Some(applied) => discrete(&mut g, &applied),
+            None => plant.clone(),
         };
         let lets = self.lower_lets(&mut g, &states, &inputs, &runtime);
         let env = Env {
@@ -95,10 +103,34 @@ impl Model {
             inputs,
             runtime,
             rhs,
+            plant,
             next,
             outputs,
             penalties,
         }
+    }
+
+    /// With `feedback`, the input each stage applies, `K (x - x*) + v` with `v` the graph's
+    /// input nodes (held over the sample with the state it was taken at).
+    fn applied_inputs(&self, g: &mut Graph, x: &[Id], v: &[Id]) -> Option<Vec<Id>> {
+        let law = self.feedback.as_ref()?;
+        let applied = v
+            .iter()
+            .zip(&law.gain)
+            .map(|(vi, k)| {
+                let mut u = *vi;
+                for ((xj, kj), xs) in x.iter().zip(k).zip(&law.point.state) {
+                    if *kj != 0.0 {
+                        let c = g.constant(*xs);
+                        let e = g.sub(*xj, c);
+                        let t = g.scale(*kj, e);
+                        u = g.add(u, t);
+                    }
+                }
+                u
+            })
+            .collect();
+        Some(applied)
     }
 
     /// The declared right-hand sides at the given state, input and parameter nodes.

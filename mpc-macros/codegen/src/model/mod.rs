@@ -97,6 +97,15 @@ pub struct OperatingPoint {
     pub span: Span,
 }
 
+/// `feedback lqr(..)`: each stage applies `u = K (x - x*) + v`, `v` its move.
+#[derive(Clone, Debug)]
+pub struct FeedbackLaw {
+    /// Where the LQR problem is linearised (`x*`, `u*`).
+    pub point: OperatingPoint,
+    /// `K`, `inputs x states`: computed once the rest of the model is valid (empty before).
+    pub gain: Vec<Vec<f64>>,
+}
+
 /// The cost.
 #[derive(Clone, Debug, Default)]
 pub struct Cost {
@@ -187,6 +196,8 @@ pub struct Model {
     pub bounds: Vec<Bound>,
     /// Stage penalties, in declaration order.
     pub penalties: Vec<Penalty>,
+    /// `feedback lqr`: the pre-stabilising feedback of every stage.
+    pub feedback: Option<FeedbackLaw>,
     /// The solver mode and its settings.
     pub mode: Mode,
     /// Where the mode was written.
@@ -233,6 +244,7 @@ impl Model {
         let mut cost: Option<(Ident, Vec<CostTerm>, Vec<parse::Penalty>)> = None;
         let mut constraints = Vec::new();
         let mut solver: Option<(Ident, Ident, Vec<Setting>)> = None;
+        let mut feedback: Option<(Ident, Ident, Vec<Setting>)> = None;
         let mut unroll: Option<Ident> = None;
         let mut seen: Vec<Ident> = Vec::new();
         for section in spec.sections {
@@ -265,6 +277,11 @@ impl Model {
                     options,
                 } => solver = Some((keyword, mode, options)),
                 Section::Unroll(_, choice) => unroll = Some(choice),
+                Section::Feedback {
+                    keyword,
+                    law,
+                    point,
+                } => feedback = Some((keyword, law, point)),
             }
         }
         let name_span = spec.name.span();
@@ -307,6 +324,7 @@ impl Model {
             cost: Cost::default(),
             bounds: Vec::new(),
             penalties: Vec::new(),
+            feedback: None,
             mode: Mode::Qp,
             mode_span: name_span,
             unroll: None,
@@ -349,6 +367,14 @@ impl Model {
         }
         for c in constraints {
             model.add_constraint(c, &mut errors);
+        }
+        if let Some((keyword, law, point)) = feedback {
+            model.read_feedback(&keyword, &law, &point, &mut errors);
+        }
+        // The gain, like the terminal weight, needs the whole model without mistakes (and
+        // is taken of the model without the feedback).
+        if model.feedback.is_some() && errors.0.is_none() {
+            model.set_feedback_gain(&mut errors);
         }
         if let Some((_, mode, options)) = solver {
             model.mode_span = mode.span();
@@ -488,6 +514,7 @@ fn section_keyword(s: &Section) -> &Ident {
         | Section::Unroll(k, _) => k,
         Section::Dynamics { keyword, .. }
         | Section::Discretize { keyword, .. }
+        | Section::Feedback { keyword, .. }
         | Section::Solver { keyword, .. } => keyword,
     }
 }

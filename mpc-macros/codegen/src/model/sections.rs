@@ -378,6 +378,18 @@ impl Model {
             let span = targets.first().map_or(t.kind.span(), |n| n.span());
             errors.push(span, "`terminal lqr` weighs every state: drop the list");
         }
+        let point = self.operating_point(point, t.weight_keyword.span(), errors);
+        self.cost.terminal_lqr = Some(point);
+    }
+
+    /// An operating point, states and inputs by name (0 where not given), declared where
+    /// `span` is.
+    fn operating_point(
+        &self,
+        point: &[Setting],
+        span: Span,
+        errors: &mut Errors,
+    ) -> super::OperatingPoint {
         let mut state = vec![0.0; self.states.len()];
         let mut input = vec![0.0; self.inputs.len()];
         let mut given: Vec<&Ident> = Vec::new();
@@ -399,11 +411,74 @@ impl Model {
                 _ => errors.push(s.name.span(), format!("`{}` is not a state or an input: the operating point gives states and inputs (0 where not given)", s.name)),
             }
         }
-        self.cost.terminal_lqr = Some(super::OperatingPoint {
+        super::OperatingPoint {
             state,
             input,
             declared: !point.is_empty(),
-            span: t.weight_keyword.span(),
+            span,
+        }
+    }
+
+    /// `feedback lqr(point);`: the law and its point (the gain comes once the model is
+    /// complete), and what a move that corrects a feedback cannot be combined with.
+    pub(super) fn read_feedback(
+        &mut self,
+        keyword: &Ident,
+        law: &Ident,
+        point: &[Setting],
+        errors: &mut Errors,
+    ) {
+        if law != "lqr" {
+            errors.push(
+                law.span(),
+                format!("unknown feedback `{law}`: write `feedback lqr;` or `feedback lqr(theta = 0, f = 0);`"),
+            );
+            return;
+        }
+        let point = self.operating_point(point, law.span(), errors);
+        let conflict = |what: &str| {
+            format!(
+                "`feedback` makes each stage's input `K (x - x*) + v`, the moves `v` its \
+                 corrections: {what}"
+            )
+        };
+        if self.cost.input_rate.is_some() {
+            errors.push(
+                keyword.span(),
+                conflict("`input_rate` weights (on increments of the applied input) are not supported with it; drop them or the feedback"),
+            );
+        }
+        let rates = self
+            .bounds
+            .iter()
+            .any(|b| matches!(b.quantity, Quantity::InputRate(_) | Quantity::MoveRate(_)));
+        if rates {
+            errors.push(
+                keyword.span(),
+                conflict(
+                    "bounds on `rate(..)` are not supported with it; drop them or the feedback",
+                ),
+            );
+        }
+        for p in &self.penalties {
+            if let Some(u) = self.input_in(&p.expr) {
+                errors.push(
+                    u.span(),
+                    conflict("a penalty of the inputs is not supported with it (a penalty takes the input with the state it makes, the feedback the state before)"),
+                );
+            }
+        }
+        for (name, e) in &self.outputs {
+            if self.input_in(e).is_some() {
+                errors.push(
+                    name.span(),
+                    conflict("an output of the inputs is not supported with it (an output takes the input with the state it makes, the feedback the state before)"),
+                );
+            }
+        }
+        self.feedback = Some(super::FeedbackLaw {
+            point,
+            gain: Vec::new(),
         });
     }
 

@@ -20,6 +20,8 @@
 //!             | "cost" "{" { term } "}"
 //!             | "constraints" "{" { constraint } "}"
 //!             | "solver" Ident [ "(" option { "," option } ")" ] ";"
+//!             | "feedback" "lqr" [ "(" Ident "=" number { "," Ident "=" number } ")" ] ";"
+//!                           (a pre-stabilising feedback u = K (x - x*) + v, at a point)
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ] [ scope ]
 //!                           (a value, an array of records, or `per stage` a value per stage)
@@ -277,6 +279,15 @@ pub enum Section {
     Constraints(Ident, Vec<Constraint>),
     /// `unroll always;` or `unroll never;`: forces the condensing code's form.
     Unroll(Ident, Ident),
+    /// `feedback lqr(point);`: a pre-stabilising feedback, linearised at an operating point.
+    Feedback {
+        /// `feedback`.
+        keyword: Ident,
+        /// `lqr`.
+        law: Ident,
+        /// The operating point, states and inputs by name.
+        point: Vec<Setting>,
+    },
     /// `solver mode(options);`
     Solver {
         /// `solver`.
@@ -289,7 +300,8 @@ pub enum Section {
 }
 
 const SECTIONS: &str = "`states`, `inputs`, `params`, `runtime`, `outputs`, `let`, `dynamics`, \
-                        `discretize`, `horizon`, `cost`, `constraints`, `solver` or `unroll`";
+                        `discretize`, `horizon`, `cost`, `constraints`, `feedback`, `solver` or \
+                        `unroll`";
 
 impl Parse for Spec {
     fn parse(input: ParseStream) -> syn::Result<Self> {
@@ -437,6 +449,16 @@ fn parse_section(input: ParseStream) -> syn::Result<Section> {
             let choice: Ident = input.parse()?;
             input.parse::<Token![;]>()?;
             Section::Unroll(keyword, choice)
+        }
+        "feedback" => {
+            let law: Ident = input.parse()?;
+            let point = optional_settings(input)?;
+            input.parse::<Token![;]>()?;
+            Section::Feedback {
+                keyword,
+                law,
+                point,
+            }
         }
         "solver" => {
             let mode: Ident = input.parse()?;
