@@ -34437,3 +34437,6066 @@ const _: () = {
         }
     }
 };
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (30 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSwingUp::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumSwingUp<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumSwingUpKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 30usize, 0usize>,
+        1usize,
+        30usize,
+        30usize,
+        30usize,
+        0usize,
+    >,
+}
+///The states of [`InvertedPendulumSwingUp`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSwingUpState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumSwingUp`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSwingUpInput<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumSwingUp`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSwingUpParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumSwingUp`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..30`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSwingUpReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 30usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumSwingUpInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumSwingUpInput<S>,
+}
+///The answer of [`InvertedPendulumSwingUp::solve`].
+pub type InvertedPendulumSwingUpStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumSwingUpInput<T>,
+    [InvertedPendulumSwingUpState<T>; 30usize],
+    30usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumSwingUp`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumSwingUpKernels<T> {
+    xbar: [[T; 4usize]; 31usize],
+    jac: [[T; 12usize]; 30usize],
+    obs: [[T; 4usize]; 30usize],
+    obs_jac: [[T; 0usize]; 30usize],
+    sens: [[T; 30usize]; 4usize],
+    hsum: [[T; 30usize]; 30usize],
+    gsum: [T; 30usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumSwingUpState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumSwingUpState<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumSwingUpState::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumSwingUpState::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumSwingUpInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumSwingUpInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumSwingUpInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumSwingUpInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSwingUpParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumSwingUpParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSwingUpParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumSwingUpParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSwingUpReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 30usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSwingUpReference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 30usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumSwingUp {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 30usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 30usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 30usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 12 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 12usize]) {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t23: S = (t4 + t10 * t11 - t6 * t16) * t22_inv;
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t41: S = t37 * t37;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t50: S = (t4 + t40 * t41 - t39 * t44) * t49_inv;
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t65: S = S::constant(0.05) * t63;
+            let t66: S = t62 * t62;
+            let t69: S = S::constant(0.9810000000000001) * t63;
+            let t74: S = S::constant(1.0) + S::constant(0.1) * (t63 * t63);
+            let t74_inv: S = S::constant(1.0) / t74;
+            let t75: S = (t4 + t65 * t66 - t64 * t69) * t74_inv;
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t90: S = S::constant(0.05) * t88;
+            let t91: S = t87 * t87;
+            let t94: S = S::constant(0.9810000000000001) * t88;
+            let t99: S = S::constant(1.0) + S::constant(0.1) * (t88 * t88);
+            let t99_inv: S = S::constant(1.0) / t99;
+            let t100: S = (t4 + t90 * t91 - t89 * t94) * t99_inv;
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            let t134: S = -t5;
+            let t147: S = (t11 * (t6 * S::constant(0.05))
+                - (t16 * t134 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t23 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t152: S = t6 * S::constant(9.81) - (t23 * t134 + t6 * t147);
+            let t155: S = S::constant(0.05) * t152;
+            let t156: S = -t38;
+            let t158: S = S::constant(2.0) * t37;
+            let t168: S = S::constant(2.0) * t38;
+            let t173: S = (t41 * (S::constant(0.05) * t39) + t40 * (t155 * t158)
+                - (t44 * t156 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t50 * (S::constant(0.1) * (t39 * t168))) * t49_inv;
+            let t178: S = S::constant(9.81) * t39 - (t50 * t156 + t39 * t173);
+            let t185: S = S::constant(1.0) + t152 * S::constant(0.0012500000000000002);
+            let t186: S = S::constant(0.05) * t178;
+            let t187: S = t64 * t185;
+            let t188: S = -t63;
+            let t189: S = t185 * t188;
+            let t191: S = S::constant(2.0) * t62;
+            let t201: S = S::constant(2.0) * t63;
+            let t206: S = (t66 * (S::constant(0.05) * t187) + t65 * (t186 * t191)
+                - (t69 * t189 + t64 * (S::constant(0.9810000000000001) * t187))
+                - t75 * (S::constant(0.1) * (t187 * t201))) * t74_inv;
+            let t211: S = S::constant(9.81) * t187 - (t75 * t189 + t64 * t206);
+            let t217: S = S::constant(1.0) + t178 * S::constant(0.0025000000000000005);
+            let t218: S = S::constant(0.1) * t211;
+            let t219: S = t89 * t217;
+            let t220: S = -t88;
+            let t221: S = t217 * t220;
+            let t223: S = S::constant(2.0) * t87;
+            let t233: S = S::constant(2.0) * t88;
+            let t238: S = (t91 * (S::constant(0.05) * t219) + t90 * (t218 * t223)
+                - (t94 * t221 + t89 * (S::constant(0.9810000000000001) * t219))
+                - t100 * (S::constant(0.1) * (t219 * t233))) * t99_inv;
+            let t248: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t206
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t147 + S::constant(0.025) * t173));
+            let t253: S = S::constant(0.008333333333333333)
+                * (t238 + (t147 + S::constant(2.0) * (t173 + t206)));
+            let t258: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t218 + S::constant(2.0) * (t155 + t186));
+            let t263: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t219 - (t100 * t221 + t89 * t238))
+                    + (S::constant(2.0) * t152
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t178 + S::constant(2.0) * t211)));
+            let t266: S = t10 * (t3 * S::constant(2.0)) * t22_inv;
+            let t268: S = -(t6 * t266);
+            let t272: S = S::constant(1.0) + S::constant(0.05) * t268;
+            let t274: S = S::constant(0.025) * t156;
+            let t290: S = (t41 * (t39 * S::constant(0.0012500000000000002))
+                + t40 * (t158 * t272)
+                - (t44 * t274 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t50 * (S::constant(0.1) * (t168 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t296: S = t39 * S::constant(0.24525000000000002)
+                - (t50 * t274 + t39 * t290);
+            let t300: S = S::constant(0.025) * t272;
+            let t302: S = S::constant(1.0) + S::constant(0.05) * t296;
+            let t303: S = t64 * t300;
+            let t304: S = t188 * t300;
+            let t319: S = (t66 * (S::constant(0.05) * t303) + t65 * (t191 * t302)
+                - (t69 * t304 + t64 * (S::constant(0.9810000000000001) * t303))
+                - t75 * (S::constant(0.1) * (t201 * t303))) * t74_inv;
+            let t324: S = S::constant(9.81) * t303 - (t75 * t304 + t64 * t319);
+            let t328: S = S::constant(0.05) * t302;
+            let t330: S = S::constant(1.0) + S::constant(0.1) * t324;
+            let t331: S = t89 * t328;
+            let t332: S = t220 * t328;
+            let t347: S = (t91 * (S::constant(0.05) * t331) + t90 * (t223 * t330)
+                - (t94 * t332 + t89 * (S::constant(0.9810000000000001) * t331))
+                - t100 * (S::constant(0.1) * (t233 * t331))) * t99_inv;
+            let t357: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t319
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t266 + S::constant(0.025) * t290));
+            let t362: S = S::constant(0.008333333333333333)
+                * (t347 + (t266 + S::constant(2.0) * (t290 + t319)));
+            let t367: S = S::constant(0.008333333333333333)
+                * (t330 + (S::constant(1.0) + S::constant(2.0) * (t272 + t302)));
+            let t373: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t331 - (t100 * t332 + t89 * t347))
+                        + (S::constant(2.0) * t268
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t296 + S::constant(2.0) * t324)));
+            let t374: S = t22_inv;
+            let t376: S = -(t6 * t374);
+            let t379: S = S::constant(0.05) * t376;
+            let t383: S = (S::constant(1.0) + t40 * (t158 * t379)) * t49_inv;
+            let t385: S = -(t39 * t383);
+            let t389: S = S::constant(0.0012500000000000002) * t376;
+            let t390: S = S::constant(0.05) * t385;
+            let t391: S = t64 * t389;
+            let t392: S = t188 * t389;
+            let t408: S = (S::constant(1.0)
+                + (t66 * (S::constant(0.05) * t391) + t65 * (t191 * t390))
+                - (t69 * t392 + t64 * (S::constant(0.9810000000000001) * t391))
+                - t75 * (S::constant(0.1) * (t201 * t391))) * t74_inv;
+            let t413: S = S::constant(9.81) * t391 - (t75 * t392 + t64 * t408);
+            let t417: S = S::constant(0.0025000000000000005) * t385;
+            let t418: S = S::constant(0.1) * t413;
+            let t419: S = t89 * t417;
+            let t420: S = t220 * t417;
+            let t436: S = (S::constant(1.0)
+                + (t91 * (S::constant(0.05) * t419) + t90 * (t223 * t418))
+                - (t94 * t420 + t89 * (S::constant(0.9810000000000001) * t419))
+                - t100 * (S::constant(0.1) * (t233 * t419))) * t99_inv;
+            let t446: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t408
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t374 + S::constant(0.025) * t383));
+            let t451: S = S::constant(0.008333333333333333)
+                * (t436 + (t374 + S::constant(2.0) * (t383 + t408)));
+            let t455: S = S::constant(0.008333333333333333)
+                * (t418 + S::constant(2.0) * (t379 + t390));
+            let t460: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t419 - (t100 * t420 + t89 * t436))
+                    + (S::constant(2.0) * t376
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t385 + S::constant(2.0) * t413)));
+            (
+                [t111, t117, t123, t129],
+                [t248, t357, t253, t362, t258, t367, t263, t373, t446, t451, t455, t460],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumSwingUp<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumSwingUp",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 30usize,
+            control: 30usize,
+            blocks: &[
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize,
+            ],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 100usize,
+                tol: 0.000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumSwingUp::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumSwingUp::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumSwingUp")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSwingUpKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 30usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 30usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 30usize, 30usize, 0usize>
+    for InvertedPendulumSwingUpKernels<T> {
+        type State = InvertedPendulumSwingUpState<T>;
+        type Reference = InvertedPendulumSwingUpReference<T>;
+        type Params = InvertedPendulumSwingUpParams<T>;
+        type States = [[T; 4usize]; 30usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize,
+        ];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSwingUp::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumSwingUp::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSwingUp::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>) {}
+        fn check(
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 30usize],
+            _at_nodes: bool,
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let u = moves[k.min(29)];
+                let (next, jac) = InvertedPendulumSwingUp::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumSwingUp::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..30usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>,
+            moves: &[[T; 1usize]; 30usize],
+            reference: &InvertedPendulumSwingUpReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c35: T = uref[0] * T::constant(-0.02);
+                let c37: T = c35 + moves[0][0] * T::constant(0.02);
+                let c39: T = c35 + moves[1][0] * T::constant(0.02);
+                let c41: T = c35 + moves[2][0] * T::constant(0.02);
+                let c43: T = c35 + moves[3][0] * T::constant(0.02);
+                let c45: T = c35 + moves[4][0] * T::constant(0.02);
+                let c47: T = c35 + moves[5][0] * T::constant(0.02);
+                let c49: T = c35 + moves[6][0] * T::constant(0.02);
+                let c51: T = c35 + moves[7][0] * T::constant(0.02);
+                let c53: T = c35 + moves[8][0] * T::constant(0.02);
+                let c55: T = c35 + moves[9][0] * T::constant(0.02);
+                let c57: T = c35 + moves[10][0] * T::constant(0.02);
+                let c59: T = c35 + moves[11][0] * T::constant(0.02);
+                let c61: T = c35 + moves[12][0] * T::constant(0.02);
+                let c63: T = c35 + moves[13][0] * T::constant(0.02);
+                let c65: T = c35 + moves[14][0] * T::constant(0.02);
+                let c67: T = c35 + moves[15][0] * T::constant(0.02);
+                let c69: T = c35 + moves[16][0] * T::constant(0.02);
+                let c71: T = c35 + moves[17][0] * T::constant(0.02);
+                let c73: T = c35 + moves[18][0] * T::constant(0.02);
+                let c75: T = c35 + moves[19][0] * T::constant(0.02);
+                let c77: T = c35 + moves[20][0] * T::constant(0.02);
+                let c79: T = c35 + moves[21][0] * T::constant(0.02);
+                let c81: T = c35 + moves[22][0] * T::constant(0.02);
+                let c83: T = c35 + moves[23][0] * T::constant(0.02);
+                let c85: T = c35 + moves[24][0] * T::constant(0.02);
+                let c87: T = c35 + moves[25][0] * T::constant(0.02);
+                let c89: T = c35 + moves[26][0] * T::constant(0.02);
+                let c91: T = c35 + moves[27][0] * T::constant(0.02);
+                let c93: T = c35 + moves[28][0] * T::constant(0.02);
+                let c95: T = c35 + moves[29][0] * T::constant(0.02);
+                self.gsum[0] = c37;
+                self.gsum[1] = c39;
+                self.gsum[2] = c41;
+                self.gsum[3] = c43;
+                self.gsum[4] = c45;
+                self.gsum[5] = c47;
+                self.gsum[6] = c49;
+                self.gsum[7] = c51;
+                self.gsum[8] = c53;
+                self.gsum[9] = c55;
+                self.gsum[10] = c57;
+                self.gsum[11] = c59;
+                self.gsum[12] = c61;
+                self.gsum[13] = c63;
+                self.gsum[14] = c65;
+                self.gsum[15] = c67;
+                self.gsum[16] = c69;
+                self.gsum[17] = c71;
+                self.gsum[18] = c73;
+                self.gsum[19] = c75;
+                self.gsum[20] = c77;
+                self.gsum[21] = c79;
+                self.gsum[22] = c81;
+                self.gsum[23] = c83;
+                self.gsum[24] = c85;
+                self.gsum[25] = c87;
+                self.gsum[26] = c89;
+                self.gsum[27] = c91;
+                self.gsum[28] = c93;
+                self.gsum[29] = c95;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.hsum[5][0] = T::constant(0.0);
+            self.hsum[5][1] = T::constant(0.0);
+            self.hsum[5][2] = T::constant(0.0);
+            self.hsum[5][3] = T::constant(0.0);
+            self.hsum[5][4] = T::constant(0.0);
+            self.hsum[5][5] = T::constant(0.02);
+            self.hsum[6][0] = T::constant(0.0);
+            self.hsum[6][1] = T::constant(0.0);
+            self.hsum[6][2] = T::constant(0.0);
+            self.hsum[6][3] = T::constant(0.0);
+            self.hsum[6][4] = T::constant(0.0);
+            self.hsum[6][5] = T::constant(0.0);
+            self.hsum[6][6] = T::constant(0.02);
+            self.hsum[7][0] = T::constant(0.0);
+            self.hsum[7][1] = T::constant(0.0);
+            self.hsum[7][2] = T::constant(0.0);
+            self.hsum[7][3] = T::constant(0.0);
+            self.hsum[7][4] = T::constant(0.0);
+            self.hsum[7][5] = T::constant(0.0);
+            self.hsum[7][6] = T::constant(0.0);
+            self.hsum[7][7] = T::constant(0.02);
+            self.hsum[8][0] = T::constant(0.0);
+            self.hsum[8][1] = T::constant(0.0);
+            self.hsum[8][2] = T::constant(0.0);
+            self.hsum[8][3] = T::constant(0.0);
+            self.hsum[8][4] = T::constant(0.0);
+            self.hsum[8][5] = T::constant(0.0);
+            self.hsum[8][6] = T::constant(0.0);
+            self.hsum[8][7] = T::constant(0.0);
+            self.hsum[8][8] = T::constant(0.02);
+            self.hsum[9][0] = T::constant(0.0);
+            self.hsum[9][1] = T::constant(0.0);
+            self.hsum[9][2] = T::constant(0.0);
+            self.hsum[9][3] = T::constant(0.0);
+            self.hsum[9][4] = T::constant(0.0);
+            self.hsum[9][5] = T::constant(0.0);
+            self.hsum[9][6] = T::constant(0.0);
+            self.hsum[9][7] = T::constant(0.0);
+            self.hsum[9][8] = T::constant(0.0);
+            self.hsum[9][9] = T::constant(0.02);
+            self.hsum[10][0] = T::constant(0.0);
+            self.hsum[10][1] = T::constant(0.0);
+            self.hsum[10][2] = T::constant(0.0);
+            self.hsum[10][3] = T::constant(0.0);
+            self.hsum[10][4] = T::constant(0.0);
+            self.hsum[10][5] = T::constant(0.0);
+            self.hsum[10][6] = T::constant(0.0);
+            self.hsum[10][7] = T::constant(0.0);
+            self.hsum[10][8] = T::constant(0.0);
+            self.hsum[10][9] = T::constant(0.0);
+            self.hsum[10][10] = T::constant(0.02);
+            self.hsum[11][0] = T::constant(0.0);
+            self.hsum[11][1] = T::constant(0.0);
+            self.hsum[11][2] = T::constant(0.0);
+            self.hsum[11][3] = T::constant(0.0);
+            self.hsum[11][4] = T::constant(0.0);
+            self.hsum[11][5] = T::constant(0.0);
+            self.hsum[11][6] = T::constant(0.0);
+            self.hsum[11][7] = T::constant(0.0);
+            self.hsum[11][8] = T::constant(0.0);
+            self.hsum[11][9] = T::constant(0.0);
+            self.hsum[11][10] = T::constant(0.0);
+            self.hsum[11][11] = T::constant(0.02);
+            self.hsum[12][0] = T::constant(0.0);
+            self.hsum[12][1] = T::constant(0.0);
+            self.hsum[12][2] = T::constant(0.0);
+            self.hsum[12][3] = T::constant(0.0);
+            self.hsum[12][4] = T::constant(0.0);
+            self.hsum[12][5] = T::constant(0.0);
+            self.hsum[12][6] = T::constant(0.0);
+            self.hsum[12][7] = T::constant(0.0);
+            self.hsum[12][8] = T::constant(0.0);
+            self.hsum[12][9] = T::constant(0.0);
+            self.hsum[12][10] = T::constant(0.0);
+            self.hsum[12][11] = T::constant(0.0);
+            self.hsum[12][12] = T::constant(0.02);
+            self.hsum[13][0] = T::constant(0.0);
+            self.hsum[13][1] = T::constant(0.0);
+            self.hsum[13][2] = T::constant(0.0);
+            self.hsum[13][3] = T::constant(0.0);
+            self.hsum[13][4] = T::constant(0.0);
+            self.hsum[13][5] = T::constant(0.0);
+            self.hsum[13][6] = T::constant(0.0);
+            self.hsum[13][7] = T::constant(0.0);
+            self.hsum[13][8] = T::constant(0.0);
+            self.hsum[13][9] = T::constant(0.0);
+            self.hsum[13][10] = T::constant(0.0);
+            self.hsum[13][11] = T::constant(0.0);
+            self.hsum[13][12] = T::constant(0.0);
+            self.hsum[13][13] = T::constant(0.02);
+            self.hsum[14][0] = T::constant(0.0);
+            self.hsum[14][1] = T::constant(0.0);
+            self.hsum[14][2] = T::constant(0.0);
+            self.hsum[14][3] = T::constant(0.0);
+            self.hsum[14][4] = T::constant(0.0);
+            self.hsum[14][5] = T::constant(0.0);
+            self.hsum[14][6] = T::constant(0.0);
+            self.hsum[14][7] = T::constant(0.0);
+            self.hsum[14][8] = T::constant(0.0);
+            self.hsum[14][9] = T::constant(0.0);
+            self.hsum[14][10] = T::constant(0.0);
+            self.hsum[14][11] = T::constant(0.0);
+            self.hsum[14][12] = T::constant(0.0);
+            self.hsum[14][13] = T::constant(0.0);
+            self.hsum[14][14] = T::constant(0.02);
+            self.hsum[15][0] = T::constant(0.0);
+            self.hsum[15][1] = T::constant(0.0);
+            self.hsum[15][2] = T::constant(0.0);
+            self.hsum[15][3] = T::constant(0.0);
+            self.hsum[15][4] = T::constant(0.0);
+            self.hsum[15][5] = T::constant(0.0);
+            self.hsum[15][6] = T::constant(0.0);
+            self.hsum[15][7] = T::constant(0.0);
+            self.hsum[15][8] = T::constant(0.0);
+            self.hsum[15][9] = T::constant(0.0);
+            self.hsum[15][10] = T::constant(0.0);
+            self.hsum[15][11] = T::constant(0.0);
+            self.hsum[15][12] = T::constant(0.0);
+            self.hsum[15][13] = T::constant(0.0);
+            self.hsum[15][14] = T::constant(0.0);
+            self.hsum[15][15] = T::constant(0.02);
+            self.hsum[16][0] = T::constant(0.0);
+            self.hsum[16][1] = T::constant(0.0);
+            self.hsum[16][2] = T::constant(0.0);
+            self.hsum[16][3] = T::constant(0.0);
+            self.hsum[16][4] = T::constant(0.0);
+            self.hsum[16][5] = T::constant(0.0);
+            self.hsum[16][6] = T::constant(0.0);
+            self.hsum[16][7] = T::constant(0.0);
+            self.hsum[16][8] = T::constant(0.0);
+            self.hsum[16][9] = T::constant(0.0);
+            self.hsum[16][10] = T::constant(0.0);
+            self.hsum[16][11] = T::constant(0.0);
+            self.hsum[16][12] = T::constant(0.0);
+            self.hsum[16][13] = T::constant(0.0);
+            self.hsum[16][14] = T::constant(0.0);
+            self.hsum[16][15] = T::constant(0.0);
+            self.hsum[16][16] = T::constant(0.02);
+            self.hsum[17][0] = T::constant(0.0);
+            self.hsum[17][1] = T::constant(0.0);
+            self.hsum[17][2] = T::constant(0.0);
+            self.hsum[17][3] = T::constant(0.0);
+            self.hsum[17][4] = T::constant(0.0);
+            self.hsum[17][5] = T::constant(0.0);
+            self.hsum[17][6] = T::constant(0.0);
+            self.hsum[17][7] = T::constant(0.0);
+            self.hsum[17][8] = T::constant(0.0);
+            self.hsum[17][9] = T::constant(0.0);
+            self.hsum[17][10] = T::constant(0.0);
+            self.hsum[17][11] = T::constant(0.0);
+            self.hsum[17][12] = T::constant(0.0);
+            self.hsum[17][13] = T::constant(0.0);
+            self.hsum[17][14] = T::constant(0.0);
+            self.hsum[17][15] = T::constant(0.0);
+            self.hsum[17][16] = T::constant(0.0);
+            self.hsum[17][17] = T::constant(0.02);
+            self.hsum[18][0] = T::constant(0.0);
+            self.hsum[18][1] = T::constant(0.0);
+            self.hsum[18][2] = T::constant(0.0);
+            self.hsum[18][3] = T::constant(0.0);
+            self.hsum[18][4] = T::constant(0.0);
+            self.hsum[18][5] = T::constant(0.0);
+            self.hsum[18][6] = T::constant(0.0);
+            self.hsum[18][7] = T::constant(0.0);
+            self.hsum[18][8] = T::constant(0.0);
+            self.hsum[18][9] = T::constant(0.0);
+            self.hsum[18][10] = T::constant(0.0);
+            self.hsum[18][11] = T::constant(0.0);
+            self.hsum[18][12] = T::constant(0.0);
+            self.hsum[18][13] = T::constant(0.0);
+            self.hsum[18][14] = T::constant(0.0);
+            self.hsum[18][15] = T::constant(0.0);
+            self.hsum[18][16] = T::constant(0.0);
+            self.hsum[18][17] = T::constant(0.0);
+            self.hsum[18][18] = T::constant(0.02);
+            self.hsum[19][0] = T::constant(0.0);
+            self.hsum[19][1] = T::constant(0.0);
+            self.hsum[19][2] = T::constant(0.0);
+            self.hsum[19][3] = T::constant(0.0);
+            self.hsum[19][4] = T::constant(0.0);
+            self.hsum[19][5] = T::constant(0.0);
+            self.hsum[19][6] = T::constant(0.0);
+            self.hsum[19][7] = T::constant(0.0);
+            self.hsum[19][8] = T::constant(0.0);
+            self.hsum[19][9] = T::constant(0.0);
+            self.hsum[19][10] = T::constant(0.0);
+            self.hsum[19][11] = T::constant(0.0);
+            self.hsum[19][12] = T::constant(0.0);
+            self.hsum[19][13] = T::constant(0.0);
+            self.hsum[19][14] = T::constant(0.0);
+            self.hsum[19][15] = T::constant(0.0);
+            self.hsum[19][16] = T::constant(0.0);
+            self.hsum[19][17] = T::constant(0.0);
+            self.hsum[19][18] = T::constant(0.0);
+            self.hsum[19][19] = T::constant(0.02);
+            self.hsum[20][0] = T::constant(0.0);
+            self.hsum[20][1] = T::constant(0.0);
+            self.hsum[20][2] = T::constant(0.0);
+            self.hsum[20][3] = T::constant(0.0);
+            self.hsum[20][4] = T::constant(0.0);
+            self.hsum[20][5] = T::constant(0.0);
+            self.hsum[20][6] = T::constant(0.0);
+            self.hsum[20][7] = T::constant(0.0);
+            self.hsum[20][8] = T::constant(0.0);
+            self.hsum[20][9] = T::constant(0.0);
+            self.hsum[20][10] = T::constant(0.0);
+            self.hsum[20][11] = T::constant(0.0);
+            self.hsum[20][12] = T::constant(0.0);
+            self.hsum[20][13] = T::constant(0.0);
+            self.hsum[20][14] = T::constant(0.0);
+            self.hsum[20][15] = T::constant(0.0);
+            self.hsum[20][16] = T::constant(0.0);
+            self.hsum[20][17] = T::constant(0.0);
+            self.hsum[20][18] = T::constant(0.0);
+            self.hsum[20][19] = T::constant(0.0);
+            self.hsum[20][20] = T::constant(0.02);
+            self.hsum[21][0] = T::constant(0.0);
+            self.hsum[21][1] = T::constant(0.0);
+            self.hsum[21][2] = T::constant(0.0);
+            self.hsum[21][3] = T::constant(0.0);
+            self.hsum[21][4] = T::constant(0.0);
+            self.hsum[21][5] = T::constant(0.0);
+            self.hsum[21][6] = T::constant(0.0);
+            self.hsum[21][7] = T::constant(0.0);
+            self.hsum[21][8] = T::constant(0.0);
+            self.hsum[21][9] = T::constant(0.0);
+            self.hsum[21][10] = T::constant(0.0);
+            self.hsum[21][11] = T::constant(0.0);
+            self.hsum[21][12] = T::constant(0.0);
+            self.hsum[21][13] = T::constant(0.0);
+            self.hsum[21][14] = T::constant(0.0);
+            self.hsum[21][15] = T::constant(0.0);
+            self.hsum[21][16] = T::constant(0.0);
+            self.hsum[21][17] = T::constant(0.0);
+            self.hsum[21][18] = T::constant(0.0);
+            self.hsum[21][19] = T::constant(0.0);
+            self.hsum[21][20] = T::constant(0.0);
+            self.hsum[21][21] = T::constant(0.02);
+            self.hsum[22][0] = T::constant(0.0);
+            self.hsum[22][1] = T::constant(0.0);
+            self.hsum[22][2] = T::constant(0.0);
+            self.hsum[22][3] = T::constant(0.0);
+            self.hsum[22][4] = T::constant(0.0);
+            self.hsum[22][5] = T::constant(0.0);
+            self.hsum[22][6] = T::constant(0.0);
+            self.hsum[22][7] = T::constant(0.0);
+            self.hsum[22][8] = T::constant(0.0);
+            self.hsum[22][9] = T::constant(0.0);
+            self.hsum[22][10] = T::constant(0.0);
+            self.hsum[22][11] = T::constant(0.0);
+            self.hsum[22][12] = T::constant(0.0);
+            self.hsum[22][13] = T::constant(0.0);
+            self.hsum[22][14] = T::constant(0.0);
+            self.hsum[22][15] = T::constant(0.0);
+            self.hsum[22][16] = T::constant(0.0);
+            self.hsum[22][17] = T::constant(0.0);
+            self.hsum[22][18] = T::constant(0.0);
+            self.hsum[22][19] = T::constant(0.0);
+            self.hsum[22][20] = T::constant(0.0);
+            self.hsum[22][21] = T::constant(0.0);
+            self.hsum[22][22] = T::constant(0.02);
+            self.hsum[23][0] = T::constant(0.0);
+            self.hsum[23][1] = T::constant(0.0);
+            self.hsum[23][2] = T::constant(0.0);
+            self.hsum[23][3] = T::constant(0.0);
+            self.hsum[23][4] = T::constant(0.0);
+            self.hsum[23][5] = T::constant(0.0);
+            self.hsum[23][6] = T::constant(0.0);
+            self.hsum[23][7] = T::constant(0.0);
+            self.hsum[23][8] = T::constant(0.0);
+            self.hsum[23][9] = T::constant(0.0);
+            self.hsum[23][10] = T::constant(0.0);
+            self.hsum[23][11] = T::constant(0.0);
+            self.hsum[23][12] = T::constant(0.0);
+            self.hsum[23][13] = T::constant(0.0);
+            self.hsum[23][14] = T::constant(0.0);
+            self.hsum[23][15] = T::constant(0.0);
+            self.hsum[23][16] = T::constant(0.0);
+            self.hsum[23][17] = T::constant(0.0);
+            self.hsum[23][18] = T::constant(0.0);
+            self.hsum[23][19] = T::constant(0.0);
+            self.hsum[23][20] = T::constant(0.0);
+            self.hsum[23][21] = T::constant(0.0);
+            self.hsum[23][22] = T::constant(0.0);
+            self.hsum[23][23] = T::constant(0.02);
+            self.hsum[24][0] = T::constant(0.0);
+            self.hsum[24][1] = T::constant(0.0);
+            self.hsum[24][2] = T::constant(0.0);
+            self.hsum[24][3] = T::constant(0.0);
+            self.hsum[24][4] = T::constant(0.0);
+            self.hsum[24][5] = T::constant(0.0);
+            self.hsum[24][6] = T::constant(0.0);
+            self.hsum[24][7] = T::constant(0.0);
+            self.hsum[24][8] = T::constant(0.0);
+            self.hsum[24][9] = T::constant(0.0);
+            self.hsum[24][10] = T::constant(0.0);
+            self.hsum[24][11] = T::constant(0.0);
+            self.hsum[24][12] = T::constant(0.0);
+            self.hsum[24][13] = T::constant(0.0);
+            self.hsum[24][14] = T::constant(0.0);
+            self.hsum[24][15] = T::constant(0.0);
+            self.hsum[24][16] = T::constant(0.0);
+            self.hsum[24][17] = T::constant(0.0);
+            self.hsum[24][18] = T::constant(0.0);
+            self.hsum[24][19] = T::constant(0.0);
+            self.hsum[24][20] = T::constant(0.0);
+            self.hsum[24][21] = T::constant(0.0);
+            self.hsum[24][22] = T::constant(0.0);
+            self.hsum[24][23] = T::constant(0.0);
+            self.hsum[24][24] = T::constant(0.02);
+            self.hsum[25][0] = T::constant(0.0);
+            self.hsum[25][1] = T::constant(0.0);
+            self.hsum[25][2] = T::constant(0.0);
+            self.hsum[25][3] = T::constant(0.0);
+            self.hsum[25][4] = T::constant(0.0);
+            self.hsum[25][5] = T::constant(0.0);
+            self.hsum[25][6] = T::constant(0.0);
+            self.hsum[25][7] = T::constant(0.0);
+            self.hsum[25][8] = T::constant(0.0);
+            self.hsum[25][9] = T::constant(0.0);
+            self.hsum[25][10] = T::constant(0.0);
+            self.hsum[25][11] = T::constant(0.0);
+            self.hsum[25][12] = T::constant(0.0);
+            self.hsum[25][13] = T::constant(0.0);
+            self.hsum[25][14] = T::constant(0.0);
+            self.hsum[25][15] = T::constant(0.0);
+            self.hsum[25][16] = T::constant(0.0);
+            self.hsum[25][17] = T::constant(0.0);
+            self.hsum[25][18] = T::constant(0.0);
+            self.hsum[25][19] = T::constant(0.0);
+            self.hsum[25][20] = T::constant(0.0);
+            self.hsum[25][21] = T::constant(0.0);
+            self.hsum[25][22] = T::constant(0.0);
+            self.hsum[25][23] = T::constant(0.0);
+            self.hsum[25][24] = T::constant(0.0);
+            self.hsum[25][25] = T::constant(0.02);
+            self.hsum[26][0] = T::constant(0.0);
+            self.hsum[26][1] = T::constant(0.0);
+            self.hsum[26][2] = T::constant(0.0);
+            self.hsum[26][3] = T::constant(0.0);
+            self.hsum[26][4] = T::constant(0.0);
+            self.hsum[26][5] = T::constant(0.0);
+            self.hsum[26][6] = T::constant(0.0);
+            self.hsum[26][7] = T::constant(0.0);
+            self.hsum[26][8] = T::constant(0.0);
+            self.hsum[26][9] = T::constant(0.0);
+            self.hsum[26][10] = T::constant(0.0);
+            self.hsum[26][11] = T::constant(0.0);
+            self.hsum[26][12] = T::constant(0.0);
+            self.hsum[26][13] = T::constant(0.0);
+            self.hsum[26][14] = T::constant(0.0);
+            self.hsum[26][15] = T::constant(0.0);
+            self.hsum[26][16] = T::constant(0.0);
+            self.hsum[26][17] = T::constant(0.0);
+            self.hsum[26][18] = T::constant(0.0);
+            self.hsum[26][19] = T::constant(0.0);
+            self.hsum[26][20] = T::constant(0.0);
+            self.hsum[26][21] = T::constant(0.0);
+            self.hsum[26][22] = T::constant(0.0);
+            self.hsum[26][23] = T::constant(0.0);
+            self.hsum[26][24] = T::constant(0.0);
+            self.hsum[26][25] = T::constant(0.0);
+            self.hsum[26][26] = T::constant(0.02);
+            self.hsum[27][0] = T::constant(0.0);
+            self.hsum[27][1] = T::constant(0.0);
+            self.hsum[27][2] = T::constant(0.0);
+            self.hsum[27][3] = T::constant(0.0);
+            self.hsum[27][4] = T::constant(0.0);
+            self.hsum[27][5] = T::constant(0.0);
+            self.hsum[27][6] = T::constant(0.0);
+            self.hsum[27][7] = T::constant(0.0);
+            self.hsum[27][8] = T::constant(0.0);
+            self.hsum[27][9] = T::constant(0.0);
+            self.hsum[27][10] = T::constant(0.0);
+            self.hsum[27][11] = T::constant(0.0);
+            self.hsum[27][12] = T::constant(0.0);
+            self.hsum[27][13] = T::constant(0.0);
+            self.hsum[27][14] = T::constant(0.0);
+            self.hsum[27][15] = T::constant(0.0);
+            self.hsum[27][16] = T::constant(0.0);
+            self.hsum[27][17] = T::constant(0.0);
+            self.hsum[27][18] = T::constant(0.0);
+            self.hsum[27][19] = T::constant(0.0);
+            self.hsum[27][20] = T::constant(0.0);
+            self.hsum[27][21] = T::constant(0.0);
+            self.hsum[27][22] = T::constant(0.0);
+            self.hsum[27][23] = T::constant(0.0);
+            self.hsum[27][24] = T::constant(0.0);
+            self.hsum[27][25] = T::constant(0.0);
+            self.hsum[27][26] = T::constant(0.0);
+            self.hsum[27][27] = T::constant(0.02);
+            self.hsum[28][0] = T::constant(0.0);
+            self.hsum[28][1] = T::constant(0.0);
+            self.hsum[28][2] = T::constant(0.0);
+            self.hsum[28][3] = T::constant(0.0);
+            self.hsum[28][4] = T::constant(0.0);
+            self.hsum[28][5] = T::constant(0.0);
+            self.hsum[28][6] = T::constant(0.0);
+            self.hsum[28][7] = T::constant(0.0);
+            self.hsum[28][8] = T::constant(0.0);
+            self.hsum[28][9] = T::constant(0.0);
+            self.hsum[28][10] = T::constant(0.0);
+            self.hsum[28][11] = T::constant(0.0);
+            self.hsum[28][12] = T::constant(0.0);
+            self.hsum[28][13] = T::constant(0.0);
+            self.hsum[28][14] = T::constant(0.0);
+            self.hsum[28][15] = T::constant(0.0);
+            self.hsum[28][16] = T::constant(0.0);
+            self.hsum[28][17] = T::constant(0.0);
+            self.hsum[28][18] = T::constant(0.0);
+            self.hsum[28][19] = T::constant(0.0);
+            self.hsum[28][20] = T::constant(0.0);
+            self.hsum[28][21] = T::constant(0.0);
+            self.hsum[28][22] = T::constant(0.0);
+            self.hsum[28][23] = T::constant(0.0);
+            self.hsum[28][24] = T::constant(0.0);
+            self.hsum[28][25] = T::constant(0.0);
+            self.hsum[28][26] = T::constant(0.0);
+            self.hsum[28][27] = T::constant(0.0);
+            self.hsum[28][28] = T::constant(0.02);
+            self.hsum[29][0] = T::constant(0.0);
+            self.hsum[29][1] = T::constant(0.0);
+            self.hsum[29][2] = T::constant(0.0);
+            self.hsum[29][3] = T::constant(0.0);
+            self.hsum[29][4] = T::constant(0.0);
+            self.hsum[29][5] = T::constant(0.0);
+            self.hsum[29][6] = T::constant(0.0);
+            self.hsum[29][7] = T::constant(0.0);
+            self.hsum[29][8] = T::constant(0.0);
+            self.hsum[29][9] = T::constant(0.0);
+            self.hsum[29][10] = T::constant(0.0);
+            self.hsum[29][11] = T::constant(0.0);
+            self.hsum[29][12] = T::constant(0.0);
+            self.hsum[29][13] = T::constant(0.0);
+            self.hsum[29][14] = T::constant(0.0);
+            self.hsum[29][15] = T::constant(0.0);
+            self.hsum[29][16] = T::constant(0.0);
+            self.hsum[29][17] = T::constant(0.0);
+            self.hsum[29][18] = T::constant(0.0);
+            self.hsum[29][19] = T::constant(0.0);
+            self.hsum[29][20] = T::constant(0.0);
+            self.hsum[29][21] = T::constant(0.0);
+            self.hsum[29][22] = T::constant(0.0);
+            self.hsum[29][23] = T::constant(0.0);
+            self.hsum[29][24] = T::constant(0.0);
+            self.hsum[29][25] = T::constant(0.0);
+            self.hsum[29][26] = T::constant(0.0);
+            self.hsum[29][27] = T::constant(0.0);
+            self.hsum[29][28] = T::constant(0.0);
+            self.hsum[29][29] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize];
+            for k in 0..29usize {
+                {
+                    let c61: T = self.sens[1][0];
+                    let c62: T = self.sens[1][1];
+                    let c63: T = self.sens[1][2];
+                    let c64: T = self.sens[1][3];
+                    let c65: T = self.sens[1][4];
+                    let c66: T = self.sens[1][5];
+                    let c67: T = self.sens[1][6];
+                    let c68: T = self.sens[1][7];
+                    let c69: T = self.sens[1][8];
+                    let c70: T = self.sens[1][9];
+                    let c71: T = self.sens[1][10];
+                    let c72: T = self.sens[1][11];
+                    let c73: T = self.sens[1][12];
+                    let c74: T = self.sens[1][13];
+                    let c75: T = self.sens[1][14];
+                    let c76: T = self.sens[1][15];
+                    let c77: T = self.sens[1][16];
+                    let c78: T = self.sens[1][17];
+                    let c79: T = self.sens[1][18];
+                    let c80: T = self.sens[1][19];
+                    let c81: T = self.sens[1][20];
+                    let c82: T = self.sens[1][21];
+                    let c83: T = self.sens[1][22];
+                    let c84: T = self.sens[1][23];
+                    let c85: T = self.sens[1][24];
+                    let c86: T = self.sens[1][25];
+                    let c87: T = self.sens[1][26];
+                    let c88: T = self.sens[1][27];
+                    let c89: T = self.sens[1][28];
+                    let c90: T = self.sens[1][29];
+                    let c91: T = self.sens[2][0];
+                    let c92: T = self.sens[2][1];
+                    let c93: T = self.sens[2][2];
+                    let c94: T = self.sens[2][3];
+                    let c95: T = self.sens[2][4];
+                    let c96: T = self.sens[2][5];
+                    let c97: T = self.sens[2][6];
+                    let c98: T = self.sens[2][7];
+                    let c99: T = self.sens[2][8];
+                    let c100: T = self.sens[2][9];
+                    let c101: T = self.sens[2][10];
+                    let c102: T = self.sens[2][11];
+                    let c103: T = self.sens[2][12];
+                    let c104: T = self.sens[2][13];
+                    let c105: T = self.sens[2][14];
+                    let c106: T = self.sens[2][15];
+                    let c107: T = self.sens[2][16];
+                    let c108: T = self.sens[2][17];
+                    let c109: T = self.sens[2][18];
+                    let c110: T = self.sens[2][19];
+                    let c111: T = self.sens[2][20];
+                    let c112: T = self.sens[2][21];
+                    let c113: T = self.sens[2][22];
+                    let c114: T = self.sens[2][23];
+                    let c115: T = self.sens[2][24];
+                    let c116: T = self.sens[2][25];
+                    let c117: T = self.sens[2][26];
+                    let c118: T = self.sens[2][27];
+                    let c119: T = self.sens[2][28];
+                    let c120: T = self.sens[2][29];
+                    let c121: T = self.sens[3][0];
+                    let c122: T = self.sens[3][1];
+                    let c123: T = self.sens[3][2];
+                    let c124: T = self.sens[3][3];
+                    let c125: T = self.sens[3][4];
+                    let c126: T = self.sens[3][5];
+                    let c127: T = self.sens[3][6];
+                    let c128: T = self.sens[3][7];
+                    let c129: T = self.sens[3][8];
+                    let c130: T = self.sens[3][9];
+                    let c131: T = self.sens[3][10];
+                    let c132: T = self.sens[3][11];
+                    let c133: T = self.sens[3][12];
+                    let c134: T = self.sens[3][13];
+                    let c135: T = self.sens[3][14];
+                    let c136: T = self.sens[3][15];
+                    let c137: T = self.sens[3][16];
+                    let c138: T = self.sens[3][17];
+                    let c139: T = self.sens[3][18];
+                    let c140: T = self.sens[3][19];
+                    let c141: T = self.sens[3][20];
+                    let c142: T = self.sens[3][21];
+                    let c143: T = self.sens[3][22];
+                    let c144: T = self.sens[3][23];
+                    let c145: T = self.sens[3][24];
+                    let c146: T = self.sens[3][25];
+                    let c147: T = self.sens[3][26];
+                    let c148: T = self.sens[3][27];
+                    let c149: T = self.sens[3][28];
+                    let c150: T = self.sens[3][29];
+                    let c646: T = if k.min(29) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c647: T = if k.min(29) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c648: T = if k.min(29) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c649: T = if k.min(29) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c650: T = if k.min(29) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c651: T = if k.min(29) == 5 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c652: T = if k.min(29) == 6 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c653: T = if k.min(29) == 7 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c654: T = if k.min(29) == 8 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c655: T = if k.min(29) == 9 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c656: T = if k.min(29) == 10 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c657: T = if k.min(29) == 11 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c658: T = if k.min(29) == 12 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c659: T = if k.min(29) == 13 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c660: T = if k.min(29) == 14 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c661: T = if k.min(29) == 15 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c662: T = if k.min(29) == 16 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c663: T = if k.min(29) == 17 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c664: T = if k.min(29) == 18 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c665: T = if k.min(29) == 19 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c666: T = if k.min(29) == 20 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c667: T = if k.min(29) == 21 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c668: T = if k.min(29) == 22 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c669: T = if k.min(29) == 23 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c670: T = if k.min(29) == 24 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c671: T = if k.min(29) == 25 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c672: T = if k.min(29) == 26 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c673: T = if k.min(29) == 27 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c674: T = if k.min(29) == 28 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c675: T = if k.min(29) == 29 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c678: T = self.jac[k][0];
+                    let c679: T = self.jac[k][1];
+                    let c680: T = self.jac[k][2];
+                    let c681: T = self.jac[k][3];
+                    let c682: T = self.jac[k][4];
+                    let c683: T = self.jac[k][5];
+                    let c684: T = self.jac[k][6];
+                    let c685: T = self.jac[k][7];
+                    let c686: T = self.jac[k][8];
+                    let c687: T = self.jac[k][9];
+                    let c688: T = self.jac[k][10];
+                    let c689: T = self.jac[k][11];
+                    let c705: T = self.sens[0][0] + c61 * T::constant(0.05) + c91 * c678
+                        + c121 * c679 + c646 * c686;
+                    let c713: T = self.sens[0][1] + c62 * T::constant(0.05) + c92 * c678
+                        + c122 * c679 + c647 * c686;
+                    let c721: T = self.sens[0][2] + c63 * T::constant(0.05) + c93 * c678
+                        + c123 * c679 + c648 * c686;
+                    let c729: T = self.sens[0][3] + c64 * T::constant(0.05) + c94 * c678
+                        + c124 * c679 + c649 * c686;
+                    let c737: T = self.sens[0][4] + c65 * T::constant(0.05) + c95 * c678
+                        + c125 * c679 + c650 * c686;
+                    let c745: T = self.sens[0][5] + c66 * T::constant(0.05) + c96 * c678
+                        + c126 * c679 + c651 * c686;
+                    let c753: T = self.sens[0][6] + c67 * T::constant(0.05) + c97 * c678
+                        + c127 * c679 + c652 * c686;
+                    let c761: T = self.sens[0][7] + c68 * T::constant(0.05) + c98 * c678
+                        + c128 * c679 + c653 * c686;
+                    let c769: T = self.sens[0][8] + c69 * T::constant(0.05) + c99 * c678
+                        + c129 * c679 + c654 * c686;
+                    let c777: T = self.sens[0][9] + c70 * T::constant(0.05) + c100 * c678
+                        + c130 * c679 + c655 * c686;
+                    let c785: T = self.sens[0][10] + c71 * T::constant(0.05)
+                        + c101 * c678 + c131 * c679 + c656 * c686;
+                    let c793: T = self.sens[0][11] + c72 * T::constant(0.05)
+                        + c102 * c678 + c132 * c679 + c657 * c686;
+                    let c801: T = self.sens[0][12] + c73 * T::constant(0.05)
+                        + c103 * c678 + c133 * c679 + c658 * c686;
+                    let c809: T = self.sens[0][13] + c74 * T::constant(0.05)
+                        + c104 * c678 + c134 * c679 + c659 * c686;
+                    let c817: T = self.sens[0][14] + c75 * T::constant(0.05)
+                        + c105 * c678 + c135 * c679 + c660 * c686;
+                    let c825: T = self.sens[0][15] + c76 * T::constant(0.05)
+                        + c106 * c678 + c136 * c679 + c661 * c686;
+                    let c833: T = self.sens[0][16] + c77 * T::constant(0.05)
+                        + c107 * c678 + c137 * c679 + c662 * c686;
+                    let c841: T = self.sens[0][17] + c78 * T::constant(0.05)
+                        + c108 * c678 + c138 * c679 + c663 * c686;
+                    let c849: T = self.sens[0][18] + c79 * T::constant(0.05)
+                        + c109 * c678 + c139 * c679 + c664 * c686;
+                    let c857: T = self.sens[0][19] + c80 * T::constant(0.05)
+                        + c110 * c678 + c140 * c679 + c665 * c686;
+                    let c865: T = self.sens[0][20] + c81 * T::constant(0.05)
+                        + c111 * c678 + c141 * c679 + c666 * c686;
+                    let c873: T = self.sens[0][21] + c82 * T::constant(0.05)
+                        + c112 * c678 + c142 * c679 + c667 * c686;
+                    let c881: T = self.sens[0][22] + c83 * T::constant(0.05)
+                        + c113 * c678 + c143 * c679 + c668 * c686;
+                    let c889: T = self.sens[0][23] + c84 * T::constant(0.05)
+                        + c114 * c678 + c144 * c679 + c669 * c686;
+                    let c897: T = self.sens[0][24] + c85 * T::constant(0.05)
+                        + c115 * c678 + c145 * c679 + c670 * c686;
+                    let c905: T = self.sens[0][25] + c86 * T::constant(0.05)
+                        + c116 * c678 + c146 * c679 + c671 * c686;
+                    let c913: T = self.sens[0][26] + c87 * T::constant(0.05)
+                        + c117 * c678 + c147 * c679 + c672 * c686;
+                    let c921: T = self.sens[0][27] + c88 * T::constant(0.05)
+                        + c118 * c678 + c148 * c679 + c673 * c686;
+                    let c929: T = self.sens[0][28] + c89 * T::constant(0.05)
+                        + c119 * c678 + c149 * c679 + c674 * c686;
+                    let c937: T = self.sens[0][29] + c90 * T::constant(0.05)
+                        + c120 * c678 + c150 * c679 + c675 * c686;
+                    let c943: T = c61 + c91 * c680 + c121 * c681 + c646 * c687;
+                    let c949: T = c62 + c92 * c680 + c122 * c681 + c647 * c687;
+                    let c955: T = c63 + c93 * c680 + c123 * c681 + c648 * c687;
+                    let c961: T = c64 + c94 * c680 + c124 * c681 + c649 * c687;
+                    let c967: T = c65 + c95 * c680 + c125 * c681 + c650 * c687;
+                    let c973: T = c66 + c96 * c680 + c126 * c681 + c651 * c687;
+                    let c979: T = c67 + c97 * c680 + c127 * c681 + c652 * c687;
+                    let c985: T = c68 + c98 * c680 + c128 * c681 + c653 * c687;
+                    let c991: T = c69 + c99 * c680 + c129 * c681 + c654 * c687;
+                    let c997: T = c70 + c100 * c680 + c130 * c681 + c655 * c687;
+                    let c1003: T = c71 + c101 * c680 + c131 * c681 + c656 * c687;
+                    let c1009: T = c72 + c102 * c680 + c132 * c681 + c657 * c687;
+                    let c1015: T = c73 + c103 * c680 + c133 * c681 + c658 * c687;
+                    let c1021: T = c74 + c104 * c680 + c134 * c681 + c659 * c687;
+                    let c1027: T = c75 + c105 * c680 + c135 * c681 + c660 * c687;
+                    let c1033: T = c76 + c106 * c680 + c136 * c681 + c661 * c687;
+                    let c1039: T = c77 + c107 * c680 + c137 * c681 + c662 * c687;
+                    let c1045: T = c78 + c108 * c680 + c138 * c681 + c663 * c687;
+                    let c1051: T = c79 + c109 * c680 + c139 * c681 + c664 * c687;
+                    let c1057: T = c80 + c110 * c680 + c140 * c681 + c665 * c687;
+                    let c1063: T = c81 + c111 * c680 + c141 * c681 + c666 * c687;
+                    let c1069: T = c82 + c112 * c680 + c142 * c681 + c667 * c687;
+                    let c1075: T = c83 + c113 * c680 + c143 * c681 + c668 * c687;
+                    let c1081: T = c84 + c114 * c680 + c144 * c681 + c669 * c687;
+                    let c1087: T = c85 + c115 * c680 + c145 * c681 + c670 * c687;
+                    let c1093: T = c86 + c116 * c680 + c146 * c681 + c671 * c687;
+                    let c1099: T = c87 + c117 * c680 + c147 * c681 + c672 * c687;
+                    let c1105: T = c88 + c118 * c680 + c148 * c681 + c673 * c687;
+                    let c1111: T = c89 + c119 * c680 + c149 * c681 + c674 * c687;
+                    let c1117: T = c90 + c120 * c680 + c150 * c681 + c675 * c687;
+                    let c1122: T = c91 * c682 + c121 * c683 + c646 * c688;
+                    let c1127: T = c92 * c682 + c122 * c683 + c647 * c688;
+                    let c1132: T = c93 * c682 + c123 * c683 + c648 * c688;
+                    let c1137: T = c94 * c682 + c124 * c683 + c649 * c688;
+                    let c1142: T = c95 * c682 + c125 * c683 + c650 * c688;
+                    let c1147: T = c96 * c682 + c126 * c683 + c651 * c688;
+                    let c1152: T = c97 * c682 + c127 * c683 + c652 * c688;
+                    let c1157: T = c98 * c682 + c128 * c683 + c653 * c688;
+                    let c1162: T = c99 * c682 + c129 * c683 + c654 * c688;
+                    let c1167: T = c100 * c682 + c130 * c683 + c655 * c688;
+                    let c1172: T = c101 * c682 + c131 * c683 + c656 * c688;
+                    let c1177: T = c102 * c682 + c132 * c683 + c657 * c688;
+                    let c1182: T = c103 * c682 + c133 * c683 + c658 * c688;
+                    let c1187: T = c104 * c682 + c134 * c683 + c659 * c688;
+                    let c1192: T = c105 * c682 + c135 * c683 + c660 * c688;
+                    let c1197: T = c106 * c682 + c136 * c683 + c661 * c688;
+                    let c1202: T = c107 * c682 + c137 * c683 + c662 * c688;
+                    let c1207: T = c108 * c682 + c138 * c683 + c663 * c688;
+                    let c1212: T = c109 * c682 + c139 * c683 + c664 * c688;
+                    let c1217: T = c110 * c682 + c140 * c683 + c665 * c688;
+                    let c1222: T = c111 * c682 + c141 * c683 + c666 * c688;
+                    let c1227: T = c112 * c682 + c142 * c683 + c667 * c688;
+                    let c1232: T = c113 * c682 + c143 * c683 + c668 * c688;
+                    let c1237: T = c114 * c682 + c144 * c683 + c669 * c688;
+                    let c1242: T = c115 * c682 + c145 * c683 + c670 * c688;
+                    let c1247: T = c116 * c682 + c146 * c683 + c671 * c688;
+                    let c1252: T = c117 * c682 + c147 * c683 + c672 * c688;
+                    let c1257: T = c118 * c682 + c148 * c683 + c673 * c688;
+                    let c1262: T = c119 * c682 + c149 * c683 + c674 * c688;
+                    let c1267: T = c120 * c682 + c150 * c683 + c675 * c688;
+                    let c1272: T = c91 * c684 + c121 * c685 + c646 * c689;
+                    let c1277: T = c92 * c684 + c122 * c685 + c647 * c689;
+                    let c1282: T = c93 * c684 + c123 * c685 + c648 * c689;
+                    let c1287: T = c94 * c684 + c124 * c685 + c649 * c689;
+                    let c1292: T = c95 * c684 + c125 * c685 + c650 * c689;
+                    let c1297: T = c96 * c684 + c126 * c685 + c651 * c689;
+                    let c1302: T = c97 * c684 + c127 * c685 + c652 * c689;
+                    let c1307: T = c98 * c684 + c128 * c685 + c653 * c689;
+                    let c1312: T = c99 * c684 + c129 * c685 + c654 * c689;
+                    let c1317: T = c100 * c684 + c130 * c685 + c655 * c689;
+                    let c1322: T = c101 * c684 + c131 * c685 + c656 * c689;
+                    let c1327: T = c102 * c684 + c132 * c685 + c657 * c689;
+                    let c1332: T = c103 * c684 + c133 * c685 + c658 * c689;
+                    let c1337: T = c104 * c684 + c134 * c685 + c659 * c689;
+                    let c1342: T = c105 * c684 + c135 * c685 + c660 * c689;
+                    let c1347: T = c106 * c684 + c136 * c685 + c661 * c689;
+                    let c1352: T = c107 * c684 + c137 * c685 + c662 * c689;
+                    let c1357: T = c108 * c684 + c138 * c685 + c663 * c689;
+                    let c1362: T = c109 * c684 + c139 * c685 + c664 * c689;
+                    let c1367: T = c110 * c684 + c140 * c685 + c665 * c689;
+                    let c1372: T = c111 * c684 + c141 * c685 + c666 * c689;
+                    let c1377: T = c112 * c684 + c142 * c685 + c667 * c689;
+                    let c1382: T = c113 * c684 + c143 * c685 + c668 * c689;
+                    let c1387: T = c114 * c684 + c144 * c685 + c669 * c689;
+                    let c1392: T = c115 * c684 + c145 * c685 + c670 * c689;
+                    let c1397: T = c116 * c684 + c146 * c685 + c671 * c689;
+                    let c1402: T = c117 * c684 + c147 * c685 + c672 * c689;
+                    let c1407: T = c118 * c684 + c148 * c685 + c673 * c689;
+                    let c1412: T = c119 * c684 + c149 * c685 + c674 * c689;
+                    let c1417: T = c120 * c684 + c150 * c685 + c675 * c689;
+                    let c1658: T = self.obs[k][0] - reference.track[k][0];
+                    let c1660: T = c705 * T::constant(2.0);
+                    let c1665: T = c713 * T::constant(2.0);
+                    let c1672: T = c721 * T::constant(2.0);
+                    let c1681: T = c729 * T::constant(2.0);
+                    let c1692: T = c737 * T::constant(2.0);
+                    let c1705: T = c745 * T::constant(2.0);
+                    let c1720: T = c753 * T::constant(2.0);
+                    let c1737: T = c761 * T::constant(2.0);
+                    let c1756: T = c769 * T::constant(2.0);
+                    let c1777: T = c777 * T::constant(2.0);
+                    let c1800: T = c785 * T::constant(2.0);
+                    let c1825: T = c793 * T::constant(2.0);
+                    let c1852: T = c801 * T::constant(2.0);
+                    let c1881: T = c809 * T::constant(2.0);
+                    let c1912: T = c817 * T::constant(2.0);
+                    let c1945: T = c825 * T::constant(2.0);
+                    let c1980: T = c833 * T::constant(2.0);
+                    let c2017: T = c841 * T::constant(2.0);
+                    let c2056: T = c849 * T::constant(2.0);
+                    let c2097: T = c857 * T::constant(2.0);
+                    let c2140: T = c865 * T::constant(2.0);
+                    let c2185: T = c873 * T::constant(2.0);
+                    let c2232: T = c881 * T::constant(2.0);
+                    let c2281: T = c889 * T::constant(2.0);
+                    let c2332: T = c897 * T::constant(2.0);
+                    let c2385: T = c905 * T::constant(2.0);
+                    let c2440: T = c913 * T::constant(2.0);
+                    let c2497: T = c921 * T::constant(2.0);
+                    let c2556: T = c929 * T::constant(2.0);
+                    let c2617: T = c937 * T::constant(2.0);
+                    let c2680: T = self.obs[k][1] - reference.track[k][1];
+                    let c2682: T = c1122 * T::constant(40.0);
+                    let c2684: T = self.gsum[0] + c1658 * c1660 + c2680 * c2682;
+                    let c2686: T = self.hsum[0][0] + c705 * c1660 + c1122 * c2682;
+                    let c2687: T = c1127 * T::constant(40.0);
+                    let c2689: T = self.gsum[1] + c1658 * c1665 + c2680 * c2687;
+                    let c2691: T = self.hsum[1][0] + c705 * c1665 + c1122 * c2687;
+                    let c2693: T = self.hsum[1][1] + c713 * c1665 + c1127 * c2687;
+                    let c2694: T = c1132 * T::constant(40.0);
+                    let c2696: T = self.gsum[2] + c1658 * c1672 + c2680 * c2694;
+                    let c2698: T = self.hsum[2][0] + c705 * c1672 + c1122 * c2694;
+                    let c2700: T = self.hsum[2][1] + c713 * c1672 + c1127 * c2694;
+                    let c2702: T = self.hsum[2][2] + c721 * c1672 + c1132 * c2694;
+                    let c2703: T = c1137 * T::constant(40.0);
+                    let c2705: T = self.gsum[3] + c1658 * c1681 + c2680 * c2703;
+                    let c2707: T = self.hsum[3][0] + c705 * c1681 + c1122 * c2703;
+                    let c2709: T = self.hsum[3][1] + c713 * c1681 + c1127 * c2703;
+                    let c2711: T = self.hsum[3][2] + c721 * c1681 + c1132 * c2703;
+                    let c2713: T = self.hsum[3][3] + c729 * c1681 + c1137 * c2703;
+                    let c2714: T = c1142 * T::constant(40.0);
+                    let c2716: T = self.gsum[4] + c1658 * c1692 + c2680 * c2714;
+                    let c2718: T = self.hsum[4][0] + c705 * c1692 + c1122 * c2714;
+                    let c2720: T = self.hsum[4][1] + c713 * c1692 + c1127 * c2714;
+                    let c2722: T = self.hsum[4][2] + c721 * c1692 + c1132 * c2714;
+                    let c2724: T = self.hsum[4][3] + c729 * c1692 + c1137 * c2714;
+                    let c2726: T = self.hsum[4][4] + c737 * c1692 + c1142 * c2714;
+                    let c2727: T = c1147 * T::constant(40.0);
+                    let c2729: T = self.gsum[5] + c1658 * c1705 + c2680 * c2727;
+                    let c2731: T = self.hsum[5][0] + c705 * c1705 + c1122 * c2727;
+                    let c2733: T = self.hsum[5][1] + c713 * c1705 + c1127 * c2727;
+                    let c2735: T = self.hsum[5][2] + c721 * c1705 + c1132 * c2727;
+                    let c2737: T = self.hsum[5][3] + c729 * c1705 + c1137 * c2727;
+                    let c2739: T = self.hsum[5][4] + c737 * c1705 + c1142 * c2727;
+                    let c2741: T = self.hsum[5][5] + c745 * c1705 + c1147 * c2727;
+                    let c2742: T = c1152 * T::constant(40.0);
+                    let c2744: T = self.gsum[6] + c1658 * c1720 + c2680 * c2742;
+                    let c2746: T = self.hsum[6][0] + c705 * c1720 + c1122 * c2742;
+                    let c2748: T = self.hsum[6][1] + c713 * c1720 + c1127 * c2742;
+                    let c2750: T = self.hsum[6][2] + c721 * c1720 + c1132 * c2742;
+                    let c2752: T = self.hsum[6][3] + c729 * c1720 + c1137 * c2742;
+                    let c2754: T = self.hsum[6][4] + c737 * c1720 + c1142 * c2742;
+                    let c2756: T = self.hsum[6][5] + c745 * c1720 + c1147 * c2742;
+                    let c2758: T = self.hsum[6][6] + c753 * c1720 + c1152 * c2742;
+                    let c2759: T = c1157 * T::constant(40.0);
+                    let c2761: T = self.gsum[7] + c1658 * c1737 + c2680 * c2759;
+                    let c2763: T = self.hsum[7][0] + c705 * c1737 + c1122 * c2759;
+                    let c2765: T = self.hsum[7][1] + c713 * c1737 + c1127 * c2759;
+                    let c2767: T = self.hsum[7][2] + c721 * c1737 + c1132 * c2759;
+                    let c2769: T = self.hsum[7][3] + c729 * c1737 + c1137 * c2759;
+                    let c2771: T = self.hsum[7][4] + c737 * c1737 + c1142 * c2759;
+                    let c2773: T = self.hsum[7][5] + c745 * c1737 + c1147 * c2759;
+                    let c2775: T = self.hsum[7][6] + c753 * c1737 + c1152 * c2759;
+                    let c2777: T = self.hsum[7][7] + c761 * c1737 + c1157 * c2759;
+                    let c2778: T = c1162 * T::constant(40.0);
+                    let c2780: T = self.gsum[8] + c1658 * c1756 + c2680 * c2778;
+                    let c2782: T = self.hsum[8][0] + c705 * c1756 + c1122 * c2778;
+                    let c2784: T = self.hsum[8][1] + c713 * c1756 + c1127 * c2778;
+                    let c2786: T = self.hsum[8][2] + c721 * c1756 + c1132 * c2778;
+                    let c2788: T = self.hsum[8][3] + c729 * c1756 + c1137 * c2778;
+                    let c2790: T = self.hsum[8][4] + c737 * c1756 + c1142 * c2778;
+                    let c2792: T = self.hsum[8][5] + c745 * c1756 + c1147 * c2778;
+                    let c2794: T = self.hsum[8][6] + c753 * c1756 + c1152 * c2778;
+                    let c2796: T = self.hsum[8][7] + c761 * c1756 + c1157 * c2778;
+                    let c2798: T = self.hsum[8][8] + c769 * c1756 + c1162 * c2778;
+                    let c2799: T = c1167 * T::constant(40.0);
+                    let c2801: T = self.gsum[9] + c1658 * c1777 + c2680 * c2799;
+                    let c2803: T = self.hsum[9][0] + c705 * c1777 + c1122 * c2799;
+                    let c2805: T = self.hsum[9][1] + c713 * c1777 + c1127 * c2799;
+                    let c2807: T = self.hsum[9][2] + c721 * c1777 + c1132 * c2799;
+                    let c2809: T = self.hsum[9][3] + c729 * c1777 + c1137 * c2799;
+                    let c2811: T = self.hsum[9][4] + c737 * c1777 + c1142 * c2799;
+                    let c2813: T = self.hsum[9][5] + c745 * c1777 + c1147 * c2799;
+                    let c2815: T = self.hsum[9][6] + c753 * c1777 + c1152 * c2799;
+                    let c2817: T = self.hsum[9][7] + c761 * c1777 + c1157 * c2799;
+                    let c2819: T = self.hsum[9][8] + c769 * c1777 + c1162 * c2799;
+                    let c2821: T = self.hsum[9][9] + c777 * c1777 + c1167 * c2799;
+                    let c2822: T = c1172 * T::constant(40.0);
+                    let c2824: T = self.gsum[10] + c1658 * c1800 + c2680 * c2822;
+                    let c2826: T = self.hsum[10][0] + c705 * c1800 + c1122 * c2822;
+                    let c2828: T = self.hsum[10][1] + c713 * c1800 + c1127 * c2822;
+                    let c2830: T = self.hsum[10][2] + c721 * c1800 + c1132 * c2822;
+                    let c2832: T = self.hsum[10][3] + c729 * c1800 + c1137 * c2822;
+                    let c2834: T = self.hsum[10][4] + c737 * c1800 + c1142 * c2822;
+                    let c2836: T = self.hsum[10][5] + c745 * c1800 + c1147 * c2822;
+                    let c2838: T = self.hsum[10][6] + c753 * c1800 + c1152 * c2822;
+                    let c2840: T = self.hsum[10][7] + c761 * c1800 + c1157 * c2822;
+                    let c2842: T = self.hsum[10][8] + c769 * c1800 + c1162 * c2822;
+                    let c2844: T = self.hsum[10][9] + c777 * c1800 + c1167 * c2822;
+                    let c2846: T = self.hsum[10][10] + c785 * c1800 + c1172 * c2822;
+                    let c2847: T = c1177 * T::constant(40.0);
+                    let c2849: T = self.gsum[11] + c1658 * c1825 + c2680 * c2847;
+                    let c2851: T = self.hsum[11][0] + c705 * c1825 + c1122 * c2847;
+                    let c2853: T = self.hsum[11][1] + c713 * c1825 + c1127 * c2847;
+                    let c2855: T = self.hsum[11][2] + c721 * c1825 + c1132 * c2847;
+                    let c2857: T = self.hsum[11][3] + c729 * c1825 + c1137 * c2847;
+                    let c2859: T = self.hsum[11][4] + c737 * c1825 + c1142 * c2847;
+                    let c2861: T = self.hsum[11][5] + c745 * c1825 + c1147 * c2847;
+                    let c2863: T = self.hsum[11][6] + c753 * c1825 + c1152 * c2847;
+                    let c2865: T = self.hsum[11][7] + c761 * c1825 + c1157 * c2847;
+                    let c2867: T = self.hsum[11][8] + c769 * c1825 + c1162 * c2847;
+                    let c2869: T = self.hsum[11][9] + c777 * c1825 + c1167 * c2847;
+                    let c2871: T = self.hsum[11][10] + c785 * c1825 + c1172 * c2847;
+                    let c2873: T = self.hsum[11][11] + c793 * c1825 + c1177 * c2847;
+                    let c2874: T = c1182 * T::constant(40.0);
+                    let c2876: T = self.gsum[12] + c1658 * c1852 + c2680 * c2874;
+                    let c2878: T = self.hsum[12][0] + c705 * c1852 + c1122 * c2874;
+                    let c2880: T = self.hsum[12][1] + c713 * c1852 + c1127 * c2874;
+                    let c2882: T = self.hsum[12][2] + c721 * c1852 + c1132 * c2874;
+                    let c2884: T = self.hsum[12][3] + c729 * c1852 + c1137 * c2874;
+                    let c2886: T = self.hsum[12][4] + c737 * c1852 + c1142 * c2874;
+                    let c2888: T = self.hsum[12][5] + c745 * c1852 + c1147 * c2874;
+                    let c2890: T = self.hsum[12][6] + c753 * c1852 + c1152 * c2874;
+                    let c2892: T = self.hsum[12][7] + c761 * c1852 + c1157 * c2874;
+                    let c2894: T = self.hsum[12][8] + c769 * c1852 + c1162 * c2874;
+                    let c2896: T = self.hsum[12][9] + c777 * c1852 + c1167 * c2874;
+                    let c2898: T = self.hsum[12][10] + c785 * c1852 + c1172 * c2874;
+                    let c2900: T = self.hsum[12][11] + c793 * c1852 + c1177 * c2874;
+                    let c2902: T = self.hsum[12][12] + c801 * c1852 + c1182 * c2874;
+                    let c2903: T = c1187 * T::constant(40.0);
+                    let c2905: T = self.gsum[13] + c1658 * c1881 + c2680 * c2903;
+                    let c2907: T = self.hsum[13][0] + c705 * c1881 + c1122 * c2903;
+                    let c2909: T = self.hsum[13][1] + c713 * c1881 + c1127 * c2903;
+                    let c2911: T = self.hsum[13][2] + c721 * c1881 + c1132 * c2903;
+                    let c2913: T = self.hsum[13][3] + c729 * c1881 + c1137 * c2903;
+                    let c2915: T = self.hsum[13][4] + c737 * c1881 + c1142 * c2903;
+                    let c2917: T = self.hsum[13][5] + c745 * c1881 + c1147 * c2903;
+                    let c2919: T = self.hsum[13][6] + c753 * c1881 + c1152 * c2903;
+                    let c2921: T = self.hsum[13][7] + c761 * c1881 + c1157 * c2903;
+                    let c2923: T = self.hsum[13][8] + c769 * c1881 + c1162 * c2903;
+                    let c2925: T = self.hsum[13][9] + c777 * c1881 + c1167 * c2903;
+                    let c2927: T = self.hsum[13][10] + c785 * c1881 + c1172 * c2903;
+                    let c2929: T = self.hsum[13][11] + c793 * c1881 + c1177 * c2903;
+                    let c2931: T = self.hsum[13][12] + c801 * c1881 + c1182 * c2903;
+                    let c2933: T = self.hsum[13][13] + c809 * c1881 + c1187 * c2903;
+                    let c2934: T = c1192 * T::constant(40.0);
+                    let c2936: T = self.gsum[14] + c1658 * c1912 + c2680 * c2934;
+                    let c2938: T = self.hsum[14][0] + c705 * c1912 + c1122 * c2934;
+                    let c2940: T = self.hsum[14][1] + c713 * c1912 + c1127 * c2934;
+                    let c2942: T = self.hsum[14][2] + c721 * c1912 + c1132 * c2934;
+                    let c2944: T = self.hsum[14][3] + c729 * c1912 + c1137 * c2934;
+                    let c2946: T = self.hsum[14][4] + c737 * c1912 + c1142 * c2934;
+                    let c2948: T = self.hsum[14][5] + c745 * c1912 + c1147 * c2934;
+                    let c2950: T = self.hsum[14][6] + c753 * c1912 + c1152 * c2934;
+                    let c2952: T = self.hsum[14][7] + c761 * c1912 + c1157 * c2934;
+                    let c2954: T = self.hsum[14][8] + c769 * c1912 + c1162 * c2934;
+                    let c2956: T = self.hsum[14][9] + c777 * c1912 + c1167 * c2934;
+                    let c2958: T = self.hsum[14][10] + c785 * c1912 + c1172 * c2934;
+                    let c2960: T = self.hsum[14][11] + c793 * c1912 + c1177 * c2934;
+                    let c2962: T = self.hsum[14][12] + c801 * c1912 + c1182 * c2934;
+                    let c2964: T = self.hsum[14][13] + c809 * c1912 + c1187 * c2934;
+                    let c2966: T = self.hsum[14][14] + c817 * c1912 + c1192 * c2934;
+                    let c2967: T = c1197 * T::constant(40.0);
+                    let c2969: T = self.gsum[15] + c1658 * c1945 + c2680 * c2967;
+                    let c2971: T = self.hsum[15][0] + c705 * c1945 + c1122 * c2967;
+                    let c2973: T = self.hsum[15][1] + c713 * c1945 + c1127 * c2967;
+                    let c2975: T = self.hsum[15][2] + c721 * c1945 + c1132 * c2967;
+                    let c2977: T = self.hsum[15][3] + c729 * c1945 + c1137 * c2967;
+                    let c2979: T = self.hsum[15][4] + c737 * c1945 + c1142 * c2967;
+                    let c2981: T = self.hsum[15][5] + c745 * c1945 + c1147 * c2967;
+                    let c2983: T = self.hsum[15][6] + c753 * c1945 + c1152 * c2967;
+                    let c2985: T = self.hsum[15][7] + c761 * c1945 + c1157 * c2967;
+                    let c2987: T = self.hsum[15][8] + c769 * c1945 + c1162 * c2967;
+                    let c2989: T = self.hsum[15][9] + c777 * c1945 + c1167 * c2967;
+                    let c2991: T = self.hsum[15][10] + c785 * c1945 + c1172 * c2967;
+                    let c2993: T = self.hsum[15][11] + c793 * c1945 + c1177 * c2967;
+                    let c2995: T = self.hsum[15][12] + c801 * c1945 + c1182 * c2967;
+                    let c2997: T = self.hsum[15][13] + c809 * c1945 + c1187 * c2967;
+                    let c2999: T = self.hsum[15][14] + c817 * c1945 + c1192 * c2967;
+                    let c3001: T = self.hsum[15][15] + c825 * c1945 + c1197 * c2967;
+                    let c3002: T = c1202 * T::constant(40.0);
+                    let c3004: T = self.gsum[16] + c1658 * c1980 + c2680 * c3002;
+                    let c3006: T = self.hsum[16][0] + c705 * c1980 + c1122 * c3002;
+                    let c3008: T = self.hsum[16][1] + c713 * c1980 + c1127 * c3002;
+                    let c3010: T = self.hsum[16][2] + c721 * c1980 + c1132 * c3002;
+                    let c3012: T = self.hsum[16][3] + c729 * c1980 + c1137 * c3002;
+                    let c3014: T = self.hsum[16][4] + c737 * c1980 + c1142 * c3002;
+                    let c3016: T = self.hsum[16][5] + c745 * c1980 + c1147 * c3002;
+                    let c3018: T = self.hsum[16][6] + c753 * c1980 + c1152 * c3002;
+                    let c3020: T = self.hsum[16][7] + c761 * c1980 + c1157 * c3002;
+                    let c3022: T = self.hsum[16][8] + c769 * c1980 + c1162 * c3002;
+                    let c3024: T = self.hsum[16][9] + c777 * c1980 + c1167 * c3002;
+                    let c3026: T = self.hsum[16][10] + c785 * c1980 + c1172 * c3002;
+                    let c3028: T = self.hsum[16][11] + c793 * c1980 + c1177 * c3002;
+                    let c3030: T = self.hsum[16][12] + c801 * c1980 + c1182 * c3002;
+                    let c3032: T = self.hsum[16][13] + c809 * c1980 + c1187 * c3002;
+                    let c3034: T = self.hsum[16][14] + c817 * c1980 + c1192 * c3002;
+                    let c3036: T = self.hsum[16][15] + c825 * c1980 + c1197 * c3002;
+                    let c3038: T = self.hsum[16][16] + c833 * c1980 + c1202 * c3002;
+                    let c3039: T = c1207 * T::constant(40.0);
+                    let c3041: T = self.gsum[17] + c1658 * c2017 + c2680 * c3039;
+                    let c3043: T = self.hsum[17][0] + c705 * c2017 + c1122 * c3039;
+                    let c3045: T = self.hsum[17][1] + c713 * c2017 + c1127 * c3039;
+                    let c3047: T = self.hsum[17][2] + c721 * c2017 + c1132 * c3039;
+                    let c3049: T = self.hsum[17][3] + c729 * c2017 + c1137 * c3039;
+                    let c3051: T = self.hsum[17][4] + c737 * c2017 + c1142 * c3039;
+                    let c3053: T = self.hsum[17][5] + c745 * c2017 + c1147 * c3039;
+                    let c3055: T = self.hsum[17][6] + c753 * c2017 + c1152 * c3039;
+                    let c3057: T = self.hsum[17][7] + c761 * c2017 + c1157 * c3039;
+                    let c3059: T = self.hsum[17][8] + c769 * c2017 + c1162 * c3039;
+                    let c3061: T = self.hsum[17][9] + c777 * c2017 + c1167 * c3039;
+                    let c3063: T = self.hsum[17][10] + c785 * c2017 + c1172 * c3039;
+                    let c3065: T = self.hsum[17][11] + c793 * c2017 + c1177 * c3039;
+                    let c3067: T = self.hsum[17][12] + c801 * c2017 + c1182 * c3039;
+                    let c3069: T = self.hsum[17][13] + c809 * c2017 + c1187 * c3039;
+                    let c3071: T = self.hsum[17][14] + c817 * c2017 + c1192 * c3039;
+                    let c3073: T = self.hsum[17][15] + c825 * c2017 + c1197 * c3039;
+                    let c3075: T = self.hsum[17][16] + c833 * c2017 + c1202 * c3039;
+                    let c3077: T = self.hsum[17][17] + c841 * c2017 + c1207 * c3039;
+                    let c3078: T = c1212 * T::constant(40.0);
+                    let c3080: T = self.gsum[18] + c1658 * c2056 + c2680 * c3078;
+                    let c3082: T = self.hsum[18][0] + c705 * c2056 + c1122 * c3078;
+                    let c3084: T = self.hsum[18][1] + c713 * c2056 + c1127 * c3078;
+                    let c3086: T = self.hsum[18][2] + c721 * c2056 + c1132 * c3078;
+                    let c3088: T = self.hsum[18][3] + c729 * c2056 + c1137 * c3078;
+                    let c3090: T = self.hsum[18][4] + c737 * c2056 + c1142 * c3078;
+                    let c3092: T = self.hsum[18][5] + c745 * c2056 + c1147 * c3078;
+                    let c3094: T = self.hsum[18][6] + c753 * c2056 + c1152 * c3078;
+                    let c3096: T = self.hsum[18][7] + c761 * c2056 + c1157 * c3078;
+                    let c3098: T = self.hsum[18][8] + c769 * c2056 + c1162 * c3078;
+                    let c3100: T = self.hsum[18][9] + c777 * c2056 + c1167 * c3078;
+                    let c3102: T = self.hsum[18][10] + c785 * c2056 + c1172 * c3078;
+                    let c3104: T = self.hsum[18][11] + c793 * c2056 + c1177 * c3078;
+                    let c3106: T = self.hsum[18][12] + c801 * c2056 + c1182 * c3078;
+                    let c3108: T = self.hsum[18][13] + c809 * c2056 + c1187 * c3078;
+                    let c3110: T = self.hsum[18][14] + c817 * c2056 + c1192 * c3078;
+                    let c3112: T = self.hsum[18][15] + c825 * c2056 + c1197 * c3078;
+                    let c3114: T = self.hsum[18][16] + c833 * c2056 + c1202 * c3078;
+                    let c3116: T = self.hsum[18][17] + c841 * c2056 + c1207 * c3078;
+                    let c3118: T = self.hsum[18][18] + c849 * c2056 + c1212 * c3078;
+                    let c3119: T = c1217 * T::constant(40.0);
+                    let c3121: T = self.gsum[19] + c1658 * c2097 + c2680 * c3119;
+                    let c3123: T = self.hsum[19][0] + c705 * c2097 + c1122 * c3119;
+                    let c3125: T = self.hsum[19][1] + c713 * c2097 + c1127 * c3119;
+                    let c3127: T = self.hsum[19][2] + c721 * c2097 + c1132 * c3119;
+                    let c3129: T = self.hsum[19][3] + c729 * c2097 + c1137 * c3119;
+                    let c3131: T = self.hsum[19][4] + c737 * c2097 + c1142 * c3119;
+                    let c3133: T = self.hsum[19][5] + c745 * c2097 + c1147 * c3119;
+                    let c3135: T = self.hsum[19][6] + c753 * c2097 + c1152 * c3119;
+                    let c3137: T = self.hsum[19][7] + c761 * c2097 + c1157 * c3119;
+                    let c3139: T = self.hsum[19][8] + c769 * c2097 + c1162 * c3119;
+                    let c3141: T = self.hsum[19][9] + c777 * c2097 + c1167 * c3119;
+                    let c3143: T = self.hsum[19][10] + c785 * c2097 + c1172 * c3119;
+                    let c3145: T = self.hsum[19][11] + c793 * c2097 + c1177 * c3119;
+                    let c3147: T = self.hsum[19][12] + c801 * c2097 + c1182 * c3119;
+                    let c3149: T = self.hsum[19][13] + c809 * c2097 + c1187 * c3119;
+                    let c3151: T = self.hsum[19][14] + c817 * c2097 + c1192 * c3119;
+                    let c3153: T = self.hsum[19][15] + c825 * c2097 + c1197 * c3119;
+                    let c3155: T = self.hsum[19][16] + c833 * c2097 + c1202 * c3119;
+                    let c3157: T = self.hsum[19][17] + c841 * c2097 + c1207 * c3119;
+                    let c3159: T = self.hsum[19][18] + c849 * c2097 + c1212 * c3119;
+                    let c3161: T = self.hsum[19][19] + c857 * c2097 + c1217 * c3119;
+                    let c3162: T = c1222 * T::constant(40.0);
+                    let c3164: T = self.gsum[20] + c1658 * c2140 + c2680 * c3162;
+                    let c3166: T = self.hsum[20][0] + c705 * c2140 + c1122 * c3162;
+                    let c3168: T = self.hsum[20][1] + c713 * c2140 + c1127 * c3162;
+                    let c3170: T = self.hsum[20][2] + c721 * c2140 + c1132 * c3162;
+                    let c3172: T = self.hsum[20][3] + c729 * c2140 + c1137 * c3162;
+                    let c3174: T = self.hsum[20][4] + c737 * c2140 + c1142 * c3162;
+                    let c3176: T = self.hsum[20][5] + c745 * c2140 + c1147 * c3162;
+                    let c3178: T = self.hsum[20][6] + c753 * c2140 + c1152 * c3162;
+                    let c3180: T = self.hsum[20][7] + c761 * c2140 + c1157 * c3162;
+                    let c3182: T = self.hsum[20][8] + c769 * c2140 + c1162 * c3162;
+                    let c3184: T = self.hsum[20][9] + c777 * c2140 + c1167 * c3162;
+                    let c3186: T = self.hsum[20][10] + c785 * c2140 + c1172 * c3162;
+                    let c3188: T = self.hsum[20][11] + c793 * c2140 + c1177 * c3162;
+                    let c3190: T = self.hsum[20][12] + c801 * c2140 + c1182 * c3162;
+                    let c3192: T = self.hsum[20][13] + c809 * c2140 + c1187 * c3162;
+                    let c3194: T = self.hsum[20][14] + c817 * c2140 + c1192 * c3162;
+                    let c3196: T = self.hsum[20][15] + c825 * c2140 + c1197 * c3162;
+                    let c3198: T = self.hsum[20][16] + c833 * c2140 + c1202 * c3162;
+                    let c3200: T = self.hsum[20][17] + c841 * c2140 + c1207 * c3162;
+                    let c3202: T = self.hsum[20][18] + c849 * c2140 + c1212 * c3162;
+                    let c3204: T = self.hsum[20][19] + c857 * c2140 + c1217 * c3162;
+                    let c3206: T = self.hsum[20][20] + c865 * c2140 + c1222 * c3162;
+                    let c3207: T = c1227 * T::constant(40.0);
+                    let c3209: T = self.gsum[21] + c1658 * c2185 + c2680 * c3207;
+                    let c3211: T = self.hsum[21][0] + c705 * c2185 + c1122 * c3207;
+                    let c3213: T = self.hsum[21][1] + c713 * c2185 + c1127 * c3207;
+                    let c3215: T = self.hsum[21][2] + c721 * c2185 + c1132 * c3207;
+                    let c3217: T = self.hsum[21][3] + c729 * c2185 + c1137 * c3207;
+                    let c3219: T = self.hsum[21][4] + c737 * c2185 + c1142 * c3207;
+                    let c3221: T = self.hsum[21][5] + c745 * c2185 + c1147 * c3207;
+                    let c3223: T = self.hsum[21][6] + c753 * c2185 + c1152 * c3207;
+                    let c3225: T = self.hsum[21][7] + c761 * c2185 + c1157 * c3207;
+                    let c3227: T = self.hsum[21][8] + c769 * c2185 + c1162 * c3207;
+                    let c3229: T = self.hsum[21][9] + c777 * c2185 + c1167 * c3207;
+                    let c3231: T = self.hsum[21][10] + c785 * c2185 + c1172 * c3207;
+                    let c3233: T = self.hsum[21][11] + c793 * c2185 + c1177 * c3207;
+                    let c3235: T = self.hsum[21][12] + c801 * c2185 + c1182 * c3207;
+                    let c3237: T = self.hsum[21][13] + c809 * c2185 + c1187 * c3207;
+                    let c3239: T = self.hsum[21][14] + c817 * c2185 + c1192 * c3207;
+                    let c3241: T = self.hsum[21][15] + c825 * c2185 + c1197 * c3207;
+                    let c3243: T = self.hsum[21][16] + c833 * c2185 + c1202 * c3207;
+                    let c3245: T = self.hsum[21][17] + c841 * c2185 + c1207 * c3207;
+                    let c3247: T = self.hsum[21][18] + c849 * c2185 + c1212 * c3207;
+                    let c3249: T = self.hsum[21][19] + c857 * c2185 + c1217 * c3207;
+                    let c3251: T = self.hsum[21][20] + c865 * c2185 + c1222 * c3207;
+                    let c3253: T = self.hsum[21][21] + c873 * c2185 + c1227 * c3207;
+                    let c3254: T = c1232 * T::constant(40.0);
+                    let c3256: T = self.gsum[22] + c1658 * c2232 + c2680 * c3254;
+                    let c3258: T = self.hsum[22][0] + c705 * c2232 + c1122 * c3254;
+                    let c3260: T = self.hsum[22][1] + c713 * c2232 + c1127 * c3254;
+                    let c3262: T = self.hsum[22][2] + c721 * c2232 + c1132 * c3254;
+                    let c3264: T = self.hsum[22][3] + c729 * c2232 + c1137 * c3254;
+                    let c3266: T = self.hsum[22][4] + c737 * c2232 + c1142 * c3254;
+                    let c3268: T = self.hsum[22][5] + c745 * c2232 + c1147 * c3254;
+                    let c3270: T = self.hsum[22][6] + c753 * c2232 + c1152 * c3254;
+                    let c3272: T = self.hsum[22][7] + c761 * c2232 + c1157 * c3254;
+                    let c3274: T = self.hsum[22][8] + c769 * c2232 + c1162 * c3254;
+                    let c3276: T = self.hsum[22][9] + c777 * c2232 + c1167 * c3254;
+                    let c3278: T = self.hsum[22][10] + c785 * c2232 + c1172 * c3254;
+                    let c3280: T = self.hsum[22][11] + c793 * c2232 + c1177 * c3254;
+                    let c3282: T = self.hsum[22][12] + c801 * c2232 + c1182 * c3254;
+                    let c3284: T = self.hsum[22][13] + c809 * c2232 + c1187 * c3254;
+                    let c3286: T = self.hsum[22][14] + c817 * c2232 + c1192 * c3254;
+                    let c3288: T = self.hsum[22][15] + c825 * c2232 + c1197 * c3254;
+                    let c3290: T = self.hsum[22][16] + c833 * c2232 + c1202 * c3254;
+                    let c3292: T = self.hsum[22][17] + c841 * c2232 + c1207 * c3254;
+                    let c3294: T = self.hsum[22][18] + c849 * c2232 + c1212 * c3254;
+                    let c3296: T = self.hsum[22][19] + c857 * c2232 + c1217 * c3254;
+                    let c3298: T = self.hsum[22][20] + c865 * c2232 + c1222 * c3254;
+                    let c3300: T = self.hsum[22][21] + c873 * c2232 + c1227 * c3254;
+                    let c3302: T = self.hsum[22][22] + c881 * c2232 + c1232 * c3254;
+                    let c3303: T = c1237 * T::constant(40.0);
+                    let c3305: T = self.gsum[23] + c1658 * c2281 + c2680 * c3303;
+                    let c3307: T = self.hsum[23][0] + c705 * c2281 + c1122 * c3303;
+                    let c3309: T = self.hsum[23][1] + c713 * c2281 + c1127 * c3303;
+                    let c3311: T = self.hsum[23][2] + c721 * c2281 + c1132 * c3303;
+                    let c3313: T = self.hsum[23][3] + c729 * c2281 + c1137 * c3303;
+                    let c3315: T = self.hsum[23][4] + c737 * c2281 + c1142 * c3303;
+                    let c3317: T = self.hsum[23][5] + c745 * c2281 + c1147 * c3303;
+                    let c3319: T = self.hsum[23][6] + c753 * c2281 + c1152 * c3303;
+                    let c3321: T = self.hsum[23][7] + c761 * c2281 + c1157 * c3303;
+                    let c3323: T = self.hsum[23][8] + c769 * c2281 + c1162 * c3303;
+                    let c3325: T = self.hsum[23][9] + c777 * c2281 + c1167 * c3303;
+                    let c3327: T = self.hsum[23][10] + c785 * c2281 + c1172 * c3303;
+                    let c3329: T = self.hsum[23][11] + c793 * c2281 + c1177 * c3303;
+                    let c3331: T = self.hsum[23][12] + c801 * c2281 + c1182 * c3303;
+                    let c3333: T = self.hsum[23][13] + c809 * c2281 + c1187 * c3303;
+                    let c3335: T = self.hsum[23][14] + c817 * c2281 + c1192 * c3303;
+                    let c3337: T = self.hsum[23][15] + c825 * c2281 + c1197 * c3303;
+                    let c3339: T = self.hsum[23][16] + c833 * c2281 + c1202 * c3303;
+                    let c3341: T = self.hsum[23][17] + c841 * c2281 + c1207 * c3303;
+                    let c3343: T = self.hsum[23][18] + c849 * c2281 + c1212 * c3303;
+                    let c3345: T = self.hsum[23][19] + c857 * c2281 + c1217 * c3303;
+                    let c3347: T = self.hsum[23][20] + c865 * c2281 + c1222 * c3303;
+                    let c3349: T = self.hsum[23][21] + c873 * c2281 + c1227 * c3303;
+                    let c3351: T = self.hsum[23][22] + c881 * c2281 + c1232 * c3303;
+                    let c3353: T = self.hsum[23][23] + c889 * c2281 + c1237 * c3303;
+                    let c3354: T = c1242 * T::constant(40.0);
+                    let c3356: T = self.gsum[24] + c1658 * c2332 + c2680 * c3354;
+                    let c3358: T = self.hsum[24][0] + c705 * c2332 + c1122 * c3354;
+                    let c3360: T = self.hsum[24][1] + c713 * c2332 + c1127 * c3354;
+                    let c3362: T = self.hsum[24][2] + c721 * c2332 + c1132 * c3354;
+                    let c3364: T = self.hsum[24][3] + c729 * c2332 + c1137 * c3354;
+                    let c3366: T = self.hsum[24][4] + c737 * c2332 + c1142 * c3354;
+                    let c3368: T = self.hsum[24][5] + c745 * c2332 + c1147 * c3354;
+                    let c3370: T = self.hsum[24][6] + c753 * c2332 + c1152 * c3354;
+                    let c3372: T = self.hsum[24][7] + c761 * c2332 + c1157 * c3354;
+                    let c3374: T = self.hsum[24][8] + c769 * c2332 + c1162 * c3354;
+                    let c3376: T = self.hsum[24][9] + c777 * c2332 + c1167 * c3354;
+                    let c3378: T = self.hsum[24][10] + c785 * c2332 + c1172 * c3354;
+                    let c3380: T = self.hsum[24][11] + c793 * c2332 + c1177 * c3354;
+                    let c3382: T = self.hsum[24][12] + c801 * c2332 + c1182 * c3354;
+                    let c3384: T = self.hsum[24][13] + c809 * c2332 + c1187 * c3354;
+                    let c3386: T = self.hsum[24][14] + c817 * c2332 + c1192 * c3354;
+                    let c3388: T = self.hsum[24][15] + c825 * c2332 + c1197 * c3354;
+                    let c3390: T = self.hsum[24][16] + c833 * c2332 + c1202 * c3354;
+                    let c3392: T = self.hsum[24][17] + c841 * c2332 + c1207 * c3354;
+                    let c3394: T = self.hsum[24][18] + c849 * c2332 + c1212 * c3354;
+                    let c3396: T = self.hsum[24][19] + c857 * c2332 + c1217 * c3354;
+                    let c3398: T = self.hsum[24][20] + c865 * c2332 + c1222 * c3354;
+                    let c3400: T = self.hsum[24][21] + c873 * c2332 + c1227 * c3354;
+                    let c3402: T = self.hsum[24][22] + c881 * c2332 + c1232 * c3354;
+                    let c3404: T = self.hsum[24][23] + c889 * c2332 + c1237 * c3354;
+                    let c3406: T = self.hsum[24][24] + c897 * c2332 + c1242 * c3354;
+                    let c3407: T = c1247 * T::constant(40.0);
+                    let c3409: T = self.gsum[25] + c1658 * c2385 + c2680 * c3407;
+                    let c3411: T = self.hsum[25][0] + c705 * c2385 + c1122 * c3407;
+                    let c3413: T = self.hsum[25][1] + c713 * c2385 + c1127 * c3407;
+                    let c3415: T = self.hsum[25][2] + c721 * c2385 + c1132 * c3407;
+                    let c3417: T = self.hsum[25][3] + c729 * c2385 + c1137 * c3407;
+                    let c3419: T = self.hsum[25][4] + c737 * c2385 + c1142 * c3407;
+                    let c3421: T = self.hsum[25][5] + c745 * c2385 + c1147 * c3407;
+                    let c3423: T = self.hsum[25][6] + c753 * c2385 + c1152 * c3407;
+                    let c3425: T = self.hsum[25][7] + c761 * c2385 + c1157 * c3407;
+                    let c3427: T = self.hsum[25][8] + c769 * c2385 + c1162 * c3407;
+                    let c3429: T = self.hsum[25][9] + c777 * c2385 + c1167 * c3407;
+                    let c3431: T = self.hsum[25][10] + c785 * c2385 + c1172 * c3407;
+                    let c3433: T = self.hsum[25][11] + c793 * c2385 + c1177 * c3407;
+                    let c3435: T = self.hsum[25][12] + c801 * c2385 + c1182 * c3407;
+                    let c3437: T = self.hsum[25][13] + c809 * c2385 + c1187 * c3407;
+                    let c3439: T = self.hsum[25][14] + c817 * c2385 + c1192 * c3407;
+                    let c3441: T = self.hsum[25][15] + c825 * c2385 + c1197 * c3407;
+                    let c3443: T = self.hsum[25][16] + c833 * c2385 + c1202 * c3407;
+                    let c3445: T = self.hsum[25][17] + c841 * c2385 + c1207 * c3407;
+                    let c3447: T = self.hsum[25][18] + c849 * c2385 + c1212 * c3407;
+                    let c3449: T = self.hsum[25][19] + c857 * c2385 + c1217 * c3407;
+                    let c3451: T = self.hsum[25][20] + c865 * c2385 + c1222 * c3407;
+                    let c3453: T = self.hsum[25][21] + c873 * c2385 + c1227 * c3407;
+                    let c3455: T = self.hsum[25][22] + c881 * c2385 + c1232 * c3407;
+                    let c3457: T = self.hsum[25][23] + c889 * c2385 + c1237 * c3407;
+                    let c3459: T = self.hsum[25][24] + c897 * c2385 + c1242 * c3407;
+                    let c3461: T = self.hsum[25][25] + c905 * c2385 + c1247 * c3407;
+                    let c3462: T = c1252 * T::constant(40.0);
+                    let c3464: T = self.gsum[26] + c1658 * c2440 + c2680 * c3462;
+                    let c3466: T = self.hsum[26][0] + c705 * c2440 + c1122 * c3462;
+                    let c3468: T = self.hsum[26][1] + c713 * c2440 + c1127 * c3462;
+                    let c3470: T = self.hsum[26][2] + c721 * c2440 + c1132 * c3462;
+                    let c3472: T = self.hsum[26][3] + c729 * c2440 + c1137 * c3462;
+                    let c3474: T = self.hsum[26][4] + c737 * c2440 + c1142 * c3462;
+                    let c3476: T = self.hsum[26][5] + c745 * c2440 + c1147 * c3462;
+                    let c3478: T = self.hsum[26][6] + c753 * c2440 + c1152 * c3462;
+                    let c3480: T = self.hsum[26][7] + c761 * c2440 + c1157 * c3462;
+                    let c3482: T = self.hsum[26][8] + c769 * c2440 + c1162 * c3462;
+                    let c3484: T = self.hsum[26][9] + c777 * c2440 + c1167 * c3462;
+                    let c3486: T = self.hsum[26][10] + c785 * c2440 + c1172 * c3462;
+                    let c3488: T = self.hsum[26][11] + c793 * c2440 + c1177 * c3462;
+                    let c3490: T = self.hsum[26][12] + c801 * c2440 + c1182 * c3462;
+                    let c3492: T = self.hsum[26][13] + c809 * c2440 + c1187 * c3462;
+                    let c3494: T = self.hsum[26][14] + c817 * c2440 + c1192 * c3462;
+                    let c3496: T = self.hsum[26][15] + c825 * c2440 + c1197 * c3462;
+                    let c3498: T = self.hsum[26][16] + c833 * c2440 + c1202 * c3462;
+                    let c3500: T = self.hsum[26][17] + c841 * c2440 + c1207 * c3462;
+                    let c3502: T = self.hsum[26][18] + c849 * c2440 + c1212 * c3462;
+                    let c3504: T = self.hsum[26][19] + c857 * c2440 + c1217 * c3462;
+                    let c3506: T = self.hsum[26][20] + c865 * c2440 + c1222 * c3462;
+                    let c3508: T = self.hsum[26][21] + c873 * c2440 + c1227 * c3462;
+                    let c3510: T = self.hsum[26][22] + c881 * c2440 + c1232 * c3462;
+                    let c3512: T = self.hsum[26][23] + c889 * c2440 + c1237 * c3462;
+                    let c3514: T = self.hsum[26][24] + c897 * c2440 + c1242 * c3462;
+                    let c3516: T = self.hsum[26][25] + c905 * c2440 + c1247 * c3462;
+                    let c3518: T = self.hsum[26][26] + c913 * c2440 + c1252 * c3462;
+                    let c3519: T = c1257 * T::constant(40.0);
+                    let c3521: T = self.gsum[27] + c1658 * c2497 + c2680 * c3519;
+                    let c3523: T = self.hsum[27][0] + c705 * c2497 + c1122 * c3519;
+                    let c3525: T = self.hsum[27][1] + c713 * c2497 + c1127 * c3519;
+                    let c3527: T = self.hsum[27][2] + c721 * c2497 + c1132 * c3519;
+                    let c3529: T = self.hsum[27][3] + c729 * c2497 + c1137 * c3519;
+                    let c3531: T = self.hsum[27][4] + c737 * c2497 + c1142 * c3519;
+                    let c3533: T = self.hsum[27][5] + c745 * c2497 + c1147 * c3519;
+                    let c3535: T = self.hsum[27][6] + c753 * c2497 + c1152 * c3519;
+                    let c3537: T = self.hsum[27][7] + c761 * c2497 + c1157 * c3519;
+                    let c3539: T = self.hsum[27][8] + c769 * c2497 + c1162 * c3519;
+                    let c3541: T = self.hsum[27][9] + c777 * c2497 + c1167 * c3519;
+                    let c3543: T = self.hsum[27][10] + c785 * c2497 + c1172 * c3519;
+                    let c3545: T = self.hsum[27][11] + c793 * c2497 + c1177 * c3519;
+                    let c3547: T = self.hsum[27][12] + c801 * c2497 + c1182 * c3519;
+                    let c3549: T = self.hsum[27][13] + c809 * c2497 + c1187 * c3519;
+                    let c3551: T = self.hsum[27][14] + c817 * c2497 + c1192 * c3519;
+                    let c3553: T = self.hsum[27][15] + c825 * c2497 + c1197 * c3519;
+                    let c3555: T = self.hsum[27][16] + c833 * c2497 + c1202 * c3519;
+                    let c3557: T = self.hsum[27][17] + c841 * c2497 + c1207 * c3519;
+                    let c3559: T = self.hsum[27][18] + c849 * c2497 + c1212 * c3519;
+                    let c3561: T = self.hsum[27][19] + c857 * c2497 + c1217 * c3519;
+                    let c3563: T = self.hsum[27][20] + c865 * c2497 + c1222 * c3519;
+                    let c3565: T = self.hsum[27][21] + c873 * c2497 + c1227 * c3519;
+                    let c3567: T = self.hsum[27][22] + c881 * c2497 + c1232 * c3519;
+                    let c3569: T = self.hsum[27][23] + c889 * c2497 + c1237 * c3519;
+                    let c3571: T = self.hsum[27][24] + c897 * c2497 + c1242 * c3519;
+                    let c3573: T = self.hsum[27][25] + c905 * c2497 + c1247 * c3519;
+                    let c3575: T = self.hsum[27][26] + c913 * c2497 + c1252 * c3519;
+                    let c3577: T = self.hsum[27][27] + c921 * c2497 + c1257 * c3519;
+                    let c3578: T = c1262 * T::constant(40.0);
+                    let c3580: T = self.gsum[28] + c1658 * c2556 + c2680 * c3578;
+                    let c3582: T = self.hsum[28][0] + c705 * c2556 + c1122 * c3578;
+                    let c3584: T = self.hsum[28][1] + c713 * c2556 + c1127 * c3578;
+                    let c3586: T = self.hsum[28][2] + c721 * c2556 + c1132 * c3578;
+                    let c3588: T = self.hsum[28][3] + c729 * c2556 + c1137 * c3578;
+                    let c3590: T = self.hsum[28][4] + c737 * c2556 + c1142 * c3578;
+                    let c3592: T = self.hsum[28][5] + c745 * c2556 + c1147 * c3578;
+                    let c3594: T = self.hsum[28][6] + c753 * c2556 + c1152 * c3578;
+                    let c3596: T = self.hsum[28][7] + c761 * c2556 + c1157 * c3578;
+                    let c3598: T = self.hsum[28][8] + c769 * c2556 + c1162 * c3578;
+                    let c3600: T = self.hsum[28][9] + c777 * c2556 + c1167 * c3578;
+                    let c3602: T = self.hsum[28][10] + c785 * c2556 + c1172 * c3578;
+                    let c3604: T = self.hsum[28][11] + c793 * c2556 + c1177 * c3578;
+                    let c3606: T = self.hsum[28][12] + c801 * c2556 + c1182 * c3578;
+                    let c3608: T = self.hsum[28][13] + c809 * c2556 + c1187 * c3578;
+                    let c3610: T = self.hsum[28][14] + c817 * c2556 + c1192 * c3578;
+                    let c3612: T = self.hsum[28][15] + c825 * c2556 + c1197 * c3578;
+                    let c3614: T = self.hsum[28][16] + c833 * c2556 + c1202 * c3578;
+                    let c3616: T = self.hsum[28][17] + c841 * c2556 + c1207 * c3578;
+                    let c3618: T = self.hsum[28][18] + c849 * c2556 + c1212 * c3578;
+                    let c3620: T = self.hsum[28][19] + c857 * c2556 + c1217 * c3578;
+                    let c3622: T = self.hsum[28][20] + c865 * c2556 + c1222 * c3578;
+                    let c3624: T = self.hsum[28][21] + c873 * c2556 + c1227 * c3578;
+                    let c3626: T = self.hsum[28][22] + c881 * c2556 + c1232 * c3578;
+                    let c3628: T = self.hsum[28][23] + c889 * c2556 + c1237 * c3578;
+                    let c3630: T = self.hsum[28][24] + c897 * c2556 + c1242 * c3578;
+                    let c3632: T = self.hsum[28][25] + c905 * c2556 + c1247 * c3578;
+                    let c3634: T = self.hsum[28][26] + c913 * c2556 + c1252 * c3578;
+                    let c3636: T = self.hsum[28][27] + c921 * c2556 + c1257 * c3578;
+                    let c3638: T = self.hsum[28][28] + c929 * c2556 + c1262 * c3578;
+                    let c3639: T = c1267 * T::constant(40.0);
+                    let c3641: T = self.gsum[29] + c1658 * c2617 + c2680 * c3639;
+                    let c3643: T = self.hsum[29][0] + c705 * c2617 + c1122 * c3639;
+                    let c3645: T = self.hsum[29][1] + c713 * c2617 + c1127 * c3639;
+                    let c3647: T = self.hsum[29][2] + c721 * c2617 + c1132 * c3639;
+                    let c3649: T = self.hsum[29][3] + c729 * c2617 + c1137 * c3639;
+                    let c3651: T = self.hsum[29][4] + c737 * c2617 + c1142 * c3639;
+                    let c3653: T = self.hsum[29][5] + c745 * c2617 + c1147 * c3639;
+                    let c3655: T = self.hsum[29][6] + c753 * c2617 + c1152 * c3639;
+                    let c3657: T = self.hsum[29][7] + c761 * c2617 + c1157 * c3639;
+                    let c3659: T = self.hsum[29][8] + c769 * c2617 + c1162 * c3639;
+                    let c3661: T = self.hsum[29][9] + c777 * c2617 + c1167 * c3639;
+                    let c3663: T = self.hsum[29][10] + c785 * c2617 + c1172 * c3639;
+                    let c3665: T = self.hsum[29][11] + c793 * c2617 + c1177 * c3639;
+                    let c3667: T = self.hsum[29][12] + c801 * c2617 + c1182 * c3639;
+                    let c3669: T = self.hsum[29][13] + c809 * c2617 + c1187 * c3639;
+                    let c3671: T = self.hsum[29][14] + c817 * c2617 + c1192 * c3639;
+                    let c3673: T = self.hsum[29][15] + c825 * c2617 + c1197 * c3639;
+                    let c3675: T = self.hsum[29][16] + c833 * c2617 + c1202 * c3639;
+                    let c3677: T = self.hsum[29][17] + c841 * c2617 + c1207 * c3639;
+                    let c3679: T = self.hsum[29][18] + c849 * c2617 + c1212 * c3639;
+                    let c3681: T = self.hsum[29][19] + c857 * c2617 + c1217 * c3639;
+                    let c3683: T = self.hsum[29][20] + c865 * c2617 + c1222 * c3639;
+                    let c3685: T = self.hsum[29][21] + c873 * c2617 + c1227 * c3639;
+                    let c3687: T = self.hsum[29][22] + c881 * c2617 + c1232 * c3639;
+                    let c3689: T = self.hsum[29][23] + c889 * c2617 + c1237 * c3639;
+                    let c3691: T = self.hsum[29][24] + c897 * c2617 + c1242 * c3639;
+                    let c3693: T = self.hsum[29][25] + c905 * c2617 + c1247 * c3639;
+                    let c3695: T = self.hsum[29][26] + c913 * c2617 + c1252 * c3639;
+                    let c3697: T = self.hsum[29][27] + c921 * c2617 + c1257 * c3639;
+                    let c3699: T = self.hsum[29][28] + c929 * c2617 + c1262 * c3639;
+                    let c3701: T = self.hsum[29][29] + c937 * c2617 + c1267 * c3639;
+                    self.sens[0][0] = c705;
+                    self.sens[0][1] = c713;
+                    self.sens[0][2] = c721;
+                    self.sens[0][3] = c729;
+                    self.sens[0][4] = c737;
+                    self.sens[0][5] = c745;
+                    self.sens[0][6] = c753;
+                    self.sens[0][7] = c761;
+                    self.sens[0][8] = c769;
+                    self.sens[0][9] = c777;
+                    self.sens[0][10] = c785;
+                    self.sens[0][11] = c793;
+                    self.sens[0][12] = c801;
+                    self.sens[0][13] = c809;
+                    self.sens[0][14] = c817;
+                    self.sens[0][15] = c825;
+                    self.sens[0][16] = c833;
+                    self.sens[0][17] = c841;
+                    self.sens[0][18] = c849;
+                    self.sens[0][19] = c857;
+                    self.sens[0][20] = c865;
+                    self.sens[0][21] = c873;
+                    self.sens[0][22] = c881;
+                    self.sens[0][23] = c889;
+                    self.sens[0][24] = c897;
+                    self.sens[0][25] = c905;
+                    self.sens[0][26] = c913;
+                    self.sens[0][27] = c921;
+                    self.sens[0][28] = c929;
+                    self.sens[0][29] = c937;
+                    self.sens[1][0] = c943;
+                    self.sens[1][1] = c949;
+                    self.sens[1][2] = c955;
+                    self.sens[1][3] = c961;
+                    self.sens[1][4] = c967;
+                    self.sens[1][5] = c973;
+                    self.sens[1][6] = c979;
+                    self.sens[1][7] = c985;
+                    self.sens[1][8] = c991;
+                    self.sens[1][9] = c997;
+                    self.sens[1][10] = c1003;
+                    self.sens[1][11] = c1009;
+                    self.sens[1][12] = c1015;
+                    self.sens[1][13] = c1021;
+                    self.sens[1][14] = c1027;
+                    self.sens[1][15] = c1033;
+                    self.sens[1][16] = c1039;
+                    self.sens[1][17] = c1045;
+                    self.sens[1][18] = c1051;
+                    self.sens[1][19] = c1057;
+                    self.sens[1][20] = c1063;
+                    self.sens[1][21] = c1069;
+                    self.sens[1][22] = c1075;
+                    self.sens[1][23] = c1081;
+                    self.sens[1][24] = c1087;
+                    self.sens[1][25] = c1093;
+                    self.sens[1][26] = c1099;
+                    self.sens[1][27] = c1105;
+                    self.sens[1][28] = c1111;
+                    self.sens[1][29] = c1117;
+                    self.sens[2][0] = c1122;
+                    self.sens[2][1] = c1127;
+                    self.sens[2][2] = c1132;
+                    self.sens[2][3] = c1137;
+                    self.sens[2][4] = c1142;
+                    self.sens[2][5] = c1147;
+                    self.sens[2][6] = c1152;
+                    self.sens[2][7] = c1157;
+                    self.sens[2][8] = c1162;
+                    self.sens[2][9] = c1167;
+                    self.sens[2][10] = c1172;
+                    self.sens[2][11] = c1177;
+                    self.sens[2][12] = c1182;
+                    self.sens[2][13] = c1187;
+                    self.sens[2][14] = c1192;
+                    self.sens[2][15] = c1197;
+                    self.sens[2][16] = c1202;
+                    self.sens[2][17] = c1207;
+                    self.sens[2][18] = c1212;
+                    self.sens[2][19] = c1217;
+                    self.sens[2][20] = c1222;
+                    self.sens[2][21] = c1227;
+                    self.sens[2][22] = c1232;
+                    self.sens[2][23] = c1237;
+                    self.sens[2][24] = c1242;
+                    self.sens[2][25] = c1247;
+                    self.sens[2][26] = c1252;
+                    self.sens[2][27] = c1257;
+                    self.sens[2][28] = c1262;
+                    self.sens[2][29] = c1267;
+                    self.sens[3][0] = c1272;
+                    self.sens[3][1] = c1277;
+                    self.sens[3][2] = c1282;
+                    self.sens[3][3] = c1287;
+                    self.sens[3][4] = c1292;
+                    self.sens[3][5] = c1297;
+                    self.sens[3][6] = c1302;
+                    self.sens[3][7] = c1307;
+                    self.sens[3][8] = c1312;
+                    self.sens[3][9] = c1317;
+                    self.sens[3][10] = c1322;
+                    self.sens[3][11] = c1327;
+                    self.sens[3][12] = c1332;
+                    self.sens[3][13] = c1337;
+                    self.sens[3][14] = c1342;
+                    self.sens[3][15] = c1347;
+                    self.sens[3][16] = c1352;
+                    self.sens[3][17] = c1357;
+                    self.sens[3][18] = c1362;
+                    self.sens[3][19] = c1367;
+                    self.sens[3][20] = c1372;
+                    self.sens[3][21] = c1377;
+                    self.sens[3][22] = c1382;
+                    self.sens[3][23] = c1387;
+                    self.sens[3][24] = c1392;
+                    self.sens[3][25] = c1397;
+                    self.sens[3][26] = c1402;
+                    self.sens[3][27] = c1407;
+                    self.sens[3][28] = c1412;
+                    self.sens[3][29] = c1417;
+                    self.hsum[0][0] = c2686;
+                    self.hsum[1][0] = c2691;
+                    self.hsum[1][1] = c2693;
+                    self.hsum[2][0] = c2698;
+                    self.hsum[2][1] = c2700;
+                    self.hsum[2][2] = c2702;
+                    self.hsum[3][0] = c2707;
+                    self.hsum[3][1] = c2709;
+                    self.hsum[3][2] = c2711;
+                    self.hsum[3][3] = c2713;
+                    self.hsum[4][0] = c2718;
+                    self.hsum[4][1] = c2720;
+                    self.hsum[4][2] = c2722;
+                    self.hsum[4][3] = c2724;
+                    self.hsum[4][4] = c2726;
+                    self.hsum[5][0] = c2731;
+                    self.hsum[5][1] = c2733;
+                    self.hsum[5][2] = c2735;
+                    self.hsum[5][3] = c2737;
+                    self.hsum[5][4] = c2739;
+                    self.hsum[5][5] = c2741;
+                    self.hsum[6][0] = c2746;
+                    self.hsum[6][1] = c2748;
+                    self.hsum[6][2] = c2750;
+                    self.hsum[6][3] = c2752;
+                    self.hsum[6][4] = c2754;
+                    self.hsum[6][5] = c2756;
+                    self.hsum[6][6] = c2758;
+                    self.hsum[7][0] = c2763;
+                    self.hsum[7][1] = c2765;
+                    self.hsum[7][2] = c2767;
+                    self.hsum[7][3] = c2769;
+                    self.hsum[7][4] = c2771;
+                    self.hsum[7][5] = c2773;
+                    self.hsum[7][6] = c2775;
+                    self.hsum[7][7] = c2777;
+                    self.hsum[8][0] = c2782;
+                    self.hsum[8][1] = c2784;
+                    self.hsum[8][2] = c2786;
+                    self.hsum[8][3] = c2788;
+                    self.hsum[8][4] = c2790;
+                    self.hsum[8][5] = c2792;
+                    self.hsum[8][6] = c2794;
+                    self.hsum[8][7] = c2796;
+                    self.hsum[8][8] = c2798;
+                    self.hsum[9][0] = c2803;
+                    self.hsum[9][1] = c2805;
+                    self.hsum[9][2] = c2807;
+                    self.hsum[9][3] = c2809;
+                    self.hsum[9][4] = c2811;
+                    self.hsum[9][5] = c2813;
+                    self.hsum[9][6] = c2815;
+                    self.hsum[9][7] = c2817;
+                    self.hsum[9][8] = c2819;
+                    self.hsum[9][9] = c2821;
+                    self.hsum[10][0] = c2826;
+                    self.hsum[10][1] = c2828;
+                    self.hsum[10][2] = c2830;
+                    self.hsum[10][3] = c2832;
+                    self.hsum[10][4] = c2834;
+                    self.hsum[10][5] = c2836;
+                    self.hsum[10][6] = c2838;
+                    self.hsum[10][7] = c2840;
+                    self.hsum[10][8] = c2842;
+                    self.hsum[10][9] = c2844;
+                    self.hsum[10][10] = c2846;
+                    self.hsum[11][0] = c2851;
+                    self.hsum[11][1] = c2853;
+                    self.hsum[11][2] = c2855;
+                    self.hsum[11][3] = c2857;
+                    self.hsum[11][4] = c2859;
+                    self.hsum[11][5] = c2861;
+                    self.hsum[11][6] = c2863;
+                    self.hsum[11][7] = c2865;
+                    self.hsum[11][8] = c2867;
+                    self.hsum[11][9] = c2869;
+                    self.hsum[11][10] = c2871;
+                    self.hsum[11][11] = c2873;
+                    self.hsum[12][0] = c2878;
+                    self.hsum[12][1] = c2880;
+                    self.hsum[12][2] = c2882;
+                    self.hsum[12][3] = c2884;
+                    self.hsum[12][4] = c2886;
+                    self.hsum[12][5] = c2888;
+                    self.hsum[12][6] = c2890;
+                    self.hsum[12][7] = c2892;
+                    self.hsum[12][8] = c2894;
+                    self.hsum[12][9] = c2896;
+                    self.hsum[12][10] = c2898;
+                    self.hsum[12][11] = c2900;
+                    self.hsum[12][12] = c2902;
+                    self.hsum[13][0] = c2907;
+                    self.hsum[13][1] = c2909;
+                    self.hsum[13][2] = c2911;
+                    self.hsum[13][3] = c2913;
+                    self.hsum[13][4] = c2915;
+                    self.hsum[13][5] = c2917;
+                    self.hsum[13][6] = c2919;
+                    self.hsum[13][7] = c2921;
+                    self.hsum[13][8] = c2923;
+                    self.hsum[13][9] = c2925;
+                    self.hsum[13][10] = c2927;
+                    self.hsum[13][11] = c2929;
+                    self.hsum[13][12] = c2931;
+                    self.hsum[13][13] = c2933;
+                    self.hsum[14][0] = c2938;
+                    self.hsum[14][1] = c2940;
+                    self.hsum[14][2] = c2942;
+                    self.hsum[14][3] = c2944;
+                    self.hsum[14][4] = c2946;
+                    self.hsum[14][5] = c2948;
+                    self.hsum[14][6] = c2950;
+                    self.hsum[14][7] = c2952;
+                    self.hsum[14][8] = c2954;
+                    self.hsum[14][9] = c2956;
+                    self.hsum[14][10] = c2958;
+                    self.hsum[14][11] = c2960;
+                    self.hsum[14][12] = c2962;
+                    self.hsum[14][13] = c2964;
+                    self.hsum[14][14] = c2966;
+                    self.hsum[15][0] = c2971;
+                    self.hsum[15][1] = c2973;
+                    self.hsum[15][2] = c2975;
+                    self.hsum[15][3] = c2977;
+                    self.hsum[15][4] = c2979;
+                    self.hsum[15][5] = c2981;
+                    self.hsum[15][6] = c2983;
+                    self.hsum[15][7] = c2985;
+                    self.hsum[15][8] = c2987;
+                    self.hsum[15][9] = c2989;
+                    self.hsum[15][10] = c2991;
+                    self.hsum[15][11] = c2993;
+                    self.hsum[15][12] = c2995;
+                    self.hsum[15][13] = c2997;
+                    self.hsum[15][14] = c2999;
+                    self.hsum[15][15] = c3001;
+                    self.hsum[16][0] = c3006;
+                    self.hsum[16][1] = c3008;
+                    self.hsum[16][2] = c3010;
+                    self.hsum[16][3] = c3012;
+                    self.hsum[16][4] = c3014;
+                    self.hsum[16][5] = c3016;
+                    self.hsum[16][6] = c3018;
+                    self.hsum[16][7] = c3020;
+                    self.hsum[16][8] = c3022;
+                    self.hsum[16][9] = c3024;
+                    self.hsum[16][10] = c3026;
+                    self.hsum[16][11] = c3028;
+                    self.hsum[16][12] = c3030;
+                    self.hsum[16][13] = c3032;
+                    self.hsum[16][14] = c3034;
+                    self.hsum[16][15] = c3036;
+                    self.hsum[16][16] = c3038;
+                    self.hsum[17][0] = c3043;
+                    self.hsum[17][1] = c3045;
+                    self.hsum[17][2] = c3047;
+                    self.hsum[17][3] = c3049;
+                    self.hsum[17][4] = c3051;
+                    self.hsum[17][5] = c3053;
+                    self.hsum[17][6] = c3055;
+                    self.hsum[17][7] = c3057;
+                    self.hsum[17][8] = c3059;
+                    self.hsum[17][9] = c3061;
+                    self.hsum[17][10] = c3063;
+                    self.hsum[17][11] = c3065;
+                    self.hsum[17][12] = c3067;
+                    self.hsum[17][13] = c3069;
+                    self.hsum[17][14] = c3071;
+                    self.hsum[17][15] = c3073;
+                    self.hsum[17][16] = c3075;
+                    self.hsum[17][17] = c3077;
+                    self.hsum[18][0] = c3082;
+                    self.hsum[18][1] = c3084;
+                    self.hsum[18][2] = c3086;
+                    self.hsum[18][3] = c3088;
+                    self.hsum[18][4] = c3090;
+                    self.hsum[18][5] = c3092;
+                    self.hsum[18][6] = c3094;
+                    self.hsum[18][7] = c3096;
+                    self.hsum[18][8] = c3098;
+                    self.hsum[18][9] = c3100;
+                    self.hsum[18][10] = c3102;
+                    self.hsum[18][11] = c3104;
+                    self.hsum[18][12] = c3106;
+                    self.hsum[18][13] = c3108;
+                    self.hsum[18][14] = c3110;
+                    self.hsum[18][15] = c3112;
+                    self.hsum[18][16] = c3114;
+                    self.hsum[18][17] = c3116;
+                    self.hsum[18][18] = c3118;
+                    self.hsum[19][0] = c3123;
+                    self.hsum[19][1] = c3125;
+                    self.hsum[19][2] = c3127;
+                    self.hsum[19][3] = c3129;
+                    self.hsum[19][4] = c3131;
+                    self.hsum[19][5] = c3133;
+                    self.hsum[19][6] = c3135;
+                    self.hsum[19][7] = c3137;
+                    self.hsum[19][8] = c3139;
+                    self.hsum[19][9] = c3141;
+                    self.hsum[19][10] = c3143;
+                    self.hsum[19][11] = c3145;
+                    self.hsum[19][12] = c3147;
+                    self.hsum[19][13] = c3149;
+                    self.hsum[19][14] = c3151;
+                    self.hsum[19][15] = c3153;
+                    self.hsum[19][16] = c3155;
+                    self.hsum[19][17] = c3157;
+                    self.hsum[19][18] = c3159;
+                    self.hsum[19][19] = c3161;
+                    self.hsum[20][0] = c3166;
+                    self.hsum[20][1] = c3168;
+                    self.hsum[20][2] = c3170;
+                    self.hsum[20][3] = c3172;
+                    self.hsum[20][4] = c3174;
+                    self.hsum[20][5] = c3176;
+                    self.hsum[20][6] = c3178;
+                    self.hsum[20][7] = c3180;
+                    self.hsum[20][8] = c3182;
+                    self.hsum[20][9] = c3184;
+                    self.hsum[20][10] = c3186;
+                    self.hsum[20][11] = c3188;
+                    self.hsum[20][12] = c3190;
+                    self.hsum[20][13] = c3192;
+                    self.hsum[20][14] = c3194;
+                    self.hsum[20][15] = c3196;
+                    self.hsum[20][16] = c3198;
+                    self.hsum[20][17] = c3200;
+                    self.hsum[20][18] = c3202;
+                    self.hsum[20][19] = c3204;
+                    self.hsum[20][20] = c3206;
+                    self.hsum[21][0] = c3211;
+                    self.hsum[21][1] = c3213;
+                    self.hsum[21][2] = c3215;
+                    self.hsum[21][3] = c3217;
+                    self.hsum[21][4] = c3219;
+                    self.hsum[21][5] = c3221;
+                    self.hsum[21][6] = c3223;
+                    self.hsum[21][7] = c3225;
+                    self.hsum[21][8] = c3227;
+                    self.hsum[21][9] = c3229;
+                    self.hsum[21][10] = c3231;
+                    self.hsum[21][11] = c3233;
+                    self.hsum[21][12] = c3235;
+                    self.hsum[21][13] = c3237;
+                    self.hsum[21][14] = c3239;
+                    self.hsum[21][15] = c3241;
+                    self.hsum[21][16] = c3243;
+                    self.hsum[21][17] = c3245;
+                    self.hsum[21][18] = c3247;
+                    self.hsum[21][19] = c3249;
+                    self.hsum[21][20] = c3251;
+                    self.hsum[21][21] = c3253;
+                    self.hsum[22][0] = c3258;
+                    self.hsum[22][1] = c3260;
+                    self.hsum[22][2] = c3262;
+                    self.hsum[22][3] = c3264;
+                    self.hsum[22][4] = c3266;
+                    self.hsum[22][5] = c3268;
+                    self.hsum[22][6] = c3270;
+                    self.hsum[22][7] = c3272;
+                    self.hsum[22][8] = c3274;
+                    self.hsum[22][9] = c3276;
+                    self.hsum[22][10] = c3278;
+                    self.hsum[22][11] = c3280;
+                    self.hsum[22][12] = c3282;
+                    self.hsum[22][13] = c3284;
+                    self.hsum[22][14] = c3286;
+                    self.hsum[22][15] = c3288;
+                    self.hsum[22][16] = c3290;
+                    self.hsum[22][17] = c3292;
+                    self.hsum[22][18] = c3294;
+                    self.hsum[22][19] = c3296;
+                    self.hsum[22][20] = c3298;
+                    self.hsum[22][21] = c3300;
+                    self.hsum[22][22] = c3302;
+                    self.hsum[23][0] = c3307;
+                    self.hsum[23][1] = c3309;
+                    self.hsum[23][2] = c3311;
+                    self.hsum[23][3] = c3313;
+                    self.hsum[23][4] = c3315;
+                    self.hsum[23][5] = c3317;
+                    self.hsum[23][6] = c3319;
+                    self.hsum[23][7] = c3321;
+                    self.hsum[23][8] = c3323;
+                    self.hsum[23][9] = c3325;
+                    self.hsum[23][10] = c3327;
+                    self.hsum[23][11] = c3329;
+                    self.hsum[23][12] = c3331;
+                    self.hsum[23][13] = c3333;
+                    self.hsum[23][14] = c3335;
+                    self.hsum[23][15] = c3337;
+                    self.hsum[23][16] = c3339;
+                    self.hsum[23][17] = c3341;
+                    self.hsum[23][18] = c3343;
+                    self.hsum[23][19] = c3345;
+                    self.hsum[23][20] = c3347;
+                    self.hsum[23][21] = c3349;
+                    self.hsum[23][22] = c3351;
+                    self.hsum[23][23] = c3353;
+                    self.hsum[24][0] = c3358;
+                    self.hsum[24][1] = c3360;
+                    self.hsum[24][2] = c3362;
+                    self.hsum[24][3] = c3364;
+                    self.hsum[24][4] = c3366;
+                    self.hsum[24][5] = c3368;
+                    self.hsum[24][6] = c3370;
+                    self.hsum[24][7] = c3372;
+                    self.hsum[24][8] = c3374;
+                    self.hsum[24][9] = c3376;
+                    self.hsum[24][10] = c3378;
+                    self.hsum[24][11] = c3380;
+                    self.hsum[24][12] = c3382;
+                    self.hsum[24][13] = c3384;
+                    self.hsum[24][14] = c3386;
+                    self.hsum[24][15] = c3388;
+                    self.hsum[24][16] = c3390;
+                    self.hsum[24][17] = c3392;
+                    self.hsum[24][18] = c3394;
+                    self.hsum[24][19] = c3396;
+                    self.hsum[24][20] = c3398;
+                    self.hsum[24][21] = c3400;
+                    self.hsum[24][22] = c3402;
+                    self.hsum[24][23] = c3404;
+                    self.hsum[24][24] = c3406;
+                    self.hsum[25][0] = c3411;
+                    self.hsum[25][1] = c3413;
+                    self.hsum[25][2] = c3415;
+                    self.hsum[25][3] = c3417;
+                    self.hsum[25][4] = c3419;
+                    self.hsum[25][5] = c3421;
+                    self.hsum[25][6] = c3423;
+                    self.hsum[25][7] = c3425;
+                    self.hsum[25][8] = c3427;
+                    self.hsum[25][9] = c3429;
+                    self.hsum[25][10] = c3431;
+                    self.hsum[25][11] = c3433;
+                    self.hsum[25][12] = c3435;
+                    self.hsum[25][13] = c3437;
+                    self.hsum[25][14] = c3439;
+                    self.hsum[25][15] = c3441;
+                    self.hsum[25][16] = c3443;
+                    self.hsum[25][17] = c3445;
+                    self.hsum[25][18] = c3447;
+                    self.hsum[25][19] = c3449;
+                    self.hsum[25][20] = c3451;
+                    self.hsum[25][21] = c3453;
+                    self.hsum[25][22] = c3455;
+                    self.hsum[25][23] = c3457;
+                    self.hsum[25][24] = c3459;
+                    self.hsum[25][25] = c3461;
+                    self.hsum[26][0] = c3466;
+                    self.hsum[26][1] = c3468;
+                    self.hsum[26][2] = c3470;
+                    self.hsum[26][3] = c3472;
+                    self.hsum[26][4] = c3474;
+                    self.hsum[26][5] = c3476;
+                    self.hsum[26][6] = c3478;
+                    self.hsum[26][7] = c3480;
+                    self.hsum[26][8] = c3482;
+                    self.hsum[26][9] = c3484;
+                    self.hsum[26][10] = c3486;
+                    self.hsum[26][11] = c3488;
+                    self.hsum[26][12] = c3490;
+                    self.hsum[26][13] = c3492;
+                    self.hsum[26][14] = c3494;
+                    self.hsum[26][15] = c3496;
+                    self.hsum[26][16] = c3498;
+                    self.hsum[26][17] = c3500;
+                    self.hsum[26][18] = c3502;
+                    self.hsum[26][19] = c3504;
+                    self.hsum[26][20] = c3506;
+                    self.hsum[26][21] = c3508;
+                    self.hsum[26][22] = c3510;
+                    self.hsum[26][23] = c3512;
+                    self.hsum[26][24] = c3514;
+                    self.hsum[26][25] = c3516;
+                    self.hsum[26][26] = c3518;
+                    self.hsum[27][0] = c3523;
+                    self.hsum[27][1] = c3525;
+                    self.hsum[27][2] = c3527;
+                    self.hsum[27][3] = c3529;
+                    self.hsum[27][4] = c3531;
+                    self.hsum[27][5] = c3533;
+                    self.hsum[27][6] = c3535;
+                    self.hsum[27][7] = c3537;
+                    self.hsum[27][8] = c3539;
+                    self.hsum[27][9] = c3541;
+                    self.hsum[27][10] = c3543;
+                    self.hsum[27][11] = c3545;
+                    self.hsum[27][12] = c3547;
+                    self.hsum[27][13] = c3549;
+                    self.hsum[27][14] = c3551;
+                    self.hsum[27][15] = c3553;
+                    self.hsum[27][16] = c3555;
+                    self.hsum[27][17] = c3557;
+                    self.hsum[27][18] = c3559;
+                    self.hsum[27][19] = c3561;
+                    self.hsum[27][20] = c3563;
+                    self.hsum[27][21] = c3565;
+                    self.hsum[27][22] = c3567;
+                    self.hsum[27][23] = c3569;
+                    self.hsum[27][24] = c3571;
+                    self.hsum[27][25] = c3573;
+                    self.hsum[27][26] = c3575;
+                    self.hsum[27][27] = c3577;
+                    self.hsum[28][0] = c3582;
+                    self.hsum[28][1] = c3584;
+                    self.hsum[28][2] = c3586;
+                    self.hsum[28][3] = c3588;
+                    self.hsum[28][4] = c3590;
+                    self.hsum[28][5] = c3592;
+                    self.hsum[28][6] = c3594;
+                    self.hsum[28][7] = c3596;
+                    self.hsum[28][8] = c3598;
+                    self.hsum[28][9] = c3600;
+                    self.hsum[28][10] = c3602;
+                    self.hsum[28][11] = c3604;
+                    self.hsum[28][12] = c3606;
+                    self.hsum[28][13] = c3608;
+                    self.hsum[28][14] = c3610;
+                    self.hsum[28][15] = c3612;
+                    self.hsum[28][16] = c3614;
+                    self.hsum[28][17] = c3616;
+                    self.hsum[28][18] = c3618;
+                    self.hsum[28][19] = c3620;
+                    self.hsum[28][20] = c3622;
+                    self.hsum[28][21] = c3624;
+                    self.hsum[28][22] = c3626;
+                    self.hsum[28][23] = c3628;
+                    self.hsum[28][24] = c3630;
+                    self.hsum[28][25] = c3632;
+                    self.hsum[28][26] = c3634;
+                    self.hsum[28][27] = c3636;
+                    self.hsum[28][28] = c3638;
+                    self.hsum[29][0] = c3643;
+                    self.hsum[29][1] = c3645;
+                    self.hsum[29][2] = c3647;
+                    self.hsum[29][3] = c3649;
+                    self.hsum[29][4] = c3651;
+                    self.hsum[29][5] = c3653;
+                    self.hsum[29][6] = c3655;
+                    self.hsum[29][7] = c3657;
+                    self.hsum[29][8] = c3659;
+                    self.hsum[29][9] = c3661;
+                    self.hsum[29][10] = c3663;
+                    self.hsum[29][11] = c3665;
+                    self.hsum[29][12] = c3667;
+                    self.hsum[29][13] = c3669;
+                    self.hsum[29][14] = c3671;
+                    self.hsum[29][15] = c3673;
+                    self.hsum[29][16] = c3675;
+                    self.hsum[29][17] = c3677;
+                    self.hsum[29][18] = c3679;
+                    self.hsum[29][19] = c3681;
+                    self.hsum[29][20] = c3683;
+                    self.hsum[29][21] = c3685;
+                    self.hsum[29][22] = c3687;
+                    self.hsum[29][23] = c3689;
+                    self.hsum[29][24] = c3691;
+                    self.hsum[29][25] = c3693;
+                    self.hsum[29][26] = c3695;
+                    self.hsum[29][27] = c3697;
+                    self.hsum[29][28] = c3699;
+                    self.hsum[29][29] = c3701;
+                    self.gsum[0] = c2684;
+                    self.gsum[1] = c2689;
+                    self.gsum[2] = c2696;
+                    self.gsum[3] = c2705;
+                    self.gsum[4] = c2716;
+                    self.gsum[5] = c2729;
+                    self.gsum[6] = c2744;
+                    self.gsum[7] = c2761;
+                    self.gsum[8] = c2780;
+                    self.gsum[9] = c2801;
+                    self.gsum[10] = c2824;
+                    self.gsum[11] = c2849;
+                    self.gsum[12] = c2876;
+                    self.gsum[13] = c2905;
+                    self.gsum[14] = c2936;
+                    self.gsum[15] = c2969;
+                    self.gsum[16] = c3004;
+                    self.gsum[17] = c3041;
+                    self.gsum[18] = c3080;
+                    self.gsum[19] = c3121;
+                    self.gsum[20] = c3164;
+                    self.gsum[21] = c3209;
+                    self.gsum[22] = c3256;
+                    self.gsum[23] = c3305;
+                    self.gsum[24] = c3356;
+                    self.gsum[25] = c3409;
+                    self.gsum[26] = c3464;
+                    self.gsum[27] = c3521;
+                    self.gsum[28] = c3580;
+                    self.gsum[29] = c3641;
+                }
+            }
+            {
+                let k: usize = 29usize;
+                {
+                    {
+                        let c61: T = self.sens[1][0];
+                        let c62: T = self.sens[1][1];
+                        let c63: T = self.sens[1][2];
+                        let c64: T = self.sens[1][3];
+                        let c65: T = self.sens[1][4];
+                        let c66: T = self.sens[1][5];
+                        let c67: T = self.sens[1][6];
+                        let c68: T = self.sens[1][7];
+                        let c69: T = self.sens[1][8];
+                        let c70: T = self.sens[1][9];
+                        let c71: T = self.sens[1][10];
+                        let c72: T = self.sens[1][11];
+                        let c73: T = self.sens[1][12];
+                        let c74: T = self.sens[1][13];
+                        let c75: T = self.sens[1][14];
+                        let c76: T = self.sens[1][15];
+                        let c77: T = self.sens[1][16];
+                        let c78: T = self.sens[1][17];
+                        let c79: T = self.sens[1][18];
+                        let c80: T = self.sens[1][19];
+                        let c81: T = self.sens[1][20];
+                        let c82: T = self.sens[1][21];
+                        let c83: T = self.sens[1][22];
+                        let c84: T = self.sens[1][23];
+                        let c85: T = self.sens[1][24];
+                        let c86: T = self.sens[1][25];
+                        let c87: T = self.sens[1][26];
+                        let c88: T = self.sens[1][27];
+                        let c89: T = self.sens[1][28];
+                        let c90: T = self.sens[1][29];
+                        let c91: T = self.sens[2][0];
+                        let c92: T = self.sens[2][1];
+                        let c93: T = self.sens[2][2];
+                        let c94: T = self.sens[2][3];
+                        let c95: T = self.sens[2][4];
+                        let c96: T = self.sens[2][5];
+                        let c97: T = self.sens[2][6];
+                        let c98: T = self.sens[2][7];
+                        let c99: T = self.sens[2][8];
+                        let c100: T = self.sens[2][9];
+                        let c101: T = self.sens[2][10];
+                        let c102: T = self.sens[2][11];
+                        let c103: T = self.sens[2][12];
+                        let c104: T = self.sens[2][13];
+                        let c105: T = self.sens[2][14];
+                        let c106: T = self.sens[2][15];
+                        let c107: T = self.sens[2][16];
+                        let c108: T = self.sens[2][17];
+                        let c109: T = self.sens[2][18];
+                        let c110: T = self.sens[2][19];
+                        let c111: T = self.sens[2][20];
+                        let c112: T = self.sens[2][21];
+                        let c113: T = self.sens[2][22];
+                        let c114: T = self.sens[2][23];
+                        let c115: T = self.sens[2][24];
+                        let c116: T = self.sens[2][25];
+                        let c117: T = self.sens[2][26];
+                        let c118: T = self.sens[2][27];
+                        let c119: T = self.sens[2][28];
+                        let c120: T = self.sens[2][29];
+                        let c121: T = self.sens[3][0];
+                        let c122: T = self.sens[3][1];
+                        let c123: T = self.sens[3][2];
+                        let c124: T = self.sens[3][3];
+                        let c125: T = self.sens[3][4];
+                        let c126: T = self.sens[3][5];
+                        let c127: T = self.sens[3][6];
+                        let c128: T = self.sens[3][7];
+                        let c129: T = self.sens[3][8];
+                        let c130: T = self.sens[3][9];
+                        let c131: T = self.sens[3][10];
+                        let c132: T = self.sens[3][11];
+                        let c133: T = self.sens[3][12];
+                        let c134: T = self.sens[3][13];
+                        let c135: T = self.sens[3][14];
+                        let c136: T = self.sens[3][15];
+                        let c137: T = self.sens[3][16];
+                        let c138: T = self.sens[3][17];
+                        let c139: T = self.sens[3][18];
+                        let c140: T = self.sens[3][19];
+                        let c141: T = self.sens[3][20];
+                        let c142: T = self.sens[3][21];
+                        let c143: T = self.sens[3][22];
+                        let c144: T = self.sens[3][23];
+                        let c145: T = self.sens[3][24];
+                        let c146: T = self.sens[3][25];
+                        let c147: T = self.sens[3][26];
+                        let c148: T = self.sens[3][27];
+                        let c149: T = self.sens[3][28];
+                        let c150: T = self.sens[3][29];
+                        let c646: T = if k.min(29) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c647: T = if k.min(29) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c648: T = if k.min(29) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c649: T = if k.min(29) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c650: T = if k.min(29) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c651: T = if k.min(29) == 5 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c652: T = if k.min(29) == 6 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c653: T = if k.min(29) == 7 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c654: T = if k.min(29) == 8 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c655: T = if k.min(29) == 9 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c656: T = if k.min(29) == 10 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c657: T = if k.min(29) == 11 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c658: T = if k.min(29) == 12 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c659: T = if k.min(29) == 13 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c660: T = if k.min(29) == 14 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c661: T = if k.min(29) == 15 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c662: T = if k.min(29) == 16 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c663: T = if k.min(29) == 17 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c664: T = if k.min(29) == 18 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c665: T = if k.min(29) == 19 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c666: T = if k.min(29) == 20 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c667: T = if k.min(29) == 21 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c668: T = if k.min(29) == 22 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c669: T = if k.min(29) == 23 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c670: T = if k.min(29) == 24 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c671: T = if k.min(29) == 25 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c672: T = if k.min(29) == 26 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c673: T = if k.min(29) == 27 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c674: T = if k.min(29) == 28 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c675: T = if k.min(29) == 29 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c678: T = self.jac[k][0];
+                        let c679: T = self.jac[k][1];
+                        let c680: T = self.jac[k][2];
+                        let c681: T = self.jac[k][3];
+                        let c682: T = self.jac[k][4];
+                        let c683: T = self.jac[k][5];
+                        let c684: T = self.jac[k][6];
+                        let c685: T = self.jac[k][7];
+                        let c686: T = self.jac[k][8];
+                        let c687: T = self.jac[k][9];
+                        let c688: T = self.jac[k][10];
+                        let c689: T = self.jac[k][11];
+                        let c705: T = self.sens[0][0] + c61 * T::constant(0.05)
+                            + c91 * c678 + c121 * c679 + c646 * c686;
+                        let c713: T = self.sens[0][1] + c62 * T::constant(0.05)
+                            + c92 * c678 + c122 * c679 + c647 * c686;
+                        let c721: T = self.sens[0][2] + c63 * T::constant(0.05)
+                            + c93 * c678 + c123 * c679 + c648 * c686;
+                        let c729: T = self.sens[0][3] + c64 * T::constant(0.05)
+                            + c94 * c678 + c124 * c679 + c649 * c686;
+                        let c737: T = self.sens[0][4] + c65 * T::constant(0.05)
+                            + c95 * c678 + c125 * c679 + c650 * c686;
+                        let c745: T = self.sens[0][5] + c66 * T::constant(0.05)
+                            + c96 * c678 + c126 * c679 + c651 * c686;
+                        let c753: T = self.sens[0][6] + c67 * T::constant(0.05)
+                            + c97 * c678 + c127 * c679 + c652 * c686;
+                        let c761: T = self.sens[0][7] + c68 * T::constant(0.05)
+                            + c98 * c678 + c128 * c679 + c653 * c686;
+                        let c769: T = self.sens[0][8] + c69 * T::constant(0.05)
+                            + c99 * c678 + c129 * c679 + c654 * c686;
+                        let c777: T = self.sens[0][9] + c70 * T::constant(0.05)
+                            + c100 * c678 + c130 * c679 + c655 * c686;
+                        let c785: T = self.sens[0][10] + c71 * T::constant(0.05)
+                            + c101 * c678 + c131 * c679 + c656 * c686;
+                        let c793: T = self.sens[0][11] + c72 * T::constant(0.05)
+                            + c102 * c678 + c132 * c679 + c657 * c686;
+                        let c801: T = self.sens[0][12] + c73 * T::constant(0.05)
+                            + c103 * c678 + c133 * c679 + c658 * c686;
+                        let c809: T = self.sens[0][13] + c74 * T::constant(0.05)
+                            + c104 * c678 + c134 * c679 + c659 * c686;
+                        let c817: T = self.sens[0][14] + c75 * T::constant(0.05)
+                            + c105 * c678 + c135 * c679 + c660 * c686;
+                        let c825: T = self.sens[0][15] + c76 * T::constant(0.05)
+                            + c106 * c678 + c136 * c679 + c661 * c686;
+                        let c833: T = self.sens[0][16] + c77 * T::constant(0.05)
+                            + c107 * c678 + c137 * c679 + c662 * c686;
+                        let c841: T = self.sens[0][17] + c78 * T::constant(0.05)
+                            + c108 * c678 + c138 * c679 + c663 * c686;
+                        let c849: T = self.sens[0][18] + c79 * T::constant(0.05)
+                            + c109 * c678 + c139 * c679 + c664 * c686;
+                        let c857: T = self.sens[0][19] + c80 * T::constant(0.05)
+                            + c110 * c678 + c140 * c679 + c665 * c686;
+                        let c865: T = self.sens[0][20] + c81 * T::constant(0.05)
+                            + c111 * c678 + c141 * c679 + c666 * c686;
+                        let c873: T = self.sens[0][21] + c82 * T::constant(0.05)
+                            + c112 * c678 + c142 * c679 + c667 * c686;
+                        let c881: T = self.sens[0][22] + c83 * T::constant(0.05)
+                            + c113 * c678 + c143 * c679 + c668 * c686;
+                        let c889: T = self.sens[0][23] + c84 * T::constant(0.05)
+                            + c114 * c678 + c144 * c679 + c669 * c686;
+                        let c897: T = self.sens[0][24] + c85 * T::constant(0.05)
+                            + c115 * c678 + c145 * c679 + c670 * c686;
+                        let c905: T = self.sens[0][25] + c86 * T::constant(0.05)
+                            + c116 * c678 + c146 * c679 + c671 * c686;
+                        let c913: T = self.sens[0][26] + c87 * T::constant(0.05)
+                            + c117 * c678 + c147 * c679 + c672 * c686;
+                        let c921: T = self.sens[0][27] + c88 * T::constant(0.05)
+                            + c118 * c678 + c148 * c679 + c673 * c686;
+                        let c929: T = self.sens[0][28] + c89 * T::constant(0.05)
+                            + c119 * c678 + c149 * c679 + c674 * c686;
+                        let c937: T = self.sens[0][29] + c90 * T::constant(0.05)
+                            + c120 * c678 + c150 * c679 + c675 * c686;
+                        let c943: T = c61 + c91 * c680 + c121 * c681 + c646 * c687;
+                        let c949: T = c62 + c92 * c680 + c122 * c681 + c647 * c687;
+                        let c955: T = c63 + c93 * c680 + c123 * c681 + c648 * c687;
+                        let c961: T = c64 + c94 * c680 + c124 * c681 + c649 * c687;
+                        let c967: T = c65 + c95 * c680 + c125 * c681 + c650 * c687;
+                        let c973: T = c66 + c96 * c680 + c126 * c681 + c651 * c687;
+                        let c979: T = c67 + c97 * c680 + c127 * c681 + c652 * c687;
+                        let c985: T = c68 + c98 * c680 + c128 * c681 + c653 * c687;
+                        let c991: T = c69 + c99 * c680 + c129 * c681 + c654 * c687;
+                        let c997: T = c70 + c100 * c680 + c130 * c681 + c655 * c687;
+                        let c1003: T = c71 + c101 * c680 + c131 * c681 + c656 * c687;
+                        let c1009: T = c72 + c102 * c680 + c132 * c681 + c657 * c687;
+                        let c1015: T = c73 + c103 * c680 + c133 * c681 + c658 * c687;
+                        let c1021: T = c74 + c104 * c680 + c134 * c681 + c659 * c687;
+                        let c1027: T = c75 + c105 * c680 + c135 * c681 + c660 * c687;
+                        let c1033: T = c76 + c106 * c680 + c136 * c681 + c661 * c687;
+                        let c1039: T = c77 + c107 * c680 + c137 * c681 + c662 * c687;
+                        let c1045: T = c78 + c108 * c680 + c138 * c681 + c663 * c687;
+                        let c1051: T = c79 + c109 * c680 + c139 * c681 + c664 * c687;
+                        let c1057: T = c80 + c110 * c680 + c140 * c681 + c665 * c687;
+                        let c1063: T = c81 + c111 * c680 + c141 * c681 + c666 * c687;
+                        let c1069: T = c82 + c112 * c680 + c142 * c681 + c667 * c687;
+                        let c1075: T = c83 + c113 * c680 + c143 * c681 + c668 * c687;
+                        let c1081: T = c84 + c114 * c680 + c144 * c681 + c669 * c687;
+                        let c1087: T = c85 + c115 * c680 + c145 * c681 + c670 * c687;
+                        let c1093: T = c86 + c116 * c680 + c146 * c681 + c671 * c687;
+                        let c1099: T = c87 + c117 * c680 + c147 * c681 + c672 * c687;
+                        let c1105: T = c88 + c118 * c680 + c148 * c681 + c673 * c687;
+                        let c1111: T = c89 + c119 * c680 + c149 * c681 + c674 * c687;
+                        let c1117: T = c90 + c120 * c680 + c150 * c681 + c675 * c687;
+                        let c1122: T = c91 * c682 + c121 * c683 + c646 * c688;
+                        let c1127: T = c92 * c682 + c122 * c683 + c647 * c688;
+                        let c1132: T = c93 * c682 + c123 * c683 + c648 * c688;
+                        let c1137: T = c94 * c682 + c124 * c683 + c649 * c688;
+                        let c1142: T = c95 * c682 + c125 * c683 + c650 * c688;
+                        let c1147: T = c96 * c682 + c126 * c683 + c651 * c688;
+                        let c1152: T = c97 * c682 + c127 * c683 + c652 * c688;
+                        let c1157: T = c98 * c682 + c128 * c683 + c653 * c688;
+                        let c1162: T = c99 * c682 + c129 * c683 + c654 * c688;
+                        let c1167: T = c100 * c682 + c130 * c683 + c655 * c688;
+                        let c1172: T = c101 * c682 + c131 * c683 + c656 * c688;
+                        let c1177: T = c102 * c682 + c132 * c683 + c657 * c688;
+                        let c1182: T = c103 * c682 + c133 * c683 + c658 * c688;
+                        let c1187: T = c104 * c682 + c134 * c683 + c659 * c688;
+                        let c1192: T = c105 * c682 + c135 * c683 + c660 * c688;
+                        let c1197: T = c106 * c682 + c136 * c683 + c661 * c688;
+                        let c1202: T = c107 * c682 + c137 * c683 + c662 * c688;
+                        let c1207: T = c108 * c682 + c138 * c683 + c663 * c688;
+                        let c1212: T = c109 * c682 + c139 * c683 + c664 * c688;
+                        let c1217: T = c110 * c682 + c140 * c683 + c665 * c688;
+                        let c1222: T = c111 * c682 + c141 * c683 + c666 * c688;
+                        let c1227: T = c112 * c682 + c142 * c683 + c667 * c688;
+                        let c1232: T = c113 * c682 + c143 * c683 + c668 * c688;
+                        let c1237: T = c114 * c682 + c144 * c683 + c669 * c688;
+                        let c1242: T = c115 * c682 + c145 * c683 + c670 * c688;
+                        let c1247: T = c116 * c682 + c146 * c683 + c671 * c688;
+                        let c1252: T = c117 * c682 + c147 * c683 + c672 * c688;
+                        let c1257: T = c118 * c682 + c148 * c683 + c673 * c688;
+                        let c1262: T = c119 * c682 + c149 * c683 + c674 * c688;
+                        let c1267: T = c120 * c682 + c150 * c683 + c675 * c688;
+                        let c1272: T = c91 * c684 + c121 * c685 + c646 * c689;
+                        let c1277: T = c92 * c684 + c122 * c685 + c647 * c689;
+                        let c1282: T = c93 * c684 + c123 * c685 + c648 * c689;
+                        let c1287: T = c94 * c684 + c124 * c685 + c649 * c689;
+                        let c1292: T = c95 * c684 + c125 * c685 + c650 * c689;
+                        let c1297: T = c96 * c684 + c126 * c685 + c651 * c689;
+                        let c1302: T = c97 * c684 + c127 * c685 + c652 * c689;
+                        let c1307: T = c98 * c684 + c128 * c685 + c653 * c689;
+                        let c1312: T = c99 * c684 + c129 * c685 + c654 * c689;
+                        let c1317: T = c100 * c684 + c130 * c685 + c655 * c689;
+                        let c1322: T = c101 * c684 + c131 * c685 + c656 * c689;
+                        let c1327: T = c102 * c684 + c132 * c685 + c657 * c689;
+                        let c1332: T = c103 * c684 + c133 * c685 + c658 * c689;
+                        let c1337: T = c104 * c684 + c134 * c685 + c659 * c689;
+                        let c1342: T = c105 * c684 + c135 * c685 + c660 * c689;
+                        let c1347: T = c106 * c684 + c136 * c685 + c661 * c689;
+                        let c1352: T = c107 * c684 + c137 * c685 + c662 * c689;
+                        let c1357: T = c108 * c684 + c138 * c685 + c663 * c689;
+                        let c1362: T = c109 * c684 + c139 * c685 + c664 * c689;
+                        let c1367: T = c110 * c684 + c140 * c685 + c665 * c689;
+                        let c1372: T = c111 * c684 + c141 * c685 + c666 * c689;
+                        let c1377: T = c112 * c684 + c142 * c685 + c667 * c689;
+                        let c1382: T = c113 * c684 + c143 * c685 + c668 * c689;
+                        let c1387: T = c114 * c684 + c144 * c685 + c669 * c689;
+                        let c1392: T = c115 * c684 + c145 * c685 + c670 * c689;
+                        let c1397: T = c116 * c684 + c146 * c685 + c671 * c689;
+                        let c1402: T = c117 * c684 + c147 * c685 + c672 * c689;
+                        let c1407: T = c118 * c684 + c148 * c685 + c673 * c689;
+                        let c1412: T = c119 * c684 + c149 * c685 + c674 * c689;
+                        let c1417: T = c120 * c684 + c150 * c685 + c675 * c689;
+                        let c1658: T = self.obs[k][0] - reference.track[k][0];
+                        let c1660: T = c705 * T::constant(2.0);
+                        let c1665: T = c713 * T::constant(2.0);
+                        let c1672: T = c721 * T::constant(2.0);
+                        let c1681: T = c729 * T::constant(2.0);
+                        let c1692: T = c737 * T::constant(2.0);
+                        let c1705: T = c745 * T::constant(2.0);
+                        let c1720: T = c753 * T::constant(2.0);
+                        let c1737: T = c761 * T::constant(2.0);
+                        let c1756: T = c769 * T::constant(2.0);
+                        let c1777: T = c777 * T::constant(2.0);
+                        let c1800: T = c785 * T::constant(2.0);
+                        let c1825: T = c793 * T::constant(2.0);
+                        let c1852: T = c801 * T::constant(2.0);
+                        let c1881: T = c809 * T::constant(2.0);
+                        let c1912: T = c817 * T::constant(2.0);
+                        let c1945: T = c825 * T::constant(2.0);
+                        let c1980: T = c833 * T::constant(2.0);
+                        let c2017: T = c841 * T::constant(2.0);
+                        let c2056: T = c849 * T::constant(2.0);
+                        let c2097: T = c857 * T::constant(2.0);
+                        let c2140: T = c865 * T::constant(2.0);
+                        let c2185: T = c873 * T::constant(2.0);
+                        let c2232: T = c881 * T::constant(2.0);
+                        let c2281: T = c889 * T::constant(2.0);
+                        let c2332: T = c897 * T::constant(2.0);
+                        let c2385: T = c905 * T::constant(2.0);
+                        let c2440: T = c913 * T::constant(2.0);
+                        let c2497: T = c921 * T::constant(2.0);
+                        let c2556: T = c929 * T::constant(2.0);
+                        let c2617: T = c937 * T::constant(2.0);
+                        let c2680: T = self.obs[k][1] - reference.track[k][1];
+                        let c2682: T = c1122 * T::constant(40.0);
+                        let c2687: T = c1127 * T::constant(40.0);
+                        let c2694: T = c1132 * T::constant(40.0);
+                        let c2703: T = c1137 * T::constant(40.0);
+                        let c2714: T = c1142 * T::constant(40.0);
+                        let c2727: T = c1147 * T::constant(40.0);
+                        let c2742: T = c1152 * T::constant(40.0);
+                        let c2759: T = c1157 * T::constant(40.0);
+                        let c2778: T = c1162 * T::constant(40.0);
+                        let c2799: T = c1167 * T::constant(40.0);
+                        let c2822: T = c1172 * T::constant(40.0);
+                        let c2847: T = c1177 * T::constant(40.0);
+                        let c2874: T = c1182 * T::constant(40.0);
+                        let c2903: T = c1187 * T::constant(40.0);
+                        let c2934: T = c1192 * T::constant(40.0);
+                        let c2967: T = c1197 * T::constant(40.0);
+                        let c3002: T = c1202 * T::constant(40.0);
+                        let c3039: T = c1207 * T::constant(40.0);
+                        let c3078: T = c1212 * T::constant(40.0);
+                        let c3119: T = c1217 * T::constant(40.0);
+                        let c3162: T = c1222 * T::constant(40.0);
+                        let c3207: T = c1227 * T::constant(40.0);
+                        let c3254: T = c1232 * T::constant(40.0);
+                        let c3303: T = c1237 * T::constant(40.0);
+                        let c3354: T = c1242 * T::constant(40.0);
+                        let c3407: T = c1247 * T::constant(40.0);
+                        let c3462: T = c1252 * T::constant(40.0);
+                        let c3519: T = c1257 * T::constant(40.0);
+                        let c3578: T = c1262 * T::constant(40.0);
+                        let c3639: T = c1267 * T::constant(40.0);
+                        let c3703: T = c705 * T::constant(20.0);
+                        let c3708: T = c713 * T::constant(20.0);
+                        let c3715: T = c721 * T::constant(20.0);
+                        let c3724: T = c729 * T::constant(20.0);
+                        let c3735: T = c737 * T::constant(20.0);
+                        let c3748: T = c745 * T::constant(20.0);
+                        let c3763: T = c753 * T::constant(20.0);
+                        let c3780: T = c761 * T::constant(20.0);
+                        let c3799: T = c769 * T::constant(20.0);
+                        let c3820: T = c777 * T::constant(20.0);
+                        let c3843: T = c785 * T::constant(20.0);
+                        let c3868: T = c793 * T::constant(20.0);
+                        let c3895: T = c801 * T::constant(20.0);
+                        let c3924: T = c809 * T::constant(20.0);
+                        let c3955: T = c817 * T::constant(20.0);
+                        let c3988: T = c825 * T::constant(20.0);
+                        let c4023: T = c833 * T::constant(20.0);
+                        let c4060: T = c841 * T::constant(20.0);
+                        let c4099: T = c849 * T::constant(20.0);
+                        let c4140: T = c857 * T::constant(20.0);
+                        let c4183: T = c865 * T::constant(20.0);
+                        let c4228: T = c873 * T::constant(20.0);
+                        let c4275: T = c881 * T::constant(20.0);
+                        let c4324: T = c889 * T::constant(20.0);
+                        let c4375: T = c897 * T::constant(20.0);
+                        let c4428: T = c905 * T::constant(20.0);
+                        let c4483: T = c913 * T::constant(20.0);
+                        let c4540: T = c921 * T::constant(20.0);
+                        let c4599: T = c929 * T::constant(20.0);
+                        let c4660: T = c937 * T::constant(20.0);
+                        let c4723: T = self.obs[k][2] - reference.track[k][2];
+                        let c4724: T = c943 * T::constant(2.0);
+                        let c4729: T = c949 * T::constant(2.0);
+                        let c4736: T = c955 * T::constant(2.0);
+                        let c4745: T = c961 * T::constant(2.0);
+                        let c4756: T = c967 * T::constant(2.0);
+                        let c4769: T = c973 * T::constant(2.0);
+                        let c4784: T = c979 * T::constant(2.0);
+                        let c4801: T = c985 * T::constant(2.0);
+                        let c4820: T = c991 * T::constant(2.0);
+                        let c4841: T = c997 * T::constant(2.0);
+                        let c4864: T = c1003 * T::constant(2.0);
+                        let c4889: T = c1009 * T::constant(2.0);
+                        let c4916: T = c1015 * T::constant(2.0);
+                        let c4945: T = c1021 * T::constant(2.0);
+                        let c4976: T = c1027 * T::constant(2.0);
+                        let c5009: T = c1033 * T::constant(2.0);
+                        let c5044: T = c1039 * T::constant(2.0);
+                        let c5081: T = c1045 * T::constant(2.0);
+                        let c5120: T = c1051 * T::constant(2.0);
+                        let c5161: T = c1057 * T::constant(2.0);
+                        let c5204: T = c1063 * T::constant(2.0);
+                        let c5249: T = c1069 * T::constant(2.0);
+                        let c5296: T = c1075 * T::constant(2.0);
+                        let c5345: T = c1081 * T::constant(2.0);
+                        let c5396: T = c1087 * T::constant(2.0);
+                        let c5449: T = c1093 * T::constant(2.0);
+                        let c5504: T = c1099 * T::constant(2.0);
+                        let c5561: T = c1105 * T::constant(2.0);
+                        let c5620: T = c1111 * T::constant(2.0);
+                        let c5681: T = c1117 * T::constant(2.0);
+                        let c5745: T = c1122 * T::constant(200.0);
+                        let c5750: T = c1127 * T::constant(200.0);
+                        let c5757: T = c1132 * T::constant(200.0);
+                        let c5766: T = c1137 * T::constant(200.0);
+                        let c5777: T = c1142 * T::constant(200.0);
+                        let c5790: T = c1147 * T::constant(200.0);
+                        let c5805: T = c1152 * T::constant(200.0);
+                        let c5822: T = c1157 * T::constant(200.0);
+                        let c5841: T = c1162 * T::constant(200.0);
+                        let c5862: T = c1167 * T::constant(200.0);
+                        let c5885: T = c1172 * T::constant(200.0);
+                        let c5910: T = c1177 * T::constant(200.0);
+                        let c5937: T = c1182 * T::constant(200.0);
+                        let c5966: T = c1187 * T::constant(200.0);
+                        let c5997: T = c1192 * T::constant(200.0);
+                        let c6030: T = c1197 * T::constant(200.0);
+                        let c6065: T = c1202 * T::constant(200.0);
+                        let c6102: T = c1207 * T::constant(200.0);
+                        let c6141: T = c1212 * T::constant(200.0);
+                        let c6182: T = c1217 * T::constant(200.0);
+                        let c6225: T = c1222 * T::constant(200.0);
+                        let c6270: T = c1227 * T::constant(200.0);
+                        let c6317: T = c1232 * T::constant(200.0);
+                        let c6366: T = c1237 * T::constant(200.0);
+                        let c6417: T = c1242 * T::constant(200.0);
+                        let c6470: T = c1247 * T::constant(200.0);
+                        let c6525: T = c1252 * T::constant(200.0);
+                        let c6582: T = c1257 * T::constant(200.0);
+                        let c6641: T = c1262 * T::constant(200.0);
+                        let c6702: T = c1267 * T::constant(200.0);
+                        let c6765: T = self.obs[k][3] - reference.track[k][3];
+                        let c6766: T = c1272 * T::constant(20.0);
+                        let c6768: T = self.gsum[0] + c1658 * c1660 + c2680 * c2682
+                            + c1658 * c3703 + c4723 * c4724 + c2680 * c5745
+                            + c6765 * c6766;
+                        let c6770: T = self.hsum[0][0] + c705 * c1660 + c1122 * c2682
+                            + c705 * c3703 + c943 * c4724 + c1122 * c5745
+                            + c1272 * c6766;
+                        let c6771: T = c1277 * T::constant(20.0);
+                        let c6773: T = self.gsum[1] + c1658 * c1665 + c2680 * c2687
+                            + c1658 * c3708 + c4723 * c4729 + c2680 * c5750
+                            + c6765 * c6771;
+                        let c6775: T = self.hsum[1][0] + c705 * c1665 + c1122 * c2687
+                            + c705 * c3708 + c943 * c4729 + c1122 * c5750
+                            + c1272 * c6771;
+                        let c6777: T = self.hsum[1][1] + c713 * c1665 + c1127 * c2687
+                            + c713 * c3708 + c949 * c4729 + c1127 * c5750
+                            + c1277 * c6771;
+                        let c6778: T = c1282 * T::constant(20.0);
+                        let c6780: T = self.gsum[2] + c1658 * c1672 + c2680 * c2694
+                            + c1658 * c3715 + c4723 * c4736 + c2680 * c5757
+                            + c6765 * c6778;
+                        let c6782: T = self.hsum[2][0] + c705 * c1672 + c1122 * c2694
+                            + c705 * c3715 + c943 * c4736 + c1122 * c5757
+                            + c1272 * c6778;
+                        let c6784: T = self.hsum[2][1] + c713 * c1672 + c1127 * c2694
+                            + c713 * c3715 + c949 * c4736 + c1127 * c5757
+                            + c1277 * c6778;
+                        let c6786: T = self.hsum[2][2] + c721 * c1672 + c1132 * c2694
+                            + c721 * c3715 + c955 * c4736 + c1132 * c5757
+                            + c1282 * c6778;
+                        let c6787: T = c1287 * T::constant(20.0);
+                        let c6789: T = self.gsum[3] + c1658 * c1681 + c2680 * c2703
+                            + c1658 * c3724 + c4723 * c4745 + c2680 * c5766
+                            + c6765 * c6787;
+                        let c6791: T = self.hsum[3][0] + c705 * c1681 + c1122 * c2703
+                            + c705 * c3724 + c943 * c4745 + c1122 * c5766
+                            + c1272 * c6787;
+                        let c6793: T = self.hsum[3][1] + c713 * c1681 + c1127 * c2703
+                            + c713 * c3724 + c949 * c4745 + c1127 * c5766
+                            + c1277 * c6787;
+                        let c6795: T = self.hsum[3][2] + c721 * c1681 + c1132 * c2703
+                            + c721 * c3724 + c955 * c4745 + c1132 * c5766
+                            + c1282 * c6787;
+                        let c6797: T = self.hsum[3][3] + c729 * c1681 + c1137 * c2703
+                            + c729 * c3724 + c961 * c4745 + c1137 * c5766
+                            + c1287 * c6787;
+                        let c6798: T = c1292 * T::constant(20.0);
+                        let c6800: T = self.gsum[4] + c1658 * c1692 + c2680 * c2714
+                            + c1658 * c3735 + c4723 * c4756 + c2680 * c5777
+                            + c6765 * c6798;
+                        let c6802: T = self.hsum[4][0] + c705 * c1692 + c1122 * c2714
+                            + c705 * c3735 + c943 * c4756 + c1122 * c5777
+                            + c1272 * c6798;
+                        let c6804: T = self.hsum[4][1] + c713 * c1692 + c1127 * c2714
+                            + c713 * c3735 + c949 * c4756 + c1127 * c5777
+                            + c1277 * c6798;
+                        let c6806: T = self.hsum[4][2] + c721 * c1692 + c1132 * c2714
+                            + c721 * c3735 + c955 * c4756 + c1132 * c5777
+                            + c1282 * c6798;
+                        let c6808: T = self.hsum[4][3] + c729 * c1692 + c1137 * c2714
+                            + c729 * c3735 + c961 * c4756 + c1137 * c5777
+                            + c1287 * c6798;
+                        let c6810: T = self.hsum[4][4] + c737 * c1692 + c1142 * c2714
+                            + c737 * c3735 + c967 * c4756 + c1142 * c5777
+                            + c1292 * c6798;
+                        let c6811: T = c1297 * T::constant(20.0);
+                        let c6813: T = self.gsum[5] + c1658 * c1705 + c2680 * c2727
+                            + c1658 * c3748 + c4723 * c4769 + c2680 * c5790
+                            + c6765 * c6811;
+                        let c6815: T = self.hsum[5][0] + c705 * c1705 + c1122 * c2727
+                            + c705 * c3748 + c943 * c4769 + c1122 * c5790
+                            + c1272 * c6811;
+                        let c6817: T = self.hsum[5][1] + c713 * c1705 + c1127 * c2727
+                            + c713 * c3748 + c949 * c4769 + c1127 * c5790
+                            + c1277 * c6811;
+                        let c6819: T = self.hsum[5][2] + c721 * c1705 + c1132 * c2727
+                            + c721 * c3748 + c955 * c4769 + c1132 * c5790
+                            + c1282 * c6811;
+                        let c6821: T = self.hsum[5][3] + c729 * c1705 + c1137 * c2727
+                            + c729 * c3748 + c961 * c4769 + c1137 * c5790
+                            + c1287 * c6811;
+                        let c6823: T = self.hsum[5][4] + c737 * c1705 + c1142 * c2727
+                            + c737 * c3748 + c967 * c4769 + c1142 * c5790
+                            + c1292 * c6811;
+                        let c6825: T = self.hsum[5][5] + c745 * c1705 + c1147 * c2727
+                            + c745 * c3748 + c973 * c4769 + c1147 * c5790
+                            + c1297 * c6811;
+                        let c6826: T = c1302 * T::constant(20.0);
+                        let c6828: T = self.gsum[6] + c1658 * c1720 + c2680 * c2742
+                            + c1658 * c3763 + c4723 * c4784 + c2680 * c5805
+                            + c6765 * c6826;
+                        let c6830: T = self.hsum[6][0] + c705 * c1720 + c1122 * c2742
+                            + c705 * c3763 + c943 * c4784 + c1122 * c5805
+                            + c1272 * c6826;
+                        let c6832: T = self.hsum[6][1] + c713 * c1720 + c1127 * c2742
+                            + c713 * c3763 + c949 * c4784 + c1127 * c5805
+                            + c1277 * c6826;
+                        let c6834: T = self.hsum[6][2] + c721 * c1720 + c1132 * c2742
+                            + c721 * c3763 + c955 * c4784 + c1132 * c5805
+                            + c1282 * c6826;
+                        let c6836: T = self.hsum[6][3] + c729 * c1720 + c1137 * c2742
+                            + c729 * c3763 + c961 * c4784 + c1137 * c5805
+                            + c1287 * c6826;
+                        let c6838: T = self.hsum[6][4] + c737 * c1720 + c1142 * c2742
+                            + c737 * c3763 + c967 * c4784 + c1142 * c5805
+                            + c1292 * c6826;
+                        let c6840: T = self.hsum[6][5] + c745 * c1720 + c1147 * c2742
+                            + c745 * c3763 + c973 * c4784 + c1147 * c5805
+                            + c1297 * c6826;
+                        let c6842: T = self.hsum[6][6] + c753 * c1720 + c1152 * c2742
+                            + c753 * c3763 + c979 * c4784 + c1152 * c5805
+                            + c1302 * c6826;
+                        let c6843: T = c1307 * T::constant(20.0);
+                        let c6845: T = self.gsum[7] + c1658 * c1737 + c2680 * c2759
+                            + c1658 * c3780 + c4723 * c4801 + c2680 * c5822
+                            + c6765 * c6843;
+                        let c6847: T = self.hsum[7][0] + c705 * c1737 + c1122 * c2759
+                            + c705 * c3780 + c943 * c4801 + c1122 * c5822
+                            + c1272 * c6843;
+                        let c6849: T = self.hsum[7][1] + c713 * c1737 + c1127 * c2759
+                            + c713 * c3780 + c949 * c4801 + c1127 * c5822
+                            + c1277 * c6843;
+                        let c6851: T = self.hsum[7][2] + c721 * c1737 + c1132 * c2759
+                            + c721 * c3780 + c955 * c4801 + c1132 * c5822
+                            + c1282 * c6843;
+                        let c6853: T = self.hsum[7][3] + c729 * c1737 + c1137 * c2759
+                            + c729 * c3780 + c961 * c4801 + c1137 * c5822
+                            + c1287 * c6843;
+                        let c6855: T = self.hsum[7][4] + c737 * c1737 + c1142 * c2759
+                            + c737 * c3780 + c967 * c4801 + c1142 * c5822
+                            + c1292 * c6843;
+                        let c6857: T = self.hsum[7][5] + c745 * c1737 + c1147 * c2759
+                            + c745 * c3780 + c973 * c4801 + c1147 * c5822
+                            + c1297 * c6843;
+                        let c6859: T = self.hsum[7][6] + c753 * c1737 + c1152 * c2759
+                            + c753 * c3780 + c979 * c4801 + c1152 * c5822
+                            + c1302 * c6843;
+                        let c6861: T = self.hsum[7][7] + c761 * c1737 + c1157 * c2759
+                            + c761 * c3780 + c985 * c4801 + c1157 * c5822
+                            + c1307 * c6843;
+                        let c6862: T = c1312 * T::constant(20.0);
+                        let c6864: T = self.gsum[8] + c1658 * c1756 + c2680 * c2778
+                            + c1658 * c3799 + c4723 * c4820 + c2680 * c5841
+                            + c6765 * c6862;
+                        let c6866: T = self.hsum[8][0] + c705 * c1756 + c1122 * c2778
+                            + c705 * c3799 + c943 * c4820 + c1122 * c5841
+                            + c1272 * c6862;
+                        let c6868: T = self.hsum[8][1] + c713 * c1756 + c1127 * c2778
+                            + c713 * c3799 + c949 * c4820 + c1127 * c5841
+                            + c1277 * c6862;
+                        let c6870: T = self.hsum[8][2] + c721 * c1756 + c1132 * c2778
+                            + c721 * c3799 + c955 * c4820 + c1132 * c5841
+                            + c1282 * c6862;
+                        let c6872: T = self.hsum[8][3] + c729 * c1756 + c1137 * c2778
+                            + c729 * c3799 + c961 * c4820 + c1137 * c5841
+                            + c1287 * c6862;
+                        let c6874: T = self.hsum[8][4] + c737 * c1756 + c1142 * c2778
+                            + c737 * c3799 + c967 * c4820 + c1142 * c5841
+                            + c1292 * c6862;
+                        let c6876: T = self.hsum[8][5] + c745 * c1756 + c1147 * c2778
+                            + c745 * c3799 + c973 * c4820 + c1147 * c5841
+                            + c1297 * c6862;
+                        let c6878: T = self.hsum[8][6] + c753 * c1756 + c1152 * c2778
+                            + c753 * c3799 + c979 * c4820 + c1152 * c5841
+                            + c1302 * c6862;
+                        let c6880: T = self.hsum[8][7] + c761 * c1756 + c1157 * c2778
+                            + c761 * c3799 + c985 * c4820 + c1157 * c5841
+                            + c1307 * c6862;
+                        let c6882: T = self.hsum[8][8] + c769 * c1756 + c1162 * c2778
+                            + c769 * c3799 + c991 * c4820 + c1162 * c5841
+                            + c1312 * c6862;
+                        let c6883: T = c1317 * T::constant(20.0);
+                        let c6885: T = self.gsum[9] + c1658 * c1777 + c2680 * c2799
+                            + c1658 * c3820 + c4723 * c4841 + c2680 * c5862
+                            + c6765 * c6883;
+                        let c6887: T = self.hsum[9][0] + c705 * c1777 + c1122 * c2799
+                            + c705 * c3820 + c943 * c4841 + c1122 * c5862
+                            + c1272 * c6883;
+                        let c6889: T = self.hsum[9][1] + c713 * c1777 + c1127 * c2799
+                            + c713 * c3820 + c949 * c4841 + c1127 * c5862
+                            + c1277 * c6883;
+                        let c6891: T = self.hsum[9][2] + c721 * c1777 + c1132 * c2799
+                            + c721 * c3820 + c955 * c4841 + c1132 * c5862
+                            + c1282 * c6883;
+                        let c6893: T = self.hsum[9][3] + c729 * c1777 + c1137 * c2799
+                            + c729 * c3820 + c961 * c4841 + c1137 * c5862
+                            + c1287 * c6883;
+                        let c6895: T = self.hsum[9][4] + c737 * c1777 + c1142 * c2799
+                            + c737 * c3820 + c967 * c4841 + c1142 * c5862
+                            + c1292 * c6883;
+                        let c6897: T = self.hsum[9][5] + c745 * c1777 + c1147 * c2799
+                            + c745 * c3820 + c973 * c4841 + c1147 * c5862
+                            + c1297 * c6883;
+                        let c6899: T = self.hsum[9][6] + c753 * c1777 + c1152 * c2799
+                            + c753 * c3820 + c979 * c4841 + c1152 * c5862
+                            + c1302 * c6883;
+                        let c6901: T = self.hsum[9][7] + c761 * c1777 + c1157 * c2799
+                            + c761 * c3820 + c985 * c4841 + c1157 * c5862
+                            + c1307 * c6883;
+                        let c6903: T = self.hsum[9][8] + c769 * c1777 + c1162 * c2799
+                            + c769 * c3820 + c991 * c4841 + c1162 * c5862
+                            + c1312 * c6883;
+                        let c6905: T = self.hsum[9][9] + c777 * c1777 + c1167 * c2799
+                            + c777 * c3820 + c997 * c4841 + c1167 * c5862
+                            + c1317 * c6883;
+                        let c6906: T = c1322 * T::constant(20.0);
+                        let c6908: T = self.gsum[10] + c1658 * c1800 + c2680 * c2822
+                            + c1658 * c3843 + c4723 * c4864 + c2680 * c5885
+                            + c6765 * c6906;
+                        let c6910: T = self.hsum[10][0] + c705 * c1800 + c1122 * c2822
+                            + c705 * c3843 + c943 * c4864 + c1122 * c5885
+                            + c1272 * c6906;
+                        let c6912: T = self.hsum[10][1] + c713 * c1800 + c1127 * c2822
+                            + c713 * c3843 + c949 * c4864 + c1127 * c5885
+                            + c1277 * c6906;
+                        let c6914: T = self.hsum[10][2] + c721 * c1800 + c1132 * c2822
+                            + c721 * c3843 + c955 * c4864 + c1132 * c5885
+                            + c1282 * c6906;
+                        let c6916: T = self.hsum[10][3] + c729 * c1800 + c1137 * c2822
+                            + c729 * c3843 + c961 * c4864 + c1137 * c5885
+                            + c1287 * c6906;
+                        let c6918: T = self.hsum[10][4] + c737 * c1800 + c1142 * c2822
+                            + c737 * c3843 + c967 * c4864 + c1142 * c5885
+                            + c1292 * c6906;
+                        let c6920: T = self.hsum[10][5] + c745 * c1800 + c1147 * c2822
+                            + c745 * c3843 + c973 * c4864 + c1147 * c5885
+                            + c1297 * c6906;
+                        let c6922: T = self.hsum[10][6] + c753 * c1800 + c1152 * c2822
+                            + c753 * c3843 + c979 * c4864 + c1152 * c5885
+                            + c1302 * c6906;
+                        let c6924: T = self.hsum[10][7] + c761 * c1800 + c1157 * c2822
+                            + c761 * c3843 + c985 * c4864 + c1157 * c5885
+                            + c1307 * c6906;
+                        let c6926: T = self.hsum[10][8] + c769 * c1800 + c1162 * c2822
+                            + c769 * c3843 + c991 * c4864 + c1162 * c5885
+                            + c1312 * c6906;
+                        let c6928: T = self.hsum[10][9] + c777 * c1800 + c1167 * c2822
+                            + c777 * c3843 + c997 * c4864 + c1167 * c5885
+                            + c1317 * c6906;
+                        let c6930: T = self.hsum[10][10] + c785 * c1800 + c1172 * c2822
+                            + c785 * c3843 + c1003 * c4864 + c1172 * c5885
+                            + c1322 * c6906;
+                        let c6931: T = c1327 * T::constant(20.0);
+                        let c6933: T = self.gsum[11] + c1658 * c1825 + c2680 * c2847
+                            + c1658 * c3868 + c4723 * c4889 + c2680 * c5910
+                            + c6765 * c6931;
+                        let c6935: T = self.hsum[11][0] + c705 * c1825 + c1122 * c2847
+                            + c705 * c3868 + c943 * c4889 + c1122 * c5910
+                            + c1272 * c6931;
+                        let c6937: T = self.hsum[11][1] + c713 * c1825 + c1127 * c2847
+                            + c713 * c3868 + c949 * c4889 + c1127 * c5910
+                            + c1277 * c6931;
+                        let c6939: T = self.hsum[11][2] + c721 * c1825 + c1132 * c2847
+                            + c721 * c3868 + c955 * c4889 + c1132 * c5910
+                            + c1282 * c6931;
+                        let c6941: T = self.hsum[11][3] + c729 * c1825 + c1137 * c2847
+                            + c729 * c3868 + c961 * c4889 + c1137 * c5910
+                            + c1287 * c6931;
+                        let c6943: T = self.hsum[11][4] + c737 * c1825 + c1142 * c2847
+                            + c737 * c3868 + c967 * c4889 + c1142 * c5910
+                            + c1292 * c6931;
+                        let c6945: T = self.hsum[11][5] + c745 * c1825 + c1147 * c2847
+                            + c745 * c3868 + c973 * c4889 + c1147 * c5910
+                            + c1297 * c6931;
+                        let c6947: T = self.hsum[11][6] + c753 * c1825 + c1152 * c2847
+                            + c753 * c3868 + c979 * c4889 + c1152 * c5910
+                            + c1302 * c6931;
+                        let c6949: T = self.hsum[11][7] + c761 * c1825 + c1157 * c2847
+                            + c761 * c3868 + c985 * c4889 + c1157 * c5910
+                            + c1307 * c6931;
+                        let c6951: T = self.hsum[11][8] + c769 * c1825 + c1162 * c2847
+                            + c769 * c3868 + c991 * c4889 + c1162 * c5910
+                            + c1312 * c6931;
+                        let c6953: T = self.hsum[11][9] + c777 * c1825 + c1167 * c2847
+                            + c777 * c3868 + c997 * c4889 + c1167 * c5910
+                            + c1317 * c6931;
+                        let c6955: T = self.hsum[11][10] + c785 * c1825 + c1172 * c2847
+                            + c785 * c3868 + c1003 * c4889 + c1172 * c5910
+                            + c1322 * c6931;
+                        let c6957: T = self.hsum[11][11] + c793 * c1825 + c1177 * c2847
+                            + c793 * c3868 + c1009 * c4889 + c1177 * c5910
+                            + c1327 * c6931;
+                        let c6958: T = c1332 * T::constant(20.0);
+                        let c6960: T = self.gsum[12] + c1658 * c1852 + c2680 * c2874
+                            + c1658 * c3895 + c4723 * c4916 + c2680 * c5937
+                            + c6765 * c6958;
+                        let c6962: T = self.hsum[12][0] + c705 * c1852 + c1122 * c2874
+                            + c705 * c3895 + c943 * c4916 + c1122 * c5937
+                            + c1272 * c6958;
+                        let c6964: T = self.hsum[12][1] + c713 * c1852 + c1127 * c2874
+                            + c713 * c3895 + c949 * c4916 + c1127 * c5937
+                            + c1277 * c6958;
+                        let c6966: T = self.hsum[12][2] + c721 * c1852 + c1132 * c2874
+                            + c721 * c3895 + c955 * c4916 + c1132 * c5937
+                            + c1282 * c6958;
+                        let c6968: T = self.hsum[12][3] + c729 * c1852 + c1137 * c2874
+                            + c729 * c3895 + c961 * c4916 + c1137 * c5937
+                            + c1287 * c6958;
+                        let c6970: T = self.hsum[12][4] + c737 * c1852 + c1142 * c2874
+                            + c737 * c3895 + c967 * c4916 + c1142 * c5937
+                            + c1292 * c6958;
+                        let c6972: T = self.hsum[12][5] + c745 * c1852 + c1147 * c2874
+                            + c745 * c3895 + c973 * c4916 + c1147 * c5937
+                            + c1297 * c6958;
+                        let c6974: T = self.hsum[12][6] + c753 * c1852 + c1152 * c2874
+                            + c753 * c3895 + c979 * c4916 + c1152 * c5937
+                            + c1302 * c6958;
+                        let c6976: T = self.hsum[12][7] + c761 * c1852 + c1157 * c2874
+                            + c761 * c3895 + c985 * c4916 + c1157 * c5937
+                            + c1307 * c6958;
+                        let c6978: T = self.hsum[12][8] + c769 * c1852 + c1162 * c2874
+                            + c769 * c3895 + c991 * c4916 + c1162 * c5937
+                            + c1312 * c6958;
+                        let c6980: T = self.hsum[12][9] + c777 * c1852 + c1167 * c2874
+                            + c777 * c3895 + c997 * c4916 + c1167 * c5937
+                            + c1317 * c6958;
+                        let c6982: T = self.hsum[12][10] + c785 * c1852 + c1172 * c2874
+                            + c785 * c3895 + c1003 * c4916 + c1172 * c5937
+                            + c1322 * c6958;
+                        let c6984: T = self.hsum[12][11] + c793 * c1852 + c1177 * c2874
+                            + c793 * c3895 + c1009 * c4916 + c1177 * c5937
+                            + c1327 * c6958;
+                        let c6986: T = self.hsum[12][12] + c801 * c1852 + c1182 * c2874
+                            + c801 * c3895 + c1015 * c4916 + c1182 * c5937
+                            + c1332 * c6958;
+                        let c6987: T = c1337 * T::constant(20.0);
+                        let c6989: T = self.gsum[13] + c1658 * c1881 + c2680 * c2903
+                            + c1658 * c3924 + c4723 * c4945 + c2680 * c5966
+                            + c6765 * c6987;
+                        let c6991: T = self.hsum[13][0] + c705 * c1881 + c1122 * c2903
+                            + c705 * c3924 + c943 * c4945 + c1122 * c5966
+                            + c1272 * c6987;
+                        let c6993: T = self.hsum[13][1] + c713 * c1881 + c1127 * c2903
+                            + c713 * c3924 + c949 * c4945 + c1127 * c5966
+                            + c1277 * c6987;
+                        let c6995: T = self.hsum[13][2] + c721 * c1881 + c1132 * c2903
+                            + c721 * c3924 + c955 * c4945 + c1132 * c5966
+                            + c1282 * c6987;
+                        let c6997: T = self.hsum[13][3] + c729 * c1881 + c1137 * c2903
+                            + c729 * c3924 + c961 * c4945 + c1137 * c5966
+                            + c1287 * c6987;
+                        let c6999: T = self.hsum[13][4] + c737 * c1881 + c1142 * c2903
+                            + c737 * c3924 + c967 * c4945 + c1142 * c5966
+                            + c1292 * c6987;
+                        let c7001: T = self.hsum[13][5] + c745 * c1881 + c1147 * c2903
+                            + c745 * c3924 + c973 * c4945 + c1147 * c5966
+                            + c1297 * c6987;
+                        let c7003: T = self.hsum[13][6] + c753 * c1881 + c1152 * c2903
+                            + c753 * c3924 + c979 * c4945 + c1152 * c5966
+                            + c1302 * c6987;
+                        let c7005: T = self.hsum[13][7] + c761 * c1881 + c1157 * c2903
+                            + c761 * c3924 + c985 * c4945 + c1157 * c5966
+                            + c1307 * c6987;
+                        let c7007: T = self.hsum[13][8] + c769 * c1881 + c1162 * c2903
+                            + c769 * c3924 + c991 * c4945 + c1162 * c5966
+                            + c1312 * c6987;
+                        let c7009: T = self.hsum[13][9] + c777 * c1881 + c1167 * c2903
+                            + c777 * c3924 + c997 * c4945 + c1167 * c5966
+                            + c1317 * c6987;
+                        let c7011: T = self.hsum[13][10] + c785 * c1881 + c1172 * c2903
+                            + c785 * c3924 + c1003 * c4945 + c1172 * c5966
+                            + c1322 * c6987;
+                        let c7013: T = self.hsum[13][11] + c793 * c1881 + c1177 * c2903
+                            + c793 * c3924 + c1009 * c4945 + c1177 * c5966
+                            + c1327 * c6987;
+                        let c7015: T = self.hsum[13][12] + c801 * c1881 + c1182 * c2903
+                            + c801 * c3924 + c1015 * c4945 + c1182 * c5966
+                            + c1332 * c6987;
+                        let c7017: T = self.hsum[13][13] + c809 * c1881 + c1187 * c2903
+                            + c809 * c3924 + c1021 * c4945 + c1187 * c5966
+                            + c1337 * c6987;
+                        let c7018: T = c1342 * T::constant(20.0);
+                        let c7020: T = self.gsum[14] + c1658 * c1912 + c2680 * c2934
+                            + c1658 * c3955 + c4723 * c4976 + c2680 * c5997
+                            + c6765 * c7018;
+                        let c7022: T = self.hsum[14][0] + c705 * c1912 + c1122 * c2934
+                            + c705 * c3955 + c943 * c4976 + c1122 * c5997
+                            + c1272 * c7018;
+                        let c7024: T = self.hsum[14][1] + c713 * c1912 + c1127 * c2934
+                            + c713 * c3955 + c949 * c4976 + c1127 * c5997
+                            + c1277 * c7018;
+                        let c7026: T = self.hsum[14][2] + c721 * c1912 + c1132 * c2934
+                            + c721 * c3955 + c955 * c4976 + c1132 * c5997
+                            + c1282 * c7018;
+                        let c7028: T = self.hsum[14][3] + c729 * c1912 + c1137 * c2934
+                            + c729 * c3955 + c961 * c4976 + c1137 * c5997
+                            + c1287 * c7018;
+                        let c7030: T = self.hsum[14][4] + c737 * c1912 + c1142 * c2934
+                            + c737 * c3955 + c967 * c4976 + c1142 * c5997
+                            + c1292 * c7018;
+                        let c7032: T = self.hsum[14][5] + c745 * c1912 + c1147 * c2934
+                            + c745 * c3955 + c973 * c4976 + c1147 * c5997
+                            + c1297 * c7018;
+                        let c7034: T = self.hsum[14][6] + c753 * c1912 + c1152 * c2934
+                            + c753 * c3955 + c979 * c4976 + c1152 * c5997
+                            + c1302 * c7018;
+                        let c7036: T = self.hsum[14][7] + c761 * c1912 + c1157 * c2934
+                            + c761 * c3955 + c985 * c4976 + c1157 * c5997
+                            + c1307 * c7018;
+                        let c7038: T = self.hsum[14][8] + c769 * c1912 + c1162 * c2934
+                            + c769 * c3955 + c991 * c4976 + c1162 * c5997
+                            + c1312 * c7018;
+                        let c7040: T = self.hsum[14][9] + c777 * c1912 + c1167 * c2934
+                            + c777 * c3955 + c997 * c4976 + c1167 * c5997
+                            + c1317 * c7018;
+                        let c7042: T = self.hsum[14][10] + c785 * c1912 + c1172 * c2934
+                            + c785 * c3955 + c1003 * c4976 + c1172 * c5997
+                            + c1322 * c7018;
+                        let c7044: T = self.hsum[14][11] + c793 * c1912 + c1177 * c2934
+                            + c793 * c3955 + c1009 * c4976 + c1177 * c5997
+                            + c1327 * c7018;
+                        let c7046: T = self.hsum[14][12] + c801 * c1912 + c1182 * c2934
+                            + c801 * c3955 + c1015 * c4976 + c1182 * c5997
+                            + c1332 * c7018;
+                        let c7048: T = self.hsum[14][13] + c809 * c1912 + c1187 * c2934
+                            + c809 * c3955 + c1021 * c4976 + c1187 * c5997
+                            + c1337 * c7018;
+                        let c7050: T = self.hsum[14][14] + c817 * c1912 + c1192 * c2934
+                            + c817 * c3955 + c1027 * c4976 + c1192 * c5997
+                            + c1342 * c7018;
+                        let c7051: T = c1347 * T::constant(20.0);
+                        let c7053: T = self.gsum[15] + c1658 * c1945 + c2680 * c2967
+                            + c1658 * c3988 + c4723 * c5009 + c2680 * c6030
+                            + c6765 * c7051;
+                        let c7055: T = self.hsum[15][0] + c705 * c1945 + c1122 * c2967
+                            + c705 * c3988 + c943 * c5009 + c1122 * c6030
+                            + c1272 * c7051;
+                        let c7057: T = self.hsum[15][1] + c713 * c1945 + c1127 * c2967
+                            + c713 * c3988 + c949 * c5009 + c1127 * c6030
+                            + c1277 * c7051;
+                        let c7059: T = self.hsum[15][2] + c721 * c1945 + c1132 * c2967
+                            + c721 * c3988 + c955 * c5009 + c1132 * c6030
+                            + c1282 * c7051;
+                        let c7061: T = self.hsum[15][3] + c729 * c1945 + c1137 * c2967
+                            + c729 * c3988 + c961 * c5009 + c1137 * c6030
+                            + c1287 * c7051;
+                        let c7063: T = self.hsum[15][4] + c737 * c1945 + c1142 * c2967
+                            + c737 * c3988 + c967 * c5009 + c1142 * c6030
+                            + c1292 * c7051;
+                        let c7065: T = self.hsum[15][5] + c745 * c1945 + c1147 * c2967
+                            + c745 * c3988 + c973 * c5009 + c1147 * c6030
+                            + c1297 * c7051;
+                        let c7067: T = self.hsum[15][6] + c753 * c1945 + c1152 * c2967
+                            + c753 * c3988 + c979 * c5009 + c1152 * c6030
+                            + c1302 * c7051;
+                        let c7069: T = self.hsum[15][7] + c761 * c1945 + c1157 * c2967
+                            + c761 * c3988 + c985 * c5009 + c1157 * c6030
+                            + c1307 * c7051;
+                        let c7071: T = self.hsum[15][8] + c769 * c1945 + c1162 * c2967
+                            + c769 * c3988 + c991 * c5009 + c1162 * c6030
+                            + c1312 * c7051;
+                        let c7073: T = self.hsum[15][9] + c777 * c1945 + c1167 * c2967
+                            + c777 * c3988 + c997 * c5009 + c1167 * c6030
+                            + c1317 * c7051;
+                        let c7075: T = self.hsum[15][10] + c785 * c1945 + c1172 * c2967
+                            + c785 * c3988 + c1003 * c5009 + c1172 * c6030
+                            + c1322 * c7051;
+                        let c7077: T = self.hsum[15][11] + c793 * c1945 + c1177 * c2967
+                            + c793 * c3988 + c1009 * c5009 + c1177 * c6030
+                            + c1327 * c7051;
+                        let c7079: T = self.hsum[15][12] + c801 * c1945 + c1182 * c2967
+                            + c801 * c3988 + c1015 * c5009 + c1182 * c6030
+                            + c1332 * c7051;
+                        let c7081: T = self.hsum[15][13] + c809 * c1945 + c1187 * c2967
+                            + c809 * c3988 + c1021 * c5009 + c1187 * c6030
+                            + c1337 * c7051;
+                        let c7083: T = self.hsum[15][14] + c817 * c1945 + c1192 * c2967
+                            + c817 * c3988 + c1027 * c5009 + c1192 * c6030
+                            + c1342 * c7051;
+                        let c7085: T = self.hsum[15][15] + c825 * c1945 + c1197 * c2967
+                            + c825 * c3988 + c1033 * c5009 + c1197 * c6030
+                            + c1347 * c7051;
+                        let c7086: T = c1352 * T::constant(20.0);
+                        let c7088: T = self.gsum[16] + c1658 * c1980 + c2680 * c3002
+                            + c1658 * c4023 + c4723 * c5044 + c2680 * c6065
+                            + c6765 * c7086;
+                        let c7090: T = self.hsum[16][0] + c705 * c1980 + c1122 * c3002
+                            + c705 * c4023 + c943 * c5044 + c1122 * c6065
+                            + c1272 * c7086;
+                        let c7092: T = self.hsum[16][1] + c713 * c1980 + c1127 * c3002
+                            + c713 * c4023 + c949 * c5044 + c1127 * c6065
+                            + c1277 * c7086;
+                        let c7094: T = self.hsum[16][2] + c721 * c1980 + c1132 * c3002
+                            + c721 * c4023 + c955 * c5044 + c1132 * c6065
+                            + c1282 * c7086;
+                        let c7096: T = self.hsum[16][3] + c729 * c1980 + c1137 * c3002
+                            + c729 * c4023 + c961 * c5044 + c1137 * c6065
+                            + c1287 * c7086;
+                        let c7098: T = self.hsum[16][4] + c737 * c1980 + c1142 * c3002
+                            + c737 * c4023 + c967 * c5044 + c1142 * c6065
+                            + c1292 * c7086;
+                        let c7100: T = self.hsum[16][5] + c745 * c1980 + c1147 * c3002
+                            + c745 * c4023 + c973 * c5044 + c1147 * c6065
+                            + c1297 * c7086;
+                        let c7102: T = self.hsum[16][6] + c753 * c1980 + c1152 * c3002
+                            + c753 * c4023 + c979 * c5044 + c1152 * c6065
+                            + c1302 * c7086;
+                        let c7104: T = self.hsum[16][7] + c761 * c1980 + c1157 * c3002
+                            + c761 * c4023 + c985 * c5044 + c1157 * c6065
+                            + c1307 * c7086;
+                        let c7106: T = self.hsum[16][8] + c769 * c1980 + c1162 * c3002
+                            + c769 * c4023 + c991 * c5044 + c1162 * c6065
+                            + c1312 * c7086;
+                        let c7108: T = self.hsum[16][9] + c777 * c1980 + c1167 * c3002
+                            + c777 * c4023 + c997 * c5044 + c1167 * c6065
+                            + c1317 * c7086;
+                        let c7110: T = self.hsum[16][10] + c785 * c1980 + c1172 * c3002
+                            + c785 * c4023 + c1003 * c5044 + c1172 * c6065
+                            + c1322 * c7086;
+                        let c7112: T = self.hsum[16][11] + c793 * c1980 + c1177 * c3002
+                            + c793 * c4023 + c1009 * c5044 + c1177 * c6065
+                            + c1327 * c7086;
+                        let c7114: T = self.hsum[16][12] + c801 * c1980 + c1182 * c3002
+                            + c801 * c4023 + c1015 * c5044 + c1182 * c6065
+                            + c1332 * c7086;
+                        let c7116: T = self.hsum[16][13] + c809 * c1980 + c1187 * c3002
+                            + c809 * c4023 + c1021 * c5044 + c1187 * c6065
+                            + c1337 * c7086;
+                        let c7118: T = self.hsum[16][14] + c817 * c1980 + c1192 * c3002
+                            + c817 * c4023 + c1027 * c5044 + c1192 * c6065
+                            + c1342 * c7086;
+                        let c7120: T = self.hsum[16][15] + c825 * c1980 + c1197 * c3002
+                            + c825 * c4023 + c1033 * c5044 + c1197 * c6065
+                            + c1347 * c7086;
+                        let c7122: T = self.hsum[16][16] + c833 * c1980 + c1202 * c3002
+                            + c833 * c4023 + c1039 * c5044 + c1202 * c6065
+                            + c1352 * c7086;
+                        let c7123: T = c1357 * T::constant(20.0);
+                        let c7125: T = self.gsum[17] + c1658 * c2017 + c2680 * c3039
+                            + c1658 * c4060 + c4723 * c5081 + c2680 * c6102
+                            + c6765 * c7123;
+                        let c7127: T = self.hsum[17][0] + c705 * c2017 + c1122 * c3039
+                            + c705 * c4060 + c943 * c5081 + c1122 * c6102
+                            + c1272 * c7123;
+                        let c7129: T = self.hsum[17][1] + c713 * c2017 + c1127 * c3039
+                            + c713 * c4060 + c949 * c5081 + c1127 * c6102
+                            + c1277 * c7123;
+                        let c7131: T = self.hsum[17][2] + c721 * c2017 + c1132 * c3039
+                            + c721 * c4060 + c955 * c5081 + c1132 * c6102
+                            + c1282 * c7123;
+                        let c7133: T = self.hsum[17][3] + c729 * c2017 + c1137 * c3039
+                            + c729 * c4060 + c961 * c5081 + c1137 * c6102
+                            + c1287 * c7123;
+                        let c7135: T = self.hsum[17][4] + c737 * c2017 + c1142 * c3039
+                            + c737 * c4060 + c967 * c5081 + c1142 * c6102
+                            + c1292 * c7123;
+                        let c7137: T = self.hsum[17][5] + c745 * c2017 + c1147 * c3039
+                            + c745 * c4060 + c973 * c5081 + c1147 * c6102
+                            + c1297 * c7123;
+                        let c7139: T = self.hsum[17][6] + c753 * c2017 + c1152 * c3039
+                            + c753 * c4060 + c979 * c5081 + c1152 * c6102
+                            + c1302 * c7123;
+                        let c7141: T = self.hsum[17][7] + c761 * c2017 + c1157 * c3039
+                            + c761 * c4060 + c985 * c5081 + c1157 * c6102
+                            + c1307 * c7123;
+                        let c7143: T = self.hsum[17][8] + c769 * c2017 + c1162 * c3039
+                            + c769 * c4060 + c991 * c5081 + c1162 * c6102
+                            + c1312 * c7123;
+                        let c7145: T = self.hsum[17][9] + c777 * c2017 + c1167 * c3039
+                            + c777 * c4060 + c997 * c5081 + c1167 * c6102
+                            + c1317 * c7123;
+                        let c7147: T = self.hsum[17][10] + c785 * c2017 + c1172 * c3039
+                            + c785 * c4060 + c1003 * c5081 + c1172 * c6102
+                            + c1322 * c7123;
+                        let c7149: T = self.hsum[17][11] + c793 * c2017 + c1177 * c3039
+                            + c793 * c4060 + c1009 * c5081 + c1177 * c6102
+                            + c1327 * c7123;
+                        let c7151: T = self.hsum[17][12] + c801 * c2017 + c1182 * c3039
+                            + c801 * c4060 + c1015 * c5081 + c1182 * c6102
+                            + c1332 * c7123;
+                        let c7153: T = self.hsum[17][13] + c809 * c2017 + c1187 * c3039
+                            + c809 * c4060 + c1021 * c5081 + c1187 * c6102
+                            + c1337 * c7123;
+                        let c7155: T = self.hsum[17][14] + c817 * c2017 + c1192 * c3039
+                            + c817 * c4060 + c1027 * c5081 + c1192 * c6102
+                            + c1342 * c7123;
+                        let c7157: T = self.hsum[17][15] + c825 * c2017 + c1197 * c3039
+                            + c825 * c4060 + c1033 * c5081 + c1197 * c6102
+                            + c1347 * c7123;
+                        let c7159: T = self.hsum[17][16] + c833 * c2017 + c1202 * c3039
+                            + c833 * c4060 + c1039 * c5081 + c1202 * c6102
+                            + c1352 * c7123;
+                        let c7161: T = self.hsum[17][17] + c841 * c2017 + c1207 * c3039
+                            + c841 * c4060 + c1045 * c5081 + c1207 * c6102
+                            + c1357 * c7123;
+                        let c7162: T = c1362 * T::constant(20.0);
+                        let c7164: T = self.gsum[18] + c1658 * c2056 + c2680 * c3078
+                            + c1658 * c4099 + c4723 * c5120 + c2680 * c6141
+                            + c6765 * c7162;
+                        let c7166: T = self.hsum[18][0] + c705 * c2056 + c1122 * c3078
+                            + c705 * c4099 + c943 * c5120 + c1122 * c6141
+                            + c1272 * c7162;
+                        let c7168: T = self.hsum[18][1] + c713 * c2056 + c1127 * c3078
+                            + c713 * c4099 + c949 * c5120 + c1127 * c6141
+                            + c1277 * c7162;
+                        let c7170: T = self.hsum[18][2] + c721 * c2056 + c1132 * c3078
+                            + c721 * c4099 + c955 * c5120 + c1132 * c6141
+                            + c1282 * c7162;
+                        let c7172: T = self.hsum[18][3] + c729 * c2056 + c1137 * c3078
+                            + c729 * c4099 + c961 * c5120 + c1137 * c6141
+                            + c1287 * c7162;
+                        let c7174: T = self.hsum[18][4] + c737 * c2056 + c1142 * c3078
+                            + c737 * c4099 + c967 * c5120 + c1142 * c6141
+                            + c1292 * c7162;
+                        let c7176: T = self.hsum[18][5] + c745 * c2056 + c1147 * c3078
+                            + c745 * c4099 + c973 * c5120 + c1147 * c6141
+                            + c1297 * c7162;
+                        let c7178: T = self.hsum[18][6] + c753 * c2056 + c1152 * c3078
+                            + c753 * c4099 + c979 * c5120 + c1152 * c6141
+                            + c1302 * c7162;
+                        let c7180: T = self.hsum[18][7] + c761 * c2056 + c1157 * c3078
+                            + c761 * c4099 + c985 * c5120 + c1157 * c6141
+                            + c1307 * c7162;
+                        let c7182: T = self.hsum[18][8] + c769 * c2056 + c1162 * c3078
+                            + c769 * c4099 + c991 * c5120 + c1162 * c6141
+                            + c1312 * c7162;
+                        let c7184: T = self.hsum[18][9] + c777 * c2056 + c1167 * c3078
+                            + c777 * c4099 + c997 * c5120 + c1167 * c6141
+                            + c1317 * c7162;
+                        let c7186: T = self.hsum[18][10] + c785 * c2056 + c1172 * c3078
+                            + c785 * c4099 + c1003 * c5120 + c1172 * c6141
+                            + c1322 * c7162;
+                        let c7188: T = self.hsum[18][11] + c793 * c2056 + c1177 * c3078
+                            + c793 * c4099 + c1009 * c5120 + c1177 * c6141
+                            + c1327 * c7162;
+                        let c7190: T = self.hsum[18][12] + c801 * c2056 + c1182 * c3078
+                            + c801 * c4099 + c1015 * c5120 + c1182 * c6141
+                            + c1332 * c7162;
+                        let c7192: T = self.hsum[18][13] + c809 * c2056 + c1187 * c3078
+                            + c809 * c4099 + c1021 * c5120 + c1187 * c6141
+                            + c1337 * c7162;
+                        let c7194: T = self.hsum[18][14] + c817 * c2056 + c1192 * c3078
+                            + c817 * c4099 + c1027 * c5120 + c1192 * c6141
+                            + c1342 * c7162;
+                        let c7196: T = self.hsum[18][15] + c825 * c2056 + c1197 * c3078
+                            + c825 * c4099 + c1033 * c5120 + c1197 * c6141
+                            + c1347 * c7162;
+                        let c7198: T = self.hsum[18][16] + c833 * c2056 + c1202 * c3078
+                            + c833 * c4099 + c1039 * c5120 + c1202 * c6141
+                            + c1352 * c7162;
+                        let c7200: T = self.hsum[18][17] + c841 * c2056 + c1207 * c3078
+                            + c841 * c4099 + c1045 * c5120 + c1207 * c6141
+                            + c1357 * c7162;
+                        let c7202: T = self.hsum[18][18] + c849 * c2056 + c1212 * c3078
+                            + c849 * c4099 + c1051 * c5120 + c1212 * c6141
+                            + c1362 * c7162;
+                        let c7203: T = c1367 * T::constant(20.0);
+                        let c7205: T = self.gsum[19] + c1658 * c2097 + c2680 * c3119
+                            + c1658 * c4140 + c4723 * c5161 + c2680 * c6182
+                            + c6765 * c7203;
+                        let c7207: T = self.hsum[19][0] + c705 * c2097 + c1122 * c3119
+                            + c705 * c4140 + c943 * c5161 + c1122 * c6182
+                            + c1272 * c7203;
+                        let c7209: T = self.hsum[19][1] + c713 * c2097 + c1127 * c3119
+                            + c713 * c4140 + c949 * c5161 + c1127 * c6182
+                            + c1277 * c7203;
+                        let c7211: T = self.hsum[19][2] + c721 * c2097 + c1132 * c3119
+                            + c721 * c4140 + c955 * c5161 + c1132 * c6182
+                            + c1282 * c7203;
+                        let c7213: T = self.hsum[19][3] + c729 * c2097 + c1137 * c3119
+                            + c729 * c4140 + c961 * c5161 + c1137 * c6182
+                            + c1287 * c7203;
+                        let c7215: T = self.hsum[19][4] + c737 * c2097 + c1142 * c3119
+                            + c737 * c4140 + c967 * c5161 + c1142 * c6182
+                            + c1292 * c7203;
+                        let c7217: T = self.hsum[19][5] + c745 * c2097 + c1147 * c3119
+                            + c745 * c4140 + c973 * c5161 + c1147 * c6182
+                            + c1297 * c7203;
+                        let c7219: T = self.hsum[19][6] + c753 * c2097 + c1152 * c3119
+                            + c753 * c4140 + c979 * c5161 + c1152 * c6182
+                            + c1302 * c7203;
+                        let c7221: T = self.hsum[19][7] + c761 * c2097 + c1157 * c3119
+                            + c761 * c4140 + c985 * c5161 + c1157 * c6182
+                            + c1307 * c7203;
+                        let c7223: T = self.hsum[19][8] + c769 * c2097 + c1162 * c3119
+                            + c769 * c4140 + c991 * c5161 + c1162 * c6182
+                            + c1312 * c7203;
+                        let c7225: T = self.hsum[19][9] + c777 * c2097 + c1167 * c3119
+                            + c777 * c4140 + c997 * c5161 + c1167 * c6182
+                            + c1317 * c7203;
+                        let c7227: T = self.hsum[19][10] + c785 * c2097 + c1172 * c3119
+                            + c785 * c4140 + c1003 * c5161 + c1172 * c6182
+                            + c1322 * c7203;
+                        let c7229: T = self.hsum[19][11] + c793 * c2097 + c1177 * c3119
+                            + c793 * c4140 + c1009 * c5161 + c1177 * c6182
+                            + c1327 * c7203;
+                        let c7231: T = self.hsum[19][12] + c801 * c2097 + c1182 * c3119
+                            + c801 * c4140 + c1015 * c5161 + c1182 * c6182
+                            + c1332 * c7203;
+                        let c7233: T = self.hsum[19][13] + c809 * c2097 + c1187 * c3119
+                            + c809 * c4140 + c1021 * c5161 + c1187 * c6182
+                            + c1337 * c7203;
+                        let c7235: T = self.hsum[19][14] + c817 * c2097 + c1192 * c3119
+                            + c817 * c4140 + c1027 * c5161 + c1192 * c6182
+                            + c1342 * c7203;
+                        let c7237: T = self.hsum[19][15] + c825 * c2097 + c1197 * c3119
+                            + c825 * c4140 + c1033 * c5161 + c1197 * c6182
+                            + c1347 * c7203;
+                        let c7239: T = self.hsum[19][16] + c833 * c2097 + c1202 * c3119
+                            + c833 * c4140 + c1039 * c5161 + c1202 * c6182
+                            + c1352 * c7203;
+                        let c7241: T = self.hsum[19][17] + c841 * c2097 + c1207 * c3119
+                            + c841 * c4140 + c1045 * c5161 + c1207 * c6182
+                            + c1357 * c7203;
+                        let c7243: T = self.hsum[19][18] + c849 * c2097 + c1212 * c3119
+                            + c849 * c4140 + c1051 * c5161 + c1212 * c6182
+                            + c1362 * c7203;
+                        let c7245: T = self.hsum[19][19] + c857 * c2097 + c1217 * c3119
+                            + c857 * c4140 + c1057 * c5161 + c1217 * c6182
+                            + c1367 * c7203;
+                        let c7246: T = c1372 * T::constant(20.0);
+                        let c7248: T = self.gsum[20] + c1658 * c2140 + c2680 * c3162
+                            + c1658 * c4183 + c4723 * c5204 + c2680 * c6225
+                            + c6765 * c7246;
+                        let c7250: T = self.hsum[20][0] + c705 * c2140 + c1122 * c3162
+                            + c705 * c4183 + c943 * c5204 + c1122 * c6225
+                            + c1272 * c7246;
+                        let c7252: T = self.hsum[20][1] + c713 * c2140 + c1127 * c3162
+                            + c713 * c4183 + c949 * c5204 + c1127 * c6225
+                            + c1277 * c7246;
+                        let c7254: T = self.hsum[20][2] + c721 * c2140 + c1132 * c3162
+                            + c721 * c4183 + c955 * c5204 + c1132 * c6225
+                            + c1282 * c7246;
+                        let c7256: T = self.hsum[20][3] + c729 * c2140 + c1137 * c3162
+                            + c729 * c4183 + c961 * c5204 + c1137 * c6225
+                            + c1287 * c7246;
+                        let c7258: T = self.hsum[20][4] + c737 * c2140 + c1142 * c3162
+                            + c737 * c4183 + c967 * c5204 + c1142 * c6225
+                            + c1292 * c7246;
+                        let c7260: T = self.hsum[20][5] + c745 * c2140 + c1147 * c3162
+                            + c745 * c4183 + c973 * c5204 + c1147 * c6225
+                            + c1297 * c7246;
+                        let c7262: T = self.hsum[20][6] + c753 * c2140 + c1152 * c3162
+                            + c753 * c4183 + c979 * c5204 + c1152 * c6225
+                            + c1302 * c7246;
+                        let c7264: T = self.hsum[20][7] + c761 * c2140 + c1157 * c3162
+                            + c761 * c4183 + c985 * c5204 + c1157 * c6225
+                            + c1307 * c7246;
+                        let c7266: T = self.hsum[20][8] + c769 * c2140 + c1162 * c3162
+                            + c769 * c4183 + c991 * c5204 + c1162 * c6225
+                            + c1312 * c7246;
+                        let c7268: T = self.hsum[20][9] + c777 * c2140 + c1167 * c3162
+                            + c777 * c4183 + c997 * c5204 + c1167 * c6225
+                            + c1317 * c7246;
+                        let c7270: T = self.hsum[20][10] + c785 * c2140 + c1172 * c3162
+                            + c785 * c4183 + c1003 * c5204 + c1172 * c6225
+                            + c1322 * c7246;
+                        let c7272: T = self.hsum[20][11] + c793 * c2140 + c1177 * c3162
+                            + c793 * c4183 + c1009 * c5204 + c1177 * c6225
+                            + c1327 * c7246;
+                        let c7274: T = self.hsum[20][12] + c801 * c2140 + c1182 * c3162
+                            + c801 * c4183 + c1015 * c5204 + c1182 * c6225
+                            + c1332 * c7246;
+                        let c7276: T = self.hsum[20][13] + c809 * c2140 + c1187 * c3162
+                            + c809 * c4183 + c1021 * c5204 + c1187 * c6225
+                            + c1337 * c7246;
+                        let c7278: T = self.hsum[20][14] + c817 * c2140 + c1192 * c3162
+                            + c817 * c4183 + c1027 * c5204 + c1192 * c6225
+                            + c1342 * c7246;
+                        let c7280: T = self.hsum[20][15] + c825 * c2140 + c1197 * c3162
+                            + c825 * c4183 + c1033 * c5204 + c1197 * c6225
+                            + c1347 * c7246;
+                        let c7282: T = self.hsum[20][16] + c833 * c2140 + c1202 * c3162
+                            + c833 * c4183 + c1039 * c5204 + c1202 * c6225
+                            + c1352 * c7246;
+                        let c7284: T = self.hsum[20][17] + c841 * c2140 + c1207 * c3162
+                            + c841 * c4183 + c1045 * c5204 + c1207 * c6225
+                            + c1357 * c7246;
+                        let c7286: T = self.hsum[20][18] + c849 * c2140 + c1212 * c3162
+                            + c849 * c4183 + c1051 * c5204 + c1212 * c6225
+                            + c1362 * c7246;
+                        let c7288: T = self.hsum[20][19] + c857 * c2140 + c1217 * c3162
+                            + c857 * c4183 + c1057 * c5204 + c1217 * c6225
+                            + c1367 * c7246;
+                        let c7290: T = self.hsum[20][20] + c865 * c2140 + c1222 * c3162
+                            + c865 * c4183 + c1063 * c5204 + c1222 * c6225
+                            + c1372 * c7246;
+                        let c7291: T = c1377 * T::constant(20.0);
+                        let c7293: T = self.gsum[21] + c1658 * c2185 + c2680 * c3207
+                            + c1658 * c4228 + c4723 * c5249 + c2680 * c6270
+                            + c6765 * c7291;
+                        let c7295: T = self.hsum[21][0] + c705 * c2185 + c1122 * c3207
+                            + c705 * c4228 + c943 * c5249 + c1122 * c6270
+                            + c1272 * c7291;
+                        let c7297: T = self.hsum[21][1] + c713 * c2185 + c1127 * c3207
+                            + c713 * c4228 + c949 * c5249 + c1127 * c6270
+                            + c1277 * c7291;
+                        let c7299: T = self.hsum[21][2] + c721 * c2185 + c1132 * c3207
+                            + c721 * c4228 + c955 * c5249 + c1132 * c6270
+                            + c1282 * c7291;
+                        let c7301: T = self.hsum[21][3] + c729 * c2185 + c1137 * c3207
+                            + c729 * c4228 + c961 * c5249 + c1137 * c6270
+                            + c1287 * c7291;
+                        let c7303: T = self.hsum[21][4] + c737 * c2185 + c1142 * c3207
+                            + c737 * c4228 + c967 * c5249 + c1142 * c6270
+                            + c1292 * c7291;
+                        let c7305: T = self.hsum[21][5] + c745 * c2185 + c1147 * c3207
+                            + c745 * c4228 + c973 * c5249 + c1147 * c6270
+                            + c1297 * c7291;
+                        let c7307: T = self.hsum[21][6] + c753 * c2185 + c1152 * c3207
+                            + c753 * c4228 + c979 * c5249 + c1152 * c6270
+                            + c1302 * c7291;
+                        let c7309: T = self.hsum[21][7] + c761 * c2185 + c1157 * c3207
+                            + c761 * c4228 + c985 * c5249 + c1157 * c6270
+                            + c1307 * c7291;
+                        let c7311: T = self.hsum[21][8] + c769 * c2185 + c1162 * c3207
+                            + c769 * c4228 + c991 * c5249 + c1162 * c6270
+                            + c1312 * c7291;
+                        let c7313: T = self.hsum[21][9] + c777 * c2185 + c1167 * c3207
+                            + c777 * c4228 + c997 * c5249 + c1167 * c6270
+                            + c1317 * c7291;
+                        let c7315: T = self.hsum[21][10] + c785 * c2185 + c1172 * c3207
+                            + c785 * c4228 + c1003 * c5249 + c1172 * c6270
+                            + c1322 * c7291;
+                        let c7317: T = self.hsum[21][11] + c793 * c2185 + c1177 * c3207
+                            + c793 * c4228 + c1009 * c5249 + c1177 * c6270
+                            + c1327 * c7291;
+                        let c7319: T = self.hsum[21][12] + c801 * c2185 + c1182 * c3207
+                            + c801 * c4228 + c1015 * c5249 + c1182 * c6270
+                            + c1332 * c7291;
+                        let c7321: T = self.hsum[21][13] + c809 * c2185 + c1187 * c3207
+                            + c809 * c4228 + c1021 * c5249 + c1187 * c6270
+                            + c1337 * c7291;
+                        let c7323: T = self.hsum[21][14] + c817 * c2185 + c1192 * c3207
+                            + c817 * c4228 + c1027 * c5249 + c1192 * c6270
+                            + c1342 * c7291;
+                        let c7325: T = self.hsum[21][15] + c825 * c2185 + c1197 * c3207
+                            + c825 * c4228 + c1033 * c5249 + c1197 * c6270
+                            + c1347 * c7291;
+                        let c7327: T = self.hsum[21][16] + c833 * c2185 + c1202 * c3207
+                            + c833 * c4228 + c1039 * c5249 + c1202 * c6270
+                            + c1352 * c7291;
+                        let c7329: T = self.hsum[21][17] + c841 * c2185 + c1207 * c3207
+                            + c841 * c4228 + c1045 * c5249 + c1207 * c6270
+                            + c1357 * c7291;
+                        let c7331: T = self.hsum[21][18] + c849 * c2185 + c1212 * c3207
+                            + c849 * c4228 + c1051 * c5249 + c1212 * c6270
+                            + c1362 * c7291;
+                        let c7333: T = self.hsum[21][19] + c857 * c2185 + c1217 * c3207
+                            + c857 * c4228 + c1057 * c5249 + c1217 * c6270
+                            + c1367 * c7291;
+                        let c7335: T = self.hsum[21][20] + c865 * c2185 + c1222 * c3207
+                            + c865 * c4228 + c1063 * c5249 + c1222 * c6270
+                            + c1372 * c7291;
+                        let c7337: T = self.hsum[21][21] + c873 * c2185 + c1227 * c3207
+                            + c873 * c4228 + c1069 * c5249 + c1227 * c6270
+                            + c1377 * c7291;
+                        let c7338: T = c1382 * T::constant(20.0);
+                        let c7340: T = self.gsum[22] + c1658 * c2232 + c2680 * c3254
+                            + c1658 * c4275 + c4723 * c5296 + c2680 * c6317
+                            + c6765 * c7338;
+                        let c7342: T = self.hsum[22][0] + c705 * c2232 + c1122 * c3254
+                            + c705 * c4275 + c943 * c5296 + c1122 * c6317
+                            + c1272 * c7338;
+                        let c7344: T = self.hsum[22][1] + c713 * c2232 + c1127 * c3254
+                            + c713 * c4275 + c949 * c5296 + c1127 * c6317
+                            + c1277 * c7338;
+                        let c7346: T = self.hsum[22][2] + c721 * c2232 + c1132 * c3254
+                            + c721 * c4275 + c955 * c5296 + c1132 * c6317
+                            + c1282 * c7338;
+                        let c7348: T = self.hsum[22][3] + c729 * c2232 + c1137 * c3254
+                            + c729 * c4275 + c961 * c5296 + c1137 * c6317
+                            + c1287 * c7338;
+                        let c7350: T = self.hsum[22][4] + c737 * c2232 + c1142 * c3254
+                            + c737 * c4275 + c967 * c5296 + c1142 * c6317
+                            + c1292 * c7338;
+                        let c7352: T = self.hsum[22][5] + c745 * c2232 + c1147 * c3254
+                            + c745 * c4275 + c973 * c5296 + c1147 * c6317
+                            + c1297 * c7338;
+                        let c7354: T = self.hsum[22][6] + c753 * c2232 + c1152 * c3254
+                            + c753 * c4275 + c979 * c5296 + c1152 * c6317
+                            + c1302 * c7338;
+                        let c7356: T = self.hsum[22][7] + c761 * c2232 + c1157 * c3254
+                            + c761 * c4275 + c985 * c5296 + c1157 * c6317
+                            + c1307 * c7338;
+                        let c7358: T = self.hsum[22][8] + c769 * c2232 + c1162 * c3254
+                            + c769 * c4275 + c991 * c5296 + c1162 * c6317
+                            + c1312 * c7338;
+                        let c7360: T = self.hsum[22][9] + c777 * c2232 + c1167 * c3254
+                            + c777 * c4275 + c997 * c5296 + c1167 * c6317
+                            + c1317 * c7338;
+                        let c7362: T = self.hsum[22][10] + c785 * c2232 + c1172 * c3254
+                            + c785 * c4275 + c1003 * c5296 + c1172 * c6317
+                            + c1322 * c7338;
+                        let c7364: T = self.hsum[22][11] + c793 * c2232 + c1177 * c3254
+                            + c793 * c4275 + c1009 * c5296 + c1177 * c6317
+                            + c1327 * c7338;
+                        let c7366: T = self.hsum[22][12] + c801 * c2232 + c1182 * c3254
+                            + c801 * c4275 + c1015 * c5296 + c1182 * c6317
+                            + c1332 * c7338;
+                        let c7368: T = self.hsum[22][13] + c809 * c2232 + c1187 * c3254
+                            + c809 * c4275 + c1021 * c5296 + c1187 * c6317
+                            + c1337 * c7338;
+                        let c7370: T = self.hsum[22][14] + c817 * c2232 + c1192 * c3254
+                            + c817 * c4275 + c1027 * c5296 + c1192 * c6317
+                            + c1342 * c7338;
+                        let c7372: T = self.hsum[22][15] + c825 * c2232 + c1197 * c3254
+                            + c825 * c4275 + c1033 * c5296 + c1197 * c6317
+                            + c1347 * c7338;
+                        let c7374: T = self.hsum[22][16] + c833 * c2232 + c1202 * c3254
+                            + c833 * c4275 + c1039 * c5296 + c1202 * c6317
+                            + c1352 * c7338;
+                        let c7376: T = self.hsum[22][17] + c841 * c2232 + c1207 * c3254
+                            + c841 * c4275 + c1045 * c5296 + c1207 * c6317
+                            + c1357 * c7338;
+                        let c7378: T = self.hsum[22][18] + c849 * c2232 + c1212 * c3254
+                            + c849 * c4275 + c1051 * c5296 + c1212 * c6317
+                            + c1362 * c7338;
+                        let c7380: T = self.hsum[22][19] + c857 * c2232 + c1217 * c3254
+                            + c857 * c4275 + c1057 * c5296 + c1217 * c6317
+                            + c1367 * c7338;
+                        let c7382: T = self.hsum[22][20] + c865 * c2232 + c1222 * c3254
+                            + c865 * c4275 + c1063 * c5296 + c1222 * c6317
+                            + c1372 * c7338;
+                        let c7384: T = self.hsum[22][21] + c873 * c2232 + c1227 * c3254
+                            + c873 * c4275 + c1069 * c5296 + c1227 * c6317
+                            + c1377 * c7338;
+                        let c7386: T = self.hsum[22][22] + c881 * c2232 + c1232 * c3254
+                            + c881 * c4275 + c1075 * c5296 + c1232 * c6317
+                            + c1382 * c7338;
+                        let c7387: T = c1387 * T::constant(20.0);
+                        let c7389: T = self.gsum[23] + c1658 * c2281 + c2680 * c3303
+                            + c1658 * c4324 + c4723 * c5345 + c2680 * c6366
+                            + c6765 * c7387;
+                        let c7391: T = self.hsum[23][0] + c705 * c2281 + c1122 * c3303
+                            + c705 * c4324 + c943 * c5345 + c1122 * c6366
+                            + c1272 * c7387;
+                        let c7393: T = self.hsum[23][1] + c713 * c2281 + c1127 * c3303
+                            + c713 * c4324 + c949 * c5345 + c1127 * c6366
+                            + c1277 * c7387;
+                        let c7395: T = self.hsum[23][2] + c721 * c2281 + c1132 * c3303
+                            + c721 * c4324 + c955 * c5345 + c1132 * c6366
+                            + c1282 * c7387;
+                        let c7397: T = self.hsum[23][3] + c729 * c2281 + c1137 * c3303
+                            + c729 * c4324 + c961 * c5345 + c1137 * c6366
+                            + c1287 * c7387;
+                        let c7399: T = self.hsum[23][4] + c737 * c2281 + c1142 * c3303
+                            + c737 * c4324 + c967 * c5345 + c1142 * c6366
+                            + c1292 * c7387;
+                        let c7401: T = self.hsum[23][5] + c745 * c2281 + c1147 * c3303
+                            + c745 * c4324 + c973 * c5345 + c1147 * c6366
+                            + c1297 * c7387;
+                        let c7403: T = self.hsum[23][6] + c753 * c2281 + c1152 * c3303
+                            + c753 * c4324 + c979 * c5345 + c1152 * c6366
+                            + c1302 * c7387;
+                        let c7405: T = self.hsum[23][7] + c761 * c2281 + c1157 * c3303
+                            + c761 * c4324 + c985 * c5345 + c1157 * c6366
+                            + c1307 * c7387;
+                        let c7407: T = self.hsum[23][8] + c769 * c2281 + c1162 * c3303
+                            + c769 * c4324 + c991 * c5345 + c1162 * c6366
+                            + c1312 * c7387;
+                        let c7409: T = self.hsum[23][9] + c777 * c2281 + c1167 * c3303
+                            + c777 * c4324 + c997 * c5345 + c1167 * c6366
+                            + c1317 * c7387;
+                        let c7411: T = self.hsum[23][10] + c785 * c2281 + c1172 * c3303
+                            + c785 * c4324 + c1003 * c5345 + c1172 * c6366
+                            + c1322 * c7387;
+                        let c7413: T = self.hsum[23][11] + c793 * c2281 + c1177 * c3303
+                            + c793 * c4324 + c1009 * c5345 + c1177 * c6366
+                            + c1327 * c7387;
+                        let c7415: T = self.hsum[23][12] + c801 * c2281 + c1182 * c3303
+                            + c801 * c4324 + c1015 * c5345 + c1182 * c6366
+                            + c1332 * c7387;
+                        let c7417: T = self.hsum[23][13] + c809 * c2281 + c1187 * c3303
+                            + c809 * c4324 + c1021 * c5345 + c1187 * c6366
+                            + c1337 * c7387;
+                        let c7419: T = self.hsum[23][14] + c817 * c2281 + c1192 * c3303
+                            + c817 * c4324 + c1027 * c5345 + c1192 * c6366
+                            + c1342 * c7387;
+                        let c7421: T = self.hsum[23][15] + c825 * c2281 + c1197 * c3303
+                            + c825 * c4324 + c1033 * c5345 + c1197 * c6366
+                            + c1347 * c7387;
+                        let c7423: T = self.hsum[23][16] + c833 * c2281 + c1202 * c3303
+                            + c833 * c4324 + c1039 * c5345 + c1202 * c6366
+                            + c1352 * c7387;
+                        let c7425: T = self.hsum[23][17] + c841 * c2281 + c1207 * c3303
+                            + c841 * c4324 + c1045 * c5345 + c1207 * c6366
+                            + c1357 * c7387;
+                        let c7427: T = self.hsum[23][18] + c849 * c2281 + c1212 * c3303
+                            + c849 * c4324 + c1051 * c5345 + c1212 * c6366
+                            + c1362 * c7387;
+                        let c7429: T = self.hsum[23][19] + c857 * c2281 + c1217 * c3303
+                            + c857 * c4324 + c1057 * c5345 + c1217 * c6366
+                            + c1367 * c7387;
+                        let c7431: T = self.hsum[23][20] + c865 * c2281 + c1222 * c3303
+                            + c865 * c4324 + c1063 * c5345 + c1222 * c6366
+                            + c1372 * c7387;
+                        let c7433: T = self.hsum[23][21] + c873 * c2281 + c1227 * c3303
+                            + c873 * c4324 + c1069 * c5345 + c1227 * c6366
+                            + c1377 * c7387;
+                        let c7435: T = self.hsum[23][22] + c881 * c2281 + c1232 * c3303
+                            + c881 * c4324 + c1075 * c5345 + c1232 * c6366
+                            + c1382 * c7387;
+                        let c7437: T = self.hsum[23][23] + c889 * c2281 + c1237 * c3303
+                            + c889 * c4324 + c1081 * c5345 + c1237 * c6366
+                            + c1387 * c7387;
+                        let c7438: T = c1392 * T::constant(20.0);
+                        let c7440: T = self.gsum[24] + c1658 * c2332 + c2680 * c3354
+                            + c1658 * c4375 + c4723 * c5396 + c2680 * c6417
+                            + c6765 * c7438;
+                        let c7442: T = self.hsum[24][0] + c705 * c2332 + c1122 * c3354
+                            + c705 * c4375 + c943 * c5396 + c1122 * c6417
+                            + c1272 * c7438;
+                        let c7444: T = self.hsum[24][1] + c713 * c2332 + c1127 * c3354
+                            + c713 * c4375 + c949 * c5396 + c1127 * c6417
+                            + c1277 * c7438;
+                        let c7446: T = self.hsum[24][2] + c721 * c2332 + c1132 * c3354
+                            + c721 * c4375 + c955 * c5396 + c1132 * c6417
+                            + c1282 * c7438;
+                        let c7448: T = self.hsum[24][3] + c729 * c2332 + c1137 * c3354
+                            + c729 * c4375 + c961 * c5396 + c1137 * c6417
+                            + c1287 * c7438;
+                        let c7450: T = self.hsum[24][4] + c737 * c2332 + c1142 * c3354
+                            + c737 * c4375 + c967 * c5396 + c1142 * c6417
+                            + c1292 * c7438;
+                        let c7452: T = self.hsum[24][5] + c745 * c2332 + c1147 * c3354
+                            + c745 * c4375 + c973 * c5396 + c1147 * c6417
+                            + c1297 * c7438;
+                        let c7454: T = self.hsum[24][6] + c753 * c2332 + c1152 * c3354
+                            + c753 * c4375 + c979 * c5396 + c1152 * c6417
+                            + c1302 * c7438;
+                        let c7456: T = self.hsum[24][7] + c761 * c2332 + c1157 * c3354
+                            + c761 * c4375 + c985 * c5396 + c1157 * c6417
+                            + c1307 * c7438;
+                        let c7458: T = self.hsum[24][8] + c769 * c2332 + c1162 * c3354
+                            + c769 * c4375 + c991 * c5396 + c1162 * c6417
+                            + c1312 * c7438;
+                        let c7460: T = self.hsum[24][9] + c777 * c2332 + c1167 * c3354
+                            + c777 * c4375 + c997 * c5396 + c1167 * c6417
+                            + c1317 * c7438;
+                        let c7462: T = self.hsum[24][10] + c785 * c2332 + c1172 * c3354
+                            + c785 * c4375 + c1003 * c5396 + c1172 * c6417
+                            + c1322 * c7438;
+                        let c7464: T = self.hsum[24][11] + c793 * c2332 + c1177 * c3354
+                            + c793 * c4375 + c1009 * c5396 + c1177 * c6417
+                            + c1327 * c7438;
+                        let c7466: T = self.hsum[24][12] + c801 * c2332 + c1182 * c3354
+                            + c801 * c4375 + c1015 * c5396 + c1182 * c6417
+                            + c1332 * c7438;
+                        let c7468: T = self.hsum[24][13] + c809 * c2332 + c1187 * c3354
+                            + c809 * c4375 + c1021 * c5396 + c1187 * c6417
+                            + c1337 * c7438;
+                        let c7470: T = self.hsum[24][14] + c817 * c2332 + c1192 * c3354
+                            + c817 * c4375 + c1027 * c5396 + c1192 * c6417
+                            + c1342 * c7438;
+                        let c7472: T = self.hsum[24][15] + c825 * c2332 + c1197 * c3354
+                            + c825 * c4375 + c1033 * c5396 + c1197 * c6417
+                            + c1347 * c7438;
+                        let c7474: T = self.hsum[24][16] + c833 * c2332 + c1202 * c3354
+                            + c833 * c4375 + c1039 * c5396 + c1202 * c6417
+                            + c1352 * c7438;
+                        let c7476: T = self.hsum[24][17] + c841 * c2332 + c1207 * c3354
+                            + c841 * c4375 + c1045 * c5396 + c1207 * c6417
+                            + c1357 * c7438;
+                        let c7478: T = self.hsum[24][18] + c849 * c2332 + c1212 * c3354
+                            + c849 * c4375 + c1051 * c5396 + c1212 * c6417
+                            + c1362 * c7438;
+                        let c7480: T = self.hsum[24][19] + c857 * c2332 + c1217 * c3354
+                            + c857 * c4375 + c1057 * c5396 + c1217 * c6417
+                            + c1367 * c7438;
+                        let c7482: T = self.hsum[24][20] + c865 * c2332 + c1222 * c3354
+                            + c865 * c4375 + c1063 * c5396 + c1222 * c6417
+                            + c1372 * c7438;
+                        let c7484: T = self.hsum[24][21] + c873 * c2332 + c1227 * c3354
+                            + c873 * c4375 + c1069 * c5396 + c1227 * c6417
+                            + c1377 * c7438;
+                        let c7486: T = self.hsum[24][22] + c881 * c2332 + c1232 * c3354
+                            + c881 * c4375 + c1075 * c5396 + c1232 * c6417
+                            + c1382 * c7438;
+                        let c7488: T = self.hsum[24][23] + c889 * c2332 + c1237 * c3354
+                            + c889 * c4375 + c1081 * c5396 + c1237 * c6417
+                            + c1387 * c7438;
+                        let c7490: T = self.hsum[24][24] + c897 * c2332 + c1242 * c3354
+                            + c897 * c4375 + c1087 * c5396 + c1242 * c6417
+                            + c1392 * c7438;
+                        let c7491: T = c1397 * T::constant(20.0);
+                        let c7493: T = self.gsum[25] + c1658 * c2385 + c2680 * c3407
+                            + c1658 * c4428 + c4723 * c5449 + c2680 * c6470
+                            + c6765 * c7491;
+                        let c7495: T = self.hsum[25][0] + c705 * c2385 + c1122 * c3407
+                            + c705 * c4428 + c943 * c5449 + c1122 * c6470
+                            + c1272 * c7491;
+                        let c7497: T = self.hsum[25][1] + c713 * c2385 + c1127 * c3407
+                            + c713 * c4428 + c949 * c5449 + c1127 * c6470
+                            + c1277 * c7491;
+                        let c7499: T = self.hsum[25][2] + c721 * c2385 + c1132 * c3407
+                            + c721 * c4428 + c955 * c5449 + c1132 * c6470
+                            + c1282 * c7491;
+                        let c7501: T = self.hsum[25][3] + c729 * c2385 + c1137 * c3407
+                            + c729 * c4428 + c961 * c5449 + c1137 * c6470
+                            + c1287 * c7491;
+                        let c7503: T = self.hsum[25][4] + c737 * c2385 + c1142 * c3407
+                            + c737 * c4428 + c967 * c5449 + c1142 * c6470
+                            + c1292 * c7491;
+                        let c7505: T = self.hsum[25][5] + c745 * c2385 + c1147 * c3407
+                            + c745 * c4428 + c973 * c5449 + c1147 * c6470
+                            + c1297 * c7491;
+                        let c7507: T = self.hsum[25][6] + c753 * c2385 + c1152 * c3407
+                            + c753 * c4428 + c979 * c5449 + c1152 * c6470
+                            + c1302 * c7491;
+                        let c7509: T = self.hsum[25][7] + c761 * c2385 + c1157 * c3407
+                            + c761 * c4428 + c985 * c5449 + c1157 * c6470
+                            + c1307 * c7491;
+                        let c7511: T = self.hsum[25][8] + c769 * c2385 + c1162 * c3407
+                            + c769 * c4428 + c991 * c5449 + c1162 * c6470
+                            + c1312 * c7491;
+                        let c7513: T = self.hsum[25][9] + c777 * c2385 + c1167 * c3407
+                            + c777 * c4428 + c997 * c5449 + c1167 * c6470
+                            + c1317 * c7491;
+                        let c7515: T = self.hsum[25][10] + c785 * c2385 + c1172 * c3407
+                            + c785 * c4428 + c1003 * c5449 + c1172 * c6470
+                            + c1322 * c7491;
+                        let c7517: T = self.hsum[25][11] + c793 * c2385 + c1177 * c3407
+                            + c793 * c4428 + c1009 * c5449 + c1177 * c6470
+                            + c1327 * c7491;
+                        let c7519: T = self.hsum[25][12] + c801 * c2385 + c1182 * c3407
+                            + c801 * c4428 + c1015 * c5449 + c1182 * c6470
+                            + c1332 * c7491;
+                        let c7521: T = self.hsum[25][13] + c809 * c2385 + c1187 * c3407
+                            + c809 * c4428 + c1021 * c5449 + c1187 * c6470
+                            + c1337 * c7491;
+                        let c7523: T = self.hsum[25][14] + c817 * c2385 + c1192 * c3407
+                            + c817 * c4428 + c1027 * c5449 + c1192 * c6470
+                            + c1342 * c7491;
+                        let c7525: T = self.hsum[25][15] + c825 * c2385 + c1197 * c3407
+                            + c825 * c4428 + c1033 * c5449 + c1197 * c6470
+                            + c1347 * c7491;
+                        let c7527: T = self.hsum[25][16] + c833 * c2385 + c1202 * c3407
+                            + c833 * c4428 + c1039 * c5449 + c1202 * c6470
+                            + c1352 * c7491;
+                        let c7529: T = self.hsum[25][17] + c841 * c2385 + c1207 * c3407
+                            + c841 * c4428 + c1045 * c5449 + c1207 * c6470
+                            + c1357 * c7491;
+                        let c7531: T = self.hsum[25][18] + c849 * c2385 + c1212 * c3407
+                            + c849 * c4428 + c1051 * c5449 + c1212 * c6470
+                            + c1362 * c7491;
+                        let c7533: T = self.hsum[25][19] + c857 * c2385 + c1217 * c3407
+                            + c857 * c4428 + c1057 * c5449 + c1217 * c6470
+                            + c1367 * c7491;
+                        let c7535: T = self.hsum[25][20] + c865 * c2385 + c1222 * c3407
+                            + c865 * c4428 + c1063 * c5449 + c1222 * c6470
+                            + c1372 * c7491;
+                        let c7537: T = self.hsum[25][21] + c873 * c2385 + c1227 * c3407
+                            + c873 * c4428 + c1069 * c5449 + c1227 * c6470
+                            + c1377 * c7491;
+                        let c7539: T = self.hsum[25][22] + c881 * c2385 + c1232 * c3407
+                            + c881 * c4428 + c1075 * c5449 + c1232 * c6470
+                            + c1382 * c7491;
+                        let c7541: T = self.hsum[25][23] + c889 * c2385 + c1237 * c3407
+                            + c889 * c4428 + c1081 * c5449 + c1237 * c6470
+                            + c1387 * c7491;
+                        let c7543: T = self.hsum[25][24] + c897 * c2385 + c1242 * c3407
+                            + c897 * c4428 + c1087 * c5449 + c1242 * c6470
+                            + c1392 * c7491;
+                        let c7545: T = self.hsum[25][25] + c905 * c2385 + c1247 * c3407
+                            + c905 * c4428 + c1093 * c5449 + c1247 * c6470
+                            + c1397 * c7491;
+                        let c7546: T = c1402 * T::constant(20.0);
+                        let c7548: T = self.gsum[26] + c1658 * c2440 + c2680 * c3462
+                            + c1658 * c4483 + c4723 * c5504 + c2680 * c6525
+                            + c6765 * c7546;
+                        let c7550: T = self.hsum[26][0] + c705 * c2440 + c1122 * c3462
+                            + c705 * c4483 + c943 * c5504 + c1122 * c6525
+                            + c1272 * c7546;
+                        let c7552: T = self.hsum[26][1] + c713 * c2440 + c1127 * c3462
+                            + c713 * c4483 + c949 * c5504 + c1127 * c6525
+                            + c1277 * c7546;
+                        let c7554: T = self.hsum[26][2] + c721 * c2440 + c1132 * c3462
+                            + c721 * c4483 + c955 * c5504 + c1132 * c6525
+                            + c1282 * c7546;
+                        let c7556: T = self.hsum[26][3] + c729 * c2440 + c1137 * c3462
+                            + c729 * c4483 + c961 * c5504 + c1137 * c6525
+                            + c1287 * c7546;
+                        let c7558: T = self.hsum[26][4] + c737 * c2440 + c1142 * c3462
+                            + c737 * c4483 + c967 * c5504 + c1142 * c6525
+                            + c1292 * c7546;
+                        let c7560: T = self.hsum[26][5] + c745 * c2440 + c1147 * c3462
+                            + c745 * c4483 + c973 * c5504 + c1147 * c6525
+                            + c1297 * c7546;
+                        let c7562: T = self.hsum[26][6] + c753 * c2440 + c1152 * c3462
+                            + c753 * c4483 + c979 * c5504 + c1152 * c6525
+                            + c1302 * c7546;
+                        let c7564: T = self.hsum[26][7] + c761 * c2440 + c1157 * c3462
+                            + c761 * c4483 + c985 * c5504 + c1157 * c6525
+                            + c1307 * c7546;
+                        let c7566: T = self.hsum[26][8] + c769 * c2440 + c1162 * c3462
+                            + c769 * c4483 + c991 * c5504 + c1162 * c6525
+                            + c1312 * c7546;
+                        let c7568: T = self.hsum[26][9] + c777 * c2440 + c1167 * c3462
+                            + c777 * c4483 + c997 * c5504 + c1167 * c6525
+                            + c1317 * c7546;
+                        let c7570: T = self.hsum[26][10] + c785 * c2440 + c1172 * c3462
+                            + c785 * c4483 + c1003 * c5504 + c1172 * c6525
+                            + c1322 * c7546;
+                        let c7572: T = self.hsum[26][11] + c793 * c2440 + c1177 * c3462
+                            + c793 * c4483 + c1009 * c5504 + c1177 * c6525
+                            + c1327 * c7546;
+                        let c7574: T = self.hsum[26][12] + c801 * c2440 + c1182 * c3462
+                            + c801 * c4483 + c1015 * c5504 + c1182 * c6525
+                            + c1332 * c7546;
+                        let c7576: T = self.hsum[26][13] + c809 * c2440 + c1187 * c3462
+                            + c809 * c4483 + c1021 * c5504 + c1187 * c6525
+                            + c1337 * c7546;
+                        let c7578: T = self.hsum[26][14] + c817 * c2440 + c1192 * c3462
+                            + c817 * c4483 + c1027 * c5504 + c1192 * c6525
+                            + c1342 * c7546;
+                        let c7580: T = self.hsum[26][15] + c825 * c2440 + c1197 * c3462
+                            + c825 * c4483 + c1033 * c5504 + c1197 * c6525
+                            + c1347 * c7546;
+                        let c7582: T = self.hsum[26][16] + c833 * c2440 + c1202 * c3462
+                            + c833 * c4483 + c1039 * c5504 + c1202 * c6525
+                            + c1352 * c7546;
+                        let c7584: T = self.hsum[26][17] + c841 * c2440 + c1207 * c3462
+                            + c841 * c4483 + c1045 * c5504 + c1207 * c6525
+                            + c1357 * c7546;
+                        let c7586: T = self.hsum[26][18] + c849 * c2440 + c1212 * c3462
+                            + c849 * c4483 + c1051 * c5504 + c1212 * c6525
+                            + c1362 * c7546;
+                        let c7588: T = self.hsum[26][19] + c857 * c2440 + c1217 * c3462
+                            + c857 * c4483 + c1057 * c5504 + c1217 * c6525
+                            + c1367 * c7546;
+                        let c7590: T = self.hsum[26][20] + c865 * c2440 + c1222 * c3462
+                            + c865 * c4483 + c1063 * c5504 + c1222 * c6525
+                            + c1372 * c7546;
+                        let c7592: T = self.hsum[26][21] + c873 * c2440 + c1227 * c3462
+                            + c873 * c4483 + c1069 * c5504 + c1227 * c6525
+                            + c1377 * c7546;
+                        let c7594: T = self.hsum[26][22] + c881 * c2440 + c1232 * c3462
+                            + c881 * c4483 + c1075 * c5504 + c1232 * c6525
+                            + c1382 * c7546;
+                        let c7596: T = self.hsum[26][23] + c889 * c2440 + c1237 * c3462
+                            + c889 * c4483 + c1081 * c5504 + c1237 * c6525
+                            + c1387 * c7546;
+                        let c7598: T = self.hsum[26][24] + c897 * c2440 + c1242 * c3462
+                            + c897 * c4483 + c1087 * c5504 + c1242 * c6525
+                            + c1392 * c7546;
+                        let c7600: T = self.hsum[26][25] + c905 * c2440 + c1247 * c3462
+                            + c905 * c4483 + c1093 * c5504 + c1247 * c6525
+                            + c1397 * c7546;
+                        let c7602: T = self.hsum[26][26] + c913 * c2440 + c1252 * c3462
+                            + c913 * c4483 + c1099 * c5504 + c1252 * c6525
+                            + c1402 * c7546;
+                        let c7603: T = c1407 * T::constant(20.0);
+                        let c7605: T = self.gsum[27] + c1658 * c2497 + c2680 * c3519
+                            + c1658 * c4540 + c4723 * c5561 + c2680 * c6582
+                            + c6765 * c7603;
+                        let c7607: T = self.hsum[27][0] + c705 * c2497 + c1122 * c3519
+                            + c705 * c4540 + c943 * c5561 + c1122 * c6582
+                            + c1272 * c7603;
+                        let c7609: T = self.hsum[27][1] + c713 * c2497 + c1127 * c3519
+                            + c713 * c4540 + c949 * c5561 + c1127 * c6582
+                            + c1277 * c7603;
+                        let c7611: T = self.hsum[27][2] + c721 * c2497 + c1132 * c3519
+                            + c721 * c4540 + c955 * c5561 + c1132 * c6582
+                            + c1282 * c7603;
+                        let c7613: T = self.hsum[27][3] + c729 * c2497 + c1137 * c3519
+                            + c729 * c4540 + c961 * c5561 + c1137 * c6582
+                            + c1287 * c7603;
+                        let c7615: T = self.hsum[27][4] + c737 * c2497 + c1142 * c3519
+                            + c737 * c4540 + c967 * c5561 + c1142 * c6582
+                            + c1292 * c7603;
+                        let c7617: T = self.hsum[27][5] + c745 * c2497 + c1147 * c3519
+                            + c745 * c4540 + c973 * c5561 + c1147 * c6582
+                            + c1297 * c7603;
+                        let c7619: T = self.hsum[27][6] + c753 * c2497 + c1152 * c3519
+                            + c753 * c4540 + c979 * c5561 + c1152 * c6582
+                            + c1302 * c7603;
+                        let c7621: T = self.hsum[27][7] + c761 * c2497 + c1157 * c3519
+                            + c761 * c4540 + c985 * c5561 + c1157 * c6582
+                            + c1307 * c7603;
+                        let c7623: T = self.hsum[27][8] + c769 * c2497 + c1162 * c3519
+                            + c769 * c4540 + c991 * c5561 + c1162 * c6582
+                            + c1312 * c7603;
+                        let c7625: T = self.hsum[27][9] + c777 * c2497 + c1167 * c3519
+                            + c777 * c4540 + c997 * c5561 + c1167 * c6582
+                            + c1317 * c7603;
+                        let c7627: T = self.hsum[27][10] + c785 * c2497 + c1172 * c3519
+                            + c785 * c4540 + c1003 * c5561 + c1172 * c6582
+                            + c1322 * c7603;
+                        let c7629: T = self.hsum[27][11] + c793 * c2497 + c1177 * c3519
+                            + c793 * c4540 + c1009 * c5561 + c1177 * c6582
+                            + c1327 * c7603;
+                        let c7631: T = self.hsum[27][12] + c801 * c2497 + c1182 * c3519
+                            + c801 * c4540 + c1015 * c5561 + c1182 * c6582
+                            + c1332 * c7603;
+                        let c7633: T = self.hsum[27][13] + c809 * c2497 + c1187 * c3519
+                            + c809 * c4540 + c1021 * c5561 + c1187 * c6582
+                            + c1337 * c7603;
+                        let c7635: T = self.hsum[27][14] + c817 * c2497 + c1192 * c3519
+                            + c817 * c4540 + c1027 * c5561 + c1192 * c6582
+                            + c1342 * c7603;
+                        let c7637: T = self.hsum[27][15] + c825 * c2497 + c1197 * c3519
+                            + c825 * c4540 + c1033 * c5561 + c1197 * c6582
+                            + c1347 * c7603;
+                        let c7639: T = self.hsum[27][16] + c833 * c2497 + c1202 * c3519
+                            + c833 * c4540 + c1039 * c5561 + c1202 * c6582
+                            + c1352 * c7603;
+                        let c7641: T = self.hsum[27][17] + c841 * c2497 + c1207 * c3519
+                            + c841 * c4540 + c1045 * c5561 + c1207 * c6582
+                            + c1357 * c7603;
+                        let c7643: T = self.hsum[27][18] + c849 * c2497 + c1212 * c3519
+                            + c849 * c4540 + c1051 * c5561 + c1212 * c6582
+                            + c1362 * c7603;
+                        let c7645: T = self.hsum[27][19] + c857 * c2497 + c1217 * c3519
+                            + c857 * c4540 + c1057 * c5561 + c1217 * c6582
+                            + c1367 * c7603;
+                        let c7647: T = self.hsum[27][20] + c865 * c2497 + c1222 * c3519
+                            + c865 * c4540 + c1063 * c5561 + c1222 * c6582
+                            + c1372 * c7603;
+                        let c7649: T = self.hsum[27][21] + c873 * c2497 + c1227 * c3519
+                            + c873 * c4540 + c1069 * c5561 + c1227 * c6582
+                            + c1377 * c7603;
+                        let c7651: T = self.hsum[27][22] + c881 * c2497 + c1232 * c3519
+                            + c881 * c4540 + c1075 * c5561 + c1232 * c6582
+                            + c1382 * c7603;
+                        let c7653: T = self.hsum[27][23] + c889 * c2497 + c1237 * c3519
+                            + c889 * c4540 + c1081 * c5561 + c1237 * c6582
+                            + c1387 * c7603;
+                        let c7655: T = self.hsum[27][24] + c897 * c2497 + c1242 * c3519
+                            + c897 * c4540 + c1087 * c5561 + c1242 * c6582
+                            + c1392 * c7603;
+                        let c7657: T = self.hsum[27][25] + c905 * c2497 + c1247 * c3519
+                            + c905 * c4540 + c1093 * c5561 + c1247 * c6582
+                            + c1397 * c7603;
+                        let c7659: T = self.hsum[27][26] + c913 * c2497 + c1252 * c3519
+                            + c913 * c4540 + c1099 * c5561 + c1252 * c6582
+                            + c1402 * c7603;
+                        let c7661: T = self.hsum[27][27] + c921 * c2497 + c1257 * c3519
+                            + c921 * c4540 + c1105 * c5561 + c1257 * c6582
+                            + c1407 * c7603;
+                        let c7662: T = c1412 * T::constant(20.0);
+                        let c7664: T = self.gsum[28] + c1658 * c2556 + c2680 * c3578
+                            + c1658 * c4599 + c4723 * c5620 + c2680 * c6641
+                            + c6765 * c7662;
+                        let c7666: T = self.hsum[28][0] + c705 * c2556 + c1122 * c3578
+                            + c705 * c4599 + c943 * c5620 + c1122 * c6641
+                            + c1272 * c7662;
+                        let c7668: T = self.hsum[28][1] + c713 * c2556 + c1127 * c3578
+                            + c713 * c4599 + c949 * c5620 + c1127 * c6641
+                            + c1277 * c7662;
+                        let c7670: T = self.hsum[28][2] + c721 * c2556 + c1132 * c3578
+                            + c721 * c4599 + c955 * c5620 + c1132 * c6641
+                            + c1282 * c7662;
+                        let c7672: T = self.hsum[28][3] + c729 * c2556 + c1137 * c3578
+                            + c729 * c4599 + c961 * c5620 + c1137 * c6641
+                            + c1287 * c7662;
+                        let c7674: T = self.hsum[28][4] + c737 * c2556 + c1142 * c3578
+                            + c737 * c4599 + c967 * c5620 + c1142 * c6641
+                            + c1292 * c7662;
+                        let c7676: T = self.hsum[28][5] + c745 * c2556 + c1147 * c3578
+                            + c745 * c4599 + c973 * c5620 + c1147 * c6641
+                            + c1297 * c7662;
+                        let c7678: T = self.hsum[28][6] + c753 * c2556 + c1152 * c3578
+                            + c753 * c4599 + c979 * c5620 + c1152 * c6641
+                            + c1302 * c7662;
+                        let c7680: T = self.hsum[28][7] + c761 * c2556 + c1157 * c3578
+                            + c761 * c4599 + c985 * c5620 + c1157 * c6641
+                            + c1307 * c7662;
+                        let c7682: T = self.hsum[28][8] + c769 * c2556 + c1162 * c3578
+                            + c769 * c4599 + c991 * c5620 + c1162 * c6641
+                            + c1312 * c7662;
+                        let c7684: T = self.hsum[28][9] + c777 * c2556 + c1167 * c3578
+                            + c777 * c4599 + c997 * c5620 + c1167 * c6641
+                            + c1317 * c7662;
+                        let c7686: T = self.hsum[28][10] + c785 * c2556 + c1172 * c3578
+                            + c785 * c4599 + c1003 * c5620 + c1172 * c6641
+                            + c1322 * c7662;
+                        let c7688: T = self.hsum[28][11] + c793 * c2556 + c1177 * c3578
+                            + c793 * c4599 + c1009 * c5620 + c1177 * c6641
+                            + c1327 * c7662;
+                        let c7690: T = self.hsum[28][12] + c801 * c2556 + c1182 * c3578
+                            + c801 * c4599 + c1015 * c5620 + c1182 * c6641
+                            + c1332 * c7662;
+                        let c7692: T = self.hsum[28][13] + c809 * c2556 + c1187 * c3578
+                            + c809 * c4599 + c1021 * c5620 + c1187 * c6641
+                            + c1337 * c7662;
+                        let c7694: T = self.hsum[28][14] + c817 * c2556 + c1192 * c3578
+                            + c817 * c4599 + c1027 * c5620 + c1192 * c6641
+                            + c1342 * c7662;
+                        let c7696: T = self.hsum[28][15] + c825 * c2556 + c1197 * c3578
+                            + c825 * c4599 + c1033 * c5620 + c1197 * c6641
+                            + c1347 * c7662;
+                        let c7698: T = self.hsum[28][16] + c833 * c2556 + c1202 * c3578
+                            + c833 * c4599 + c1039 * c5620 + c1202 * c6641
+                            + c1352 * c7662;
+                        let c7700: T = self.hsum[28][17] + c841 * c2556 + c1207 * c3578
+                            + c841 * c4599 + c1045 * c5620 + c1207 * c6641
+                            + c1357 * c7662;
+                        let c7702: T = self.hsum[28][18] + c849 * c2556 + c1212 * c3578
+                            + c849 * c4599 + c1051 * c5620 + c1212 * c6641
+                            + c1362 * c7662;
+                        let c7704: T = self.hsum[28][19] + c857 * c2556 + c1217 * c3578
+                            + c857 * c4599 + c1057 * c5620 + c1217 * c6641
+                            + c1367 * c7662;
+                        let c7706: T = self.hsum[28][20] + c865 * c2556 + c1222 * c3578
+                            + c865 * c4599 + c1063 * c5620 + c1222 * c6641
+                            + c1372 * c7662;
+                        let c7708: T = self.hsum[28][21] + c873 * c2556 + c1227 * c3578
+                            + c873 * c4599 + c1069 * c5620 + c1227 * c6641
+                            + c1377 * c7662;
+                        let c7710: T = self.hsum[28][22] + c881 * c2556 + c1232 * c3578
+                            + c881 * c4599 + c1075 * c5620 + c1232 * c6641
+                            + c1382 * c7662;
+                        let c7712: T = self.hsum[28][23] + c889 * c2556 + c1237 * c3578
+                            + c889 * c4599 + c1081 * c5620 + c1237 * c6641
+                            + c1387 * c7662;
+                        let c7714: T = self.hsum[28][24] + c897 * c2556 + c1242 * c3578
+                            + c897 * c4599 + c1087 * c5620 + c1242 * c6641
+                            + c1392 * c7662;
+                        let c7716: T = self.hsum[28][25] + c905 * c2556 + c1247 * c3578
+                            + c905 * c4599 + c1093 * c5620 + c1247 * c6641
+                            + c1397 * c7662;
+                        let c7718: T = self.hsum[28][26] + c913 * c2556 + c1252 * c3578
+                            + c913 * c4599 + c1099 * c5620 + c1252 * c6641
+                            + c1402 * c7662;
+                        let c7720: T = self.hsum[28][27] + c921 * c2556 + c1257 * c3578
+                            + c921 * c4599 + c1105 * c5620 + c1257 * c6641
+                            + c1407 * c7662;
+                        let c7722: T = self.hsum[28][28] + c929 * c2556 + c1262 * c3578
+                            + c929 * c4599 + c1111 * c5620 + c1262 * c6641
+                            + c1412 * c7662;
+                        let c7723: T = c1417 * T::constant(20.0);
+                        let c7725: T = self.gsum[29] + c1658 * c2617 + c2680 * c3639
+                            + c1658 * c4660 + c4723 * c5681 + c2680 * c6702
+                            + c6765 * c7723;
+                        let c7727: T = self.hsum[29][0] + c705 * c2617 + c1122 * c3639
+                            + c705 * c4660 + c943 * c5681 + c1122 * c6702
+                            + c1272 * c7723;
+                        let c7729: T = self.hsum[29][1] + c713 * c2617 + c1127 * c3639
+                            + c713 * c4660 + c949 * c5681 + c1127 * c6702
+                            + c1277 * c7723;
+                        let c7731: T = self.hsum[29][2] + c721 * c2617 + c1132 * c3639
+                            + c721 * c4660 + c955 * c5681 + c1132 * c6702
+                            + c1282 * c7723;
+                        let c7733: T = self.hsum[29][3] + c729 * c2617 + c1137 * c3639
+                            + c729 * c4660 + c961 * c5681 + c1137 * c6702
+                            + c1287 * c7723;
+                        let c7735: T = self.hsum[29][4] + c737 * c2617 + c1142 * c3639
+                            + c737 * c4660 + c967 * c5681 + c1142 * c6702
+                            + c1292 * c7723;
+                        let c7737: T = self.hsum[29][5] + c745 * c2617 + c1147 * c3639
+                            + c745 * c4660 + c973 * c5681 + c1147 * c6702
+                            + c1297 * c7723;
+                        let c7739: T = self.hsum[29][6] + c753 * c2617 + c1152 * c3639
+                            + c753 * c4660 + c979 * c5681 + c1152 * c6702
+                            + c1302 * c7723;
+                        let c7741: T = self.hsum[29][7] + c761 * c2617 + c1157 * c3639
+                            + c761 * c4660 + c985 * c5681 + c1157 * c6702
+                            + c1307 * c7723;
+                        let c7743: T = self.hsum[29][8] + c769 * c2617 + c1162 * c3639
+                            + c769 * c4660 + c991 * c5681 + c1162 * c6702
+                            + c1312 * c7723;
+                        let c7745: T = self.hsum[29][9] + c777 * c2617 + c1167 * c3639
+                            + c777 * c4660 + c997 * c5681 + c1167 * c6702
+                            + c1317 * c7723;
+                        let c7747: T = self.hsum[29][10] + c785 * c2617 + c1172 * c3639
+                            + c785 * c4660 + c1003 * c5681 + c1172 * c6702
+                            + c1322 * c7723;
+                        let c7749: T = self.hsum[29][11] + c793 * c2617 + c1177 * c3639
+                            + c793 * c4660 + c1009 * c5681 + c1177 * c6702
+                            + c1327 * c7723;
+                        let c7751: T = self.hsum[29][12] + c801 * c2617 + c1182 * c3639
+                            + c801 * c4660 + c1015 * c5681 + c1182 * c6702
+                            + c1332 * c7723;
+                        let c7753: T = self.hsum[29][13] + c809 * c2617 + c1187 * c3639
+                            + c809 * c4660 + c1021 * c5681 + c1187 * c6702
+                            + c1337 * c7723;
+                        let c7755: T = self.hsum[29][14] + c817 * c2617 + c1192 * c3639
+                            + c817 * c4660 + c1027 * c5681 + c1192 * c6702
+                            + c1342 * c7723;
+                        let c7757: T = self.hsum[29][15] + c825 * c2617 + c1197 * c3639
+                            + c825 * c4660 + c1033 * c5681 + c1197 * c6702
+                            + c1347 * c7723;
+                        let c7759: T = self.hsum[29][16] + c833 * c2617 + c1202 * c3639
+                            + c833 * c4660 + c1039 * c5681 + c1202 * c6702
+                            + c1352 * c7723;
+                        let c7761: T = self.hsum[29][17] + c841 * c2617 + c1207 * c3639
+                            + c841 * c4660 + c1045 * c5681 + c1207 * c6702
+                            + c1357 * c7723;
+                        let c7763: T = self.hsum[29][18] + c849 * c2617 + c1212 * c3639
+                            + c849 * c4660 + c1051 * c5681 + c1212 * c6702
+                            + c1362 * c7723;
+                        let c7765: T = self.hsum[29][19] + c857 * c2617 + c1217 * c3639
+                            + c857 * c4660 + c1057 * c5681 + c1217 * c6702
+                            + c1367 * c7723;
+                        let c7767: T = self.hsum[29][20] + c865 * c2617 + c1222 * c3639
+                            + c865 * c4660 + c1063 * c5681 + c1222 * c6702
+                            + c1372 * c7723;
+                        let c7769: T = self.hsum[29][21] + c873 * c2617 + c1227 * c3639
+                            + c873 * c4660 + c1069 * c5681 + c1227 * c6702
+                            + c1377 * c7723;
+                        let c7771: T = self.hsum[29][22] + c881 * c2617 + c1232 * c3639
+                            + c881 * c4660 + c1075 * c5681 + c1232 * c6702
+                            + c1382 * c7723;
+                        let c7773: T = self.hsum[29][23] + c889 * c2617 + c1237 * c3639
+                            + c889 * c4660 + c1081 * c5681 + c1237 * c6702
+                            + c1387 * c7723;
+                        let c7775: T = self.hsum[29][24] + c897 * c2617 + c1242 * c3639
+                            + c897 * c4660 + c1087 * c5681 + c1242 * c6702
+                            + c1392 * c7723;
+                        let c7777: T = self.hsum[29][25] + c905 * c2617 + c1247 * c3639
+                            + c905 * c4660 + c1093 * c5681 + c1247 * c6702
+                            + c1397 * c7723;
+                        let c7779: T = self.hsum[29][26] + c913 * c2617 + c1252 * c3639
+                            + c913 * c4660 + c1099 * c5681 + c1252 * c6702
+                            + c1402 * c7723;
+                        let c7781: T = self.hsum[29][27] + c921 * c2617 + c1257 * c3639
+                            + c921 * c4660 + c1105 * c5681 + c1257 * c6702
+                            + c1407 * c7723;
+                        let c7783: T = self.hsum[29][28] + c929 * c2617 + c1262 * c3639
+                            + c929 * c4660 + c1111 * c5681 + c1262 * c6702
+                            + c1412 * c7723;
+                        let c7785: T = self.hsum[29][29] + c937 * c2617 + c1267 * c3639
+                            + c937 * c4660 + c1117 * c5681 + c1267 * c6702
+                            + c1417 * c7723;
+                        self.sens[0][0] = c705;
+                        self.sens[0][1] = c713;
+                        self.sens[0][2] = c721;
+                        self.sens[0][3] = c729;
+                        self.sens[0][4] = c737;
+                        self.sens[0][5] = c745;
+                        self.sens[0][6] = c753;
+                        self.sens[0][7] = c761;
+                        self.sens[0][8] = c769;
+                        self.sens[0][9] = c777;
+                        self.sens[0][10] = c785;
+                        self.sens[0][11] = c793;
+                        self.sens[0][12] = c801;
+                        self.sens[0][13] = c809;
+                        self.sens[0][14] = c817;
+                        self.sens[0][15] = c825;
+                        self.sens[0][16] = c833;
+                        self.sens[0][17] = c841;
+                        self.sens[0][18] = c849;
+                        self.sens[0][19] = c857;
+                        self.sens[0][20] = c865;
+                        self.sens[0][21] = c873;
+                        self.sens[0][22] = c881;
+                        self.sens[0][23] = c889;
+                        self.sens[0][24] = c897;
+                        self.sens[0][25] = c905;
+                        self.sens[0][26] = c913;
+                        self.sens[0][27] = c921;
+                        self.sens[0][28] = c929;
+                        self.sens[0][29] = c937;
+                        self.sens[1][0] = c943;
+                        self.sens[1][1] = c949;
+                        self.sens[1][2] = c955;
+                        self.sens[1][3] = c961;
+                        self.sens[1][4] = c967;
+                        self.sens[1][5] = c973;
+                        self.sens[1][6] = c979;
+                        self.sens[1][7] = c985;
+                        self.sens[1][8] = c991;
+                        self.sens[1][9] = c997;
+                        self.sens[1][10] = c1003;
+                        self.sens[1][11] = c1009;
+                        self.sens[1][12] = c1015;
+                        self.sens[1][13] = c1021;
+                        self.sens[1][14] = c1027;
+                        self.sens[1][15] = c1033;
+                        self.sens[1][16] = c1039;
+                        self.sens[1][17] = c1045;
+                        self.sens[1][18] = c1051;
+                        self.sens[1][19] = c1057;
+                        self.sens[1][20] = c1063;
+                        self.sens[1][21] = c1069;
+                        self.sens[1][22] = c1075;
+                        self.sens[1][23] = c1081;
+                        self.sens[1][24] = c1087;
+                        self.sens[1][25] = c1093;
+                        self.sens[1][26] = c1099;
+                        self.sens[1][27] = c1105;
+                        self.sens[1][28] = c1111;
+                        self.sens[1][29] = c1117;
+                        self.sens[2][0] = c1122;
+                        self.sens[2][1] = c1127;
+                        self.sens[2][2] = c1132;
+                        self.sens[2][3] = c1137;
+                        self.sens[2][4] = c1142;
+                        self.sens[2][5] = c1147;
+                        self.sens[2][6] = c1152;
+                        self.sens[2][7] = c1157;
+                        self.sens[2][8] = c1162;
+                        self.sens[2][9] = c1167;
+                        self.sens[2][10] = c1172;
+                        self.sens[2][11] = c1177;
+                        self.sens[2][12] = c1182;
+                        self.sens[2][13] = c1187;
+                        self.sens[2][14] = c1192;
+                        self.sens[2][15] = c1197;
+                        self.sens[2][16] = c1202;
+                        self.sens[2][17] = c1207;
+                        self.sens[2][18] = c1212;
+                        self.sens[2][19] = c1217;
+                        self.sens[2][20] = c1222;
+                        self.sens[2][21] = c1227;
+                        self.sens[2][22] = c1232;
+                        self.sens[2][23] = c1237;
+                        self.sens[2][24] = c1242;
+                        self.sens[2][25] = c1247;
+                        self.sens[2][26] = c1252;
+                        self.sens[2][27] = c1257;
+                        self.sens[2][28] = c1262;
+                        self.sens[2][29] = c1267;
+                        self.sens[3][0] = c1272;
+                        self.sens[3][1] = c1277;
+                        self.sens[3][2] = c1282;
+                        self.sens[3][3] = c1287;
+                        self.sens[3][4] = c1292;
+                        self.sens[3][5] = c1297;
+                        self.sens[3][6] = c1302;
+                        self.sens[3][7] = c1307;
+                        self.sens[3][8] = c1312;
+                        self.sens[3][9] = c1317;
+                        self.sens[3][10] = c1322;
+                        self.sens[3][11] = c1327;
+                        self.sens[3][12] = c1332;
+                        self.sens[3][13] = c1337;
+                        self.sens[3][14] = c1342;
+                        self.sens[3][15] = c1347;
+                        self.sens[3][16] = c1352;
+                        self.sens[3][17] = c1357;
+                        self.sens[3][18] = c1362;
+                        self.sens[3][19] = c1367;
+                        self.sens[3][20] = c1372;
+                        self.sens[3][21] = c1377;
+                        self.sens[3][22] = c1382;
+                        self.sens[3][23] = c1387;
+                        self.sens[3][24] = c1392;
+                        self.sens[3][25] = c1397;
+                        self.sens[3][26] = c1402;
+                        self.sens[3][27] = c1407;
+                        self.sens[3][28] = c1412;
+                        self.sens[3][29] = c1417;
+                        self.hsum[0][0] = c6770;
+                        self.hsum[1][0] = c6775;
+                        self.hsum[1][1] = c6777;
+                        self.hsum[2][0] = c6782;
+                        self.hsum[2][1] = c6784;
+                        self.hsum[2][2] = c6786;
+                        self.hsum[3][0] = c6791;
+                        self.hsum[3][1] = c6793;
+                        self.hsum[3][2] = c6795;
+                        self.hsum[3][3] = c6797;
+                        self.hsum[4][0] = c6802;
+                        self.hsum[4][1] = c6804;
+                        self.hsum[4][2] = c6806;
+                        self.hsum[4][3] = c6808;
+                        self.hsum[4][4] = c6810;
+                        self.hsum[5][0] = c6815;
+                        self.hsum[5][1] = c6817;
+                        self.hsum[5][2] = c6819;
+                        self.hsum[5][3] = c6821;
+                        self.hsum[5][4] = c6823;
+                        self.hsum[5][5] = c6825;
+                        self.hsum[6][0] = c6830;
+                        self.hsum[6][1] = c6832;
+                        self.hsum[6][2] = c6834;
+                        self.hsum[6][3] = c6836;
+                        self.hsum[6][4] = c6838;
+                        self.hsum[6][5] = c6840;
+                        self.hsum[6][6] = c6842;
+                        self.hsum[7][0] = c6847;
+                        self.hsum[7][1] = c6849;
+                        self.hsum[7][2] = c6851;
+                        self.hsum[7][3] = c6853;
+                        self.hsum[7][4] = c6855;
+                        self.hsum[7][5] = c6857;
+                        self.hsum[7][6] = c6859;
+                        self.hsum[7][7] = c6861;
+                        self.hsum[8][0] = c6866;
+                        self.hsum[8][1] = c6868;
+                        self.hsum[8][2] = c6870;
+                        self.hsum[8][3] = c6872;
+                        self.hsum[8][4] = c6874;
+                        self.hsum[8][5] = c6876;
+                        self.hsum[8][6] = c6878;
+                        self.hsum[8][7] = c6880;
+                        self.hsum[8][8] = c6882;
+                        self.hsum[9][0] = c6887;
+                        self.hsum[9][1] = c6889;
+                        self.hsum[9][2] = c6891;
+                        self.hsum[9][3] = c6893;
+                        self.hsum[9][4] = c6895;
+                        self.hsum[9][5] = c6897;
+                        self.hsum[9][6] = c6899;
+                        self.hsum[9][7] = c6901;
+                        self.hsum[9][8] = c6903;
+                        self.hsum[9][9] = c6905;
+                        self.hsum[10][0] = c6910;
+                        self.hsum[10][1] = c6912;
+                        self.hsum[10][2] = c6914;
+                        self.hsum[10][3] = c6916;
+                        self.hsum[10][4] = c6918;
+                        self.hsum[10][5] = c6920;
+                        self.hsum[10][6] = c6922;
+                        self.hsum[10][7] = c6924;
+                        self.hsum[10][8] = c6926;
+                        self.hsum[10][9] = c6928;
+                        self.hsum[10][10] = c6930;
+                        self.hsum[11][0] = c6935;
+                        self.hsum[11][1] = c6937;
+                        self.hsum[11][2] = c6939;
+                        self.hsum[11][3] = c6941;
+                        self.hsum[11][4] = c6943;
+                        self.hsum[11][5] = c6945;
+                        self.hsum[11][6] = c6947;
+                        self.hsum[11][7] = c6949;
+                        self.hsum[11][8] = c6951;
+                        self.hsum[11][9] = c6953;
+                        self.hsum[11][10] = c6955;
+                        self.hsum[11][11] = c6957;
+                        self.hsum[12][0] = c6962;
+                        self.hsum[12][1] = c6964;
+                        self.hsum[12][2] = c6966;
+                        self.hsum[12][3] = c6968;
+                        self.hsum[12][4] = c6970;
+                        self.hsum[12][5] = c6972;
+                        self.hsum[12][6] = c6974;
+                        self.hsum[12][7] = c6976;
+                        self.hsum[12][8] = c6978;
+                        self.hsum[12][9] = c6980;
+                        self.hsum[12][10] = c6982;
+                        self.hsum[12][11] = c6984;
+                        self.hsum[12][12] = c6986;
+                        self.hsum[13][0] = c6991;
+                        self.hsum[13][1] = c6993;
+                        self.hsum[13][2] = c6995;
+                        self.hsum[13][3] = c6997;
+                        self.hsum[13][4] = c6999;
+                        self.hsum[13][5] = c7001;
+                        self.hsum[13][6] = c7003;
+                        self.hsum[13][7] = c7005;
+                        self.hsum[13][8] = c7007;
+                        self.hsum[13][9] = c7009;
+                        self.hsum[13][10] = c7011;
+                        self.hsum[13][11] = c7013;
+                        self.hsum[13][12] = c7015;
+                        self.hsum[13][13] = c7017;
+                        self.hsum[14][0] = c7022;
+                        self.hsum[14][1] = c7024;
+                        self.hsum[14][2] = c7026;
+                        self.hsum[14][3] = c7028;
+                        self.hsum[14][4] = c7030;
+                        self.hsum[14][5] = c7032;
+                        self.hsum[14][6] = c7034;
+                        self.hsum[14][7] = c7036;
+                        self.hsum[14][8] = c7038;
+                        self.hsum[14][9] = c7040;
+                        self.hsum[14][10] = c7042;
+                        self.hsum[14][11] = c7044;
+                        self.hsum[14][12] = c7046;
+                        self.hsum[14][13] = c7048;
+                        self.hsum[14][14] = c7050;
+                        self.hsum[15][0] = c7055;
+                        self.hsum[15][1] = c7057;
+                        self.hsum[15][2] = c7059;
+                        self.hsum[15][3] = c7061;
+                        self.hsum[15][4] = c7063;
+                        self.hsum[15][5] = c7065;
+                        self.hsum[15][6] = c7067;
+                        self.hsum[15][7] = c7069;
+                        self.hsum[15][8] = c7071;
+                        self.hsum[15][9] = c7073;
+                        self.hsum[15][10] = c7075;
+                        self.hsum[15][11] = c7077;
+                        self.hsum[15][12] = c7079;
+                        self.hsum[15][13] = c7081;
+                        self.hsum[15][14] = c7083;
+                        self.hsum[15][15] = c7085;
+                        self.hsum[16][0] = c7090;
+                        self.hsum[16][1] = c7092;
+                        self.hsum[16][2] = c7094;
+                        self.hsum[16][3] = c7096;
+                        self.hsum[16][4] = c7098;
+                        self.hsum[16][5] = c7100;
+                        self.hsum[16][6] = c7102;
+                        self.hsum[16][7] = c7104;
+                        self.hsum[16][8] = c7106;
+                        self.hsum[16][9] = c7108;
+                        self.hsum[16][10] = c7110;
+                        self.hsum[16][11] = c7112;
+                        self.hsum[16][12] = c7114;
+                        self.hsum[16][13] = c7116;
+                        self.hsum[16][14] = c7118;
+                        self.hsum[16][15] = c7120;
+                        self.hsum[16][16] = c7122;
+                        self.hsum[17][0] = c7127;
+                        self.hsum[17][1] = c7129;
+                        self.hsum[17][2] = c7131;
+                        self.hsum[17][3] = c7133;
+                        self.hsum[17][4] = c7135;
+                        self.hsum[17][5] = c7137;
+                        self.hsum[17][6] = c7139;
+                        self.hsum[17][7] = c7141;
+                        self.hsum[17][8] = c7143;
+                        self.hsum[17][9] = c7145;
+                        self.hsum[17][10] = c7147;
+                        self.hsum[17][11] = c7149;
+                        self.hsum[17][12] = c7151;
+                        self.hsum[17][13] = c7153;
+                        self.hsum[17][14] = c7155;
+                        self.hsum[17][15] = c7157;
+                        self.hsum[17][16] = c7159;
+                        self.hsum[17][17] = c7161;
+                        self.hsum[18][0] = c7166;
+                        self.hsum[18][1] = c7168;
+                        self.hsum[18][2] = c7170;
+                        self.hsum[18][3] = c7172;
+                        self.hsum[18][4] = c7174;
+                        self.hsum[18][5] = c7176;
+                        self.hsum[18][6] = c7178;
+                        self.hsum[18][7] = c7180;
+                        self.hsum[18][8] = c7182;
+                        self.hsum[18][9] = c7184;
+                        self.hsum[18][10] = c7186;
+                        self.hsum[18][11] = c7188;
+                        self.hsum[18][12] = c7190;
+                        self.hsum[18][13] = c7192;
+                        self.hsum[18][14] = c7194;
+                        self.hsum[18][15] = c7196;
+                        self.hsum[18][16] = c7198;
+                        self.hsum[18][17] = c7200;
+                        self.hsum[18][18] = c7202;
+                        self.hsum[19][0] = c7207;
+                        self.hsum[19][1] = c7209;
+                        self.hsum[19][2] = c7211;
+                        self.hsum[19][3] = c7213;
+                        self.hsum[19][4] = c7215;
+                        self.hsum[19][5] = c7217;
+                        self.hsum[19][6] = c7219;
+                        self.hsum[19][7] = c7221;
+                        self.hsum[19][8] = c7223;
+                        self.hsum[19][9] = c7225;
+                        self.hsum[19][10] = c7227;
+                        self.hsum[19][11] = c7229;
+                        self.hsum[19][12] = c7231;
+                        self.hsum[19][13] = c7233;
+                        self.hsum[19][14] = c7235;
+                        self.hsum[19][15] = c7237;
+                        self.hsum[19][16] = c7239;
+                        self.hsum[19][17] = c7241;
+                        self.hsum[19][18] = c7243;
+                        self.hsum[19][19] = c7245;
+                        self.hsum[20][0] = c7250;
+                        self.hsum[20][1] = c7252;
+                        self.hsum[20][2] = c7254;
+                        self.hsum[20][3] = c7256;
+                        self.hsum[20][4] = c7258;
+                        self.hsum[20][5] = c7260;
+                        self.hsum[20][6] = c7262;
+                        self.hsum[20][7] = c7264;
+                        self.hsum[20][8] = c7266;
+                        self.hsum[20][9] = c7268;
+                        self.hsum[20][10] = c7270;
+                        self.hsum[20][11] = c7272;
+                        self.hsum[20][12] = c7274;
+                        self.hsum[20][13] = c7276;
+                        self.hsum[20][14] = c7278;
+                        self.hsum[20][15] = c7280;
+                        self.hsum[20][16] = c7282;
+                        self.hsum[20][17] = c7284;
+                        self.hsum[20][18] = c7286;
+                        self.hsum[20][19] = c7288;
+                        self.hsum[20][20] = c7290;
+                        self.hsum[21][0] = c7295;
+                        self.hsum[21][1] = c7297;
+                        self.hsum[21][2] = c7299;
+                        self.hsum[21][3] = c7301;
+                        self.hsum[21][4] = c7303;
+                        self.hsum[21][5] = c7305;
+                        self.hsum[21][6] = c7307;
+                        self.hsum[21][7] = c7309;
+                        self.hsum[21][8] = c7311;
+                        self.hsum[21][9] = c7313;
+                        self.hsum[21][10] = c7315;
+                        self.hsum[21][11] = c7317;
+                        self.hsum[21][12] = c7319;
+                        self.hsum[21][13] = c7321;
+                        self.hsum[21][14] = c7323;
+                        self.hsum[21][15] = c7325;
+                        self.hsum[21][16] = c7327;
+                        self.hsum[21][17] = c7329;
+                        self.hsum[21][18] = c7331;
+                        self.hsum[21][19] = c7333;
+                        self.hsum[21][20] = c7335;
+                        self.hsum[21][21] = c7337;
+                        self.hsum[22][0] = c7342;
+                        self.hsum[22][1] = c7344;
+                        self.hsum[22][2] = c7346;
+                        self.hsum[22][3] = c7348;
+                        self.hsum[22][4] = c7350;
+                        self.hsum[22][5] = c7352;
+                        self.hsum[22][6] = c7354;
+                        self.hsum[22][7] = c7356;
+                        self.hsum[22][8] = c7358;
+                        self.hsum[22][9] = c7360;
+                        self.hsum[22][10] = c7362;
+                        self.hsum[22][11] = c7364;
+                        self.hsum[22][12] = c7366;
+                        self.hsum[22][13] = c7368;
+                        self.hsum[22][14] = c7370;
+                        self.hsum[22][15] = c7372;
+                        self.hsum[22][16] = c7374;
+                        self.hsum[22][17] = c7376;
+                        self.hsum[22][18] = c7378;
+                        self.hsum[22][19] = c7380;
+                        self.hsum[22][20] = c7382;
+                        self.hsum[22][21] = c7384;
+                        self.hsum[22][22] = c7386;
+                        self.hsum[23][0] = c7391;
+                        self.hsum[23][1] = c7393;
+                        self.hsum[23][2] = c7395;
+                        self.hsum[23][3] = c7397;
+                        self.hsum[23][4] = c7399;
+                        self.hsum[23][5] = c7401;
+                        self.hsum[23][6] = c7403;
+                        self.hsum[23][7] = c7405;
+                        self.hsum[23][8] = c7407;
+                        self.hsum[23][9] = c7409;
+                        self.hsum[23][10] = c7411;
+                        self.hsum[23][11] = c7413;
+                        self.hsum[23][12] = c7415;
+                        self.hsum[23][13] = c7417;
+                        self.hsum[23][14] = c7419;
+                        self.hsum[23][15] = c7421;
+                        self.hsum[23][16] = c7423;
+                        self.hsum[23][17] = c7425;
+                        self.hsum[23][18] = c7427;
+                        self.hsum[23][19] = c7429;
+                        self.hsum[23][20] = c7431;
+                        self.hsum[23][21] = c7433;
+                        self.hsum[23][22] = c7435;
+                        self.hsum[23][23] = c7437;
+                        self.hsum[24][0] = c7442;
+                        self.hsum[24][1] = c7444;
+                        self.hsum[24][2] = c7446;
+                        self.hsum[24][3] = c7448;
+                        self.hsum[24][4] = c7450;
+                        self.hsum[24][5] = c7452;
+                        self.hsum[24][6] = c7454;
+                        self.hsum[24][7] = c7456;
+                        self.hsum[24][8] = c7458;
+                        self.hsum[24][9] = c7460;
+                        self.hsum[24][10] = c7462;
+                        self.hsum[24][11] = c7464;
+                        self.hsum[24][12] = c7466;
+                        self.hsum[24][13] = c7468;
+                        self.hsum[24][14] = c7470;
+                        self.hsum[24][15] = c7472;
+                        self.hsum[24][16] = c7474;
+                        self.hsum[24][17] = c7476;
+                        self.hsum[24][18] = c7478;
+                        self.hsum[24][19] = c7480;
+                        self.hsum[24][20] = c7482;
+                        self.hsum[24][21] = c7484;
+                        self.hsum[24][22] = c7486;
+                        self.hsum[24][23] = c7488;
+                        self.hsum[24][24] = c7490;
+                        self.hsum[25][0] = c7495;
+                        self.hsum[25][1] = c7497;
+                        self.hsum[25][2] = c7499;
+                        self.hsum[25][3] = c7501;
+                        self.hsum[25][4] = c7503;
+                        self.hsum[25][5] = c7505;
+                        self.hsum[25][6] = c7507;
+                        self.hsum[25][7] = c7509;
+                        self.hsum[25][8] = c7511;
+                        self.hsum[25][9] = c7513;
+                        self.hsum[25][10] = c7515;
+                        self.hsum[25][11] = c7517;
+                        self.hsum[25][12] = c7519;
+                        self.hsum[25][13] = c7521;
+                        self.hsum[25][14] = c7523;
+                        self.hsum[25][15] = c7525;
+                        self.hsum[25][16] = c7527;
+                        self.hsum[25][17] = c7529;
+                        self.hsum[25][18] = c7531;
+                        self.hsum[25][19] = c7533;
+                        self.hsum[25][20] = c7535;
+                        self.hsum[25][21] = c7537;
+                        self.hsum[25][22] = c7539;
+                        self.hsum[25][23] = c7541;
+                        self.hsum[25][24] = c7543;
+                        self.hsum[25][25] = c7545;
+                        self.hsum[26][0] = c7550;
+                        self.hsum[26][1] = c7552;
+                        self.hsum[26][2] = c7554;
+                        self.hsum[26][3] = c7556;
+                        self.hsum[26][4] = c7558;
+                        self.hsum[26][5] = c7560;
+                        self.hsum[26][6] = c7562;
+                        self.hsum[26][7] = c7564;
+                        self.hsum[26][8] = c7566;
+                        self.hsum[26][9] = c7568;
+                        self.hsum[26][10] = c7570;
+                        self.hsum[26][11] = c7572;
+                        self.hsum[26][12] = c7574;
+                        self.hsum[26][13] = c7576;
+                        self.hsum[26][14] = c7578;
+                        self.hsum[26][15] = c7580;
+                        self.hsum[26][16] = c7582;
+                        self.hsum[26][17] = c7584;
+                        self.hsum[26][18] = c7586;
+                        self.hsum[26][19] = c7588;
+                        self.hsum[26][20] = c7590;
+                        self.hsum[26][21] = c7592;
+                        self.hsum[26][22] = c7594;
+                        self.hsum[26][23] = c7596;
+                        self.hsum[26][24] = c7598;
+                        self.hsum[26][25] = c7600;
+                        self.hsum[26][26] = c7602;
+                        self.hsum[27][0] = c7607;
+                        self.hsum[27][1] = c7609;
+                        self.hsum[27][2] = c7611;
+                        self.hsum[27][3] = c7613;
+                        self.hsum[27][4] = c7615;
+                        self.hsum[27][5] = c7617;
+                        self.hsum[27][6] = c7619;
+                        self.hsum[27][7] = c7621;
+                        self.hsum[27][8] = c7623;
+                        self.hsum[27][9] = c7625;
+                        self.hsum[27][10] = c7627;
+                        self.hsum[27][11] = c7629;
+                        self.hsum[27][12] = c7631;
+                        self.hsum[27][13] = c7633;
+                        self.hsum[27][14] = c7635;
+                        self.hsum[27][15] = c7637;
+                        self.hsum[27][16] = c7639;
+                        self.hsum[27][17] = c7641;
+                        self.hsum[27][18] = c7643;
+                        self.hsum[27][19] = c7645;
+                        self.hsum[27][20] = c7647;
+                        self.hsum[27][21] = c7649;
+                        self.hsum[27][22] = c7651;
+                        self.hsum[27][23] = c7653;
+                        self.hsum[27][24] = c7655;
+                        self.hsum[27][25] = c7657;
+                        self.hsum[27][26] = c7659;
+                        self.hsum[27][27] = c7661;
+                        self.hsum[28][0] = c7666;
+                        self.hsum[28][1] = c7668;
+                        self.hsum[28][2] = c7670;
+                        self.hsum[28][3] = c7672;
+                        self.hsum[28][4] = c7674;
+                        self.hsum[28][5] = c7676;
+                        self.hsum[28][6] = c7678;
+                        self.hsum[28][7] = c7680;
+                        self.hsum[28][8] = c7682;
+                        self.hsum[28][9] = c7684;
+                        self.hsum[28][10] = c7686;
+                        self.hsum[28][11] = c7688;
+                        self.hsum[28][12] = c7690;
+                        self.hsum[28][13] = c7692;
+                        self.hsum[28][14] = c7694;
+                        self.hsum[28][15] = c7696;
+                        self.hsum[28][16] = c7698;
+                        self.hsum[28][17] = c7700;
+                        self.hsum[28][18] = c7702;
+                        self.hsum[28][19] = c7704;
+                        self.hsum[28][20] = c7706;
+                        self.hsum[28][21] = c7708;
+                        self.hsum[28][22] = c7710;
+                        self.hsum[28][23] = c7712;
+                        self.hsum[28][24] = c7714;
+                        self.hsum[28][25] = c7716;
+                        self.hsum[28][26] = c7718;
+                        self.hsum[28][27] = c7720;
+                        self.hsum[28][28] = c7722;
+                        self.hsum[29][0] = c7727;
+                        self.hsum[29][1] = c7729;
+                        self.hsum[29][2] = c7731;
+                        self.hsum[29][3] = c7733;
+                        self.hsum[29][4] = c7735;
+                        self.hsum[29][5] = c7737;
+                        self.hsum[29][6] = c7739;
+                        self.hsum[29][7] = c7741;
+                        self.hsum[29][8] = c7743;
+                        self.hsum[29][9] = c7745;
+                        self.hsum[29][10] = c7747;
+                        self.hsum[29][11] = c7749;
+                        self.hsum[29][12] = c7751;
+                        self.hsum[29][13] = c7753;
+                        self.hsum[29][14] = c7755;
+                        self.hsum[29][15] = c7757;
+                        self.hsum[29][16] = c7759;
+                        self.hsum[29][17] = c7761;
+                        self.hsum[29][18] = c7763;
+                        self.hsum[29][19] = c7765;
+                        self.hsum[29][20] = c7767;
+                        self.hsum[29][21] = c7769;
+                        self.hsum[29][22] = c7771;
+                        self.hsum[29][23] = c7773;
+                        self.hsum[29][24] = c7775;
+                        self.hsum[29][25] = c7777;
+                        self.hsum[29][26] = c7779;
+                        self.hsum[29][27] = c7781;
+                        self.hsum[29][28] = c7783;
+                        self.hsum[29][29] = c7785;
+                        self.gsum[0] = c6768;
+                        self.gsum[1] = c6773;
+                        self.gsum[2] = c6780;
+                        self.gsum[3] = c6789;
+                        self.gsum[4] = c6800;
+                        self.gsum[5] = c6813;
+                        self.gsum[6] = c6828;
+                        self.gsum[7] = c6845;
+                        self.gsum[8] = c6864;
+                        self.gsum[9] = c6885;
+                        self.gsum[10] = c6908;
+                        self.gsum[11] = c6933;
+                        self.gsum[12] = c6960;
+                        self.gsum[13] = c6989;
+                        self.gsum[14] = c7020;
+                        self.gsum[15] = c7053;
+                        self.gsum[16] = c7088;
+                        self.gsum[17] = c7125;
+                        self.gsum[18] = c7164;
+                        self.gsum[19] = c7205;
+                        self.gsum[20] = c7248;
+                        self.gsum[21] = c7293;
+                        self.gsum[22] = c7340;
+                        self.gsum[23] = c7389;
+                        self.gsum[24] = c7440;
+                        self.gsum[25] = c7493;
+                        self.gsum[26] = c7548;
+                        self.gsum[27] = c7605;
+                        self.gsum[28] = c7664;
+                        self.gsum[29] = c7725;
+                    }
+                }
+            }
+            for a in 0..30usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..30usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-10.0)];
+            let hi: [T; 1usize] = [T::constant(10.0)];
+            for j in 0..30usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 30usize],
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 30usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let (next, jac) = InvertedPendulumSwingUp::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(29)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumSwingUp::observe(
+                    &next,
+                    &moves[k.min(29)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 30usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..30usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 29usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][8usize]],
+                    [self.jac[k][9usize]],
+                    [self.jac[k][10usize]],
+                    [self.jac[k][11usize]],
+                ];
+                let m = k.min(29);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.05),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..30usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..30usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 30usize],
+            reference: &InvertedPendulumSwingUpReference<T>,
+        ) -> [[T; 1usize]; 30usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 30usize];
+            for j in 0..30usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 30usize],
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> (T, T, [[T; 4usize]; 30usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
+            for k in 0..30usize {
+                x = InvertedPendulumSwingUp::step(&x, &moves[k.min(29)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumSwingUp::observed(&x, &moves[k.min(29)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+            }
+            for j in 0..30usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn states(&self) -> [[T; 4usize]; 30usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumSwingUp {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 101703usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 15540usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 3840usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSwingUp<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumSwingUpKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSwingUp<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumSwingUpInput<T>; 30usize] {
+            self.solver.moves().map(InvertedPendulumSwingUpInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumSwingUpInput<T>; 30usize] {
+            self.solver.start_moves().map(InvertedPendulumSwingUpInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[InvertedPendulumSwingUpInput<T>; 30usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 30usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumSwingUpState<T>,
+            moves: &[[T; 1usize]; 30usize],
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumSwingUpState<T>,
+            moves: &[[T; 1usize]; 30usize],
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> T {
+            <InvertedPendulumSwingUpKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                30usize,
+                30usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumSwingUpState<T>,
+            moves: &[[T; 1usize]; 30usize],
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<[T; 30usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumSwingUpKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                30usize,
+                30usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumSwingUpKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                30usize,
+                30usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 30usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: runs up to 100 SQP iterations from the previous plan moved on by one stage: each linearises along the current moves (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumSwingUpState<T>,
+            reference: &InvertedPendulumSwingUpReference<T>,
+            params: &InvertedPendulumSwingUpParams<T>,
+        ) -> Result<InvertedPendulumSwingUpStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 100usize,
+                        tol: 0.000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumSwingUp<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 120usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 30usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumSwingUpReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumSwingUpInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumSwingUpInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumSwingUpState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumSwingUpParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[30usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 30usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            InvertedPendulumSwingUp::reset(self)
+        }
+    }
+};

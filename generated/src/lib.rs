@@ -43,7 +43,10 @@
 //!   power `f v`), mode `rti`; also as mode `sqp`, hard and soft;
 //! - [`inverted_pendulum`]: the unstable-plants issue's cart-pole as a new user declared
 //!   it, mode `rti` at 30 stages and 5 moves; also with `warm_start = previous`, unblocked, at
-//!   50 and 100 stages, and as mode `sqp` at 30, 50 and 100 stages;
+//!   50 and 100 stages, and as mode `sqp` at 30, 50 and 100 stages; with multiple shooting,
+//!   a pre-stabilising feedback (`feedback lqr`), and a swing-up under `sqp`;
+//! - [`double_pendulum`]: do-mpc's double inverted pendulum on a cart, mode `rti` at 50
+//!   stages and 5 moves; also under a pre-stabilising feedback;
 //! - [`cstr`]: do-mpc's stirred tank reactor in physical units (gradients of order 1e-3),
 //!   mode `sqp` at `tol = 1e-12`;
 //! - the ASR's controllers and the other vehicles (`asr-models`, `mpc-vehicles`), whose
@@ -71,6 +74,8 @@ pub mod diff_drive;
 pub mod docking_cart;
 #[rustfmt::skip]
 pub mod double_integrator;
+#[rustfmt::skip]
+pub mod double_pendulum;
 #[rustfmt::skip]
 pub mod drifting_unicycle;
 #[rustfmt::skip]

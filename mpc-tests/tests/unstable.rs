@@ -13,20 +13,26 @@ use mpc_runtime::reference::mpc::{discrete_step, feedback_gain, kkt_residual, so
 
 use crate::controllers::{Case, solve_warm};
 
-/// Steps of a run, and the last ones that must stay within [`SETTLED`].
-const STEPS: usize = 200;
-const LAST: usize = 40;
+/// A run's length and its last part, which must stay within [`SETTLED`] (s).
+const RUN: f64 = 10.0;
+const LAST: f64 = 2.0;
 const SETTLED: f64 = 1e-3;
+/// The cart-pole's sample time (s).
+const CART_POLE_DT: f64 = 0.05;
 
 /// What a closed loop did.
 #[derive(Debug)]
 struct LoopReport {
     name: &'static str,
+    /// Steps of the run.
+    steps: usize,
     /// The largest `|x_i|` over the last [`LAST`] steps.
     last_max: f64,
     /// The time (s) from which every state stays within [`SETTLED`] to the end, if any.
     settling_time: Option<f64>,
     final_state: Vec<f64>,
+    /// The states after each step.
+    trajectory: Vec<Vec<f64>>,
     /// How the steps ended (`Err` counted by its kind).
     statuses: BTreeMap<String, usize>,
     /// SQP iterations per step.
@@ -52,11 +58,14 @@ impl LoopReport {
 /// keeps (multiple shooting).
 type Kept<C> = dyn Fn(&C) -> (Vec<Vec<f64>>, Vec<Vec<f64>>);
 
-/// [`STEPS`] steps of `c` from the start, each step's first move applied to the
+/// [`RUN`] seconds of `c` from the start, each step's first move applied to the
 /// controller's own model; a failed step applies no force.
 fn closed_loop<C: Model + Controller<f64>>(c: &mut C) -> LoopReport {
     closed_loop_checked(c, None)
 }
+
+/// The start: the pole 0.3 rad off upright, at rest.
+const START: [f64; 4] = [0.0, 0.0, 0.3, 0.0];
 
 /// [`closed_loop`], each answer compared with the witness's QP at the linearisation point
 /// `kept` gives.
@@ -64,20 +73,33 @@ fn closed_loop_checked<C: Model + Controller<f64>>(
     c: &mut C,
     kept: Option<&Kept<C>>,
 ) -> LoopReport {
+    closed_loop_from(c, &START, CART_POLE_DT, kept)
+}
+
+/// [`closed_loop_checked`] from `start`, for a model of sample time `dt`.
+fn closed_loop_from<C: Model + Controller<f64>>(
+    c: &mut C,
+    start: &[f64],
+    dt: f64,
+    kept: Option<&Kept<C>>,
+) -> LoopReport {
     let d = C::DESCRIPTION;
-    let mut x = vec![0.0, 0.0, 0.3, 0.0];
+    let (steps, last) = ((RUN / dt).round() as usize, (LAST / dt).round() as usize);
+    let mut x = start.to_vec();
     let mut previous = vec![0.0];
     let mut report = LoopReport {
         name: d.name,
+        steps,
         last_max: 0.0,
         settling_time: None,
         final_state: Vec::new(),
+        trajectory: Vec::new(),
         statuses: BTreeMap::new(),
         iterations: Vec::new(),
         worst_converged_kkt: 0.0,
         worst_witness_gap: 0.0,
     };
-    for k in 0..STEPS {
+    for k in 0..steps {
         let (start_moves, start_states) = match kept {
             Some(kept) => kept(c),
             None => (vec![vec![0.0]; d.control], Vec::new()),
@@ -124,13 +146,14 @@ fn closed_loop_checked<C: Model + Controller<f64>>(
         };
         x = discrete_step::<C>(&x, &[u], &[]);
         previous = vec![u];
+        report.trajectory.push(x.clone());
         let within = x.iter().all(|v| v.abs() <= SETTLED);
         report.settling_time = match (within, report.settling_time) {
-            (true, None) => Some((k + 1) as f64 * 0.05),
+            (true, None) => Some((k + 1) as f64 * dt),
             (true, kept) => kept,
             (false, _) => None,
         };
-        if k >= STEPS - LAST {
+        if k >= steps - last {
             report.last_max = x.iter().fold(report.last_max, |m, v| m.max(v.abs()));
         }
     }
@@ -159,7 +182,7 @@ fn closed_loop_checked<C: Model + Controller<f64>>(
 fn assert_one_iteration(r: &LoopReport) {
     assert_eq!(
         r.count("OneIteration"),
-        STEPS,
+        r.steps,
         "{}: {:?}",
         r.name,
         r.statuses
@@ -262,7 +285,7 @@ fn multiple_shooting_real_time_iterations_say_so() {
             .sum();
         assert_eq!(
             r.count("OneIteration") + errors,
-            STEPS,
+            r.steps,
             "{}: {:?}",
             r.name,
             r.statuses
@@ -365,4 +388,85 @@ fn pre_stabilised_real_time_iterations_settle() {
 fn pre_stabilised_sqp_at_100_stages() {
     let r = closed_loop(&mut *Box::new(InvertedPendulumFeedbackSqp100::new()));
     assert_converged_is_optimal(&r);
+}
+
+/// A swing-up from hanging at rest, `(0, 0, pi, 0)`, under `sqp(max_iter = 100, tol = 1e-6)`
+/// over 30 stages (1.5 s) of 30 moves. Success: the pole is up (within 0.05 rad of upright,
+/// turning at most 0.5 rad/s) by 5 s and stays up to the end of the 10 s, and the loop is back
+/// at rest, every state within 1e-2 over the last 2 s; each `Converged` step optimal for the
+/// witness (printed: how far the cart swings out, when every state comes within 1e-3).
+#[test]
+fn sqp_swings_the_pole_up() {
+    let start = [0.0, 0.0, std::f64::consts::PI, 0.0];
+    let swing_up = &mut *Box::new(InvertedPendulumSwingUp::new());
+    let r = closed_loop_from(swing_up, &start, CART_POLE_DT, None);
+    assert_converged_is_optimal(&r);
+    let up = |x: &Vec<f64>| x[2].abs() <= 0.05 && x[3].abs() <= 0.5;
+    let up_from = r
+        .trajectory
+        .iter()
+        .rposition(|x| !up(x))
+        .map_or(0, |k| k + 1);
+    let up_at = up_from as f64 * CART_POLE_DT;
+    eprintln!("swing-up: up from {up_at:.2} s to the end");
+    assert!(up_at <= 5.0, "up from {up_at} s");
+    let widest = r.trajectory.iter().fold(0.0f64, |m, x| m.max(x[0].abs()));
+    eprintln!("swing-up: the cart goes {widest:.2} m out");
+    assert!(r.last_max <= 1e-2, "not back at rest: {}", r.last_max);
+}
+
+/// do-mpc's double inverted pendulum on a cart, both rods 0.05 rad off upright (where
+/// the feedback alone asks 2.1 N of the 6), 5 moves over 50 stages of 0.04 s: its fastest mode is `lambda dt >= 0.1` (the
+/// discretised model's largest eigenvalue at upright, its Jacobian by central differences). Under
+/// the pre-stabilising feedback the real-time iteration settles, every answer the witness's
+/// QP; without it (printed) it does not.
+#[test]
+fn the_double_pendulum_is_held_under_the_feedback() {
+    use mpc_generated::double_pendulum::*;
+    // The step's Jacobian at upright, by central differences of the model's step.
+    let h = 1e-6;
+    let column = |j: usize| {
+        let (mut up, mut down) = ([0.0; 6], [0.0; 6]);
+        (up[j], down[j]) = (h, -h);
+        let (fu, fd) = (
+            discrete_step::<DoublePendulum>(&up, &[0.0], &[]),
+            discrete_step::<DoublePendulum>(&down, &[0.0], &[]),
+        );
+        (0..6)
+            .map(|i| (fu[i] - fd[i]) / (2.0 * h))
+            .collect::<Vec<f64>>()
+    };
+    let columns: Vec<Vec<f64>> = (0..6).map(column).collect();
+    let a = nalgebra::DMatrix::from_fn(6, 6, |i, j| columns[j][i]);
+    let largest = a
+        .complex_eigenvalues()
+        .iter()
+        .fold(0.0f64, |m, e| m.max(e.norm()));
+    let lambda_dt = largest.ln();
+    eprintln!(
+        "double pendulum: lambda dt = {lambda_dt:.3} (lambda = {:.2} 1/s)",
+        lambda_dt / 0.04
+    );
+    assert!(lambda_dt >= 0.1, "lambda dt {lambda_dt}");
+    let start = [0.0, 0.05, 0.05, 0.0, 0.0, 0.0];
+    let plain = closed_loop_from(&mut *Box::new(DoublePendulum::new()), &start, 0.04, None);
+    assert_one_iteration(&plain);
+    let held = closed_loop_from(
+        &mut *Box::new(DoublePendulumFeedback::new()),
+        &start,
+        0.04,
+        Some(&|c: &DoublePendulumFeedback| {
+            (
+                c.start_moves().iter().map(|m| vec![m.f]).collect(),
+                Vec::new(),
+            )
+        }),
+    );
+    assert_one_iteration(&held);
+    assert!(
+        held.worst_witness_gap <= 1e-6,
+        "gap {:e}",
+        held.worst_witness_gap
+    );
+    assert!(held.settled(), "{held:?}");
 }

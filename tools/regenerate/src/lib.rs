@@ -184,6 +184,16 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "horizon { prediction = 100, control = 5 } feedback lqr(theta = 0, f = 0); solver sqp(max_iter = 50, tol = 1e-8);",
     ),
     (
+        "inverted_pendulum",
+        "InvertedPendulumSwingUp",
+        "horizon { prediction = 30, control = 30 } solver sqp(max_iter = 100, tol = 1e-6);",
+    ),
+    (
+        "double_pendulum",
+        "DoublePendulumFeedback",
+        "feedback lqr(theta1 = 0, theta2 = 0, f = 0);",
+    ),
+    (
         "parking_unicycle",
         "ParkingUnicycleMultiple",
         "solver rti(shooting = multiple);",
