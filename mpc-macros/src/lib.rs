@@ -4,7 +4,7 @@
 
 use proc_macro::TokenStream;
 
-/// Declares a controller; see `mpc-codegen`'s `parse` module for the language.
+#[doc = include_str!("mpc.md")]
 #[proc_macro]
 pub fn mpc(input: TokenStream) -> TokenStream {
     mpc_codegen::expand_or_stubs(input.into()).into()

@@ -12,4 +12,7 @@ mpc_macros::mpc! {
     }
 }
 
-fn main() {}
+// Code using the controller's feedback gain adds no error of its own.
+fn main() {
+    let _ = Pendulum::FEEDBACK_GAIN;
+}

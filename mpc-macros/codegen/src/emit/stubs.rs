@@ -30,6 +30,15 @@ pub fn stubs(spec: &Spec) -> TokenStream {
         shapes.scalars.len(),
     );
     let moves = shapes.control;
+    // A placeholder beside the mistake (nothing runs: the crate does not compile).
+    let feedback = (spec.sections.iter())
+        .any(|s| matches!(s, Section::Feedback { .. }))
+        .then(|| {
+            quote! {
+                /// `feedback lqr`'s gain.
+                pub const FEEDBACK_GAIN: [[f64; #ns]; #nu] = [[0.0; #ns]; #nu];
+            }
+        });
     let rt = quote!(::mpc_runtime);
     let absent = quote!(::core::unimplemented!(
         "the `mpc!` specification has mistakes"
@@ -49,6 +58,7 @@ pub fn stubs(spec: &Spec) -> TokenStream {
 
         impl #name {
             #dimensions
+            #feedback
 
             /// A controller in `f64`.
             pub fn new() -> Self {
