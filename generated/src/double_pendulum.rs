@@ -5017,45 +5017,49 @@ const _: () = {
                         + c303 * c699;
                     let c711: T = self.hsum[4][4] + c186 * c606 + c251 * c653
                         + c316 * c699;
-                    let c729: T = c56 + c6 * T::constant(-4.440016864732121)
+                    let c728: T = c6 * T::constant(-4.440016864732121)
                         + c11 * T::constant(85.76725568816369)
                         + c16 * T::constant(-127.93479063112127)
                         + c21 * T::constant(-6.860263761130632)
                         + c26 * T::constant(-0.9098816921189681)
                         + c31 * T::constant(-16.714179714873733);
-                    let c741: T = c57 + c7 * T::constant(-4.440016864732121)
+                    let c739: T = c7 * T::constant(-4.440016864732121)
                         + c12 * T::constant(85.76725568816369)
                         + c17 * T::constant(-127.93479063112127)
                         + c22 * T::constant(-6.860263761130632)
                         + c27 * T::constant(-0.9098816921189681)
                         + c32 * T::constant(-16.714179714873733);
-                    let c753: T = c58 + c8 * T::constant(-4.440016864732121)
+                    let c750: T = c8 * T::constant(-4.440016864732121)
                         + c13 * T::constant(85.76725568816369)
                         + c18 * T::constant(-127.93479063112127)
                         + c23 * T::constant(-6.860263761130632)
                         + c28 * T::constant(-0.9098816921189681)
                         + c33 * T::constant(-16.714179714873733);
-                    let c765: T = c59 + c9 * T::constant(-4.440016864732121)
+                    let c761: T = c9 * T::constant(-4.440016864732121)
                         + c14 * T::constant(85.76725568816369)
                         + c19 * T::constant(-127.93479063112127)
                         + c24 * T::constant(-6.860263761130632)
                         + c29 * T::constant(-0.9098816921189681)
                         + c34 * T::constant(-16.714179714873733);
-                    let c777: T = c60 + c10 * T::constant(-4.440016864732121)
+                    let c772: T = c10 * T::constant(-4.440016864732121)
                         + c15 * T::constant(85.76725568816369)
                         + c20 * T::constant(-127.93479063112127)
                         + c25 * T::constant(-6.860263761130632)
                         + c30 * T::constant(-0.9098816921189681)
                         + c35 * T::constant(-16.714179714873733);
-                    let c803: T = self.xbar[k][0] * T::constant(-4.440016864732121)
+                    let c773: T = c56 + c728;
+                    let c774: T = c57 + c739;
+                    let c775: T = c58 + c750;
+                    let c776: T = c59 + c761;
+                    let c777: T = c60 + c772;
+                    let c798: T = self.xbar[k][0] * T::constant(-4.440016864732121)
                         + self.xbar[k][1] * T::constant(85.76725568816369)
                         + self.xbar[k][2] * T::constant(-127.93479063112127)
                         + self.xbar[k][3] * T::constant(-6.860263761130632)
                         + self.xbar[k][4] * T::constant(-0.9098816921189681)
                         + self.xbar[k][5] * T::constant(-16.714179714873733)
-                        - moves[0][0] * (c729 - c56) - moves[1][0] * (c741 - c57)
-                        - moves[2][0] * (c753 - c58) - moves[3][0] * (c765 - c59)
-                        - moves[4][0] * (c777 - c60);
+                        - moves[0][0] * c728 - moves[1][0] * c739 - moves[2][0] * c750
+                        - moves[3][0] * c761 - moves[4][0] * c772;
                     self.sens[0][0] = c134;
                     self.sens[0][1] = c147;
                     self.sens[0][2] = c160;
@@ -5106,18 +5110,18 @@ const _: () = {
                     self.gsum[2] = c681;
                     self.gsum[3] = c690;
                     self.gsum[4] = c701;
-                    qp.a[k][0] = c729;
-                    qp.a[k][1] = c741;
-                    qp.a[k][2] = c753;
-                    qp.a[k][3] = c765;
+                    qp.a[k][0] = c773;
+                    qp.a[k][1] = c774;
+                    qp.a[k][2] = c775;
+                    qp.a[k][3] = c776;
                     qp.a[k][4] = c777;
-                    self.offset[k] = c803;
-                    qp.a[50 + k][0] = c729;
-                    qp.a[50 + k][1] = c741;
-                    qp.a[50 + k][2] = c753;
-                    qp.a[50 + k][3] = c765;
+                    self.offset[k] = c798;
+                    qp.a[50 + k][0] = c773;
+                    qp.a[50 + k][1] = c774;
+                    qp.a[50 + k][2] = c775;
+                    qp.a[50 + k][3] = c776;
                     qp.a[50 + k][4] = c777;
-                    self.offset[50 + k] = c803;
+                    self.offset[50 + k] = c798;
                 }
             }
             {
@@ -5392,45 +5396,50 @@ const _: () = {
                         let c986: T = self.hsum[4][4] + c186 * c606 + c251 * c653
                             + c316 * c699 + c186 * c745 + c251 * c791 + c316 * c836
                             + c381 * c882 + c446 * c928 + c511 * c974;
-                        let c1004: T = c56 + c6 * T::constant(-4.440016864732121)
+                        let c1003: T = c6 * T::constant(-4.440016864732121)
                             + c11 * T::constant(85.76725568816369)
                             + c16 * T::constant(-127.93479063112127)
                             + c21 * T::constant(-6.860263761130632)
                             + c26 * T::constant(-0.9098816921189681)
                             + c31 * T::constant(-16.714179714873733);
-                        let c1016: T = c57 + c7 * T::constant(-4.440016864732121)
+                        let c1014: T = c7 * T::constant(-4.440016864732121)
                             + c12 * T::constant(85.76725568816369)
                             + c17 * T::constant(-127.93479063112127)
                             + c22 * T::constant(-6.860263761130632)
                             + c27 * T::constant(-0.9098816921189681)
                             + c32 * T::constant(-16.714179714873733);
-                        let c1028: T = c58 + c8 * T::constant(-4.440016864732121)
+                        let c1025: T = c8 * T::constant(-4.440016864732121)
                             + c13 * T::constant(85.76725568816369)
                             + c18 * T::constant(-127.93479063112127)
                             + c23 * T::constant(-6.860263761130632)
                             + c28 * T::constant(-0.9098816921189681)
                             + c33 * T::constant(-16.714179714873733);
-                        let c1040: T = c59 + c9 * T::constant(-4.440016864732121)
+                        let c1036: T = c9 * T::constant(-4.440016864732121)
                             + c14 * T::constant(85.76725568816369)
                             + c19 * T::constant(-127.93479063112127)
                             + c24 * T::constant(-6.860263761130632)
                             + c29 * T::constant(-0.9098816921189681)
                             + c34 * T::constant(-16.714179714873733);
-                        let c1052: T = c60 + c10 * T::constant(-4.440016864732121)
+                        let c1047: T = c10 * T::constant(-4.440016864732121)
                             + c15 * T::constant(85.76725568816369)
                             + c20 * T::constant(-127.93479063112127)
                             + c25 * T::constant(-6.860263761130632)
                             + c30 * T::constant(-0.9098816921189681)
                             + c35 * T::constant(-16.714179714873733);
-                        let c1078: T = self.xbar[k][0] * T::constant(-4.440016864732121)
+                        let c1048: T = c56 + c1003;
+                        let c1049: T = c57 + c1014;
+                        let c1050: T = c58 + c1025;
+                        let c1051: T = c59 + c1036;
+                        let c1052: T = c60 + c1047;
+                        let c1073: T = self.xbar[k][0] * T::constant(-4.440016864732121)
                             + self.xbar[k][1] * T::constant(85.76725568816369)
                             + self.xbar[k][2] * T::constant(-127.93479063112127)
                             + self.xbar[k][3] * T::constant(-6.860263761130632)
                             + self.xbar[k][4] * T::constant(-0.9098816921189681)
                             + self.xbar[k][5] * T::constant(-16.714179714873733)
-                            - moves[0][0] * (c1004 - c56) - moves[1][0] * (c1016 - c57)
-                            - moves[2][0] * (c1028 - c58) - moves[3][0] * (c1040 - c59)
-                            - moves[4][0] * (c1052 - c60);
+                            - moves[0][0] * c1003 - moves[1][0] * c1014
+                            - moves[2][0] * c1025 - moves[3][0] * c1036
+                            - moves[4][0] * c1047;
                         self.sens[0][0] = c134;
                         self.sens[0][1] = c147;
                         self.sens[0][2] = c160;
@@ -5481,18 +5490,18 @@ const _: () = {
                         self.gsum[2] = c956;
                         self.gsum[3] = c965;
                         self.gsum[4] = c976;
-                        qp.a[k][0] = c1004;
-                        qp.a[k][1] = c1016;
-                        qp.a[k][2] = c1028;
-                        qp.a[k][3] = c1040;
+                        qp.a[k][0] = c1048;
+                        qp.a[k][1] = c1049;
+                        qp.a[k][2] = c1050;
+                        qp.a[k][3] = c1051;
                         qp.a[k][4] = c1052;
-                        self.offset[k] = c1078;
-                        qp.a[50 + k][0] = c1004;
-                        qp.a[50 + k][1] = c1016;
-                        qp.a[50 + k][2] = c1028;
-                        qp.a[50 + k][3] = c1040;
+                        self.offset[k] = c1073;
+                        qp.a[50 + k][0] = c1048;
+                        qp.a[50 + k][1] = c1049;
+                        qp.a[50 + k][2] = c1050;
+                        qp.a[50 + k][3] = c1051;
                         qp.a[50 + k][4] = c1052;
-                        self.offset[50 + k] = c1078;
+                        self.offset[50 + k] = c1073;
                     }
                 }
             }
@@ -5888,7 +5897,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 173534usize;
+        pub const GENERATED_OPERATIONS: usize = 173284usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 150940usize;

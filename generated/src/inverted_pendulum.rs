@@ -27463,33 +27463,37 @@ const _: () = {
                     let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
                     let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
                     let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
-                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                    let c408: T = c6 * T::constant(6.506037462316075)
                         + c11 * T::constant(7.8758776112494795)
                         + c16 * T::constant(57.55593870893537)
                         + c21 * T::constant(10.973539402999549);
-                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                    let c415: T = c7 * T::constant(6.506037462316075)
                         + c12 * T::constant(7.8758776112494795)
                         + c17 * T::constant(57.55593870893537)
                         + c22 * T::constant(10.973539402999549);
-                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                    let c422: T = c8 * T::constant(6.506037462316075)
                         + c13 * T::constant(7.8758776112494795)
                         + c18 * T::constant(57.55593870893537)
                         + c23 * T::constant(10.973539402999549);
-                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                    let c429: T = c9 * T::constant(6.506037462316075)
                         + c14 * T::constant(7.8758776112494795)
                         + c19 * T::constant(57.55593870893537)
                         + c24 * T::constant(10.973539402999549);
-                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                    let c436: T = c10 * T::constant(6.506037462316075)
                         + c15 * T::constant(7.8758776112494795)
                         + c20 * T::constant(57.55593870893537)
                         + c25 * T::constant(10.973539402999549);
-                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                    let c437: T = c46 + c408;
+                    let c438: T = c47 + c415;
+                    let c439: T = c48 + c422;
+                    let c440: T = c49 + c429;
+                    let c441: T = c50 + c436;
+                    let c458: T = self.xbar[k][0] * T::constant(6.506037462316075)
                         + self.xbar[k][1] * T::constant(7.8758776112494795)
                         + self.xbar[k][2] * T::constant(57.55593870893537)
                         + self.xbar[k][3] * T::constant(10.973539402999549)
-                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
-                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
-                        - moves[4][0] * (c441 - c50);
+                        - moves[0][0] * c408 - moves[1][0] * c415 - moves[2][0] * c422
+                        - moves[3][0] * c429 - moves[4][0] * c436;
                     self.sens[0][0] = c92;
                     self.sens[0][1] = c101;
                     self.sens[0][2] = c110;
@@ -27530,18 +27534,18 @@ const _: () = {
                     self.gsum[2] = c367;
                     self.gsum[3] = c376;
                     self.gsum[4] = c387;
-                    qp.a[k][0] = c409;
-                    qp.a[k][1] = c417;
-                    qp.a[k][2] = c425;
-                    qp.a[k][3] = c433;
+                    qp.a[k][0] = c437;
+                    qp.a[k][1] = c438;
+                    qp.a[k][2] = c439;
+                    qp.a[k][3] = c440;
                     qp.a[k][4] = c441;
-                    self.offset[k] = c463;
-                    qp.a[30 + k][0] = c409;
-                    qp.a[30 + k][1] = c417;
-                    qp.a[30 + k][2] = c425;
-                    qp.a[30 + k][3] = c433;
+                    self.offset[k] = c458;
+                    qp.a[30 + k][0] = c437;
+                    qp.a[30 + k][1] = c438;
+                    qp.a[30 + k][2] = c439;
+                    qp.a[30 + k][3] = c440;
                     qp.a[30 + k][4] = c441;
-                    self.offset[30 + k] = c463;
+                    self.offset[30 + k] = c458;
                 }
             }
             {
@@ -27727,33 +27731,38 @@ const _: () = {
                             + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
                         let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
                             + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
-                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                        let c592: T = c6 * T::constant(6.506037462316075)
                             + c11 * T::constant(7.8758776112494795)
                             + c16 * T::constant(57.55593870893537)
                             + c21 * T::constant(10.973539402999549);
-                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                        let c599: T = c7 * T::constant(6.506037462316075)
                             + c12 * T::constant(7.8758776112494795)
                             + c17 * T::constant(57.55593870893537)
                             + c22 * T::constant(10.973539402999549);
-                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                        let c606: T = c8 * T::constant(6.506037462316075)
                             + c13 * T::constant(7.8758776112494795)
                             + c18 * T::constant(57.55593870893537)
                             + c23 * T::constant(10.973539402999549);
-                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                        let c613: T = c9 * T::constant(6.506037462316075)
                             + c14 * T::constant(7.8758776112494795)
                             + c19 * T::constant(57.55593870893537)
                             + c24 * T::constant(10.973539402999549);
-                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                        let c620: T = c10 * T::constant(6.506037462316075)
                             + c15 * T::constant(7.8758776112494795)
                             + c20 * T::constant(57.55593870893537)
                             + c25 * T::constant(10.973539402999549);
-                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        let c621: T = c46 + c592;
+                        let c622: T = c47 + c599;
+                        let c623: T = c48 + c606;
+                        let c624: T = c49 + c613;
+                        let c625: T = c50 + c620;
+                        let c642: T = self.xbar[k][0] * T::constant(6.506037462316075)
                             + self.xbar[k][1] * T::constant(7.8758776112494795)
                             + self.xbar[k][2] * T::constant(57.55593870893537)
                             + self.xbar[k][3] * T::constant(10.973539402999549)
-                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
-                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
-                            - moves[4][0] * (c625 - c50);
+                            - moves[0][0] * c592 - moves[1][0] * c599
+                            - moves[2][0] * c606 - moves[3][0] * c613
+                            - moves[4][0] * c620;
                         self.sens[0][0] = c92;
                         self.sens[0][1] = c101;
                         self.sens[0][2] = c110;
@@ -27794,18 +27803,18 @@ const _: () = {
                         self.gsum[2] = c551;
                         self.gsum[3] = c560;
                         self.gsum[4] = c571;
-                        qp.a[k][0] = c593;
-                        qp.a[k][1] = c601;
-                        qp.a[k][2] = c609;
-                        qp.a[k][3] = c617;
+                        qp.a[k][0] = c621;
+                        qp.a[k][1] = c622;
+                        qp.a[k][2] = c623;
+                        qp.a[k][3] = c624;
                         qp.a[k][4] = c625;
-                        self.offset[k] = c647;
-                        qp.a[30 + k][0] = c593;
-                        qp.a[30 + k][1] = c601;
-                        qp.a[30 + k][2] = c609;
-                        qp.a[30 + k][3] = c617;
+                        self.offset[k] = c642;
+                        qp.a[30 + k][0] = c621;
+                        qp.a[30 + k][1] = c622;
+                        qp.a[30 + k][2] = c623;
+                        qp.a[30 + k][3] = c624;
                         qp.a[30 + k][4] = c625;
-                        self.offset[30 + k] = c647;
+                        self.offset[30 + k] = c642;
                     }
                 }
             }
@@ -28134,7 +28143,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 28923usize;
+        pub const GENERATED_OPERATIONS: usize = 28773usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 21100usize;
@@ -29470,33 +29479,37 @@ const _: () = {
                     let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
                     let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
                     let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
-                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                    let c408: T = c6 * T::constant(6.506037462316075)
                         + c11 * T::constant(7.8758776112494795)
                         + c16 * T::constant(57.55593870893537)
                         + c21 * T::constant(10.973539402999549);
-                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                    let c415: T = c7 * T::constant(6.506037462316075)
                         + c12 * T::constant(7.8758776112494795)
                         + c17 * T::constant(57.55593870893537)
                         + c22 * T::constant(10.973539402999549);
-                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                    let c422: T = c8 * T::constant(6.506037462316075)
                         + c13 * T::constant(7.8758776112494795)
                         + c18 * T::constant(57.55593870893537)
                         + c23 * T::constant(10.973539402999549);
-                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                    let c429: T = c9 * T::constant(6.506037462316075)
                         + c14 * T::constant(7.8758776112494795)
                         + c19 * T::constant(57.55593870893537)
                         + c24 * T::constant(10.973539402999549);
-                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                    let c436: T = c10 * T::constant(6.506037462316075)
                         + c15 * T::constant(7.8758776112494795)
                         + c20 * T::constant(57.55593870893537)
                         + c25 * T::constant(10.973539402999549);
-                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                    let c437: T = c46 + c408;
+                    let c438: T = c47 + c415;
+                    let c439: T = c48 + c422;
+                    let c440: T = c49 + c429;
+                    let c441: T = c50 + c436;
+                    let c458: T = self.xbar[k][0] * T::constant(6.506037462316075)
                         + self.xbar[k][1] * T::constant(7.8758776112494795)
                         + self.xbar[k][2] * T::constant(57.55593870893537)
                         + self.xbar[k][3] * T::constant(10.973539402999549)
-                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
-                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
-                        - moves[4][0] * (c441 - c50);
+                        - moves[0][0] * c408 - moves[1][0] * c415 - moves[2][0] * c422
+                        - moves[3][0] * c429 - moves[4][0] * c436;
                     self.sens[0][0] = c92;
                     self.sens[0][1] = c101;
                     self.sens[0][2] = c110;
@@ -29537,18 +29550,18 @@ const _: () = {
                     self.gsum[2] = c367;
                     self.gsum[3] = c376;
                     self.gsum[4] = c387;
-                    qp.a[k][0] = c409;
-                    qp.a[k][1] = c417;
-                    qp.a[k][2] = c425;
-                    qp.a[k][3] = c433;
+                    qp.a[k][0] = c437;
+                    qp.a[k][1] = c438;
+                    qp.a[k][2] = c439;
+                    qp.a[k][3] = c440;
                     qp.a[k][4] = c441;
-                    self.offset[k] = c463;
-                    qp.a[50 + k][0] = c409;
-                    qp.a[50 + k][1] = c417;
-                    qp.a[50 + k][2] = c425;
-                    qp.a[50 + k][3] = c433;
+                    self.offset[k] = c458;
+                    qp.a[50 + k][0] = c437;
+                    qp.a[50 + k][1] = c438;
+                    qp.a[50 + k][2] = c439;
+                    qp.a[50 + k][3] = c440;
                     qp.a[50 + k][4] = c441;
-                    self.offset[50 + k] = c463;
+                    self.offset[50 + k] = c458;
                 }
             }
             {
@@ -29734,33 +29747,38 @@ const _: () = {
                             + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
                         let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
                             + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
-                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                        let c592: T = c6 * T::constant(6.506037462316075)
                             + c11 * T::constant(7.8758776112494795)
                             + c16 * T::constant(57.55593870893537)
                             + c21 * T::constant(10.973539402999549);
-                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                        let c599: T = c7 * T::constant(6.506037462316075)
                             + c12 * T::constant(7.8758776112494795)
                             + c17 * T::constant(57.55593870893537)
                             + c22 * T::constant(10.973539402999549);
-                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                        let c606: T = c8 * T::constant(6.506037462316075)
                             + c13 * T::constant(7.8758776112494795)
                             + c18 * T::constant(57.55593870893537)
                             + c23 * T::constant(10.973539402999549);
-                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                        let c613: T = c9 * T::constant(6.506037462316075)
                             + c14 * T::constant(7.8758776112494795)
                             + c19 * T::constant(57.55593870893537)
                             + c24 * T::constant(10.973539402999549);
-                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                        let c620: T = c10 * T::constant(6.506037462316075)
                             + c15 * T::constant(7.8758776112494795)
                             + c20 * T::constant(57.55593870893537)
                             + c25 * T::constant(10.973539402999549);
-                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        let c621: T = c46 + c592;
+                        let c622: T = c47 + c599;
+                        let c623: T = c48 + c606;
+                        let c624: T = c49 + c613;
+                        let c625: T = c50 + c620;
+                        let c642: T = self.xbar[k][0] * T::constant(6.506037462316075)
                             + self.xbar[k][1] * T::constant(7.8758776112494795)
                             + self.xbar[k][2] * T::constant(57.55593870893537)
                             + self.xbar[k][3] * T::constant(10.973539402999549)
-                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
-                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
-                            - moves[4][0] * (c625 - c50);
+                            - moves[0][0] * c592 - moves[1][0] * c599
+                            - moves[2][0] * c606 - moves[3][0] * c613
+                            - moves[4][0] * c620;
                         self.sens[0][0] = c92;
                         self.sens[0][1] = c101;
                         self.sens[0][2] = c110;
@@ -29801,18 +29819,18 @@ const _: () = {
                         self.gsum[2] = c551;
                         self.gsum[3] = c560;
                         self.gsum[4] = c571;
-                        qp.a[k][0] = c593;
-                        qp.a[k][1] = c601;
-                        qp.a[k][2] = c609;
-                        qp.a[k][3] = c617;
+                        qp.a[k][0] = c621;
+                        qp.a[k][1] = c622;
+                        qp.a[k][2] = c623;
+                        qp.a[k][3] = c624;
                         qp.a[k][4] = c625;
-                        self.offset[k] = c647;
-                        qp.a[50 + k][0] = c593;
-                        qp.a[50 + k][1] = c601;
-                        qp.a[50 + k][2] = c609;
-                        qp.a[50 + k][3] = c617;
+                        self.offset[k] = c642;
+                        qp.a[50 + k][0] = c621;
+                        qp.a[50 + k][1] = c622;
+                        qp.a[50 + k][2] = c623;
+                        qp.a[50 + k][3] = c624;
                         qp.a[50 + k][4] = c625;
-                        self.offset[50 + k] = c647;
+                        self.offset[50 + k] = c642;
                     }
                 }
             }
@@ -30141,7 +30159,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 48043usize;
+        pub const GENERATED_OPERATIONS: usize = 47793usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 35140usize;
@@ -31480,33 +31498,37 @@ const _: () = {
                     let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
                     let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
                     let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
-                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                    let c408: T = c6 * T::constant(6.506037462316075)
                         + c11 * T::constant(7.8758776112494795)
                         + c16 * T::constant(57.55593870893537)
                         + c21 * T::constant(10.973539402999549);
-                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                    let c415: T = c7 * T::constant(6.506037462316075)
                         + c12 * T::constant(7.8758776112494795)
                         + c17 * T::constant(57.55593870893537)
                         + c22 * T::constant(10.973539402999549);
-                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                    let c422: T = c8 * T::constant(6.506037462316075)
                         + c13 * T::constant(7.8758776112494795)
                         + c18 * T::constant(57.55593870893537)
                         + c23 * T::constant(10.973539402999549);
-                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                    let c429: T = c9 * T::constant(6.506037462316075)
                         + c14 * T::constant(7.8758776112494795)
                         + c19 * T::constant(57.55593870893537)
                         + c24 * T::constant(10.973539402999549);
-                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                    let c436: T = c10 * T::constant(6.506037462316075)
                         + c15 * T::constant(7.8758776112494795)
                         + c20 * T::constant(57.55593870893537)
                         + c25 * T::constant(10.973539402999549);
-                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                    let c437: T = c46 + c408;
+                    let c438: T = c47 + c415;
+                    let c439: T = c48 + c422;
+                    let c440: T = c49 + c429;
+                    let c441: T = c50 + c436;
+                    let c458: T = self.xbar[k][0] * T::constant(6.506037462316075)
                         + self.xbar[k][1] * T::constant(7.8758776112494795)
                         + self.xbar[k][2] * T::constant(57.55593870893537)
                         + self.xbar[k][3] * T::constant(10.973539402999549)
-                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
-                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
-                        - moves[4][0] * (c441 - c50);
+                        - moves[0][0] * c408 - moves[1][0] * c415 - moves[2][0] * c422
+                        - moves[3][0] * c429 - moves[4][0] * c436;
                     self.sens[0][0] = c92;
                     self.sens[0][1] = c101;
                     self.sens[0][2] = c110;
@@ -31547,18 +31569,18 @@ const _: () = {
                     self.gsum[2] = c367;
                     self.gsum[3] = c376;
                     self.gsum[4] = c387;
-                    qp.a[k][0] = c409;
-                    qp.a[k][1] = c417;
-                    qp.a[k][2] = c425;
-                    qp.a[k][3] = c433;
+                    qp.a[k][0] = c437;
+                    qp.a[k][1] = c438;
+                    qp.a[k][2] = c439;
+                    qp.a[k][3] = c440;
                     qp.a[k][4] = c441;
-                    self.offset[k] = c463;
-                    qp.a[100 + k][0] = c409;
-                    qp.a[100 + k][1] = c417;
-                    qp.a[100 + k][2] = c425;
-                    qp.a[100 + k][3] = c433;
+                    self.offset[k] = c458;
+                    qp.a[100 + k][0] = c437;
+                    qp.a[100 + k][1] = c438;
+                    qp.a[100 + k][2] = c439;
+                    qp.a[100 + k][3] = c440;
                     qp.a[100 + k][4] = c441;
-                    self.offset[100 + k] = c463;
+                    self.offset[100 + k] = c458;
                 }
             }
             {
@@ -31744,33 +31766,38 @@ const _: () = {
                             + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
                         let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
                             + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
-                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                        let c592: T = c6 * T::constant(6.506037462316075)
                             + c11 * T::constant(7.8758776112494795)
                             + c16 * T::constant(57.55593870893537)
                             + c21 * T::constant(10.973539402999549);
-                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                        let c599: T = c7 * T::constant(6.506037462316075)
                             + c12 * T::constant(7.8758776112494795)
                             + c17 * T::constant(57.55593870893537)
                             + c22 * T::constant(10.973539402999549);
-                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                        let c606: T = c8 * T::constant(6.506037462316075)
                             + c13 * T::constant(7.8758776112494795)
                             + c18 * T::constant(57.55593870893537)
                             + c23 * T::constant(10.973539402999549);
-                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                        let c613: T = c9 * T::constant(6.506037462316075)
                             + c14 * T::constant(7.8758776112494795)
                             + c19 * T::constant(57.55593870893537)
                             + c24 * T::constant(10.973539402999549);
-                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                        let c620: T = c10 * T::constant(6.506037462316075)
                             + c15 * T::constant(7.8758776112494795)
                             + c20 * T::constant(57.55593870893537)
                             + c25 * T::constant(10.973539402999549);
-                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        let c621: T = c46 + c592;
+                        let c622: T = c47 + c599;
+                        let c623: T = c48 + c606;
+                        let c624: T = c49 + c613;
+                        let c625: T = c50 + c620;
+                        let c642: T = self.xbar[k][0] * T::constant(6.506037462316075)
                             + self.xbar[k][1] * T::constant(7.8758776112494795)
                             + self.xbar[k][2] * T::constant(57.55593870893537)
                             + self.xbar[k][3] * T::constant(10.973539402999549)
-                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
-                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
-                            - moves[4][0] * (c625 - c50);
+                            - moves[0][0] * c592 - moves[1][0] * c599
+                            - moves[2][0] * c606 - moves[3][0] * c613
+                            - moves[4][0] * c620;
                         self.sens[0][0] = c92;
                         self.sens[0][1] = c101;
                         self.sens[0][2] = c110;
@@ -31811,18 +31838,18 @@ const _: () = {
                         self.gsum[2] = c551;
                         self.gsum[3] = c560;
                         self.gsum[4] = c571;
-                        qp.a[k][0] = c593;
-                        qp.a[k][1] = c601;
-                        qp.a[k][2] = c609;
-                        qp.a[k][3] = c617;
+                        qp.a[k][0] = c621;
+                        qp.a[k][1] = c622;
+                        qp.a[k][2] = c623;
+                        qp.a[k][3] = c624;
                         qp.a[k][4] = c625;
-                        self.offset[k] = c647;
-                        qp.a[100 + k][0] = c593;
-                        qp.a[100 + k][1] = c601;
-                        qp.a[100 + k][2] = c609;
-                        qp.a[100 + k][3] = c617;
+                        self.offset[k] = c642;
+                        qp.a[100 + k][0] = c621;
+                        qp.a[100 + k][1] = c622;
+                        qp.a[100 + k][2] = c623;
+                        qp.a[100 + k][3] = c624;
                         qp.a[100 + k][4] = c625;
-                        self.offset[100 + k] = c647;
+                        self.offset[100 + k] = c642;
                     }
                 }
             }
@@ -32155,7 +32182,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 95843usize;
+        pub const GENERATED_OPERATIONS: usize = 95343usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 70240usize;
@@ -33500,33 +33527,37 @@ const _: () = {
                     let c393: T = self.hsum[4][2] + c110 * c338 + c200 * c385;
                     let c395: T = self.hsum[4][3] + c119 * c338 + c209 * c385;
                     let c397: T = self.hsum[4][4] + c128 * c338 + c218 * c385;
-                    let c409: T = c46 + c6 * T::constant(6.506037462316075)
+                    let c408: T = c6 * T::constant(6.506037462316075)
                         + c11 * T::constant(7.8758776112494795)
                         + c16 * T::constant(57.55593870893537)
                         + c21 * T::constant(10.973539402999549);
-                    let c417: T = c47 + c7 * T::constant(6.506037462316075)
+                    let c415: T = c7 * T::constant(6.506037462316075)
                         + c12 * T::constant(7.8758776112494795)
                         + c17 * T::constant(57.55593870893537)
                         + c22 * T::constant(10.973539402999549);
-                    let c425: T = c48 + c8 * T::constant(6.506037462316075)
+                    let c422: T = c8 * T::constant(6.506037462316075)
                         + c13 * T::constant(7.8758776112494795)
                         + c18 * T::constant(57.55593870893537)
                         + c23 * T::constant(10.973539402999549);
-                    let c433: T = c49 + c9 * T::constant(6.506037462316075)
+                    let c429: T = c9 * T::constant(6.506037462316075)
                         + c14 * T::constant(7.8758776112494795)
                         + c19 * T::constant(57.55593870893537)
                         + c24 * T::constant(10.973539402999549);
-                    let c441: T = c50 + c10 * T::constant(6.506037462316075)
+                    let c436: T = c10 * T::constant(6.506037462316075)
                         + c15 * T::constant(7.8758776112494795)
                         + c20 * T::constant(57.55593870893537)
                         + c25 * T::constant(10.973539402999549);
-                    let c463: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                    let c437: T = c46 + c408;
+                    let c438: T = c47 + c415;
+                    let c439: T = c48 + c422;
+                    let c440: T = c49 + c429;
+                    let c441: T = c50 + c436;
+                    let c458: T = self.xbar[k][0] * T::constant(6.506037462316075)
                         + self.xbar[k][1] * T::constant(7.8758776112494795)
                         + self.xbar[k][2] * T::constant(57.55593870893537)
                         + self.xbar[k][3] * T::constant(10.973539402999549)
-                        - moves[0][0] * (c409 - c46) - moves[1][0] * (c417 - c47)
-                        - moves[2][0] * (c425 - c48) - moves[3][0] * (c433 - c49)
-                        - moves[4][0] * (c441 - c50);
+                        - moves[0][0] * c408 - moves[1][0] * c415 - moves[2][0] * c422
+                        - moves[3][0] * c429 - moves[4][0] * c436;
                     self.sens[0][0] = c92;
                     self.sens[0][1] = c101;
                     self.sens[0][2] = c110;
@@ -33567,18 +33598,18 @@ const _: () = {
                     self.gsum[2] = c367;
                     self.gsum[3] = c376;
                     self.gsum[4] = c387;
-                    qp.a[k][0] = c409;
-                    qp.a[k][1] = c417;
-                    qp.a[k][2] = c425;
-                    qp.a[k][3] = c433;
+                    qp.a[k][0] = c437;
+                    qp.a[k][1] = c438;
+                    qp.a[k][2] = c439;
+                    qp.a[k][3] = c440;
                     qp.a[k][4] = c441;
-                    self.offset[k] = c463;
-                    qp.a[100 + k][0] = c409;
-                    qp.a[100 + k][1] = c417;
-                    qp.a[100 + k][2] = c425;
-                    qp.a[100 + k][3] = c433;
+                    self.offset[k] = c458;
+                    qp.a[100 + k][0] = c437;
+                    qp.a[100 + k][1] = c438;
+                    qp.a[100 + k][2] = c439;
+                    qp.a[100 + k][3] = c440;
                     qp.a[100 + k][4] = c441;
-                    self.offset[100 + k] = c463;
+                    self.offset[100 + k] = c458;
                 }
             }
             {
@@ -33764,33 +33795,38 @@ const _: () = {
                             + c119 * c431 + c164 * c477 + c209 * c523 + c254 * c569;
                         let c581: T = self.hsum[4][4] + c128 * c338 + c218 * c385
                             + c128 * c431 + c173 * c477 + c218 * c523 + c263 * c569;
-                        let c593: T = c46 + c6 * T::constant(6.506037462316075)
+                        let c592: T = c6 * T::constant(6.506037462316075)
                             + c11 * T::constant(7.8758776112494795)
                             + c16 * T::constant(57.55593870893537)
                             + c21 * T::constant(10.973539402999549);
-                        let c601: T = c47 + c7 * T::constant(6.506037462316075)
+                        let c599: T = c7 * T::constant(6.506037462316075)
                             + c12 * T::constant(7.8758776112494795)
                             + c17 * T::constant(57.55593870893537)
                             + c22 * T::constant(10.973539402999549);
-                        let c609: T = c48 + c8 * T::constant(6.506037462316075)
+                        let c606: T = c8 * T::constant(6.506037462316075)
                             + c13 * T::constant(7.8758776112494795)
                             + c18 * T::constant(57.55593870893537)
                             + c23 * T::constant(10.973539402999549);
-                        let c617: T = c49 + c9 * T::constant(6.506037462316075)
+                        let c613: T = c9 * T::constant(6.506037462316075)
                             + c14 * T::constant(7.8758776112494795)
                             + c19 * T::constant(57.55593870893537)
                             + c24 * T::constant(10.973539402999549);
-                        let c625: T = c50 + c10 * T::constant(6.506037462316075)
+                        let c620: T = c10 * T::constant(6.506037462316075)
                             + c15 * T::constant(7.8758776112494795)
                             + c20 * T::constant(57.55593870893537)
                             + c25 * T::constant(10.973539402999549);
-                        let c647: T = self.xbar[k][0] * T::constant(6.506037462316075)
+                        let c621: T = c46 + c592;
+                        let c622: T = c47 + c599;
+                        let c623: T = c48 + c606;
+                        let c624: T = c49 + c613;
+                        let c625: T = c50 + c620;
+                        let c642: T = self.xbar[k][0] * T::constant(6.506037462316075)
                             + self.xbar[k][1] * T::constant(7.8758776112494795)
                             + self.xbar[k][2] * T::constant(57.55593870893537)
                             + self.xbar[k][3] * T::constant(10.973539402999549)
-                            - moves[0][0] * (c593 - c46) - moves[1][0] * (c601 - c47)
-                            - moves[2][0] * (c609 - c48) - moves[3][0] * (c617 - c49)
-                            - moves[4][0] * (c625 - c50);
+                            - moves[0][0] * c592 - moves[1][0] * c599
+                            - moves[2][0] * c606 - moves[3][0] * c613
+                            - moves[4][0] * c620;
                         self.sens[0][0] = c92;
                         self.sens[0][1] = c101;
                         self.sens[0][2] = c110;
@@ -33831,18 +33867,18 @@ const _: () = {
                         self.gsum[2] = c551;
                         self.gsum[3] = c560;
                         self.gsum[4] = c571;
-                        qp.a[k][0] = c593;
-                        qp.a[k][1] = c601;
-                        qp.a[k][2] = c609;
-                        qp.a[k][3] = c617;
+                        qp.a[k][0] = c621;
+                        qp.a[k][1] = c622;
+                        qp.a[k][2] = c623;
+                        qp.a[k][3] = c624;
                         qp.a[k][4] = c625;
-                        self.offset[k] = c647;
-                        qp.a[100 + k][0] = c593;
-                        qp.a[100 + k][1] = c601;
-                        qp.a[100 + k][2] = c609;
-                        qp.a[100 + k][3] = c617;
+                        self.offset[k] = c642;
+                        qp.a[100 + k][0] = c621;
+                        qp.a[100 + k][1] = c622;
+                        qp.a[100 + k][2] = c623;
+                        qp.a[100 + k][3] = c624;
                         qp.a[100 + k][4] = c625;
-                        self.offset[100 + k] = c647;
+                        self.offset[100 + k] = c642;
                     }
                 }
             }
@@ -34179,7 +34215,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 95843usize;
+        pub const GENERATED_OPERATIONS: usize = 95343usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 70240usize;

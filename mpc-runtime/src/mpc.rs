@@ -328,6 +328,19 @@ pub enum WarmStart {
     Previous,
 }
 
+/// The block of `blocks` (stage counts, in order) that holds stage `k`: the last past their
+/// end.
+fn block_holding(blocks: &[usize], k: usize) -> usize {
+    let mut end = 0;
+    for (j, len) in blocks.iter().enumerate() {
+        end += len;
+        if k < end {
+            return j;
+        }
+    }
+    blocks.len().saturating_sub(1)
+}
+
 impl WarmStart {
     /// Turns the previous answer's moves, held `blocks[j]` stages each, into the moves the
     /// next solve starts from, in place. `Shift` moves the plan on by one stage and blocks it
@@ -341,11 +354,7 @@ impl WarmStart {
             for j in 0..moves.len() {
                 // The move whose block holds stage `first + 1` (the last past the horizon):
                 // at least `j`, so the copy reads no move it has overwritten.
-                let (mut from, mut end) = (0, blocks.first().copied().unwrap_or(1));
-                while end <= first + 1 && from + 1 < moves.len() {
-                    from += 1;
-                    end += blocks.get(from).copied().unwrap_or(1);
-                }
+                let from = block_holding(blocks, first + 1).clamp(j, moves.len() - 1);
                 moves[j] = moves[from].clone();
                 first += blocks.get(j).copied().unwrap_or(1);
             }
@@ -516,14 +525,7 @@ pub struct Description {
 impl Description {
     /// The move stage `k` applies (stage `k` produces `x_{k+1}`, `k = 0..Np-1`).
     pub fn move_of(&self, k: usize) -> usize {
-        let mut end = 0;
-        for (j, len) in self.blocks.iter().enumerate() {
-            end += len;
-            if k < end {
-                return j;
-            }
-        }
-        self.control - 1
+        block_holding(self.blocks, k)
     }
 
     /// The first stage of move `j`.

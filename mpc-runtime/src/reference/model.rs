@@ -89,13 +89,8 @@ pub fn feedback_gain<M: Model>(p: &[f64]) -> Option<DMatrix<f64>> {
     let (a, b) = jacobians::<M>(&point, p);
     let q = state_weight::<M>(&point, p);
     let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(d.input_weight));
-    let pm = riccati(&a, &b, &q, &r);
-    let s = &r + b.transpose() * &pm * &b;
-    let k = s
-        .lu()
-        .solve(&(b.transpose() * &pm * &a))
-        .expect("R + B'PB is invertible");
-    Some(-k)
+    let p = riccati(&a, &b, &q, &r);
+    Some(-gain(&a, &b, &r, &p))
 }
 
 /// `A = dF/dx`, `B = dF/du` of the discrete model at the operating point.
@@ -123,17 +118,21 @@ fn state_weight<M: Model>(point: &OperatingPoint, p: &[f64]) -> DMatrix<f64> {
     (&q + q.transpose()) * 0.5
 }
 
+/// `K = (R + B'PB)^-1 B'PA` (`u = -K x`; the macro's checks guarantee `R + B'PB` is
+/// invertible).
+fn gain(a: &DMatrix<f64>, b: &DMatrix<f64>, r: &DMatrix<f64>, p: &DMatrix<f64>) -> DMatrix<f64> {
+    (r + b.transpose() * p * b)
+        .lu()
+        .solve(&(b.transpose() * p * a))
+        .expect("R + B'PB is invertible")
+}
+
 /// The fixed point of `P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA` from `P = Q`: the Riccati
 /// recursion run until it stops moving (the macro's checks guarantee it converges).
 fn riccati(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
     let mut p = q.clone();
     for _ in 0..1_000_000 {
-        let s = r + b.transpose() * &p * b;
-        let gain = s
-            .lu()
-            .solve(&(b.transpose() * &p * a))
-            .expect("R + B'PB is invertible");
-        let next = q + a.transpose() * &p * a - a.transpose() * &p * b * gain;
+        let next = q + a.transpose() * &p * a - a.transpose() * &p * b * gain(a, b, r, &p);
         let next = (&next + next.transpose()) * 0.5;
         let change = (&next - &p).amax();
         p = next;

@@ -361,17 +361,21 @@ impl<'a> Condenser<'a> {
         let g = &mut self.graph;
         (0..nu)
             .map(|i| {
-                let coeffs: Vec<Id> = (0..nuc)
+                // `K S_k`, then the move's own coefficient beside it.
+                let ks: Vec<Id> = (0..nuc)
                     .map(|c| {
-                        let mut acc = match c % nu == i {
-                            true => input.applies[c / nu],
-                            false => g.constant(0.0),
-                        };
+                        let mut acc = g.constant(0.0);
                         for j in (0..ns).filter(|j| gain[i][*j] != 0.0) {
                             let t = g.scale(gain[i][j], run.sens[j * nuc + c]);
                             acc = g.add(acc, t);
                         }
                         acc
+                    })
+                    .collect();
+                let coeffs = (0..nuc)
+                    .map(|c| match c % nu == i {
+                        true => g.add(ks[c], input.applies[c / nu]),
+                        false => ks[c],
                     })
                     .collect();
                 let mut offset = g.constant(0.0);
@@ -382,15 +386,9 @@ impl<'a> Condenser<'a> {
                     let t = g.scale(gain[i][j], e);
                     offset = g.add(offset, t);
                 }
+                // The value's `+ ubar_m` cancels the move's own `- E_m ubar`.
                 for c in 0..nuc {
-                    // The move's own coefficient is taken out with the feedback's: `- E_m ubar`
-                    // cancels the `+ ubar_m` of the value.
-                    let e = match c % nu == i {
-                        true => input.applies[c / nu],
-                        false => g.constant(0.0),
-                    };
-                    let k_s = g.sub(coeffs[c], e);
-                    let t = g.mul(k_s, self.ubar[c]);
+                    let t = g.mul(ks[c], self.ubar[c]);
                     offset = g.sub(offset, t);
                 }
                 SoftRow { coeffs, offset }

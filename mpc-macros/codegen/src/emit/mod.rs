@@ -205,17 +205,15 @@ fn description(model: &Model, layout: &Layout) -> TokenStream {
     // The witness computes its own LQR weight from the operating point.
     let (terminal, terminal_lqr) = match &model.cost.terminal_lqr {
         Some(point) => {
-            let (x, u) = (&point.state, &point.input);
-            let point =
-                quote!(#rt::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] });
+            let point = operating_point(point);
             (quote!(&[]), quote!(Some(#point)))
         }
         None => (weighted(&layout.terminal), quote!(None)),
     };
     let feedback = match &model.feedback {
         Some(law) => {
-            let (x, u) = (&law.point.state, &law.point.input);
-            quote!(Some(#rt::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] }))
+            let point = operating_point(&law.point);
+            quote!(Some(#point))
         }
         None => quote!(None),
     };
@@ -303,7 +301,12 @@ pub(crate) fn warm_start(warm_start: WarmStart) -> TokenStream {
     }
 }
 
-/// The identifier `{name}{suffix}`.
+/// An operating point (`terminal lqr`, `feedback lqr`) as the description's.
+fn operating_point(point: &crate::model::OperatingPoint) -> TokenStream {
+    let (x, u) = (&point.state, &point.input);
+    quote!(::mpc_runtime::mpc::OperatingPoint { state: &[ #( #x ),* ], input: &[ #( #u ),* ] })
+}
+
 /// The runtime's module of items only expansions name, `::mpc_runtime::__private_X_Y_Z`
 /// after this crate's version: the three library crates are released together with exact
 /// requirements between them, and an expansion that met another runtime version would fail
@@ -316,6 +319,7 @@ pub(crate) fn private() -> TokenStream {
     quote!(::mpc_runtime::#module)
 }
 
+/// The identifier `{name}{suffix}`.
 pub(crate) fn type_name(model: &Model, suffix: &str) -> syn::Ident {
     format_ident!("{}{}", model.name, suffix)
 }

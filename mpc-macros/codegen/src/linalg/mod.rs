@@ -8,7 +8,7 @@ mod expm;
 mod riccati;
 
 pub use expm::expm;
-pub use riccati::{RiccatiError, dare};
+pub use riccati::{RiccatiError, dare, gain};
 
 use std::ops::{Index, IndexMut};
 

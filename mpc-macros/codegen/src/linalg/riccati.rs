@@ -19,19 +19,22 @@ pub enum RiccatiError {
     NotDetectable,
 }
 
+/// The feedback `K = (R + B'PB)^-1 B'PA` of `P` (`u = -K x`), if `R + B'PB` is invertible.
+pub fn gain(a: &Matrix, b: &Matrix, r: &Matrix, p: &Matrix) -> Option<Matrix> {
+    let pb = p.mul(b);
+    let s = r.add_scaled(1.0, &b.transpose().mul(&pb));
+    s.solve(&pb.transpose().mul(a))
+}
+
 /// The stabilising solution `P` of `P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA`, by the
 /// recursion from `P = Q` to a fixed point (a relative change below 1e-13), then checked: the
 /// feedback `K = (R + B'PB)^-1 B'PA` makes `A - BK` stable. `Q` and `R` symmetric, `Q`
 /// positive semidefinite.
 pub fn dare(a: &Matrix, b: &Matrix, q: &Matrix, r: &Matrix) -> Result<Matrix, RiccatiError> {
-    let (at, bt) = (a.transpose(), b.transpose());
+    let at = a.transpose();
     let mut p = q.clone();
     for _ in 0..MAX_ITERATIONS {
-        let pb = p.mul(b);
-        let s = r.add_scaled(1.0, &bt.mul(&pb));
-        let k = s
-            .solve(&pb.transpose().mul(a))
-            .ok_or(RiccatiError::SingularInputWeight)?;
+        let k = gain(a, b, r, &p).ok_or(RiccatiError::SingularInputWeight)?;
         let closed = a.add_scaled(-1.0, &b.mul(&k));
         let next = q.add_scaled(1.0, &at.mul(&p).mul(&closed)).symmetric_part();
         if !next.is_finite() || next.max_abs() > 1e12 * (1.0 + q.max_abs() + r.max_abs()) {

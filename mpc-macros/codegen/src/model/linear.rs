@@ -4,7 +4,7 @@
 use mpc_runtime::mpc::Quantity;
 
 use super::{Errors, Model, Tracking};
-use crate::linalg::{Matrix, RiccatiError, dare, expm};
+use crate::linalg::{Matrix, RiccatiError, dare, expm, gain};
 use crate::symbolic::{Graph, Id};
 
 /// How far the operating point of `terminal lqr(..)` may be from an equilibrium of the
@@ -69,7 +69,7 @@ impl Model {
         let Some(point) = self.cost.terminal_lqr.clone() else {
             return;
         };
-        match self.lqr(&point, "terminal lqr") {
+        match self.lqr(&point, "terminal lqr", "the LQR cost") {
             Ok(lqr) => {
                 let targets = (0..self.states.len()).map(Quantity::State).collect();
                 let w = lqr.p.add_scaled(-1.0, &lqr.q).symmetric_part();
@@ -89,27 +89,19 @@ impl Model {
         let Some(mut law) = self.feedback.take() else {
             return;
         };
-        match self.lqr(&law.point, "feedback lqr") {
-            Ok(lqr) => {
-                let pb = lqr.p.mul(&lqr.b);
-                let s = lqr.r.add_scaled(1.0, &lqr.b.transpose().mul(&pb));
-                match s.solve(&pb.transpose().mul(&lqr.a)) {
-                    Some(k) => law.gain = rows(&k.scale(-1.0)),
-                    None => errors.push(law.point.span, "`feedback lqr`: `R + B'PB` is singular"),
-                }
-            }
+        match self.lqr(&law.point, "feedback lqr", "the feedback") {
+            Ok(lqr) => match gain(&lqr.a, &lqr.b, &lqr.r, &lqr.p) {
+                Some(k) => law.gain = rows(&k.scale(-1.0)),
+                None => errors.push(law.point.span, "`feedback lqr`: `R + B'PB` is singular"),
+            },
             Err(message) => errors.push(law.point.span, message),
         }
         self.feedback = Some(law);
     }
 
     /// The discretised model's LQR problem at `point` and its Riccati solution; `what` names
-    /// the declaration in the errors.
-    fn lqr(&self, point: &super::OperatingPoint, what: &str) -> Result<Lqr, String> {
-        let noun = match what {
-            "terminal lqr" => "the LQR cost",
-            _ => "the feedback",
-        };
+    /// the declaration in the errors and `noun` what it linearises.
+    fn lqr(&self, point: &super::OperatingPoint, what: &str, noun: &str) -> Result<Lqr, String> {
         let mut lowered = self.lower();
         // The graph grows by the derivatives; the rest of `lowered` names its nodes.
         let mut g = std::mem::take(&mut lowered.graph);
