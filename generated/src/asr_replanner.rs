@@ -485,6 +485,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::Exact,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Previous,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(

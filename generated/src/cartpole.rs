@@ -555,6 +555,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(

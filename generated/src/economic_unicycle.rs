@@ -5074,6 +5074,7 @@ const _: () = {
                 tol: 0.000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::Exact,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -9848,6 +9849,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -12007,6 +12009,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {

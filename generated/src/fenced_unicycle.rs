@@ -2372,6 +2372,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -3881,6 +3882,2139 @@ const _: () = {
         }
         fn reset(&mut self) {
             FencedUnicycleSqp::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path but stays within 1 m of the origin.
+///
+///The controller's workspace: its QP (6 variables, 15 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`FencedUnicycleSqpMultiple::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct FencedUnicycleSqpMultiple<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        FencedUnicycleSqpMultipleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 15usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        15usize,
+    >,
+}
+///The states of [`FencedUnicycleSqpMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FencedUnicycleSqpMultipleState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`FencedUnicycleSqpMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FencedUnicycleSqpMultipleInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///The run-time parameters of [`FencedUnicycleSqpMultiple`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FencedUnicycleSqpMultipleParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`FencedUnicycleSqpMultiple`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FencedUnicycleSqpMultipleReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: FencedUnicycleSqpMultipleInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: FencedUnicycleSqpMultipleInput<S>,
+}
+///The answer of [`FencedUnicycleSqpMultiple::solve`].
+pub type FencedUnicycleSqpMultipleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    FencedUnicycleSqpMultipleInput<T>,
+    [FencedUnicycleSqpMultipleState<T>; 15usize],
+    3usize,
+    0usize,
+>;
+///The kernels of [`FencedUnicycleSqpMultiple`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct FencedUnicycleSqpMultipleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 3usize]; 15usize],
+    obs_jac: [[T; 2usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+    offset: [T; 15usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> FencedUnicycleSqpMultipleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for FencedUnicycleSqpMultipleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            FencedUnicycleSqpMultipleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            FencedUnicycleSqpMultipleState::from_array(values)
+        }
+    }
+    impl<S: Copy> FencedUnicycleSqpMultipleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for FencedUnicycleSqpMultipleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            FencedUnicycleSqpMultipleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            FencedUnicycleSqpMultipleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for FencedUnicycleSqpMultipleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> FencedUnicycleSqpMultipleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> FencedUnicycleSqpMultipleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> FencedUnicycleSqpMultipleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for FencedUnicycleSqpMultipleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> FencedUnicycleSqpMultipleReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl FencedUnicycleSqpMultiple {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 1usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 15usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 1usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t96]
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t102: S = -t18;
+            let t103: S = t3 * t102;
+            let t106: S = -t33;
+            let t113: S = -t57;
+            let t118: S = -t66;
+            let t119: S = t3 * t118;
+            let t126: S = -t79;
+            let t133: S = S::constant(0.008333333333333333)
+                * (t3 * t106 + (t3 * -t7 + S::constant(2.0) * (t103 + t103)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t126 + (t3 * t113 + S::constant(2.0) * (t119 + t119)));
+            let t134: S = t41 + t85;
+            let t168: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t174: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t176: S = t3 * (S::constant(0.025) * t102);
+            let t177: S = t3 * (S::constant(0.025) * t16);
+            let t207: S = t3 * (t118 * S::constant(0.07500000000000001));
+            let t209: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t228: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t106) + S::constant(2.0) * (t176 + t176))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t126 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t113)
+                            + S::constant(2.0) * (t207 + t207)));
+            let t234: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t177 + t177))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t209 + t209)));
+            ([t86, t92, t93], [t133, t134, t168, t228, t174, t234])
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 2 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 2usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            let t235: S = t0 * S::constant(2.0);
+            let t236: S = t1 * S::constant(2.0);
+            ([t0, t1, t96], [t235, t236])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t96: S = t0 * t0 + t1 * t1;
+            [t0, t1, t96]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for FencedUnicycleSqpMultiple<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "FencedUnicycleSqpMultiple",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &["r2"],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Output(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::None,
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&FencedUnicycleSqpMultiple::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&FencedUnicycleSqpMultiple::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "FencedUnicycleSqpMultiple")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for FencedUnicycleSqpMultipleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
+    for FencedUnicycleSqpMultipleKernels<T> {
+        type State = FencedUnicycleSqpMultipleState<T>;
+        type Reference = FencedUnicycleSqpMultipleReference<T>;
+        type Params = FencedUnicycleSqpMultipleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
+        const LINEARIZATION_OPERATIONS: usize = FencedUnicycleSqpMultiple::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = FencedUnicycleSqpMultiple::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqpMultiple::OBJECTIVE_OPERATIONS;
+        const HARD_ROWS: usize = 15usize;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
+            qp.a[0][2] = T::constant(0.0);
+            qp.a[0][3] = T::constant(0.0);
+            qp.a[0][4] = T::constant(0.0);
+            qp.a[0][5] = T::constant(0.0);
+            qp.a[1][4] = T::constant(0.0);
+            qp.a[1][5] = T::constant(0.0);
+        }
+        fn check(
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            at_nodes: bool,
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = FencedUnicycleSqpMultiple::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = FencedUnicycleSqpMultiple::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c58: T = self.obs_jac[0][0];
+                let c59: T = self.obs_jac[0][1];
+                let c62: T = self.defect[0][0];
+                let c63: T = self.defect[0][1];
+                let c64: T = self.defect[0][2];
+                let c81: T = c50 * c58 + c52 * c59;
+                let c84: T = c51 * c58 + c53 * c59;
+                let c88: T = self.obs[0][2] + c58 * c62 + c59 * c63 - c0 * c81
+                    - c1 * c84;
+                let c89: T = self.obs[0][0] + c62 - reference.track[0][0];
+                let c91: T = c50 * T::constant(20.0);
+                let c94: T = c50 * c91;
+                let c96: T = c51 * T::constant(20.0);
+                let c102: T = self.obs[0][1] + c63 - reference.track[0][1];
+                let c103: T = c52 * T::constant(20.0);
+                let c106: T = c52 * c103;
+                let c108: T = c53 * T::constant(20.0);
+                let c115: T = self.jac[1][0];
+                let c116: T = self.jac[1][1];
+                let c117: T = self.jac[1][2];
+                let c118: T = self.jac[1][3];
+                let c119: T = self.jac[1][4];
+                let c120: T = self.jac[1][5];
+                let c124: T = self.obs_jac[1][0];
+                let c125: T = self.obs_jac[1][1];
+                let c133: T = c62 + self.defect[1][0] + c64 * c115;
+                let c136: T = c63 + self.defect[1][1] + c64 * c116;
+                let c137: T = c64 + self.defect[1][2];
+                let c145: T = c51 + T::constant(0.1) * c115;
+                let c147: T = c53 + T::constant(0.1) * c116;
+                let c164: T = c50 * c124 + c52 * c125;
+                let c167: T = c124 * c145 + c125 * c147;
+                let c170: T = c117 * c124 + c119 * c125;
+                let c173: T = c118 * c124 + c120 * c125;
+                let c181: T = self.obs[1][2] + c124 * c133 + c125 * c136 - c0 * c164
+                    - c1 * c167 - c2 * c170 - c3 * c173;
+                let c182: T = self.obs[1][0] + c133 - reference.track[1][0];
+                let c186: T = T::constant(20.0) * c145;
+                let c193: T = T::constant(20.0) * c117;
+                let c196: T = c50 * c193;
+                let c199: T = c117 * c193;
+                let c201: T = T::constant(20.0) * c118;
+                let c210: T = self.obs[1][1] + c136 - reference.track[1][1];
+                let c214: T = T::constant(20.0) * c147;
+                let c221: T = T::constant(20.0) * c119;
+                let c224: T = c52 * c221;
+                let c228: T = c119 * c221;
+                let c230: T = T::constant(20.0) * c120;
+                let c241: T = self.jac[2][0];
+                let c242: T = self.jac[2][1];
+                let c243: T = self.jac[2][2];
+                let c244: T = self.jac[2][3];
+                let c245: T = self.jac[2][4];
+                let c246: T = self.jac[2][5];
+                let c250: T = self.obs_jac[2][0];
+                let c251: T = self.obs_jac[2][1];
+                let c259: T = c133 + self.defect[2][0] + c137 * c241;
+                let c262: T = c136 + self.defect[2][1] + c137 * c242;
+                let c263: T = c137 + self.defect[2][2];
+                let c270: T = T::constant(0.1) * c241;
+                let c271: T = c145 + c270;
+                let c272: T = c118 + c270;
+                let c273: T = T::constant(0.1) * c242;
+                let c274: T = c147 + c273;
+                let c275: T = c120 + c273;
+                let c298: T = c50 * c250 + c52 * c251;
+                let c301: T = c250 * c271 + c251 * c274;
+                let c304: T = c117 * c250 + c119 * c251;
+                let c307: T = c250 * c272 + c251 * c275;
+                let c310: T = c243 * c250 + c245 * c251;
+                let c313: T = c244 * c250 + c246 * c251;
+                let c325: T = self.obs[2][2] + c250 * c259 + c251 * c262 - c0 * c298
+                    - c1 * c301 - c2 * c304 - c3 * c307 - c4 * c310 - c5 * c313;
+                let c326: T = self.obs[2][0] + c259 - reference.track[2][0];
+                let c330: T = T::constant(20.0) * c271;
+                let c343: T = T::constant(20.0) * c272;
+                let c354: T = T::constant(20.0) * c243;
+                let c364: T = T::constant(20.0) * c244;
+                let c375: T = self.obs[2][1] + c262 - reference.track[2][1];
+                let c379: T = T::constant(20.0) * c274;
+                let c392: T = T::constant(20.0) * c275;
+                let c403: T = T::constant(20.0) * c245;
+                let c416: T = T::constant(20.0) * c246;
+                let c431: T = self.jac[3][0];
+                let c432: T = self.jac[3][1];
+                let c440: T = self.obs_jac[3][0];
+                let c441: T = self.obs_jac[3][1];
+                let c449: T = c259 + self.defect[3][0] + c263 * c431;
+                let c452: T = c262 + self.defect[3][1] + c263 * c432;
+                let c453: T = c263 + self.defect[3][2];
+                let c460: T = T::constant(0.1) * c431;
+                let c461: T = c271 + c460;
+                let c462: T = c272 + c460;
+                let c463: T = c243 + self.jac[3][2];
+                let c465: T = self.jac[3][3] + (c244 + c460);
+                let c466: T = T::constant(0.1) * c432;
+                let c467: T = c274 + c466;
+                let c468: T = c275 + c466;
+                let c469: T = c245 + self.jac[3][4];
+                let c471: T = self.jac[3][5] + (c246 + c466);
+                let c495: T = c50 * c440 + c52 * c441;
+                let c498: T = c440 * c461 + c441 * c467;
+                let c501: T = c117 * c440 + c119 * c441;
+                let c504: T = c440 * c462 + c441 * c468;
+                let c507: T = c440 * c463 + c441 * c469;
+                let c510: T = c440 * c465 + c441 * c471;
+                let c522: T = self.obs[3][2] + c440 * c449 + c441 * c452 - c0 * c495
+                    - c1 * c498 - c2 * c501 - c3 * c504 - c4 * c507 - c5 * c510;
+                let c523: T = self.obs[3][0] + c449 - reference.track[3][0];
+                let c527: T = T::constant(20.0) * c461;
+                let c540: T = T::constant(20.0) * c462;
+                let c551: T = T::constant(20.0) * c463;
+                let c564: T = T::constant(20.0) * c465;
+                let c579: T = self.obs[3][1] + c452 - reference.track[3][1];
+                let c583: T = T::constant(20.0) * c467;
+                let c596: T = T::constant(20.0) * c468;
+                let c607: T = T::constant(20.0) * c469;
+                let c620: T = T::constant(20.0) * c471;
+                let c635: T = self.jac[4][0];
+                let c636: T = self.jac[4][1];
+                let c644: T = self.obs_jac[4][0];
+                let c645: T = self.obs_jac[4][1];
+                let c653: T = c449 + self.defect[4][0] + c453 * c635;
+                let c656: T = c452 + self.defect[4][1] + c453 * c636;
+                let c657: T = c453 + self.defect[4][2];
+                let c664: T = T::constant(0.1) * c635;
+                let c665: T = c461 + c664;
+                let c666: T = c462 + c664;
+                let c667: T = c463 + self.jac[4][2];
+                let c670: T = self.jac[4][3] + (c465 + T::constant(0.2) * c635);
+                let c671: T = T::constant(0.1) * c636;
+                let c672: T = c467 + c671;
+                let c673: T = c468 + c671;
+                let c674: T = c469 + self.jac[4][4];
+                let c677: T = self.jac[4][5] + (c471 + T::constant(0.2) * c636);
+                let c700: T = c50 * c644 + c52 * c645;
+                let c703: T = c644 * c665 + c645 * c672;
+                let c706: T = c117 * c644 + c119 * c645;
+                let c709: T = c644 * c666 + c645 * c673;
+                let c712: T = c644 * c667 + c645 * c674;
+                let c715: T = c644 * c670 + c645 * c677;
+                let c727: T = self.obs[4][2] + c644 * c653 + c645 * c656 - c0 * c700
+                    - c1 * c703 - c2 * c706 - c3 * c709 - c4 * c712 - c5 * c715;
+                let c728: T = self.obs[4][0] + c653 - reference.track[4][0];
+                let c732: T = T::constant(20.0) * c665;
+                let c745: T = T::constant(20.0) * c666;
+                let c756: T = T::constant(20.0) * c667;
+                let c769: T = T::constant(20.0) * c670;
+                let c784: T = self.obs[4][1] + c656 - reference.track[4][1];
+                let c788: T = T::constant(20.0) * c672;
+                let c801: T = T::constant(20.0) * c673;
+                let c812: T = T::constant(20.0) * c674;
+                let c825: T = T::constant(20.0) * c677;
+                let c840: T = self.jac[5][0];
+                let c841: T = self.jac[5][1];
+                let c849: T = self.obs_jac[5][0];
+                let c850: T = self.obs_jac[5][1];
+                let c858: T = c653 + self.defect[5][0] + c657 * c840;
+                let c861: T = c656 + self.defect[5][1] + c657 * c841;
+                let c862: T = c657 + self.defect[5][2];
+                let c869: T = T::constant(0.1) * c840;
+                let c870: T = c665 + c869;
+                let c871: T = c666 + c869;
+                let c872: T = c667 + self.jac[5][2];
+                let c875: T = self.jac[5][3]
+                    + (c670 + T::constant(0.30000000000000004) * c840);
+                let c876: T = T::constant(0.1) * c841;
+                let c877: T = c672 + c876;
+                let c878: T = c673 + c876;
+                let c879: T = c674 + self.jac[5][4];
+                let c882: T = self.jac[5][5]
+                    + (c677 + T::constant(0.30000000000000004) * c841);
+                let c905: T = c50 * c849 + c52 * c850;
+                let c908: T = c849 * c870 + c850 * c877;
+                let c911: T = c117 * c849 + c119 * c850;
+                let c914: T = c849 * c871 + c850 * c878;
+                let c917: T = c849 * c872 + c850 * c879;
+                let c920: T = c849 * c875 + c850 * c882;
+                let c932: T = self.obs[5][2] + c849 * c858 + c850 * c861 - c0 * c905
+                    - c1 * c908 - c2 * c911 - c3 * c914 - c4 * c917 - c5 * c920;
+                let c933: T = self.obs[5][0] + c858 - reference.track[5][0];
+                let c937: T = T::constant(20.0) * c870;
+                let c950: T = T::constant(20.0) * c871;
+                let c961: T = T::constant(20.0) * c872;
+                let c974: T = T::constant(20.0) * c875;
+                let c989: T = self.obs[5][1] + c861 - reference.track[5][1];
+                let c993: T = T::constant(20.0) * c877;
+                let c1006: T = T::constant(20.0) * c878;
+                let c1017: T = T::constant(20.0) * c879;
+                let c1030: T = T::constant(20.0) * c882;
+                let c1045: T = self.jac[6][0];
+                let c1046: T = self.jac[6][1];
+                let c1054: T = self.obs_jac[6][0];
+                let c1055: T = self.obs_jac[6][1];
+                let c1063: T = c858 + self.defect[6][0] + c862 * c1045;
+                let c1066: T = c861 + self.defect[6][1] + c862 * c1046;
+                let c1067: T = c862 + self.defect[6][2];
+                let c1074: T = T::constant(0.1) * c1045;
+                let c1075: T = c870 + c1074;
+                let c1076: T = c871 + c1074;
+                let c1077: T = c872 + self.jac[6][2];
+                let c1080: T = self.jac[6][3] + (c875 + T::constant(0.4) * c1045);
+                let c1081: T = T::constant(0.1) * c1046;
+                let c1082: T = c877 + c1081;
+                let c1083: T = c878 + c1081;
+                let c1084: T = c879 + self.jac[6][4];
+                let c1087: T = self.jac[6][5] + (c882 + T::constant(0.4) * c1046);
+                let c1111: T = c50 * c1054 + c52 * c1055;
+                let c1114: T = c1054 * c1075 + c1055 * c1082;
+                let c1117: T = c117 * c1054 + c119 * c1055;
+                let c1120: T = c1054 * c1076 + c1055 * c1083;
+                let c1123: T = c1054 * c1077 + c1055 * c1084;
+                let c1126: T = c1054 * c1080 + c1055 * c1087;
+                let c1138: T = self.obs[6][2] + c1054 * c1063 + c1055 * c1066
+                    - c0 * c1111 - c1 * c1114 - c2 * c1117 - c3 * c1120 - c4 * c1123
+                    - c5 * c1126;
+                let c1139: T = self.obs[6][0] + c1063 - reference.track[6][0];
+                let c1143: T = T::constant(20.0) * c1075;
+                let c1156: T = T::constant(20.0) * c1076;
+                let c1167: T = T::constant(20.0) * c1077;
+                let c1180: T = T::constant(20.0) * c1080;
+                let c1195: T = self.obs[6][1] + c1066 - reference.track[6][1];
+                let c1199: T = T::constant(20.0) * c1082;
+                let c1212: T = T::constant(20.0) * c1083;
+                let c1223: T = T::constant(20.0) * c1084;
+                let c1236: T = T::constant(20.0) * c1087;
+                let c1251: T = self.jac[7][0];
+                let c1252: T = self.jac[7][1];
+                let c1260: T = self.obs_jac[7][0];
+                let c1261: T = self.obs_jac[7][1];
+                let c1269: T = c1063 + self.defect[7][0] + c1067 * c1251;
+                let c1272: T = c1066 + self.defect[7][1] + c1067 * c1252;
+                let c1273: T = c1067 + self.defect[7][2];
+                let c1280: T = T::constant(0.1) * c1251;
+                let c1281: T = c1075 + c1280;
+                let c1282: T = c1076 + c1280;
+                let c1283: T = c1077 + self.jac[7][2];
+                let c1286: T = self.jac[7][3] + (c1080 + T::constant(0.5) * c1251);
+                let c1287: T = T::constant(0.1) * c1252;
+                let c1288: T = c1082 + c1287;
+                let c1289: T = c1083 + c1287;
+                let c1290: T = c1084 + self.jac[7][4];
+                let c1293: T = self.jac[7][5] + (c1087 + T::constant(0.5) * c1252);
+                let c1317: T = c50 * c1260 + c52 * c1261;
+                let c1320: T = c1260 * c1281 + c1261 * c1288;
+                let c1323: T = c117 * c1260 + c119 * c1261;
+                let c1326: T = c1260 * c1282 + c1261 * c1289;
+                let c1329: T = c1260 * c1283 + c1261 * c1290;
+                let c1332: T = c1260 * c1286 + c1261 * c1293;
+                let c1344: T = self.obs[7][2] + c1260 * c1269 + c1261 * c1272
+                    - c0 * c1317 - c1 * c1320 - c2 * c1323 - c3 * c1326 - c4 * c1329
+                    - c5 * c1332;
+                let c1345: T = self.obs[7][0] + c1269 - reference.track[7][0];
+                let c1349: T = T::constant(20.0) * c1281;
+                let c1362: T = T::constant(20.0) * c1282;
+                let c1373: T = T::constant(20.0) * c1283;
+                let c1386: T = T::constant(20.0) * c1286;
+                let c1401: T = self.obs[7][1] + c1272 - reference.track[7][1];
+                let c1405: T = T::constant(20.0) * c1288;
+                let c1418: T = T::constant(20.0) * c1289;
+                let c1429: T = T::constant(20.0) * c1290;
+                let c1442: T = T::constant(20.0) * c1293;
+                let c1457: T = self.jac[8][0];
+                let c1458: T = self.jac[8][1];
+                let c1466: T = self.obs_jac[8][0];
+                let c1467: T = self.obs_jac[8][1];
+                let c1475: T = c1269 + self.defect[8][0] + c1273 * c1457;
+                let c1478: T = c1272 + self.defect[8][1] + c1273 * c1458;
+                let c1479: T = c1273 + self.defect[8][2];
+                let c1486: T = T::constant(0.1) * c1457;
+                let c1487: T = c1281 + c1486;
+                let c1488: T = c1282 + c1486;
+                let c1489: T = c1283 + self.jac[8][2];
+                let c1492: T = self.jac[8][3] + (c1286 + T::constant(0.6) * c1457);
+                let c1493: T = T::constant(0.1) * c1458;
+                let c1494: T = c1288 + c1493;
+                let c1495: T = c1289 + c1493;
+                let c1496: T = c1290 + self.jac[8][4];
+                let c1499: T = self.jac[8][5] + (c1293 + T::constant(0.6) * c1458);
+                let c1523: T = c50 * c1466 + c52 * c1467;
+                let c1526: T = c1466 * c1487 + c1467 * c1494;
+                let c1529: T = c117 * c1466 + c119 * c1467;
+                let c1532: T = c1466 * c1488 + c1467 * c1495;
+                let c1535: T = c1466 * c1489 + c1467 * c1496;
+                let c1538: T = c1466 * c1492 + c1467 * c1499;
+                let c1550: T = self.obs[8][2] + c1466 * c1475 + c1467 * c1478
+                    - c0 * c1523 - c1 * c1526 - c2 * c1529 - c3 * c1532 - c4 * c1535
+                    - c5 * c1538;
+                let c1551: T = self.obs[8][0] + c1475 - reference.track[8][0];
+                let c1555: T = T::constant(20.0) * c1487;
+                let c1568: T = T::constant(20.0) * c1488;
+                let c1579: T = T::constant(20.0) * c1489;
+                let c1592: T = T::constant(20.0) * c1492;
+                let c1607: T = self.obs[8][1] + c1478 - reference.track[8][1];
+                let c1611: T = T::constant(20.0) * c1494;
+                let c1624: T = T::constant(20.0) * c1495;
+                let c1635: T = T::constant(20.0) * c1496;
+                let c1648: T = T::constant(20.0) * c1499;
+                let c1663: T = self.jac[9][0];
+                let c1664: T = self.jac[9][1];
+                let c1672: T = self.obs_jac[9][0];
+                let c1673: T = self.obs_jac[9][1];
+                let c1681: T = c1475 + self.defect[9][0] + c1479 * c1663;
+                let c1684: T = c1478 + self.defect[9][1] + c1479 * c1664;
+                let c1685: T = c1479 + self.defect[9][2];
+                let c1692: T = T::constant(0.1) * c1663;
+                let c1693: T = c1487 + c1692;
+                let c1694: T = c1488 + c1692;
+                let c1695: T = c1489 + self.jac[9][2];
+                let c1698: T = self.jac[9][3] + (c1492 + T::constant(0.7) * c1663);
+                let c1699: T = T::constant(0.1) * c1664;
+                let c1700: T = c1494 + c1699;
+                let c1701: T = c1495 + c1699;
+                let c1702: T = c1496 + self.jac[9][4];
+                let c1705: T = self.jac[9][5] + (c1499 + T::constant(0.7) * c1664);
+                let c1729: T = c50 * c1672 + c52 * c1673;
+                let c1732: T = c1672 * c1693 + c1673 * c1700;
+                let c1735: T = c117 * c1672 + c119 * c1673;
+                let c1738: T = c1672 * c1694 + c1673 * c1701;
+                let c1741: T = c1672 * c1695 + c1673 * c1702;
+                let c1744: T = c1672 * c1698 + c1673 * c1705;
+                let c1756: T = self.obs[9][2] + c1672 * c1681 + c1673 * c1684
+                    - c0 * c1729 - c1 * c1732 - c2 * c1735 - c3 * c1738 - c4 * c1741
+                    - c5 * c1744;
+                let c1757: T = self.obs[9][0] + c1681 - reference.track[9][0];
+                let c1761: T = T::constant(20.0) * c1693;
+                let c1774: T = T::constant(20.0) * c1694;
+                let c1785: T = T::constant(20.0) * c1695;
+                let c1798: T = T::constant(20.0) * c1698;
+                let c1813: T = self.obs[9][1] + c1684 - reference.track[9][1];
+                let c1817: T = T::constant(20.0) * c1700;
+                let c1830: T = T::constant(20.0) * c1701;
+                let c1841: T = T::constant(20.0) * c1702;
+                let c1854: T = T::constant(20.0) * c1705;
+                let c1869: T = self.jac[10][0];
+                let c1870: T = self.jac[10][1];
+                let c1878: T = self.obs_jac[10][0];
+                let c1879: T = self.obs_jac[10][1];
+                let c1887: T = c1681 + self.defect[10][0] + c1685 * c1869;
+                let c1890: T = c1684 + self.defect[10][1] + c1685 * c1870;
+                let c1891: T = c1685 + self.defect[10][2];
+                let c1898: T = T::constant(0.1) * c1869;
+                let c1899: T = c1693 + c1898;
+                let c1900: T = c1694 + c1898;
+                let c1901: T = c1695 + self.jac[10][2];
+                let c1904: T = self.jac[10][3]
+                    + (c1698 + T::constant(0.7999999999999999) * c1869);
+                let c1905: T = T::constant(0.1) * c1870;
+                let c1906: T = c1700 + c1905;
+                let c1907: T = c1701 + c1905;
+                let c1908: T = c1702 + self.jac[10][4];
+                let c1911: T = self.jac[10][5]
+                    + (c1705 + T::constant(0.7999999999999999) * c1870);
+                let c1935: T = c50 * c1878 + c52 * c1879;
+                let c1938: T = c1878 * c1899 + c1879 * c1906;
+                let c1941: T = c117 * c1878 + c119 * c1879;
+                let c1944: T = c1878 * c1900 + c1879 * c1907;
+                let c1947: T = c1878 * c1901 + c1879 * c1908;
+                let c1950: T = c1878 * c1904 + c1879 * c1911;
+                let c1962: T = self.obs[10][2] + c1878 * c1887 + c1879 * c1890
+                    - c0 * c1935 - c1 * c1938 - c2 * c1941 - c3 * c1944 - c4 * c1947
+                    - c5 * c1950;
+                let c1963: T = self.obs[10][0] + c1887 - reference.track[10][0];
+                let c1967: T = T::constant(20.0) * c1899;
+                let c1980: T = T::constant(20.0) * c1900;
+                let c1991: T = T::constant(20.0) * c1901;
+                let c2004: T = T::constant(20.0) * c1904;
+                let c2019: T = self.obs[10][1] + c1890 - reference.track[10][1];
+                let c2023: T = T::constant(20.0) * c1906;
+                let c2036: T = T::constant(20.0) * c1907;
+                let c2047: T = T::constant(20.0) * c1908;
+                let c2060: T = T::constant(20.0) * c1911;
+                let c2075: T = self.jac[11][0];
+                let c2076: T = self.jac[11][1];
+                let c2084: T = self.obs_jac[11][0];
+                let c2085: T = self.obs_jac[11][1];
+                let c2093: T = c1887 + self.defect[11][0] + c1891 * c2075;
+                let c2096: T = c1890 + self.defect[11][1] + c1891 * c2076;
+                let c2097: T = c1891 + self.defect[11][2];
+                let c2104: T = T::constant(0.1) * c2075;
+                let c2105: T = c1899 + c2104;
+                let c2106: T = c1900 + c2104;
+                let c2107: T = c1901 + self.jac[11][2];
+                let c2110: T = self.jac[11][3]
+                    + (c1904 + T::constant(0.8999999999999999) * c2075);
+                let c2111: T = T::constant(0.1) * c2076;
+                let c2112: T = c1906 + c2111;
+                let c2113: T = c1907 + c2111;
+                let c2114: T = c1908 + self.jac[11][4];
+                let c2117: T = self.jac[11][5]
+                    + (c1911 + T::constant(0.8999999999999999) * c2076);
+                let c2141: T = c50 * c2084 + c52 * c2085;
+                let c2144: T = c2084 * c2105 + c2085 * c2112;
+                let c2147: T = c117 * c2084 + c119 * c2085;
+                let c2150: T = c2084 * c2106 + c2085 * c2113;
+                let c2153: T = c2084 * c2107 + c2085 * c2114;
+                let c2156: T = c2084 * c2110 + c2085 * c2117;
+                let c2168: T = self.obs[11][2] + c2084 * c2093 + c2085 * c2096
+                    - c0 * c2141 - c1 * c2144 - c2 * c2147 - c3 * c2150 - c4 * c2153
+                    - c5 * c2156;
+                let c2169: T = self.obs[11][0] + c2093 - reference.track[11][0];
+                let c2173: T = T::constant(20.0) * c2105;
+                let c2186: T = T::constant(20.0) * c2106;
+                let c2197: T = T::constant(20.0) * c2107;
+                let c2210: T = T::constant(20.0) * c2110;
+                let c2225: T = self.obs[11][1] + c2096 - reference.track[11][1];
+                let c2229: T = T::constant(20.0) * c2112;
+                let c2242: T = T::constant(20.0) * c2113;
+                let c2253: T = T::constant(20.0) * c2114;
+                let c2266: T = T::constant(20.0) * c2117;
+                let c2281: T = self.jac[12][0];
+                let c2282: T = self.jac[12][1];
+                let c2290: T = self.obs_jac[12][0];
+                let c2291: T = self.obs_jac[12][1];
+                let c2299: T = c2093 + self.defect[12][0] + c2097 * c2281;
+                let c2302: T = c2096 + self.defect[12][1] + c2097 * c2282;
+                let c2303: T = c2097 + self.defect[12][2];
+                let c2310: T = T::constant(0.1) * c2281;
+                let c2311: T = c2105 + c2310;
+                let c2312: T = c2106 + c2310;
+                let c2313: T = c2107 + self.jac[12][2];
+                let c2316: T = self.jac[12][3]
+                    + (c2110 + T::constant(0.9999999999999999) * c2281);
+                let c2317: T = T::constant(0.1) * c2282;
+                let c2318: T = c2112 + c2317;
+                let c2319: T = c2113 + c2317;
+                let c2320: T = c2114 + self.jac[12][4];
+                let c2323: T = self.jac[12][5]
+                    + (c2117 + T::constant(0.9999999999999999) * c2282);
+                let c2347: T = c50 * c2290 + c52 * c2291;
+                let c2350: T = c2290 * c2311 + c2291 * c2318;
+                let c2353: T = c117 * c2290 + c119 * c2291;
+                let c2356: T = c2290 * c2312 + c2291 * c2319;
+                let c2359: T = c2290 * c2313 + c2291 * c2320;
+                let c2362: T = c2290 * c2316 + c2291 * c2323;
+                let c2374: T = self.obs[12][2] + c2290 * c2299 + c2291 * c2302
+                    - c0 * c2347 - c1 * c2350 - c2 * c2353 - c3 * c2356 - c4 * c2359
+                    - c5 * c2362;
+                let c2375: T = self.obs[12][0] + c2299 - reference.track[12][0];
+                let c2379: T = T::constant(20.0) * c2311;
+                let c2392: T = T::constant(20.0) * c2312;
+                let c2403: T = T::constant(20.0) * c2313;
+                let c2416: T = T::constant(20.0) * c2316;
+                let c2431: T = self.obs[12][1] + c2302 - reference.track[12][1];
+                let c2435: T = T::constant(20.0) * c2318;
+                let c2448: T = T::constant(20.0) * c2319;
+                let c2459: T = T::constant(20.0) * c2320;
+                let c2472: T = T::constant(20.0) * c2323;
+                let c2487: T = self.jac[13][0];
+                let c2488: T = self.jac[13][1];
+                let c2496: T = self.obs_jac[13][0];
+                let c2497: T = self.obs_jac[13][1];
+                let c2505: T = c2299 + self.defect[13][0] + c2303 * c2487;
+                let c2508: T = c2302 + self.defect[13][1] + c2303 * c2488;
+                let c2509: T = c2303 + self.defect[13][2];
+                let c2516: T = T::constant(0.1) * c2487;
+                let c2517: T = c2311 + c2516;
+                let c2518: T = c2312 + c2516;
+                let c2519: T = c2313 + self.jac[13][2];
+                let c2522: T = self.jac[13][3]
+                    + (c2316 + T::constant(1.0999999999999999) * c2487);
+                let c2523: T = T::constant(0.1) * c2488;
+                let c2524: T = c2318 + c2523;
+                let c2525: T = c2319 + c2523;
+                let c2526: T = c2320 + self.jac[13][4];
+                let c2529: T = self.jac[13][5]
+                    + (c2323 + T::constant(1.0999999999999999) * c2488);
+                let c2553: T = c50 * c2496 + c52 * c2497;
+                let c2556: T = c2496 * c2517 + c2497 * c2524;
+                let c2559: T = c117 * c2496 + c119 * c2497;
+                let c2562: T = c2496 * c2518 + c2497 * c2525;
+                let c2565: T = c2496 * c2519 + c2497 * c2526;
+                let c2568: T = c2496 * c2522 + c2497 * c2529;
+                let c2580: T = self.obs[13][2] + c2496 * c2505 + c2497 * c2508
+                    - c0 * c2553 - c1 * c2556 - c2 * c2559 - c3 * c2562 - c4 * c2565
+                    - c5 * c2568;
+                let c2581: T = self.obs[13][0] + c2505 - reference.track[13][0];
+                let c2585: T = T::constant(20.0) * c2517;
+                let c2598: T = T::constant(20.0) * c2518;
+                let c2609: T = T::constant(20.0) * c2519;
+                let c2622: T = T::constant(20.0) * c2522;
+                let c2637: T = self.obs[13][1] + c2508 - reference.track[13][1];
+                let c2641: T = T::constant(20.0) * c2524;
+                let c2654: T = T::constant(20.0) * c2525;
+                let c2665: T = T::constant(20.0) * c2526;
+                let c2678: T = T::constant(20.0) * c2529;
+                let c2693: T = self.jac[14][0];
+                let c2694: T = self.jac[14][1];
+                let c2702: T = self.obs_jac[14][0];
+                let c2703: T = self.obs_jac[14][1];
+                let c2711: T = c2505 + self.defect[14][0] + c2509 * c2693;
+                let c2714: T = c2508 + self.defect[14][1] + c2509 * c2694;
+                let c2722: T = T::constant(0.1) * c2693;
+                let c2723: T = c2517 + c2722;
+                let c2724: T = c2518 + c2722;
+                let c2725: T = c2519 + self.jac[14][2];
+                let c2728: T = self.jac[14][3] + (c2522 + T::constant(1.2) * c2693);
+                let c2729: T = T::constant(0.1) * c2694;
+                let c2730: T = c2524 + c2729;
+                let c2731: T = c2525 + c2729;
+                let c2732: T = c2526 + self.jac[14][4];
+                let c2735: T = self.jac[14][5] + (c2529 + T::constant(1.2) * c2694);
+                let c2759: T = c50 * c2702 + c52 * c2703;
+                let c2762: T = c2702 * c2723 + c2703 * c2730;
+                let c2765: T = c117 * c2702 + c119 * c2703;
+                let c2768: T = c2702 * c2724 + c2703 * c2731;
+                let c2771: T = c2702 * c2725 + c2703 * c2732;
+                let c2774: T = c2702 * c2728 + c2703 * c2735;
+                let c2786: T = self.obs[14][2] + c2702 * c2711 + c2703 * c2714
+                    - c0 * c2759 - c1 * c2762 - c2 * c2765 - c3 * c2768 - c4 * c2771
+                    - c5 * c2774;
+                let c2787: T = self.obs[14][0] + c2711 - reference.track[14][0];
+                let c2791: T = T::constant(20.0) * c2723;
+                let c2804: T = T::constant(20.0) * c2724;
+                let c2815: T = T::constant(20.0) * c2725;
+                let c2828: T = T::constant(20.0) * c2728;
+                let c2843: T = self.obs[14][1] + c2714 - reference.track[14][1];
+                let c2845: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c89 * c91 + c102 * c103 + c91 * c182 + c103 * c210
+                    + c91 * c326 + c103 * c375 + c91 * c523 + c103 * c579 + c91 * c728
+                    + c103 * c784 + c91 * c933 + c103 * c989 + c91 * c1139 + c103 * c1195
+                    + c91 * c1345 + c103 * c1401 + c91 * c1551 + c103 * c1607
+                    + c91 * c1757 + c103 * c1813 + c91 * c1963 + c103 * c2019
+                    + c91 * c2169 + c103 * c2225 + c91 * c2375 + c103 * c2431
+                    + c91 * c2581 + c103 * c2637 + c91 * c2787 + c103 * c2843;
+                let c2846: T = c106
+                    + (c94
+                        + (c106
+                            + (c94
+                                + (c106
+                                    + (c94
+                                        + (c106
+                                            + (c94
+                                                + (c106
+                                                    + (c94
+                                                        + (c106
+                                                            + (c94
+                                                                + (c106
+                                                                    + (c94
+                                                                        + (c106
+                                                                            + (c94
+                                                                                + (c106
+                                                                                    + (c94
+                                                                                        + (c106
+                                                                                            + (c94
+                                                                                                + (c106
+                                                                                                    + (c94
+                                                                                                        + (c106
+                                                                                                            + (c94
+                                                                                                                + (c106
+                                                                                                                    + (c94
+                                                                                                                        + (c106
+                                                                                                                            + (c94
+                                                                                                                                + (T::constant(0.4) + c94
+                                                                                                                                    + c106))))))))))))))))))))))))))));
+                let c2847: T = T::constant(20.0) * c2730;
+                let c2849: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c89 * c96 + c102 * c108 + c182 * c186 + c210 * c214
+                    + c326 * c330 + c375 * c379 + c523 * c527 + c579 * c583 + c728 * c732
+                    + c784 * c788 + c933 * c937 + c989 * c993 + c1139 * c1143
+                    + c1195 * c1199 + c1345 * c1349 + c1401 * c1405 + c1551 * c1555
+                    + c1607 * c1611 + c1757 * c1761 + c1813 * c1817 + c1963 * c1967
+                    + c2019 * c2023 + c2169 * c2173 + c2225 * c2229 + c2375 * c2379
+                    + c2431 * c2435 + c2581 * c2585 + c2637 * c2641 + c2787 * c2791
+                    + c2843 * c2847;
+                let c2851: T = c50 * c96 + c52 * c108 + c50 * c186 + c52 * c214
+                    + c50 * c330 + c52 * c379 + c50 * c527 + c52 * c583 + c50 * c732
+                    + c52 * c788 + c50 * c937 + c52 * c993 + c50 * c1143 + c52 * c1199
+                    + c50 * c1349 + c52 * c1405 + c50 * c1555 + c52 * c1611 + c50 * c1761
+                    + c52 * c1817 + c50 * c1967 + c52 * c2023 + c50 * c2173 + c52 * c2229
+                    + c50 * c2379 + c52 * c2435 + c50 * c2585 + c52 * c2641 + c50 * c2791
+                    + c52 * c2847;
+                let c2853: T = T::constant(0.4) + c51 * c96 + c53 * c108 + c145 * c186
+                    + c147 * c214 + c271 * c330 + c274 * c379 + c461 * c527 + c467 * c583
+                    + c665 * c732 + c672 * c788 + c870 * c937 + c877 * c993
+                    + c1075 * c1143 + c1082 * c1199 + c1281 * c1349 + c1288 * c1405
+                    + c1487 * c1555 + c1494 * c1611 + c1693 * c1761 + c1700 * c1817
+                    + c1899 * c1967 + c1906 * c2023 + c2105 * c2173 + c2112 * c2229
+                    + c2311 * c2379 + c2318 * c2435 + c2517 * c2585 + c2524 * c2641
+                    + c2723 * c2791 + c2730 * c2847;
+                let c2855: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c182 * c193 + c210 * c221 + c193 * c326
+                    + c221 * c375 + c193 * c523 + c221 * c579 + c193 * c728 + c221 * c784
+                    + c193 * c933 + c221 * c989 + c193 * c1139 + c221 * c1195
+                    + c193 * c1345 + c221 * c1401 + c193 * c1551 + c221 * c1607
+                    + c193 * c1757 + c221 * c1813 + c193 * c1963 + c221 * c2019
+                    + c193 * c2169 + c221 * c2225 + c193 * c2375 + c221 * c2431
+                    + c193 * c2581 + c221 * c2637 + c193 * c2787 + c221 * c2843;
+                let c2856: T = c224
+                    + (c196
+                        + (c224
+                            + (c196
+                                + (c224
+                                    + (c196
+                                        + (c224
+                                            + (c196
+                                                + (c224
+                                                    + (c196
+                                                        + (c224
+                                                            + (c196
+                                                                + (c224
+                                                                    + (c196
+                                                                        + (c224
+                                                                            + (c196
+                                                                                + (c224
+                                                                                    + (c196
+                                                                                        + (c224
+                                                                                            + (c196
+                                                                                                + (c224
+                                                                                                    + (c196
+                                                                                                        + (c224
+                                                                                                            + (c196
+                                                                                                                + (c224
+                                                                                                                    + (c196
+                                                                                                                        + (T::constant(-0.1) + c196
+                                                                                                                            + c224))))))))))))))))))))))))));
+                let c2858: T = c145 * c193 + c147 * c221 + c193 * c271 + c221 * c274
+                    + c193 * c461 + c221 * c467 + c193 * c665 + c221 * c672 + c193 * c870
+                    + c221 * c877 + c193 * c1075 + c221 * c1082 + c193 * c1281
+                    + c221 * c1288 + c193 * c1487 + c221 * c1494 + c193 * c1693
+                    + c221 * c1700 + c193 * c1899 + c221 * c1906 + c193 * c2105
+                    + c221 * c2112 + c193 * c2311 + c221 * c2318 + c193 * c2517
+                    + c221 * c2524 + c193 * c2723 + c221 * c2730;
+                let c2859: T = c228
+                    + (c199
+                        + (c228
+                            + (c199
+                                + (c228
+                                    + (c199
+                                        + (c228
+                                            + (c199
+                                                + (c228
+                                                    + (c199
+                                                        + (c228
+                                                            + (c199
+                                                                + (c228
+                                                                    + (c199
+                                                                        + (c228
+                                                                            + (c199
+                                                                                + (c228
+                                                                                    + (c199
+                                                                                        + (c228
+                                                                                            + (c199
+                                                                                                + (c228
+                                                                                                    + (c199
+                                                                                                        + (c228
+                                                                                                            + (c199
+                                                                                                                + (c228
+                                                                                                                    + (c199
+                                                                                                                        + (T::constant(0.4) + c199 + c228))))))))))))))))))))))))));
+                let c2860: T = T::constant(20.0) * c2731;
+                let c2862: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c182 * c201 + c210 * c230 + c326 * c343
+                    + c375 * c392 + c523 * c540 + c579 * c596 + c728 * c745 + c784 * c801
+                    + c933 * c950 + c989 * c1006 + c1139 * c1156 + c1195 * c1212
+                    + c1345 * c1362 + c1401 * c1418 + c1551 * c1568 + c1607 * c1624
+                    + c1757 * c1774 + c1813 * c1830 + c1963 * c1980 + c2019 * c2036
+                    + c2169 * c2186 + c2225 * c2242 + c2375 * c2392 + c2431 * c2448
+                    + c2581 * c2598 + c2637 * c2654 + c2787 * c2804 + c2843 * c2860;
+                let c2864: T = c50 * c201 + c52 * c230 + c50 * c343 + c52 * c392
+                    + c50 * c540 + c52 * c596 + c50 * c745 + c52 * c801 + c50 * c950
+                    + c52 * c1006 + c50 * c1156 + c52 * c1212 + c50 * c1362 + c52 * c1418
+                    + c50 * c1568 + c52 * c1624 + c50 * c1774 + c52 * c1830 + c50 * c1980
+                    + c52 * c2036 + c50 * c2186 + c52 * c2242 + c50 * c2392 + c52 * c2448
+                    + c50 * c2598 + c52 * c2654 + c50 * c2804 + c52 * c2860;
+                let c2866: T = T::constant(-0.1) + c145 * c201 + c147 * c230
+                    + c271 * c343 + c274 * c392 + c461 * c540 + c467 * c596 + c665 * c745
+                    + c672 * c801 + c870 * c950 + c877 * c1006 + c1075 * c1156
+                    + c1082 * c1212 + c1281 * c1362 + c1288 * c1418 + c1487 * c1568
+                    + c1494 * c1624 + c1693 * c1774 + c1700 * c1830 + c1899 * c1980
+                    + c1906 * c2036 + c2105 * c2186 + c2112 * c2242 + c2311 * c2392
+                    + c2318 * c2448 + c2517 * c2598 + c2524 * c2654 + c2723 * c2804
+                    + c2730 * c2860;
+                let c2868: T = c117 * c201 + c119 * c230 + c117 * c343 + c119 * c392
+                    + c117 * c540 + c119 * c596 + c117 * c745 + c119 * c801 + c117 * c950
+                    + c119 * c1006 + c117 * c1156 + c119 * c1212 + c117 * c1362
+                    + c119 * c1418 + c117 * c1568 + c119 * c1624 + c117 * c1774
+                    + c119 * c1830 + c117 * c1980 + c119 * c2036 + c117 * c2186
+                    + c119 * c2242 + c117 * c2392 + c119 * c2448 + c117 * c2598
+                    + c119 * c2654 + c117 * c2804 + c119 * c2860;
+                let c2870: T = T::constant(0.4) + c118 * c201 + c120 * c230 + c272 * c343
+                    + c275 * c392 + c462 * c540 + c468 * c596 + c666 * c745 + c673 * c801
+                    + c871 * c950 + c878 * c1006 + c1076 * c1156 + c1083 * c1212
+                    + c1282 * c1362 + c1289 * c1418 + c1488 * c1568 + c1495 * c1624
+                    + c1694 * c1774 + c1701 * c1830 + c1900 * c1980 + c1907 * c2036
+                    + c2106 * c2186 + c2113 * c2242 + c2312 * c2392 + c2319 * c2448
+                    + c2518 * c2598 + c2525 * c2654 + c2724 * c2804 + c2731 * c2860;
+                let c2871: T = T::constant(20.0) * c2732;
+                let c2873: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c326 * c354 + c375 * c403 + c523 * c551 + c579 * c607 + c728 * c756
+                    + c784 * c812 + c933 * c961 + c989 * c1017 + c1139 * c1167
+                    + c1195 * c1223 + c1345 * c1373 + c1401 * c1429 + c1551 * c1579
+                    + c1607 * c1635 + c1757 * c1785 + c1813 * c1841 + c1963 * c1991
+                    + c2019 * c2047 + c2169 * c2197 + c2225 * c2253 + c2375 * c2403
+                    + c2431 * c2459 + c2581 * c2609 + c2637 * c2665 + c2787 * c2815
+                    + c2843 * c2871;
+                let c2875: T = c50 * c354 + c52 * c403 + c50 * c551 + c52 * c607
+                    + c50 * c756 + c52 * c812 + c50 * c961 + c52 * c1017 + c50 * c1167
+                    + c52 * c1223 + c50 * c1373 + c52 * c1429 + c50 * c1579 + c52 * c1635
+                    + c50 * c1785 + c52 * c1841 + c50 * c1991 + c52 * c2047 + c50 * c2197
+                    + c52 * c2253 + c50 * c2403 + c52 * c2459 + c50 * c2609 + c52 * c2665
+                    + c50 * c2815 + c52 * c2871;
+                let c2877: T = c271 * c354 + c274 * c403 + c461 * c551 + c467 * c607
+                    + c665 * c756 + c672 * c812 + c870 * c961 + c877 * c1017
+                    + c1075 * c1167 + c1082 * c1223 + c1281 * c1373 + c1288 * c1429
+                    + c1487 * c1579 + c1494 * c1635 + c1693 * c1785 + c1700 * c1841
+                    + c1899 * c1991 + c1906 * c2047 + c2105 * c2197 + c2112 * c2253
+                    + c2311 * c2403 + c2318 * c2459 + c2517 * c2609 + c2524 * c2665
+                    + c2723 * c2815 + c2730 * c2871;
+                let c2879: T = T::constant(-0.1) + c117 * c354 + c119 * c403
+                    + c117 * c551 + c119 * c607 + c117 * c756 + c119 * c812 + c117 * c961
+                    + c119 * c1017 + c117 * c1167 + c119 * c1223 + c117 * c1373
+                    + c119 * c1429 + c117 * c1579 + c119 * c1635 + c117 * c1785
+                    + c119 * c1841 + c117 * c1991 + c119 * c2047 + c117 * c2197
+                    + c119 * c2253 + c117 * c2403 + c119 * c2459 + c117 * c2609
+                    + c119 * c2665 + c117 * c2815 + c119 * c2871;
+                let c2881: T = c272 * c354 + c275 * c403 + c462 * c551 + c468 * c607
+                    + c666 * c756 + c673 * c812 + c871 * c961 + c878 * c1017
+                    + c1076 * c1167 + c1083 * c1223 + c1282 * c1373 + c1289 * c1429
+                    + c1488 * c1579 + c1495 * c1635 + c1694 * c1785 + c1701 * c1841
+                    + c1900 * c1991 + c1907 * c2047 + c2106 * c2197 + c2113 * c2253
+                    + c2312 * c2403 + c2319 * c2459 + c2518 * c2609 + c2525 * c2665
+                    + c2724 * c2815 + c2731 * c2871;
+                let c2883: T = T::constant(0.30000000000000004) + c243 * c354
+                    + c245 * c403 + c463 * c551 + c469 * c607 + c667 * c756 + c674 * c812
+                    + c872 * c961 + c879 * c1017 + c1077 * c1167 + c1084 * c1223
+                    + c1283 * c1373 + c1290 * c1429 + c1489 * c1579 + c1496 * c1635
+                    + c1695 * c1785 + c1702 * c1841 + c1901 * c1991 + c1908 * c2047
+                    + c2107 * c2197 + c2114 * c2253 + c2313 * c2403 + c2320 * c2459
+                    + c2519 * c2609 + c2526 * c2665 + c2725 * c2815 + c2732 * c2871;
+                let c2884: T = T::constant(20.0) * c2735;
+                let c2886: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c326 * c364 + c375 * c416 + c523 * c564 + c579 * c620 + c728 * c769
+                    + c784 * c825 + c933 * c974 + c989 * c1030 + c1139 * c1180
+                    + c1195 * c1236 + c1345 * c1386 + c1401 * c1442 + c1551 * c1592
+                    + c1607 * c1648 + c1757 * c1798 + c1813 * c1854 + c1963 * c2004
+                    + c2019 * c2060 + c2169 * c2210 + c2225 * c2266 + c2375 * c2416
+                    + c2431 * c2472 + c2581 * c2622 + c2637 * c2678 + c2787 * c2828
+                    + c2843 * c2884;
+                let c2888: T = c50 * c364 + c52 * c416 + c50 * c564 + c52 * c620
+                    + c50 * c769 + c52 * c825 + c50 * c974 + c52 * c1030 + c50 * c1180
+                    + c52 * c1236 + c50 * c1386 + c52 * c1442 + c50 * c1592 + c52 * c1648
+                    + c50 * c1798 + c52 * c1854 + c50 * c2004 + c52 * c2060 + c50 * c2210
+                    + c52 * c2266 + c50 * c2416 + c52 * c2472 + c50 * c2622 + c52 * c2678
+                    + c50 * c2828 + c52 * c2884;
+                let c2890: T = c271 * c364 + c274 * c416 + c461 * c564 + c467 * c620
+                    + c665 * c769 + c672 * c825 + c870 * c974 + c877 * c1030
+                    + c1075 * c1180 + c1082 * c1236 + c1281 * c1386 + c1288 * c1442
+                    + c1487 * c1592 + c1494 * c1648 + c1693 * c1798 + c1700 * c1854
+                    + c1899 * c2004 + c1906 * c2060 + c2105 * c2210 + c2112 * c2266
+                    + c2311 * c2416 + c2318 * c2472 + c2517 * c2622 + c2524 * c2678
+                    + c2723 * c2828 + c2730 * c2884;
+                let c2892: T = c117 * c364 + c119 * c416 + c117 * c564 + c119 * c620
+                    + c117 * c769 + c119 * c825 + c117 * c974 + c119 * c1030
+                    + c117 * c1180 + c119 * c1236 + c117 * c1386 + c119 * c1442
+                    + c117 * c1592 + c119 * c1648 + c117 * c1798 + c119 * c1854
+                    + c117 * c2004 + c119 * c2060 + c117 * c2210 + c119 * c2266
+                    + c117 * c2416 + c119 * c2472 + c117 * c2622 + c119 * c2678
+                    + c117 * c2828 + c119 * c2884;
+                let c2894: T = T::constant(-0.1) + c272 * c364 + c275 * c416
+                    + c462 * c564 + c468 * c620 + c666 * c769 + c673 * c825 + c871 * c974
+                    + c878 * c1030 + c1076 * c1180 + c1083 * c1236 + c1282 * c1386
+                    + c1289 * c1442 + c1488 * c1592 + c1495 * c1648 + c1694 * c1798
+                    + c1701 * c1854 + c1900 * c2004 + c1907 * c2060 + c2106 * c2210
+                    + c2113 * c2266 + c2312 * c2416 + c2319 * c2472 + c2518 * c2622
+                    + c2525 * c2678 + c2724 * c2828 + c2731 * c2884;
+                let c2896: T = c243 * c364 + c245 * c416 + c463 * c564 + c469 * c620
+                    + c667 * c769 + c674 * c825 + c872 * c974 + c879 * c1030
+                    + c1077 * c1180 + c1084 * c1236 + c1283 * c1386 + c1290 * c1442
+                    + c1489 * c1592 + c1496 * c1648 + c1695 * c1798 + c1702 * c1854
+                    + c1901 * c2004 + c1908 * c2060 + c2107 * c2210 + c2114 * c2266
+                    + c2313 * c2416 + c2320 * c2472 + c2519 * c2622 + c2526 * c2678
+                    + c2725 * c2828 + c2732 * c2884;
+                let c2898: T = T::constant(0.30000000000000004) + c244 * c364
+                    + c246 * c416 + c465 * c564 + c471 * c620 + c670 * c769 + c677 * c825
+                    + c875 * c974 + c882 * c1030 + c1080 * c1180 + c1087 * c1236
+                    + c1286 * c1386 + c1293 * c1442 + c1492 * c1592 + c1499 * c1648
+                    + c1698 * c1798 + c1705 * c1854 + c1904 * c2004 + c1911 * c2060
+                    + c2110 * c2210 + c2117 * c2266 + c2316 * c2416 + c2323 * c2472
+                    + c2522 * c2622 + c2529 * c2678 + c2728 * c2828 + c2735 * c2884;
+                qp.h[0][0] = c2846;
+                qp.h[1][0] = c2851;
+                qp.h[0][1] = c2851;
+                qp.h[1][1] = c2853;
+                qp.h[2][0] = c2856;
+                qp.h[0][2] = c2856;
+                qp.h[2][1] = c2858;
+                qp.h[1][2] = c2858;
+                qp.h[2][2] = c2859;
+                qp.h[3][0] = c2864;
+                qp.h[0][3] = c2864;
+                qp.h[3][1] = c2866;
+                qp.h[1][3] = c2866;
+                qp.h[3][2] = c2868;
+                qp.h[2][3] = c2868;
+                qp.h[3][3] = c2870;
+                qp.h[4][0] = c2875;
+                qp.h[0][4] = c2875;
+                qp.h[4][1] = c2877;
+                qp.h[1][4] = c2877;
+                qp.h[4][2] = c2879;
+                qp.h[2][4] = c2879;
+                qp.h[4][3] = c2881;
+                qp.h[3][4] = c2881;
+                qp.h[4][4] = c2883;
+                qp.h[5][0] = c2888;
+                qp.h[0][5] = c2888;
+                qp.h[5][1] = c2890;
+                qp.h[1][5] = c2890;
+                qp.h[5][2] = c2892;
+                qp.h[2][5] = c2892;
+                qp.h[5][3] = c2894;
+                qp.h[3][5] = c2894;
+                qp.h[5][4] = c2896;
+                qp.h[4][5] = c2896;
+                qp.h[5][5] = c2898;
+                qp.g[0] = c2845;
+                qp.g[1] = c2849;
+                qp.g[2] = c2855;
+                qp.g[3] = c2862;
+                qp.g[4] = c2873;
+                qp.g[5] = c2886;
+                qp.a[0][0] = c81;
+                qp.a[0][1] = c84;
+                self.offset[0] = c88;
+                qp.a[1][0] = c164;
+                qp.a[1][1] = c167;
+                qp.a[1][2] = c170;
+                qp.a[1][3] = c173;
+                self.offset[1] = c181;
+                qp.a[2][0] = c298;
+                qp.a[2][1] = c301;
+                qp.a[2][2] = c304;
+                qp.a[2][3] = c307;
+                qp.a[2][4] = c310;
+                qp.a[2][5] = c313;
+                self.offset[2] = c325;
+                qp.a[3][0] = c495;
+                qp.a[3][1] = c498;
+                qp.a[3][2] = c501;
+                qp.a[3][3] = c504;
+                qp.a[3][4] = c507;
+                qp.a[3][5] = c510;
+                self.offset[3] = c522;
+                qp.a[4][0] = c700;
+                qp.a[4][1] = c703;
+                qp.a[4][2] = c706;
+                qp.a[4][3] = c709;
+                qp.a[4][4] = c712;
+                qp.a[4][5] = c715;
+                self.offset[4] = c727;
+                qp.a[5][0] = c905;
+                qp.a[5][1] = c908;
+                qp.a[5][2] = c911;
+                qp.a[5][3] = c914;
+                qp.a[5][4] = c917;
+                qp.a[5][5] = c920;
+                self.offset[5] = c932;
+                qp.a[6][0] = c1111;
+                qp.a[6][1] = c1114;
+                qp.a[6][2] = c1117;
+                qp.a[6][3] = c1120;
+                qp.a[6][4] = c1123;
+                qp.a[6][5] = c1126;
+                self.offset[6] = c1138;
+                qp.a[7][0] = c1317;
+                qp.a[7][1] = c1320;
+                qp.a[7][2] = c1323;
+                qp.a[7][3] = c1326;
+                qp.a[7][4] = c1329;
+                qp.a[7][5] = c1332;
+                self.offset[7] = c1344;
+                qp.a[8][0] = c1523;
+                qp.a[8][1] = c1526;
+                qp.a[8][2] = c1529;
+                qp.a[8][3] = c1532;
+                qp.a[8][4] = c1535;
+                qp.a[8][5] = c1538;
+                self.offset[8] = c1550;
+                qp.a[9][0] = c1729;
+                qp.a[9][1] = c1732;
+                qp.a[9][2] = c1735;
+                qp.a[9][3] = c1738;
+                qp.a[9][4] = c1741;
+                qp.a[9][5] = c1744;
+                self.offset[9] = c1756;
+                qp.a[10][0] = c1935;
+                qp.a[10][1] = c1938;
+                qp.a[10][2] = c1941;
+                qp.a[10][3] = c1944;
+                qp.a[10][4] = c1947;
+                qp.a[10][5] = c1950;
+                self.offset[10] = c1962;
+                qp.a[11][0] = c2141;
+                qp.a[11][1] = c2144;
+                qp.a[11][2] = c2147;
+                qp.a[11][3] = c2150;
+                qp.a[11][4] = c2153;
+                qp.a[11][5] = c2156;
+                self.offset[11] = c2168;
+                qp.a[12][0] = c2347;
+                qp.a[12][1] = c2350;
+                qp.a[12][2] = c2353;
+                qp.a[12][3] = c2356;
+                qp.a[12][4] = c2359;
+                qp.a[12][5] = c2362;
+                self.offset[12] = c2374;
+                qp.a[13][0] = c2553;
+                qp.a[13][1] = c2556;
+                qp.a[13][2] = c2559;
+                qp.a[13][3] = c2562;
+                qp.a[13][4] = c2565;
+                qp.a[13][5] = c2568;
+                self.offset[13] = c2580;
+                qp.a[14][0] = c2759;
+                qp.a[14][1] = c2762;
+                qp.a[14][2] = c2765;
+                qp.a[14][3] = c2768;
+                qp.a[14][4] = c2771;
+                qp.a[14][5] = c2774;
+                self.offset[14] = c2786;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..15usize {
+                qp.uba[r] = T::constant(1.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = FencedUnicycleSqpMultiple::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = FencedUnicycleSqpMultiple::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(20.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                    [self.obs_jac[k][0usize], self.obs_jac[k][1usize], T::constant(0.0)],
+                ];
+                for o in 0..3usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = FencedUnicycleSqpMultiple::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = FencedUnicycleSqpMultiple::observed(&x, &moves[k.min(2)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(10.0) * e * e;
+                violation
+                    += ::mpc_runtime::Real::max(
+                        obs[2usize] - T::constant(1.0),
+                        <T as ::mpc_runtime::Real>::ZERO,
+                    );
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, violation, states)
+        }
+        const MULTIPLE_SHOOTING: bool = true;
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 3usize],
+            moves: &[[T; 2usize]; 3usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = k.min(2);
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = FencedUnicycleSqpMultiple::step(&nodes[k], &moves[m], &p);
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl FencedUnicycleSqpMultiple {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 4700usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3138usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1131usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for FencedUnicycleSqpMultiple<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    FencedUnicycleSqpMultipleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqpMultiple<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [FencedUnicycleSqpMultipleInput<T>; 3usize] {
+            self.solver.moves().map(FencedUnicycleSqpMultipleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [FencedUnicycleSqpMultipleInput<T>; 3usize] {
+            self.solver.start_moves().map(FencedUnicycleSqpMultipleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[FencedUnicycleSqpMultipleInput<T>; 3usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 15usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &FencedUnicycleSqpMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &FencedUnicycleSqpMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> T {
+            <FencedUnicycleSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &FencedUnicycleSqpMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <FencedUnicycleSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <FencedUnicycleSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                15usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[FencedUnicycleSqpMultipleState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(FencedUnicycleSqpMultipleState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[FencedUnicycleSqpMultipleState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage and the states kept from the last answer (multiple shooting: its predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them): each linearises at the current moves and states (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), condenses with the defects between the states as offsets, solves the QP and takes its step whole, the states becoming its prediction (no line search); it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, and the largest defect are below the tolerance, or when a QP's step vanishes relative to the moves with the defects within it; an answer that did not converge gives its moves' simulation as its states. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &FencedUnicycleSqpMultipleState<T>,
+            reference: &FencedUnicycleSqpMultipleReference<T>,
+            params: &FencedUnicycleSqpMultipleParams<T>,
+        ) -> Result<FencedUnicycleSqpMultipleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for FencedUnicycleSqpMultiple<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = FencedUnicycleSqpMultipleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: FencedUnicycleSqpMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: FencedUnicycleSqpMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = FencedUnicycleSqpMultipleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = FencedUnicycleSqpMultipleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| FencedUnicycleSqpMultipleState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            FencedUnicycleSqpMultiple::reset(self)
         }
     }
 };

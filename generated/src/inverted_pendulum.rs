@@ -13117,6 +13117,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -14744,6 +14745,7 @@ const _: () = {
                 tol: 0.0000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -16377,6 +16379,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -18861,6 +18864,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -20634,6 +20638,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -22414,6 +22419,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -24276,6 +24282,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -25218,6 +25225,7 @@ const _: () = {
                 tol: 0.0000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -33198,6 +33206,7 @@ const _: () = {
                 tol: 0.00000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -35052,6 +35061,7 @@ const _: () = {
                 tol: 0.000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -40533,6 +40543,3597 @@ const _: () = {
         }
         fn reset(&mut self) {
             InvertedPendulumSwingUp::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqpMultiple::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumSqpMultiple<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumSqpMultipleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        0usize,
+    >,
+}
+///The states of [`InvertedPendulumSqpMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSqpMultipleState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumSqpMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSqpMultipleInput<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumSqpMultiple`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSqpMultipleParams<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumSqpMultiple`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..30`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSqpMultipleReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 30usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumSqpMultipleInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumSqpMultipleInput<S>,
+}
+///The answer of [`InvertedPendulumSqpMultiple::solve`].
+pub type InvertedPendulumSqpMultipleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumSqpMultipleInput<T>,
+    [InvertedPendulumSqpMultipleState<T>; 30usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumSqpMultiple`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumSqpMultipleKernels<T> {
+    xbar: [[T; 4usize]; 31usize],
+    jac: [[T; 12usize]; 30usize],
+    obs: [[T; 4usize]; 30usize],
+    obs_jac: [[T; 0usize]; 30usize],
+    nodes: Option<[[T; 4usize]; 30usize]>,
+    defect: [[T; 4usize]; 30usize],
+    drift: [T; 4usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumSqpMultipleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumSqpMultipleState<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumSqpMultipleState::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumSqpMultipleState::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumSqpMultipleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumSqpMultipleInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumSqpMultipleInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumSqpMultipleInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSqpMultipleParams<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumSqpMultipleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSqpMultipleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumSqpMultipleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSqpMultipleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 30usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSqpMultipleReference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 30usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumSqpMultiple {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 30usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 12 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 12usize]) {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t23: S = (t4 + t10 * t11 - t6 * t16) * t22_inv;
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t41: S = t37 * t37;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t50: S = (t4 + t40 * t41 - t39 * t44) * t49_inv;
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t65: S = S::constant(0.05) * t63;
+            let t66: S = t62 * t62;
+            let t69: S = S::constant(0.9810000000000001) * t63;
+            let t74: S = S::constant(1.0) + S::constant(0.1) * (t63 * t63);
+            let t74_inv: S = S::constant(1.0) / t74;
+            let t75: S = (t4 + t65 * t66 - t64 * t69) * t74_inv;
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t90: S = S::constant(0.05) * t88;
+            let t91: S = t87 * t87;
+            let t94: S = S::constant(0.9810000000000001) * t88;
+            let t99: S = S::constant(1.0) + S::constant(0.1) * (t88 * t88);
+            let t99_inv: S = S::constant(1.0) / t99;
+            let t100: S = (t4 + t90 * t91 - t89 * t94) * t99_inv;
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            let t134: S = -t5;
+            let t147: S = (t11 * (t6 * S::constant(0.05))
+                - (t16 * t134 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t23 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t152: S = t6 * S::constant(9.81) - (t23 * t134 + t6 * t147);
+            let t155: S = S::constant(0.05) * t152;
+            let t156: S = -t38;
+            let t158: S = S::constant(2.0) * t37;
+            let t168: S = S::constant(2.0) * t38;
+            let t173: S = (t41 * (S::constant(0.05) * t39) + t40 * (t155 * t158)
+                - (t44 * t156 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t50 * (S::constant(0.1) * (t39 * t168))) * t49_inv;
+            let t178: S = S::constant(9.81) * t39 - (t50 * t156 + t39 * t173);
+            let t185: S = S::constant(1.0) + t152 * S::constant(0.0012500000000000002);
+            let t186: S = S::constant(0.05) * t178;
+            let t187: S = t64 * t185;
+            let t188: S = -t63;
+            let t189: S = t185 * t188;
+            let t191: S = S::constant(2.0) * t62;
+            let t201: S = S::constant(2.0) * t63;
+            let t206: S = (t66 * (S::constant(0.05) * t187) + t65 * (t186 * t191)
+                - (t69 * t189 + t64 * (S::constant(0.9810000000000001) * t187))
+                - t75 * (S::constant(0.1) * (t187 * t201))) * t74_inv;
+            let t211: S = S::constant(9.81) * t187 - (t75 * t189 + t64 * t206);
+            let t217: S = S::constant(1.0) + t178 * S::constant(0.0025000000000000005);
+            let t218: S = S::constant(0.1) * t211;
+            let t219: S = t89 * t217;
+            let t220: S = -t88;
+            let t221: S = t217 * t220;
+            let t223: S = S::constant(2.0) * t87;
+            let t233: S = S::constant(2.0) * t88;
+            let t238: S = (t91 * (S::constant(0.05) * t219) + t90 * (t218 * t223)
+                - (t94 * t221 + t89 * (S::constant(0.9810000000000001) * t219))
+                - t100 * (S::constant(0.1) * (t219 * t233))) * t99_inv;
+            let t248: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t206
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t147 + S::constant(0.025) * t173));
+            let t253: S = S::constant(0.008333333333333333)
+                * (t238 + (t147 + S::constant(2.0) * (t173 + t206)));
+            let t258: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t218 + S::constant(2.0) * (t155 + t186));
+            let t263: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t219 - (t100 * t221 + t89 * t238))
+                    + (S::constant(2.0) * t152
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t178 + S::constant(2.0) * t211)));
+            let t266: S = t10 * (t3 * S::constant(2.0)) * t22_inv;
+            let t268: S = -(t6 * t266);
+            let t272: S = S::constant(1.0) + S::constant(0.05) * t268;
+            let t274: S = S::constant(0.025) * t156;
+            let t290: S = (t41 * (t39 * S::constant(0.0012500000000000002))
+                + t40 * (t158 * t272)
+                - (t44 * t274 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t50 * (S::constant(0.1) * (t168 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t296: S = t39 * S::constant(0.24525000000000002)
+                - (t50 * t274 + t39 * t290);
+            let t300: S = S::constant(0.025) * t272;
+            let t302: S = S::constant(1.0) + S::constant(0.05) * t296;
+            let t303: S = t64 * t300;
+            let t304: S = t188 * t300;
+            let t319: S = (t66 * (S::constant(0.05) * t303) + t65 * (t191 * t302)
+                - (t69 * t304 + t64 * (S::constant(0.9810000000000001) * t303))
+                - t75 * (S::constant(0.1) * (t201 * t303))) * t74_inv;
+            let t324: S = S::constant(9.81) * t303 - (t75 * t304 + t64 * t319);
+            let t328: S = S::constant(0.05) * t302;
+            let t330: S = S::constant(1.0) + S::constant(0.1) * t324;
+            let t331: S = t89 * t328;
+            let t332: S = t220 * t328;
+            let t347: S = (t91 * (S::constant(0.05) * t331) + t90 * (t223 * t330)
+                - (t94 * t332 + t89 * (S::constant(0.9810000000000001) * t331))
+                - t100 * (S::constant(0.1) * (t233 * t331))) * t99_inv;
+            let t357: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t319
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t266 + S::constant(0.025) * t290));
+            let t362: S = S::constant(0.008333333333333333)
+                * (t347 + (t266 + S::constant(2.0) * (t290 + t319)));
+            let t367: S = S::constant(0.008333333333333333)
+                * (t330 + (S::constant(1.0) + S::constant(2.0) * (t272 + t302)));
+            let t373: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t331 - (t100 * t332 + t89 * t347))
+                        + (S::constant(2.0) * t268
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t296 + S::constant(2.0) * t324)));
+            let t374: S = t22_inv;
+            let t376: S = -(t6 * t374);
+            let t379: S = S::constant(0.05) * t376;
+            let t383: S = (S::constant(1.0) + t40 * (t158 * t379)) * t49_inv;
+            let t385: S = -(t39 * t383);
+            let t389: S = S::constant(0.0012500000000000002) * t376;
+            let t390: S = S::constant(0.05) * t385;
+            let t391: S = t64 * t389;
+            let t392: S = t188 * t389;
+            let t408: S = (S::constant(1.0)
+                + (t66 * (S::constant(0.05) * t391) + t65 * (t191 * t390))
+                - (t69 * t392 + t64 * (S::constant(0.9810000000000001) * t391))
+                - t75 * (S::constant(0.1) * (t201 * t391))) * t74_inv;
+            let t413: S = S::constant(9.81) * t391 - (t75 * t392 + t64 * t408);
+            let t417: S = S::constant(0.0025000000000000005) * t385;
+            let t418: S = S::constant(0.1) * t413;
+            let t419: S = t89 * t417;
+            let t420: S = t220 * t417;
+            let t436: S = (S::constant(1.0)
+                + (t91 * (S::constant(0.05) * t419) + t90 * (t223 * t418))
+                - (t94 * t420 + t89 * (S::constant(0.9810000000000001) * t419))
+                - t100 * (S::constant(0.1) * (t233 * t419))) * t99_inv;
+            let t446: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t408
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t374 + S::constant(0.025) * t383));
+            let t451: S = S::constant(0.008333333333333333)
+                * (t436 + (t374 + S::constant(2.0) * (t383 + t408)));
+            let t455: S = S::constant(0.008333333333333333)
+                * (t418 + S::constant(2.0) * (t379 + t390));
+            let t460: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t419 - (t100 * t420 + t89 * t436))
+                    + (S::constant(2.0) * t376
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t385 + S::constant(2.0) * t413)));
+            (
+                [t111, t117, t123, t129],
+                [t248, t357, t253, t362, t258, t367, t263, t373, t446, t451, t455, t460],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumSqpMultiple<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumSqpMultiple",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 30usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 26usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 30usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumSqpMultiple::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumSqpMultiple::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumSqpMultiple")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSqpMultipleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    for InvertedPendulumSqpMultipleKernels<T> {
+        type State = InvertedPendulumSqpMultipleState<T>;
+        type Reference = InvertedPendulumSqpMultipleReference<T>;
+        type Params = InvertedPendulumSqpMultipleParams<T>;
+        type States = [[T; 4usize]; 30usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 26usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqpMultiple::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumSqpMultiple::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqpMultiple::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
+        fn check(
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            at_nodes: bool,
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..30usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumSqpMultiple::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = InvertedPendulumSqpMultiple::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            self.drift = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in 0..29usize {
+                {
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c47: T = self.drift[1];
+                    let c48: T = self.drift[2];
+                    let c49: T = self.drift[3];
+                    let c50: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c52: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c53: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c54: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c57: T = self.jac[k][0];
+                    let c58: T = self.jac[k][1];
+                    let c59: T = self.jac[k][2];
+                    let c60: T = self.jac[k][3];
+                    let c61: T = self.jac[k][4];
+                    let c62: T = self.jac[k][5];
+                    let c63: T = self.jac[k][6];
+                    let c64: T = self.jac[k][7];
+                    let c65: T = self.jac[k][8];
+                    let c66: T = self.jac[k][9];
+                    let c67: T = self.jac[k][10];
+                    let c68: T = self.jac[k][11];
+                    let c87: T = self.drift[0] + self.defect[k][0]
+                        + c47 * T::constant(0.05) + c48 * c57 + c49 * c58;
+                    let c92: T = c47 + self.defect[k][1] + c48 * c59 + c49 * c60;
+                    let c96: T = self.defect[k][2] + c48 * c61 + c49 * c62;
+                    let c100: T = self.defect[k][3] + c48 * c63 + c49 * c64;
+                    let c112: T = self.sens[0][0] + c11 * T::constant(0.05) + c16 * c57
+                        + c21 * c58 + c50 * c65;
+                    let c120: T = self.sens[0][1] + c12 * T::constant(0.05) + c17 * c57
+                        + c22 * c58 + c51 * c65;
+                    let c128: T = self.sens[0][2] + c13 * T::constant(0.05) + c18 * c57
+                        + c23 * c58 + c52 * c65;
+                    let c136: T = self.sens[0][3] + c14 * T::constant(0.05) + c19 * c57
+                        + c24 * c58 + c53 * c65;
+                    let c144: T = self.sens[0][4] + c15 * T::constant(0.05) + c20 * c57
+                        + c25 * c58 + c54 * c65;
+                    let c150: T = c11 + c16 * c59 + c21 * c60 + c50 * c66;
+                    let c156: T = c12 + c17 * c59 + c22 * c60 + c51 * c66;
+                    let c162: T = c13 + c18 * c59 + c23 * c60 + c52 * c66;
+                    let c168: T = c14 + c19 * c59 + c24 * c60 + c53 * c66;
+                    let c174: T = c15 + c20 * c59 + c25 * c60 + c54 * c66;
+                    let c179: T = c16 * c61 + c21 * c62 + c50 * c67;
+                    let c184: T = c17 * c61 + c22 * c62 + c51 * c67;
+                    let c189: T = c18 * c61 + c23 * c62 + c52 * c67;
+                    let c194: T = c19 * c61 + c24 * c62 + c53 * c67;
+                    let c199: T = c20 * c61 + c25 * c62 + c54 * c67;
+                    let c204: T = c16 * c63 + c21 * c64 + c50 * c68;
+                    let c209: T = c17 * c63 + c22 * c64 + c51 * c68;
+                    let c214: T = c18 * c63 + c23 * c64 + c52 * c68;
+                    let c219: T = c19 * c63 + c24 * c64 + c53 * c68;
+                    let c224: T = c20 * c63 + c25 * c64 + c54 * c68;
+                    let c265: T = self.obs[k][0] + c87 - reference.track[k][0];
+                    let c267: T = c112 * T::constant(2.0);
+                    let c272: T = c120 * T::constant(2.0);
+                    let c279: T = c128 * T::constant(2.0);
+                    let c288: T = c136 * T::constant(2.0);
+                    let c299: T = c144 * T::constant(2.0);
+                    let c312: T = self.obs[k][1] + c96 - reference.track[k][1];
+                    let c314: T = c179 * T::constant(40.0);
+                    let c316: T = self.gsum[0] + c265 * c267 + c312 * c314;
+                    let c318: T = self.hsum[0][0] + c112 * c267 + c179 * c314;
+                    let c319: T = c184 * T::constant(40.0);
+                    let c321: T = self.gsum[1] + c265 * c272 + c312 * c319;
+                    let c323: T = self.hsum[1][0] + c112 * c272 + c179 * c319;
+                    let c325: T = self.hsum[1][1] + c120 * c272 + c184 * c319;
+                    let c326: T = c189 * T::constant(40.0);
+                    let c328: T = self.gsum[2] + c265 * c279 + c312 * c326;
+                    let c330: T = self.hsum[2][0] + c112 * c279 + c179 * c326;
+                    let c332: T = self.hsum[2][1] + c120 * c279 + c184 * c326;
+                    let c334: T = self.hsum[2][2] + c128 * c279 + c189 * c326;
+                    let c335: T = c194 * T::constant(40.0);
+                    let c337: T = self.gsum[3] + c265 * c288 + c312 * c335;
+                    let c339: T = self.hsum[3][0] + c112 * c288 + c179 * c335;
+                    let c341: T = self.hsum[3][1] + c120 * c288 + c184 * c335;
+                    let c343: T = self.hsum[3][2] + c128 * c288 + c189 * c335;
+                    let c345: T = self.hsum[3][3] + c136 * c288 + c194 * c335;
+                    let c346: T = c199 * T::constant(40.0);
+                    let c348: T = self.gsum[4] + c265 * c299 + c312 * c346;
+                    let c350: T = self.hsum[4][0] + c112 * c299 + c179 * c346;
+                    let c352: T = self.hsum[4][1] + c120 * c299 + c184 * c346;
+                    let c354: T = self.hsum[4][2] + c128 * c299 + c189 * c346;
+                    let c356: T = self.hsum[4][3] + c136 * c299 + c194 * c346;
+                    let c358: T = self.hsum[4][4] + c144 * c299 + c199 * c346;
+                    self.sens[0][0] = c112;
+                    self.sens[0][1] = c120;
+                    self.sens[0][2] = c128;
+                    self.sens[0][3] = c136;
+                    self.sens[0][4] = c144;
+                    self.sens[1][0] = c150;
+                    self.sens[1][1] = c156;
+                    self.sens[1][2] = c162;
+                    self.sens[1][3] = c168;
+                    self.sens[1][4] = c174;
+                    self.sens[2][0] = c179;
+                    self.sens[2][1] = c184;
+                    self.sens[2][2] = c189;
+                    self.sens[2][3] = c194;
+                    self.sens[2][4] = c199;
+                    self.sens[3][0] = c204;
+                    self.sens[3][1] = c209;
+                    self.sens[3][2] = c214;
+                    self.sens[3][3] = c219;
+                    self.sens[3][4] = c224;
+                    self.drift[0] = c87;
+                    self.drift[1] = c92;
+                    self.drift[2] = c96;
+                    self.drift[3] = c100;
+                    self.hsum[0][0] = c318;
+                    self.hsum[1][0] = c323;
+                    self.hsum[1][1] = c325;
+                    self.hsum[2][0] = c330;
+                    self.hsum[2][1] = c332;
+                    self.hsum[2][2] = c334;
+                    self.hsum[3][0] = c339;
+                    self.hsum[3][1] = c341;
+                    self.hsum[3][2] = c343;
+                    self.hsum[3][3] = c345;
+                    self.hsum[4][0] = c350;
+                    self.hsum[4][1] = c352;
+                    self.hsum[4][2] = c354;
+                    self.hsum[4][3] = c356;
+                    self.hsum[4][4] = c358;
+                    self.gsum[0] = c316;
+                    self.gsum[1] = c321;
+                    self.gsum[2] = c328;
+                    self.gsum[3] = c337;
+                    self.gsum[4] = c348;
+                }
+            }
+            {
+                let k: usize = 29usize;
+                {
+                    {
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c47: T = self.drift[1];
+                        let c48: T = self.drift[2];
+                        let c49: T = self.drift[3];
+                        let c50: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c52: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c53: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c54: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c57: T = self.jac[k][0];
+                        let c58: T = self.jac[k][1];
+                        let c59: T = self.jac[k][2];
+                        let c60: T = self.jac[k][3];
+                        let c61: T = self.jac[k][4];
+                        let c62: T = self.jac[k][5];
+                        let c63: T = self.jac[k][6];
+                        let c64: T = self.jac[k][7];
+                        let c65: T = self.jac[k][8];
+                        let c66: T = self.jac[k][9];
+                        let c67: T = self.jac[k][10];
+                        let c68: T = self.jac[k][11];
+                        let c87: T = self.drift[0] + self.defect[k][0]
+                            + c47 * T::constant(0.05) + c48 * c57 + c49 * c58;
+                        let c92: T = c47 + self.defect[k][1] + c48 * c59 + c49 * c60;
+                        let c96: T = self.defect[k][2] + c48 * c61 + c49 * c62;
+                        let c100: T = self.defect[k][3] + c48 * c63 + c49 * c64;
+                        let c112: T = self.sens[0][0] + c11 * T::constant(0.05)
+                            + c16 * c57 + c21 * c58 + c50 * c65;
+                        let c120: T = self.sens[0][1] + c12 * T::constant(0.05)
+                            + c17 * c57 + c22 * c58 + c51 * c65;
+                        let c128: T = self.sens[0][2] + c13 * T::constant(0.05)
+                            + c18 * c57 + c23 * c58 + c52 * c65;
+                        let c136: T = self.sens[0][3] + c14 * T::constant(0.05)
+                            + c19 * c57 + c24 * c58 + c53 * c65;
+                        let c144: T = self.sens[0][4] + c15 * T::constant(0.05)
+                            + c20 * c57 + c25 * c58 + c54 * c65;
+                        let c150: T = c11 + c16 * c59 + c21 * c60 + c50 * c66;
+                        let c156: T = c12 + c17 * c59 + c22 * c60 + c51 * c66;
+                        let c162: T = c13 + c18 * c59 + c23 * c60 + c52 * c66;
+                        let c168: T = c14 + c19 * c59 + c24 * c60 + c53 * c66;
+                        let c174: T = c15 + c20 * c59 + c25 * c60 + c54 * c66;
+                        let c179: T = c16 * c61 + c21 * c62 + c50 * c67;
+                        let c184: T = c17 * c61 + c22 * c62 + c51 * c67;
+                        let c189: T = c18 * c61 + c23 * c62 + c52 * c67;
+                        let c194: T = c19 * c61 + c24 * c62 + c53 * c67;
+                        let c199: T = c20 * c61 + c25 * c62 + c54 * c67;
+                        let c204: T = c16 * c63 + c21 * c64 + c50 * c68;
+                        let c209: T = c17 * c63 + c22 * c64 + c51 * c68;
+                        let c214: T = c18 * c63 + c23 * c64 + c52 * c68;
+                        let c219: T = c19 * c63 + c24 * c64 + c53 * c68;
+                        let c224: T = c20 * c63 + c25 * c64 + c54 * c68;
+                        let c265: T = self.obs[k][0] + c87 - reference.track[k][0];
+                        let c267: T = c112 * T::constant(2.0);
+                        let c272: T = c120 * T::constant(2.0);
+                        let c279: T = c128 * T::constant(2.0);
+                        let c288: T = c136 * T::constant(2.0);
+                        let c299: T = c144 * T::constant(2.0);
+                        let c312: T = self.obs[k][1] + c96 - reference.track[k][1];
+                        let c314: T = c179 * T::constant(40.0);
+                        let c319: T = c184 * T::constant(40.0);
+                        let c326: T = c189 * T::constant(40.0);
+                        let c335: T = c194 * T::constant(40.0);
+                        let c346: T = c199 * T::constant(40.0);
+                        let c360: T = c112 * T::constant(20.0);
+                        let c365: T = c120 * T::constant(20.0);
+                        let c372: T = c128 * T::constant(20.0);
+                        let c381: T = c136 * T::constant(20.0);
+                        let c392: T = c144 * T::constant(20.0);
+                        let c405: T = self.obs[k][2] + c92 - reference.track[k][2];
+                        let c406: T = c150 * T::constant(2.0);
+                        let c411: T = c156 * T::constant(2.0);
+                        let c418: T = c162 * T::constant(2.0);
+                        let c427: T = c168 * T::constant(2.0);
+                        let c438: T = c174 * T::constant(2.0);
+                        let c452: T = c179 * T::constant(200.0);
+                        let c457: T = c184 * T::constant(200.0);
+                        let c464: T = c189 * T::constant(200.0);
+                        let c473: T = c194 * T::constant(200.0);
+                        let c484: T = c199 * T::constant(200.0);
+                        let c497: T = self.obs[k][3] + c100 - reference.track[k][3];
+                        let c498: T = c204 * T::constant(20.0);
+                        let c500: T = self.gsum[0] + c265 * c267 + c312 * c314
+                            + c265 * c360 + c405 * c406 + c312 * c452 + c497 * c498;
+                        let c502: T = self.hsum[0][0] + c112 * c267 + c179 * c314
+                            + c112 * c360 + c150 * c406 + c179 * c452 + c204 * c498;
+                        let c503: T = c209 * T::constant(20.0);
+                        let c505: T = self.gsum[1] + c265 * c272 + c312 * c319
+                            + c265 * c365 + c405 * c411 + c312 * c457 + c497 * c503;
+                        let c507: T = self.hsum[1][0] + c112 * c272 + c179 * c319
+                            + c112 * c365 + c150 * c411 + c179 * c457 + c204 * c503;
+                        let c509: T = self.hsum[1][1] + c120 * c272 + c184 * c319
+                            + c120 * c365 + c156 * c411 + c184 * c457 + c209 * c503;
+                        let c510: T = c214 * T::constant(20.0);
+                        let c512: T = self.gsum[2] + c265 * c279 + c312 * c326
+                            + c265 * c372 + c405 * c418 + c312 * c464 + c497 * c510;
+                        let c514: T = self.hsum[2][0] + c112 * c279 + c179 * c326
+                            + c112 * c372 + c150 * c418 + c179 * c464 + c204 * c510;
+                        let c516: T = self.hsum[2][1] + c120 * c279 + c184 * c326
+                            + c120 * c372 + c156 * c418 + c184 * c464 + c209 * c510;
+                        let c518: T = self.hsum[2][2] + c128 * c279 + c189 * c326
+                            + c128 * c372 + c162 * c418 + c189 * c464 + c214 * c510;
+                        let c519: T = c219 * T::constant(20.0);
+                        let c521: T = self.gsum[3] + c265 * c288 + c312 * c335
+                            + c265 * c381 + c405 * c427 + c312 * c473 + c497 * c519;
+                        let c523: T = self.hsum[3][0] + c112 * c288 + c179 * c335
+                            + c112 * c381 + c150 * c427 + c179 * c473 + c204 * c519;
+                        let c525: T = self.hsum[3][1] + c120 * c288 + c184 * c335
+                            + c120 * c381 + c156 * c427 + c184 * c473 + c209 * c519;
+                        let c527: T = self.hsum[3][2] + c128 * c288 + c189 * c335
+                            + c128 * c381 + c162 * c427 + c189 * c473 + c214 * c519;
+                        let c529: T = self.hsum[3][3] + c136 * c288 + c194 * c335
+                            + c136 * c381 + c168 * c427 + c194 * c473 + c219 * c519;
+                        let c530: T = c224 * T::constant(20.0);
+                        let c532: T = self.gsum[4] + c265 * c299 + c312 * c346
+                            + c265 * c392 + c405 * c438 + c312 * c484 + c497 * c530;
+                        let c534: T = self.hsum[4][0] + c112 * c299 + c179 * c346
+                            + c112 * c392 + c150 * c438 + c179 * c484 + c204 * c530;
+                        let c536: T = self.hsum[4][1] + c120 * c299 + c184 * c346
+                            + c120 * c392 + c156 * c438 + c184 * c484 + c209 * c530;
+                        let c538: T = self.hsum[4][2] + c128 * c299 + c189 * c346
+                            + c128 * c392 + c162 * c438 + c189 * c484 + c214 * c530;
+                        let c540: T = self.hsum[4][3] + c136 * c299 + c194 * c346
+                            + c136 * c392 + c168 * c438 + c194 * c484 + c219 * c530;
+                        let c542: T = self.hsum[4][4] + c144 * c299 + c199 * c346
+                            + c144 * c392 + c174 * c438 + c199 * c484 + c224 * c530;
+                        self.sens[0][0] = c112;
+                        self.sens[0][1] = c120;
+                        self.sens[0][2] = c128;
+                        self.sens[0][3] = c136;
+                        self.sens[0][4] = c144;
+                        self.sens[1][0] = c150;
+                        self.sens[1][1] = c156;
+                        self.sens[1][2] = c162;
+                        self.sens[1][3] = c168;
+                        self.sens[1][4] = c174;
+                        self.sens[2][0] = c179;
+                        self.sens[2][1] = c184;
+                        self.sens[2][2] = c189;
+                        self.sens[2][3] = c194;
+                        self.sens[2][4] = c199;
+                        self.sens[3][0] = c204;
+                        self.sens[3][1] = c209;
+                        self.sens[3][2] = c214;
+                        self.sens[3][3] = c219;
+                        self.sens[3][4] = c224;
+                        self.drift[0] = c87;
+                        self.drift[1] = c92;
+                        self.drift[2] = c96;
+                        self.drift[3] = c100;
+                        self.hsum[0][0] = c502;
+                        self.hsum[1][0] = c507;
+                        self.hsum[1][1] = c509;
+                        self.hsum[2][0] = c514;
+                        self.hsum[2][1] = c516;
+                        self.hsum[2][2] = c518;
+                        self.hsum[3][0] = c523;
+                        self.hsum[3][1] = c525;
+                        self.hsum[3][2] = c527;
+                        self.hsum[3][3] = c529;
+                        self.hsum[4][0] = c534;
+                        self.hsum[4][1] = c536;
+                        self.hsum[4][2] = c538;
+                        self.hsum[4][3] = c540;
+                        self.hsum[4][4] = c542;
+                        self.gsum[0] = c500;
+                        self.gsum[1] = c505;
+                        self.gsum[2] = c512;
+                        self.gsum[3] = c521;
+                        self.gsum[4] = c532;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-10.0)];
+            let hi: [T; 1usize] = [T::constant(10.0)];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..30usize {
+                let (next, jac) = InvertedPendulumSqpMultiple::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumSqpMultiple::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..30usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 29usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][8usize]],
+                    [self.jac[k][9usize]],
+                    [self.jac[k][10usize]],
+                    [self.jac[k][11usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.05),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> (T, T, [[T; 4usize]; 30usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
+            for k in 0..30usize {
+                x = InvertedPendulumSqpMultiple::step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumSqpMultiple::observed(
+                    &x,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 29usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        const MULTIPLE_SHOOTING: bool = true;
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 4usize]; 30usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 4usize]; 30usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 1usize]; 5usize],
+            moves: &[[T; 1usize]; 5usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in 0..30usize {
+                let m = k.min(4);
+                let du: [T; 1usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + T::constant(0.05) * dx[1usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][1usize] * dx[3usize]
+                        + self.jac[k][8usize] * du[0usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][2usize] * dx[2usize]
+                        + self.jac[k][3usize] * dx[3usize]
+                        + self.jac[k][9usize] * du[0usize],
+                    self.defect[k][2usize] + self.jac[k][4usize] * dx[2usize]
+                        + self.jac[k][5usize] * dx[3usize]
+                        + self.jac[k][10usize] * du[0usize],
+                    self.defect[k][3usize] + self.jac[k][6usize] * dx[2usize]
+                        + self.jac[k][7usize] * dx[3usize]
+                        + self.jac[k][11usize] * du[0usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 29usize {
+                    after = InvertedPendulumSqpMultiple::step(&nodes[k], &moves[m], &p);
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..30usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[29usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 4usize]; 30usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumSqpMultiple {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 20165usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 15340usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 3690usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSqpMultiple<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumSqpMultipleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqpMultiple<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumSqpMultipleInput<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumSqpMultipleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumSqpMultipleInput<T>; 5usize] {
+            self.solver.start_moves().map(InvertedPendulumSqpMultipleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[InvertedPendulumSqpMultipleInput<T>; 5usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumSqpMultipleState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumSqpMultipleState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> T {
+            <InvertedPendulumSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumSqpMultipleState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumSqpMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[InvertedPendulumSqpMultipleState<T>; 30usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(InvertedPendulumSqpMultipleState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[InvertedPendulumSqpMultipleState<T>; 30usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage and the states kept from the last answer (multiple shooting: its predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them): each linearises at the current moves and states (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), condenses with the defects between the states as offsets, solves the QP and takes its step whole, the states becoming its prediction (no line search); it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, and the largest defect are below the tolerance, or when a QP's step vanishes relative to the moves with the defects within it; an answer that did not converge gives its moves' simulation as its states. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumSqpMultipleState<T>,
+            reference: &InvertedPendulumSqpMultipleReference<T>,
+            params: &InvertedPendulumSqpMultipleParams<T>,
+        ) -> Result<InvertedPendulumSqpMultipleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumSqpMultiple<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 120usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumSqpMultipleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumSqpMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumSqpMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumSqpMultipleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumSqpMultipleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 30usize * 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| InvertedPendulumSqpMultipleState::from_array(
+                ::core::array::from_fn(|i| states[k * 4usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            InvertedPendulumSqpMultiple::reset(self)
+        }
+    }
+};
+
+/// A pole on a cart pushed by a force (`theta = 0` upright), 30 stages and 5 moves.
+///
+///The controller's workspace: its QP (5 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`InvertedPendulumSqpMultiple100::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct InvertedPendulumSqpMultiple100<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        InvertedPendulumSqpMultiple100Kernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 5usize, 0usize>,
+        1usize,
+        5usize,
+        5usize,
+        5usize,
+        0usize,
+    >,
+}
+///The states of [`InvertedPendulumSqpMultiple100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSqpMultiple100State<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `xdot`.
+    pub xdot: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `thetadot`.
+    pub thetadot: S,
+}
+///The inputs of [`InvertedPendulumSqpMultiple100`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InvertedPendulumSqpMultiple100Input<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`InvertedPendulumSqpMultiple100`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSqpMultiple100Params<S = f64> {
+    #[doc(hidden)]
+    pub _scalar: ::core::marker::PhantomData<S>,
+}
+///What [`InvertedPendulumSqpMultiple100`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..100`), over the columns `[x, theta, xdot, thetadot]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InvertedPendulumSqpMultiple100Reference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 4usize]; 100usize],
+    /// The input reference of the input weight.
+    pub input: InvertedPendulumSqpMultiple100Input<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: InvertedPendulumSqpMultiple100Input<S>,
+}
+///The answer of [`InvertedPendulumSqpMultiple100::solve`].
+pub type InvertedPendulumSqpMultiple100Step<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    InvertedPendulumSqpMultiple100Input<T>,
+    [InvertedPendulumSqpMultiple100State<T>; 100usize],
+    5usize,
+    0usize,
+>;
+///The kernels of [`InvertedPendulumSqpMultiple100`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct InvertedPendulumSqpMultiple100Kernels<T> {
+    xbar: [[T; 4usize]; 101usize],
+    jac: [[T; 12usize]; 100usize],
+    obs: [[T; 4usize]; 100usize],
+    obs_jac: [[T; 0usize]; 100usize],
+    nodes: Option<[[T; 4usize]; 100usize]>,
+    defect: [[T; 4usize]; 100usize],
+    drift: [T; 4usize],
+    sens: [[T; 5usize]; 4usize],
+    hsum: [[T; 5usize]; 5usize],
+    gsum: [T; 5usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> InvertedPendulumSqpMultiple100State<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.x, self.xdot, self.theta, self.thetadot]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                x: values[0usize],
+                xdot: values[1usize],
+                theta: values[2usize],
+                thetadot: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for InvertedPendulumSqpMultiple100State<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            InvertedPendulumSqpMultiple100State::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            InvertedPendulumSqpMultiple100State::from_array(values)
+        }
+    }
+    impl<S: Copy> InvertedPendulumSqpMultiple100Input<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize>
+    for InvertedPendulumSqpMultiple100Input<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            InvertedPendulumSqpMultiple100Input::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            InvertedPendulumSqpMultiple100Input::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSqpMultiple100Params<S> {
+        fn default() -> Self {
+            Self {
+                _scalar: ::core::marker::PhantomData,
+            }
+        }
+    }
+    impl<S: Copy> InvertedPendulumSqpMultiple100Params<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSqpMultiple100Params<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> InvertedPendulumSqpMultiple100Params<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for InvertedPendulumSqpMultiple100Reference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 4usize]; 100usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> InvertedPendulumSqpMultiple100Reference<S> {
+        ///The same reference row at every stage: the columns `[x, theta, xdot, thetadot]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 4usize]) -> Self {
+            Self {
+                track: [row; 100usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl InvertedPendulumSqpMultiple100 {
+        /// Number of states.
+        pub const STATES: usize = 4usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 100usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 4usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 5usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (u[0] + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t28: S = (t5 * S::constant(9.81) - t6 * t23) * S::constant(2.0);
+            [t1, t23, t3, t28]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t23: S = (t4 + t5 * S::constant(0.05) * (t3 * t3)
+                - t6 * (t5 * S::constant(0.9810000000000001)))
+                / (S::constant(1.0) + S::constant(0.1) * (t5 * t5));
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t50: S = (t4 + S::constant(0.05) * t38 * (t37 * t37)
+                - t39 * (S::constant(0.9810000000000001) * t38))
+                / (S::constant(1.0) + S::constant(0.1) * (t38 * t38));
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t75: S = (t4 + S::constant(0.05) * t63 * (t62 * t62)
+                - t64 * (S::constant(0.9810000000000001) * t63))
+                / (S::constant(1.0) + S::constant(0.1) * (t63 * t63));
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t100: S = (t4 + S::constant(0.05) * t88 * (t87 * t87)
+                - t89 * (S::constant(0.9810000000000001) * t88))
+                / (S::constant(1.0) + S::constant(0.1) * (t88 * t88));
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            [t111, t117, t123, t129]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 12 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 12usize]) {
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = u[0];
+            let t5: S = ::mpc_runtime::Scalar::sin(t2);
+            let t6: S = ::mpc_runtime::Scalar::cos(t2);
+            let t10: S = t5 * S::constant(0.05);
+            let t11: S = t3 * t3;
+            let t16: S = t5 * S::constant(0.9810000000000001);
+            let t22: S = S::constant(1.0) + S::constant(0.1) * (t5 * t5);
+            let t22_inv: S = S::constant(1.0) / t22;
+            let t23: S = (t4 + t10 * t11 - t6 * t16) * t22_inv;
+            let t26: S = t5 * S::constant(9.81) - t6 * t23;
+            let t35: S = t2 + t3 * S::constant(0.025);
+            let t37: S = t3 + S::constant(0.05) * t26;
+            let t38: S = ::mpc_runtime::Scalar::sin(t35);
+            let t39: S = ::mpc_runtime::Scalar::cos(t35);
+            let t40: S = S::constant(0.05) * t38;
+            let t41: S = t37 * t37;
+            let t44: S = S::constant(0.9810000000000001) * t38;
+            let t49: S = S::constant(1.0) + S::constant(0.1) * (t38 * t38);
+            let t49_inv: S = S::constant(1.0) / t49;
+            let t50: S = (t4 + t40 * t41 - t39 * t44) * t49_inv;
+            let t53: S = S::constant(9.81) * t38 - t39 * t50;
+            let t60: S = t2 + S::constant(0.025) * t37;
+            let t62: S = t3 + S::constant(0.05) * t53;
+            let t63: S = ::mpc_runtime::Scalar::sin(t60);
+            let t64: S = ::mpc_runtime::Scalar::cos(t60);
+            let t65: S = S::constant(0.05) * t63;
+            let t66: S = t62 * t62;
+            let t69: S = S::constant(0.9810000000000001) * t63;
+            let t74: S = S::constant(1.0) + S::constant(0.1) * (t63 * t63);
+            let t74_inv: S = S::constant(1.0) / t74;
+            let t75: S = (t4 + t65 * t66 - t64 * t69) * t74_inv;
+            let t78: S = S::constant(9.81) * t63 - t64 * t75;
+            let t85: S = t2 + S::constant(0.05) * t62;
+            let t87: S = t3 + S::constant(0.1) * t78;
+            let t88: S = ::mpc_runtime::Scalar::sin(t85);
+            let t89: S = ::mpc_runtime::Scalar::cos(t85);
+            let t90: S = S::constant(0.05) * t88;
+            let t91: S = t87 * t87;
+            let t94: S = S::constant(0.9810000000000001) * t88;
+            let t99: S = S::constant(1.0) + S::constant(0.1) * (t88 * t88);
+            let t99_inv: S = S::constant(1.0) / t99;
+            let t100: S = (t4 + t90 * t91 - t89 * t94) * t99_inv;
+            let t111: S = x[0]
+                + (t1 + S::constant(0.05) * t75
+                    + (t1
+                        + S::constant(2.0)
+                            * (t1 + t23 * S::constant(0.025)
+                                + (t1 + S::constant(0.025) * t50))))
+                    * S::constant(0.008333333333333333);
+            let t117: S = t1
+                + S::constant(0.008333333333333333)
+                    * (t100 + (t23 + S::constant(2.0) * (t50 + t75)));
+            let t123: S = t2
+                + S::constant(0.008333333333333333)
+                    * (t87 + (t3 + S::constant(2.0) * (t37 + t62)));
+            let t129: S = t3
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0) * (S::constant(9.81) * t88 - t89 * t100)
+                        + (t26 * S::constant(2.0)
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t53 + S::constant(2.0) * t78)));
+            let t134: S = -t5;
+            let t147: S = (t11 * (t6 * S::constant(0.05))
+                - (t16 * t134 + t6 * (t6 * S::constant(0.9810000000000001)))
+                - t23 * (S::constant(0.1) * (t6 * (t5 * S::constant(2.0))))) * t22_inv;
+            let t152: S = t6 * S::constant(9.81) - (t23 * t134 + t6 * t147);
+            let t155: S = S::constant(0.05) * t152;
+            let t156: S = -t38;
+            let t158: S = S::constant(2.0) * t37;
+            let t168: S = S::constant(2.0) * t38;
+            let t173: S = (t41 * (S::constant(0.05) * t39) + t40 * (t155 * t158)
+                - (t44 * t156 + t39 * (S::constant(0.9810000000000001) * t39))
+                - t50 * (S::constant(0.1) * (t39 * t168))) * t49_inv;
+            let t178: S = S::constant(9.81) * t39 - (t50 * t156 + t39 * t173);
+            let t185: S = S::constant(1.0) + t152 * S::constant(0.0012500000000000002);
+            let t186: S = S::constant(0.05) * t178;
+            let t187: S = t64 * t185;
+            let t188: S = -t63;
+            let t189: S = t185 * t188;
+            let t191: S = S::constant(2.0) * t62;
+            let t201: S = S::constant(2.0) * t63;
+            let t206: S = (t66 * (S::constant(0.05) * t187) + t65 * (t186 * t191)
+                - (t69 * t189 + t64 * (S::constant(0.9810000000000001) * t187))
+                - t75 * (S::constant(0.1) * (t187 * t201))) * t74_inv;
+            let t211: S = S::constant(9.81) * t187 - (t75 * t189 + t64 * t206);
+            let t217: S = S::constant(1.0) + t178 * S::constant(0.0025000000000000005);
+            let t218: S = S::constant(0.1) * t211;
+            let t219: S = t89 * t217;
+            let t220: S = -t88;
+            let t221: S = t217 * t220;
+            let t223: S = S::constant(2.0) * t87;
+            let t233: S = S::constant(2.0) * t88;
+            let t238: S = (t91 * (S::constant(0.05) * t219) + t90 * (t218 * t223)
+                - (t94 * t221 + t89 * (S::constant(0.9810000000000001) * t219))
+                - t100 * (S::constant(0.1) * (t219 * t233))) * t99_inv;
+            let t248: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t206
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t147 + S::constant(0.025) * t173));
+            let t253: S = S::constant(0.008333333333333333)
+                * (t238 + (t147 + S::constant(2.0) * (t173 + t206)));
+            let t258: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (t218 + S::constant(2.0) * (t155 + t186));
+            let t263: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t219 - (t100 * t221 + t89 * t238))
+                    + (S::constant(2.0) * t152
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t178 + S::constant(2.0) * t211)));
+            let t266: S = t10 * (t3 * S::constant(2.0)) * t22_inv;
+            let t268: S = -(t6 * t266);
+            let t272: S = S::constant(1.0) + S::constant(0.05) * t268;
+            let t274: S = S::constant(0.025) * t156;
+            let t290: S = (t41 * (t39 * S::constant(0.0012500000000000002))
+                + t40 * (t158 * t272)
+                - (t44 * t274 + t39 * (t39 * S::constant(0.024525000000000005)))
+                - t50 * (S::constant(0.1) * (t168 * (S::constant(0.025) * t39))))
+                * t49_inv;
+            let t296: S = t39 * S::constant(0.24525000000000002)
+                - (t50 * t274 + t39 * t290);
+            let t300: S = S::constant(0.025) * t272;
+            let t302: S = S::constant(1.0) + S::constant(0.05) * t296;
+            let t303: S = t64 * t300;
+            let t304: S = t188 * t300;
+            let t319: S = (t66 * (S::constant(0.05) * t303) + t65 * (t191 * t302)
+                - (t69 * t304 + t64 * (S::constant(0.9810000000000001) * t303))
+                - t75 * (S::constant(0.1) * (t201 * t303))) * t74_inv;
+            let t324: S = S::constant(9.81) * t303 - (t75 * t304 + t64 * t319);
+            let t328: S = S::constant(0.05) * t302;
+            let t330: S = S::constant(1.0) + S::constant(0.1) * t324;
+            let t331: S = t89 * t328;
+            let t332: S = t220 * t328;
+            let t347: S = (t91 * (S::constant(0.05) * t331) + t90 * (t223 * t330)
+                - (t94 * t332 + t89 * (S::constant(0.9810000000000001) * t331))
+                - t100 * (S::constant(0.1) * (t233 * t331))) * t99_inv;
+            let t357: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t319
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t266 + S::constant(0.025) * t290));
+            let t362: S = S::constant(0.008333333333333333)
+                * (t347 + (t266 + S::constant(2.0) * (t290 + t319)));
+            let t367: S = S::constant(0.008333333333333333)
+                * (t330 + (S::constant(1.0) + S::constant(2.0) * (t272 + t302)));
+            let t373: S = S::constant(1.0)
+                + S::constant(0.008333333333333333)
+                    * (S::constant(2.0)
+                        * (S::constant(9.81) * t331 - (t100 * t332 + t89 * t347))
+                        + (S::constant(2.0) * t268
+                            + S::constant(2.0)
+                                * (S::constant(2.0) * t296 + S::constant(2.0) * t324)));
+            let t374: S = t22_inv;
+            let t376: S = -(t6 * t374);
+            let t379: S = S::constant(0.05) * t376;
+            let t383: S = (S::constant(1.0) + t40 * (t158 * t379)) * t49_inv;
+            let t385: S = -(t39 * t383);
+            let t389: S = S::constant(0.0012500000000000002) * t376;
+            let t390: S = S::constant(0.05) * t385;
+            let t391: S = t64 * t389;
+            let t392: S = t188 * t389;
+            let t408: S = (S::constant(1.0)
+                + (t66 * (S::constant(0.05) * t391) + t65 * (t191 * t390))
+                - (t69 * t392 + t64 * (S::constant(0.9810000000000001) * t391))
+                - t75 * (S::constant(0.1) * (t201 * t391))) * t74_inv;
+            let t413: S = S::constant(9.81) * t391 - (t75 * t392 + t64 * t408);
+            let t417: S = S::constant(0.0025000000000000005) * t385;
+            let t418: S = S::constant(0.1) * t413;
+            let t419: S = t89 * t417;
+            let t420: S = t220 * t417;
+            let t436: S = (S::constant(1.0)
+                + (t91 * (S::constant(0.05) * t419) + t90 * (t223 * t418))
+                - (t94 * t420 + t89 * (S::constant(0.9810000000000001) * t419))
+                - t100 * (S::constant(0.1) * (t233 * t419))) * t99_inv;
+            let t446: S = S::constant(0.008333333333333333)
+                * (S::constant(0.05) * t408
+                    + S::constant(2.0)
+                        * (S::constant(0.025) * t374 + S::constant(0.025) * t383));
+            let t451: S = S::constant(0.008333333333333333)
+                * (t436 + (t374 + S::constant(2.0) * (t383 + t408)));
+            let t455: S = S::constant(0.008333333333333333)
+                * (t418 + S::constant(2.0) * (t379 + t390));
+            let t460: S = S::constant(0.008333333333333333)
+                * (S::constant(2.0)
+                    * (S::constant(9.81) * t419 - (t100 * t420 + t89 * t436))
+                    + (S::constant(2.0) * t376
+                        + S::constant(2.0)
+                            * (S::constant(2.0) * t385 + S::constant(2.0) * t413)));
+            (
+                [t111, t117, t123, t129],
+                [t248, t357, t253, t362, t258, t367, t263, t373, t446, t451, t455, t460],
+            )
+        }
+        ///The 4 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> ([S; 4usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            ([t0, t2, t1, t3], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 4usize],
+            u: &[S; 1usize],
+            p: &[S; 0usize],
+        ) -> [S; 4usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            let t3: S = x[3];
+            [t0, t2, t1, t3]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for InvertedPendulumSqpMultiple100<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "InvertedPendulumSqpMultiple100",
+            states: &["x", "xdot", "theta", "thetadot"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 100usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 96usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(3usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    20f64,
+                ),
+            ],
+            terminal: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    1f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    ::mpc_runtime::mpc::Quantity::State(3usize),
+                    10f64,
+                ),
+            ],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-10f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(10f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 100usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 50usize,
+                tol: 0.00000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&InvertedPendulumSqpMultiple100::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&InvertedPendulumSqpMultiple100::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 4usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "InvertedPendulumSqpMultiple100")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSqpMultiple100Kernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
+    for InvertedPendulumSqpMultiple100Kernels<T> {
+        type State = InvertedPendulumSqpMultiple100State<T>;
+        type Reference = InvertedPendulumSqpMultiple100Reference<T>;
+        type Params = InvertedPendulumSqpMultiple100Params<T>;
+        type States = [[T; 4usize]; 100usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 96usize];
+        const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqpMultiple100::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = InvertedPendulumSqpMultiple100::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqpMultiple100::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
+        fn check(
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            at_nodes: bool,
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..100usize {
+                let u = moves[k.min(4)];
+                let (next, jac) = InvertedPendulumSqpMultiple100::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = InvertedPendulumSqpMultiple100::observe(
+                    &next,
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c10: T = uref[0] * T::constant(-0.02);
+                let c12: T = c10 + moves[0][0] * T::constant(0.02);
+                let c14: T = c10 + moves[1][0] * T::constant(0.02);
+                let c16: T = c10 + moves[2][0] * T::constant(0.02);
+                let c18: T = c10 + moves[3][0] * T::constant(0.02);
+                let c20: T = c10 + moves[4][0] * T::constant(0.02);
+                self.gsum[0] = c12;
+                self.gsum[1] = c14;
+                self.gsum[2] = c16;
+                self.gsum[3] = c18;
+                self.gsum[4] = c20;
+            }
+            self.hsum[0][0] = T::constant(0.02);
+            self.hsum[1][0] = T::constant(0.0);
+            self.hsum[1][1] = T::constant(0.02);
+            self.hsum[2][0] = T::constant(0.0);
+            self.hsum[2][1] = T::constant(0.0);
+            self.hsum[2][2] = T::constant(0.02);
+            self.hsum[3][0] = T::constant(0.0);
+            self.hsum[3][1] = T::constant(0.0);
+            self.hsum[3][2] = T::constant(0.0);
+            self.hsum[3][3] = T::constant(0.02);
+            self.hsum[4][0] = T::constant(0.0);
+            self.hsum[4][1] = T::constant(0.0);
+            self.hsum[4][2] = T::constant(0.0);
+            self.hsum[4][3] = T::constant(0.0);
+            self.hsum[4][4] = T::constant(0.02);
+            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize];
+            self.drift = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in 0..99usize {
+                {
+                    let c11: T = self.sens[1][0];
+                    let c12: T = self.sens[1][1];
+                    let c13: T = self.sens[1][2];
+                    let c14: T = self.sens[1][3];
+                    let c15: T = self.sens[1][4];
+                    let c16: T = self.sens[2][0];
+                    let c17: T = self.sens[2][1];
+                    let c18: T = self.sens[2][2];
+                    let c19: T = self.sens[2][3];
+                    let c20: T = self.sens[2][4];
+                    let c21: T = self.sens[3][0];
+                    let c22: T = self.sens[3][1];
+                    let c23: T = self.sens[3][2];
+                    let c24: T = self.sens[3][3];
+                    let c25: T = self.sens[3][4];
+                    let c47: T = self.drift[1];
+                    let c48: T = self.drift[2];
+                    let c49: T = self.drift[3];
+                    let c50: T = if k.min(4) == 0 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c51: T = if k.min(4) == 1 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c52: T = if k.min(4) == 2 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c53: T = if k.min(4) == 3 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c54: T = if k.min(4) == 4 {
+                        <T as ::mpc_runtime::Real>::ONE
+                    } else {
+                        <T as ::mpc_runtime::Real>::ZERO
+                    };
+                    let c57: T = self.jac[k][0];
+                    let c58: T = self.jac[k][1];
+                    let c59: T = self.jac[k][2];
+                    let c60: T = self.jac[k][3];
+                    let c61: T = self.jac[k][4];
+                    let c62: T = self.jac[k][5];
+                    let c63: T = self.jac[k][6];
+                    let c64: T = self.jac[k][7];
+                    let c65: T = self.jac[k][8];
+                    let c66: T = self.jac[k][9];
+                    let c67: T = self.jac[k][10];
+                    let c68: T = self.jac[k][11];
+                    let c87: T = self.drift[0] + self.defect[k][0]
+                        + c47 * T::constant(0.05) + c48 * c57 + c49 * c58;
+                    let c92: T = c47 + self.defect[k][1] + c48 * c59 + c49 * c60;
+                    let c96: T = self.defect[k][2] + c48 * c61 + c49 * c62;
+                    let c100: T = self.defect[k][3] + c48 * c63 + c49 * c64;
+                    let c112: T = self.sens[0][0] + c11 * T::constant(0.05) + c16 * c57
+                        + c21 * c58 + c50 * c65;
+                    let c120: T = self.sens[0][1] + c12 * T::constant(0.05) + c17 * c57
+                        + c22 * c58 + c51 * c65;
+                    let c128: T = self.sens[0][2] + c13 * T::constant(0.05) + c18 * c57
+                        + c23 * c58 + c52 * c65;
+                    let c136: T = self.sens[0][3] + c14 * T::constant(0.05) + c19 * c57
+                        + c24 * c58 + c53 * c65;
+                    let c144: T = self.sens[0][4] + c15 * T::constant(0.05) + c20 * c57
+                        + c25 * c58 + c54 * c65;
+                    let c150: T = c11 + c16 * c59 + c21 * c60 + c50 * c66;
+                    let c156: T = c12 + c17 * c59 + c22 * c60 + c51 * c66;
+                    let c162: T = c13 + c18 * c59 + c23 * c60 + c52 * c66;
+                    let c168: T = c14 + c19 * c59 + c24 * c60 + c53 * c66;
+                    let c174: T = c15 + c20 * c59 + c25 * c60 + c54 * c66;
+                    let c179: T = c16 * c61 + c21 * c62 + c50 * c67;
+                    let c184: T = c17 * c61 + c22 * c62 + c51 * c67;
+                    let c189: T = c18 * c61 + c23 * c62 + c52 * c67;
+                    let c194: T = c19 * c61 + c24 * c62 + c53 * c67;
+                    let c199: T = c20 * c61 + c25 * c62 + c54 * c67;
+                    let c204: T = c16 * c63 + c21 * c64 + c50 * c68;
+                    let c209: T = c17 * c63 + c22 * c64 + c51 * c68;
+                    let c214: T = c18 * c63 + c23 * c64 + c52 * c68;
+                    let c219: T = c19 * c63 + c24 * c64 + c53 * c68;
+                    let c224: T = c20 * c63 + c25 * c64 + c54 * c68;
+                    let c265: T = self.obs[k][0] + c87 - reference.track[k][0];
+                    let c267: T = c112 * T::constant(2.0);
+                    let c272: T = c120 * T::constant(2.0);
+                    let c279: T = c128 * T::constant(2.0);
+                    let c288: T = c136 * T::constant(2.0);
+                    let c299: T = c144 * T::constant(2.0);
+                    let c312: T = self.obs[k][1] + c96 - reference.track[k][1];
+                    let c314: T = c179 * T::constant(40.0);
+                    let c316: T = self.gsum[0] + c265 * c267 + c312 * c314;
+                    let c318: T = self.hsum[0][0] + c112 * c267 + c179 * c314;
+                    let c319: T = c184 * T::constant(40.0);
+                    let c321: T = self.gsum[1] + c265 * c272 + c312 * c319;
+                    let c323: T = self.hsum[1][0] + c112 * c272 + c179 * c319;
+                    let c325: T = self.hsum[1][1] + c120 * c272 + c184 * c319;
+                    let c326: T = c189 * T::constant(40.0);
+                    let c328: T = self.gsum[2] + c265 * c279 + c312 * c326;
+                    let c330: T = self.hsum[2][0] + c112 * c279 + c179 * c326;
+                    let c332: T = self.hsum[2][1] + c120 * c279 + c184 * c326;
+                    let c334: T = self.hsum[2][2] + c128 * c279 + c189 * c326;
+                    let c335: T = c194 * T::constant(40.0);
+                    let c337: T = self.gsum[3] + c265 * c288 + c312 * c335;
+                    let c339: T = self.hsum[3][0] + c112 * c288 + c179 * c335;
+                    let c341: T = self.hsum[3][1] + c120 * c288 + c184 * c335;
+                    let c343: T = self.hsum[3][2] + c128 * c288 + c189 * c335;
+                    let c345: T = self.hsum[3][3] + c136 * c288 + c194 * c335;
+                    let c346: T = c199 * T::constant(40.0);
+                    let c348: T = self.gsum[4] + c265 * c299 + c312 * c346;
+                    let c350: T = self.hsum[4][0] + c112 * c299 + c179 * c346;
+                    let c352: T = self.hsum[4][1] + c120 * c299 + c184 * c346;
+                    let c354: T = self.hsum[4][2] + c128 * c299 + c189 * c346;
+                    let c356: T = self.hsum[4][3] + c136 * c299 + c194 * c346;
+                    let c358: T = self.hsum[4][4] + c144 * c299 + c199 * c346;
+                    self.sens[0][0] = c112;
+                    self.sens[0][1] = c120;
+                    self.sens[0][2] = c128;
+                    self.sens[0][3] = c136;
+                    self.sens[0][4] = c144;
+                    self.sens[1][0] = c150;
+                    self.sens[1][1] = c156;
+                    self.sens[1][2] = c162;
+                    self.sens[1][3] = c168;
+                    self.sens[1][4] = c174;
+                    self.sens[2][0] = c179;
+                    self.sens[2][1] = c184;
+                    self.sens[2][2] = c189;
+                    self.sens[2][3] = c194;
+                    self.sens[2][4] = c199;
+                    self.sens[3][0] = c204;
+                    self.sens[3][1] = c209;
+                    self.sens[3][2] = c214;
+                    self.sens[3][3] = c219;
+                    self.sens[3][4] = c224;
+                    self.drift[0] = c87;
+                    self.drift[1] = c92;
+                    self.drift[2] = c96;
+                    self.drift[3] = c100;
+                    self.hsum[0][0] = c318;
+                    self.hsum[1][0] = c323;
+                    self.hsum[1][1] = c325;
+                    self.hsum[2][0] = c330;
+                    self.hsum[2][1] = c332;
+                    self.hsum[2][2] = c334;
+                    self.hsum[3][0] = c339;
+                    self.hsum[3][1] = c341;
+                    self.hsum[3][2] = c343;
+                    self.hsum[3][3] = c345;
+                    self.hsum[4][0] = c350;
+                    self.hsum[4][1] = c352;
+                    self.hsum[4][2] = c354;
+                    self.hsum[4][3] = c356;
+                    self.hsum[4][4] = c358;
+                    self.gsum[0] = c316;
+                    self.gsum[1] = c321;
+                    self.gsum[2] = c328;
+                    self.gsum[3] = c337;
+                    self.gsum[4] = c348;
+                }
+            }
+            {
+                let k: usize = 99usize;
+                {
+                    {
+                        let c11: T = self.sens[1][0];
+                        let c12: T = self.sens[1][1];
+                        let c13: T = self.sens[1][2];
+                        let c14: T = self.sens[1][3];
+                        let c15: T = self.sens[1][4];
+                        let c16: T = self.sens[2][0];
+                        let c17: T = self.sens[2][1];
+                        let c18: T = self.sens[2][2];
+                        let c19: T = self.sens[2][3];
+                        let c20: T = self.sens[2][4];
+                        let c21: T = self.sens[3][0];
+                        let c22: T = self.sens[3][1];
+                        let c23: T = self.sens[3][2];
+                        let c24: T = self.sens[3][3];
+                        let c25: T = self.sens[3][4];
+                        let c47: T = self.drift[1];
+                        let c48: T = self.drift[2];
+                        let c49: T = self.drift[3];
+                        let c50: T = if k.min(4) == 0 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c51: T = if k.min(4) == 1 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c52: T = if k.min(4) == 2 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c53: T = if k.min(4) == 3 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c54: T = if k.min(4) == 4 {
+                            <T as ::mpc_runtime::Real>::ONE
+                        } else {
+                            <T as ::mpc_runtime::Real>::ZERO
+                        };
+                        let c57: T = self.jac[k][0];
+                        let c58: T = self.jac[k][1];
+                        let c59: T = self.jac[k][2];
+                        let c60: T = self.jac[k][3];
+                        let c61: T = self.jac[k][4];
+                        let c62: T = self.jac[k][5];
+                        let c63: T = self.jac[k][6];
+                        let c64: T = self.jac[k][7];
+                        let c65: T = self.jac[k][8];
+                        let c66: T = self.jac[k][9];
+                        let c67: T = self.jac[k][10];
+                        let c68: T = self.jac[k][11];
+                        let c87: T = self.drift[0] + self.defect[k][0]
+                            + c47 * T::constant(0.05) + c48 * c57 + c49 * c58;
+                        let c92: T = c47 + self.defect[k][1] + c48 * c59 + c49 * c60;
+                        let c96: T = self.defect[k][2] + c48 * c61 + c49 * c62;
+                        let c100: T = self.defect[k][3] + c48 * c63 + c49 * c64;
+                        let c112: T = self.sens[0][0] + c11 * T::constant(0.05)
+                            + c16 * c57 + c21 * c58 + c50 * c65;
+                        let c120: T = self.sens[0][1] + c12 * T::constant(0.05)
+                            + c17 * c57 + c22 * c58 + c51 * c65;
+                        let c128: T = self.sens[0][2] + c13 * T::constant(0.05)
+                            + c18 * c57 + c23 * c58 + c52 * c65;
+                        let c136: T = self.sens[0][3] + c14 * T::constant(0.05)
+                            + c19 * c57 + c24 * c58 + c53 * c65;
+                        let c144: T = self.sens[0][4] + c15 * T::constant(0.05)
+                            + c20 * c57 + c25 * c58 + c54 * c65;
+                        let c150: T = c11 + c16 * c59 + c21 * c60 + c50 * c66;
+                        let c156: T = c12 + c17 * c59 + c22 * c60 + c51 * c66;
+                        let c162: T = c13 + c18 * c59 + c23 * c60 + c52 * c66;
+                        let c168: T = c14 + c19 * c59 + c24 * c60 + c53 * c66;
+                        let c174: T = c15 + c20 * c59 + c25 * c60 + c54 * c66;
+                        let c179: T = c16 * c61 + c21 * c62 + c50 * c67;
+                        let c184: T = c17 * c61 + c22 * c62 + c51 * c67;
+                        let c189: T = c18 * c61 + c23 * c62 + c52 * c67;
+                        let c194: T = c19 * c61 + c24 * c62 + c53 * c67;
+                        let c199: T = c20 * c61 + c25 * c62 + c54 * c67;
+                        let c204: T = c16 * c63 + c21 * c64 + c50 * c68;
+                        let c209: T = c17 * c63 + c22 * c64 + c51 * c68;
+                        let c214: T = c18 * c63 + c23 * c64 + c52 * c68;
+                        let c219: T = c19 * c63 + c24 * c64 + c53 * c68;
+                        let c224: T = c20 * c63 + c25 * c64 + c54 * c68;
+                        let c265: T = self.obs[k][0] + c87 - reference.track[k][0];
+                        let c267: T = c112 * T::constant(2.0);
+                        let c272: T = c120 * T::constant(2.0);
+                        let c279: T = c128 * T::constant(2.0);
+                        let c288: T = c136 * T::constant(2.0);
+                        let c299: T = c144 * T::constant(2.0);
+                        let c312: T = self.obs[k][1] + c96 - reference.track[k][1];
+                        let c314: T = c179 * T::constant(40.0);
+                        let c319: T = c184 * T::constant(40.0);
+                        let c326: T = c189 * T::constant(40.0);
+                        let c335: T = c194 * T::constant(40.0);
+                        let c346: T = c199 * T::constant(40.0);
+                        let c360: T = c112 * T::constant(20.0);
+                        let c365: T = c120 * T::constant(20.0);
+                        let c372: T = c128 * T::constant(20.0);
+                        let c381: T = c136 * T::constant(20.0);
+                        let c392: T = c144 * T::constant(20.0);
+                        let c405: T = self.obs[k][2] + c92 - reference.track[k][2];
+                        let c406: T = c150 * T::constant(2.0);
+                        let c411: T = c156 * T::constant(2.0);
+                        let c418: T = c162 * T::constant(2.0);
+                        let c427: T = c168 * T::constant(2.0);
+                        let c438: T = c174 * T::constant(2.0);
+                        let c452: T = c179 * T::constant(200.0);
+                        let c457: T = c184 * T::constant(200.0);
+                        let c464: T = c189 * T::constant(200.0);
+                        let c473: T = c194 * T::constant(200.0);
+                        let c484: T = c199 * T::constant(200.0);
+                        let c497: T = self.obs[k][3] + c100 - reference.track[k][3];
+                        let c498: T = c204 * T::constant(20.0);
+                        let c500: T = self.gsum[0] + c265 * c267 + c312 * c314
+                            + c265 * c360 + c405 * c406 + c312 * c452 + c497 * c498;
+                        let c502: T = self.hsum[0][0] + c112 * c267 + c179 * c314
+                            + c112 * c360 + c150 * c406 + c179 * c452 + c204 * c498;
+                        let c503: T = c209 * T::constant(20.0);
+                        let c505: T = self.gsum[1] + c265 * c272 + c312 * c319
+                            + c265 * c365 + c405 * c411 + c312 * c457 + c497 * c503;
+                        let c507: T = self.hsum[1][0] + c112 * c272 + c179 * c319
+                            + c112 * c365 + c150 * c411 + c179 * c457 + c204 * c503;
+                        let c509: T = self.hsum[1][1] + c120 * c272 + c184 * c319
+                            + c120 * c365 + c156 * c411 + c184 * c457 + c209 * c503;
+                        let c510: T = c214 * T::constant(20.0);
+                        let c512: T = self.gsum[2] + c265 * c279 + c312 * c326
+                            + c265 * c372 + c405 * c418 + c312 * c464 + c497 * c510;
+                        let c514: T = self.hsum[2][0] + c112 * c279 + c179 * c326
+                            + c112 * c372 + c150 * c418 + c179 * c464 + c204 * c510;
+                        let c516: T = self.hsum[2][1] + c120 * c279 + c184 * c326
+                            + c120 * c372 + c156 * c418 + c184 * c464 + c209 * c510;
+                        let c518: T = self.hsum[2][2] + c128 * c279 + c189 * c326
+                            + c128 * c372 + c162 * c418 + c189 * c464 + c214 * c510;
+                        let c519: T = c219 * T::constant(20.0);
+                        let c521: T = self.gsum[3] + c265 * c288 + c312 * c335
+                            + c265 * c381 + c405 * c427 + c312 * c473 + c497 * c519;
+                        let c523: T = self.hsum[3][0] + c112 * c288 + c179 * c335
+                            + c112 * c381 + c150 * c427 + c179 * c473 + c204 * c519;
+                        let c525: T = self.hsum[3][1] + c120 * c288 + c184 * c335
+                            + c120 * c381 + c156 * c427 + c184 * c473 + c209 * c519;
+                        let c527: T = self.hsum[3][2] + c128 * c288 + c189 * c335
+                            + c128 * c381 + c162 * c427 + c189 * c473 + c214 * c519;
+                        let c529: T = self.hsum[3][3] + c136 * c288 + c194 * c335
+                            + c136 * c381 + c168 * c427 + c194 * c473 + c219 * c519;
+                        let c530: T = c224 * T::constant(20.0);
+                        let c532: T = self.gsum[4] + c265 * c299 + c312 * c346
+                            + c265 * c392 + c405 * c438 + c312 * c484 + c497 * c530;
+                        let c534: T = self.hsum[4][0] + c112 * c299 + c179 * c346
+                            + c112 * c392 + c150 * c438 + c179 * c484 + c204 * c530;
+                        let c536: T = self.hsum[4][1] + c120 * c299 + c184 * c346
+                            + c120 * c392 + c156 * c438 + c184 * c484 + c209 * c530;
+                        let c538: T = self.hsum[4][2] + c128 * c299 + c189 * c346
+                            + c128 * c392 + c162 * c438 + c189 * c484 + c214 * c530;
+                        let c540: T = self.hsum[4][3] + c136 * c299 + c194 * c346
+                            + c136 * c392 + c168 * c438 + c194 * c484 + c219 * c530;
+                        let c542: T = self.hsum[4][4] + c144 * c299 + c199 * c346
+                            + c144 * c392 + c174 * c438 + c199 * c484 + c224 * c530;
+                        self.sens[0][0] = c112;
+                        self.sens[0][1] = c120;
+                        self.sens[0][2] = c128;
+                        self.sens[0][3] = c136;
+                        self.sens[0][4] = c144;
+                        self.sens[1][0] = c150;
+                        self.sens[1][1] = c156;
+                        self.sens[1][2] = c162;
+                        self.sens[1][3] = c168;
+                        self.sens[1][4] = c174;
+                        self.sens[2][0] = c179;
+                        self.sens[2][1] = c184;
+                        self.sens[2][2] = c189;
+                        self.sens[2][3] = c194;
+                        self.sens[2][4] = c199;
+                        self.sens[3][0] = c204;
+                        self.sens[3][1] = c209;
+                        self.sens[3][2] = c214;
+                        self.sens[3][3] = c219;
+                        self.sens[3][4] = c224;
+                        self.drift[0] = c87;
+                        self.drift[1] = c92;
+                        self.drift[2] = c96;
+                        self.drift[3] = c100;
+                        self.hsum[0][0] = c502;
+                        self.hsum[1][0] = c507;
+                        self.hsum[1][1] = c509;
+                        self.hsum[2][0] = c514;
+                        self.hsum[2][1] = c516;
+                        self.hsum[2][2] = c518;
+                        self.hsum[3][0] = c523;
+                        self.hsum[3][1] = c525;
+                        self.hsum[3][2] = c527;
+                        self.hsum[3][3] = c529;
+                        self.hsum[4][0] = c534;
+                        self.hsum[4][1] = c536;
+                        self.hsum[4][2] = c538;
+                        self.hsum[4][3] = c540;
+                        self.hsum[4][4] = c542;
+                        self.gsum[0] = c500;
+                        self.gsum[1] = c505;
+                        self.gsum[2] = c512;
+                        self.gsum[3] = c521;
+                        self.gsum[4] = c532;
+                    }
+                }
+            }
+            for a in 0..5usize {
+                for b in 0..=a {
+                    qp.h[a][b] = self.hsum[a][b];
+                    qp.h[b][a] = self.hsum[a][b];
+                }
+            }
+            for a in 0..5usize {
+                qp.g[a] = self.gsum[a];
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-10.0)];
+            let hi: [T; 1usize] = [T::constant(10.0)];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..100usize {
+                let (next, jac) = InvertedPendulumSqpMultiple100::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = InvertedPendulumSqpMultiple100::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in (0..100usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+                dy[0usize]
+                    += T::constant(2.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(40.0) * (obs[1usize] - reference.track[k][1usize]);
+                if k == 99usize {
+                    dy[0usize]
+                        += T::constant(20.0)
+                            * (obs[0usize] - reference.track[k][0usize]);
+                    dy[2usize]
+                        += T::constant(2.0) * (obs[2usize] - reference.track[k][2usize]);
+                    dy[1usize]
+                        += T::constant(200.0)
+                            * (obs[1usize] - reference.track[k][1usize]);
+                    dy[3usize]
+                        += T::constant(20.0)
+                            * (obs[3usize] - reference.track[k][3usize]);
+                }
+                let c: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                    ],
+                ];
+                for o in 0..4usize {
+                    for i in 0..4usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 4usize] = [
+                    [self.jac[k][8usize]],
+                    [self.jac[k][9usize]],
+                    [self.jac[k][10usize]],
+                    [self.jac[k][11usize]],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..4usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 4usize]; 4usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.05),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][2usize],
+                        self.jac[k][3usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][6usize],
+                        self.jac[k][7usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..4usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> (T, T, [[T; 4usize]; 100usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize];
+            for k in 0..100usize {
+                x = InvertedPendulumSqpMultiple100::step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = InvertedPendulumSqpMultiple100::observed(
+                    &x,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(1.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(20.0) * e * e;
+                if k == 99usize {
+                    let e = obs[0usize] - reference.track[k][0usize];
+                    cost += T::constant(10.0) * e * e;
+                    let e = obs[2usize] - reference.track[k][2usize];
+                    cost += T::constant(1.0) * e * e;
+                    let e = obs[1usize] - reference.track[k][1usize];
+                    cost += T::constant(100.0) * e * e;
+                    let e = obs[3usize] - reference.track[k][3usize];
+                    cost += T::constant(10.0) * e * e;
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        const MULTIPLE_SHOOTING: bool = true;
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 4usize]; 100usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 4usize]; 100usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 1usize]; 5usize],
+            moves: &[[T; 1usize]; 5usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 4usize];
+            for k in 0..100usize {
+                let m = k.min(4);
+                let du: [T; 1usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + T::constant(0.05) * dx[1usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][1usize] * dx[3usize]
+                        + self.jac[k][8usize] * du[0usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][2usize] * dx[2usize]
+                        + self.jac[k][3usize] * dx[3usize]
+                        + self.jac[k][9usize] * du[0usize],
+                    self.defect[k][2usize] + self.jac[k][4usize] * dx[2usize]
+                        + self.jac[k][5usize] * dx[3usize]
+                        + self.jac[k][10usize] * du[0usize],
+                    self.defect[k][3usize] + self.jac[k][6usize] * dx[2usize]
+                        + self.jac[k][7usize] * dx[3usize]
+                        + self.jac[k][11usize] * du[0usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 99usize {
+                    after = InvertedPendulumSqpMultiple100::step(
+                        &nodes[k],
+                        &moves[m],
+                        &p,
+                    );
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..100usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[99usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 4usize]; 100usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl InvertedPendulumSqpMultiple100 {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 66645usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 51040usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 12230usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for InvertedPendulumSqpMultiple100<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    InvertedPendulumSqpMultiple100Kernels::default(),
+                ),
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumSqpMultiple100<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [InvertedPendulumSqpMultiple100Input<T>; 5usize] {
+            self.solver.moves().map(InvertedPendulumSqpMultiple100Input::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [InvertedPendulumSqpMultiple100Input<T>; 5usize] {
+            self.solver
+                .start_moves()
+                .map(InvertedPendulumSqpMultiple100Input::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(
+            &mut self,
+            moves: &[InvertedPendulumSqpMultiple100Input<T>; 5usize],
+        ) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 5usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> T {
+            <InvertedPendulumSqpMultiple100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <InvertedPendulumSqpMultiple100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <InvertedPendulumSqpMultiple100Kernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                5usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[InvertedPendulumSqpMultiple100State<T>; 100usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(InvertedPendulumSqpMultiple100State::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[InvertedPendulumSqpMultiple100State<T>; 100usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: runs up to 50 SQP iterations from the previous plan moved on by one stage and the states kept from the last answer (multiple shooting: its predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them): each linearises at the current moves and states (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), condenses with the defects between the states as offsets, solves the QP and takes its step whole, the states becoming its prediction (no line search); it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, and the largest defect are below the tolerance, or when a QP's step vanishes relative to the moves with the defects within it; an answer that did not converge gives its moves' simulation as its states. The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &InvertedPendulumSqpMultiple100State<T>,
+            reference: &InvertedPendulumSqpMultiple100Reference<T>,
+            params: &InvertedPendulumSqpMultiple100Params<T>,
+        ) -> Result<
+            InvertedPendulumSqpMultiple100Step<T>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 50usize,
+                        tol: 0.00000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for InvertedPendulumSqpMultiple100<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 4usize),
+                (a.track.len(), 400usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 5usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = InvertedPendulumSqpMultiple100Reference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 4usize + c]
+                })),
+                input: InvertedPendulumSqpMultiple100Input::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: InvertedPendulumSqpMultiple100Input::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = InvertedPendulumSqpMultiple100State::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = InvertedPendulumSqpMultiple100Params::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 100usize * 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| InvertedPendulumSqpMultiple100State::from_array(
+                ::core::array::from_fn(|i| states[k * 4usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            InvertedPendulumSqpMultiple100::reset(self)
         }
     }
 };

@@ -563,6 +563,7 @@ const _: () = {
                 tol: 0.000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2309,6 +2310,2488 @@ const _: () = {
 
 /// A unicycle that tracks a path and keeps clear of up to four obstacles.
 ///
+///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycleMultiple::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct ObstacleUnicycleMultiple<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        ObstacleUnicycleMultipleKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 6usize, 0usize>,
+        2usize,
+        3usize,
+        6usize,
+        6usize,
+        0usize,
+    >,
+}
+///The states of [`ObstacleUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleMultipleState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+}
+///The inputs of [`ObstacleUnicycleMultiple`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleMultipleInput<S = f64> {
+    ///Input `v`.
+    pub v: S,
+    ///Input `w`.
+    pub w: S,
+}
+///One entry of [`ObstacleUnicycleMultiple`]'s run-time array `obstacles`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleUnicycleMultipleObstaclesEntry<S = f64> {
+    ///Field `ox`.
+    pub ox: S,
+    ///Field `oy`.
+    pub oy: S,
+    ///Field `radius`.
+    pub radius: S,
+}
+///The run-time parameters of [`ObstacleUnicycleMultiple`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleUnicycleMultipleParams<S = f64> {
+    ///Up to 4 entries, the first `len()` in use.
+    pub obstacles: ::mpc_runtime::mpc::Slots<
+        ObstacleUnicycleMultipleObstaclesEntry<S>,
+        4usize,
+    >,
+}
+///What [`ObstacleUnicycleMultiple`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..15`), over the columns `[x, y]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObstacleUnicycleMultipleReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 2usize]; 15usize],
+    /// The input reference of the input weight.
+    pub input: ObstacleUnicycleMultipleInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: ObstacleUnicycleMultipleInput<S>,
+}
+///The answer of [`ObstacleUnicycleMultiple::solve`].
+pub type ObstacleUnicycleMultipleStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    ObstacleUnicycleMultipleInput<T>,
+    [ObstacleUnicycleMultipleState<T>; 15usize],
+    3usize,
+    0usize,
+>;
+///The kernels of [`ObstacleUnicycleMultiple`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct ObstacleUnicycleMultipleKernels<T> {
+    xbar: [[T; 3usize]; 16usize],
+    jac: [[T; 6usize]; 15usize],
+    obs: [[T; 2usize]; 15usize],
+    obs_jac: [[T; 0usize]; 15usize],
+    pen0_h: [[T; 3usize]; 15usize],
+    pen0_g: [[T; 2usize]; 15usize],
+    nodes: Option<[[T; 3usize]; 15usize]>,
+    defect: [[T; 3usize]; 15usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> ObstacleUnicycleMultipleState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.x, self.y, self.theta]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ObstacleUnicycleMultipleState<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleMultipleState::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleMultipleState::from_array(values)
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleMultipleInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.v, self.w]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                v: values[0usize],
+                w: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize>
+    for ObstacleUnicycleMultipleInput<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            ObstacleUnicycleMultipleInput::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            ObstacleUnicycleMultipleInput::from_array(values)
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleMultipleObstaclesEntry<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 3usize] {
+            [self.ox, self.oy, self.radius]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 3usize]) -> Self {
+            Self {
+                ox: values[0usize],
+                oy: values[1usize],
+                radius: values[2usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 3usize>
+    for ObstacleUnicycleMultipleObstaclesEntry<S> {
+        fn to_array(&self) -> [S; 3usize] {
+            ObstacleUnicycleMultipleObstaclesEntry::to_array(self)
+        }
+        fn from_array(values: [S; 3usize]) -> Self {
+            ObstacleUnicycleMultipleObstaclesEntry::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleMultipleParams<S> {
+        fn default() -> Self {
+            Self {
+                obstacles: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy> ObstacleUnicycleMultipleParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleMultipleParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> ObstacleUnicycleMultipleParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                && self
+                    .obstacles
+                    .as_slice()
+                    .iter()
+                    .all(|e| {
+                        e.to_array().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                    })
+        }
+    }
+    impl<S: Copy + Default> Default for ObstacleUnicycleMultipleReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 2usize]; 15usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> ObstacleUnicycleMultipleReference<S> {
+        ///The same reference row at every stage: the columns `[x, y]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 2usize]) -> Self {
+            Self {
+                track: [row; 15usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl ObstacleUnicycleMultiple {
+        /// Number of states.
+        pub const STATES: usize = 3usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 2usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 15usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 3usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 2usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 6usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(x, y)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize], [S; 3usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            );
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t255: S = S::constant(2.0) * t98;
+            let t256: S = S::constant(2.0) * t106;
+            let t256_inv: S = S::constant(1.0) / t256;
+            let t258: S = S::constant(2.0) * t107;
+            let t260: S = S::constant(2.0) * t110;
+            let t260_inv: S = S::constant(1.0) / t260;
+            let t263: S = S::constant(2.0) * t111;
+            let t269: S = S::constant(2.0) * t100;
+            let t279: S = t256_inv;
+            let t281: S = t258 * t279 * t260_inv;
+            let t282: S = t279 + t281;
+            let t284: S = S::constant(0.25) * (t263 * t282);
+            let t287: S = -(t117 * t284) * t116_inv;
+            let t331: S = t279 * (S::constant(2.0) * t279);
+            let t333: S = -t331 * t256_inv;
+            let t344: S = t284 * t287;
+            let t349: S = (-(t344
+                + t117
+                    * (S::constant(0.25)
+                        * (t282 * (S::constant(2.0) * t282)
+                            + t263
+                                * (t333
+                                    + (t331 + t258 * t333 - t281 * (S::constant(2.0) * t281))
+                                        * t260_inv)))) - t344) * t116_inv;
+            let t350: S = t255 * t287;
+            let t351: S = t269 * t287;
+            let t354: S = S::constant(2.0) * t287;
+            let t355: S = t349 * (t255 * t255) + t354;
+            let t402: S = t349 * (t255 * t269);
+            let t405: S = t354 + t349 * (t269 * t269);
+            (t117, [t350, t351], [t355, t402, t405])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> S {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t107: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            ) - e[2];
+            let t111: S = t107
+                + ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t117: S = S::constant(0.5)
+                / (S::constant(0.01) + t111 * t111 * S::constant(0.25));
+            t117
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+            e: &[S; 3usize],
+        ) -> (S, [S; 2usize]) {
+            let t98: S = x[0] - e[0];
+            let t100: S = x[1] - e[1];
+            let t106: S = ::mpc_runtime::Scalar::sqrt(
+                t98 * t98 + t100 * t100 + S::constant(0.0001),
+            );
+            let t107: S = t106 - e[2];
+            let t110: S = ::mpc_runtime::Scalar::sqrt(S::constant(0.0001) + t107 * t107);
+            let t111: S = t107 + t110;
+            let t116: S = S::constant(0.01) + t111 * t111 * S::constant(0.25);
+            let t116_inv: S = S::constant(1.0) / t116;
+            let t117: S = S::constant(0.5) * t116_inv;
+            let t279: S = S::constant(1.0) / (S::constant(2.0) * t106);
+            let t287: S = -(t117
+                * (S::constant(0.25)
+                    * (S::constant(2.0) * t111
+                        * (t279
+                            + S::constant(2.0) * t107 * t279
+                                / (S::constant(2.0) * t110))))) * t116_inv;
+            let t350: S = S::constant(2.0) * t98 * t287;
+            let t351: S = S::constant(2.0) * t100 * t287;
+            (t117, [t350, t351])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t6: S = t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t8: S = t3 * ::mpc_runtime::Scalar::sin(t2);
+            [t6, t8, t4]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 3usize] {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t17: S = t3 * ::mpc_runtime::Scalar::cos(t15);
+            let t19: S = t3 * ::mpc_runtime::Scalar::sin(t15);
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t63: S = t14 + t54;
+            let t65: S = t3 * ::mpc_runtime::Scalar::cos(t63);
+            let t67: S = t3 * ::mpc_runtime::Scalar::sin(t63);
+            let t76: S = t29 + t54;
+            let t86: S = x[0]
+                + (t3 * ::mpc_runtime::Scalar::cos(t30)
+                    + (t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t17 + t17) * S::constant(2.0)))
+                    * S::constant(0.008333333333333333)
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::cos(t76)
+                        + (t3 * ::mpc_runtime::Scalar::cos(t54)
+                            + S::constant(2.0) * (t65 + t65)));
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t30)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * ::mpc_runtime::Scalar::sin(t76)
+                        + (t3 * ::mpc_runtime::Scalar::sin(t54)
+                            + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            [t86, t92, t93]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 6 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 3usize], [S; 6usize]) {
+            let t2: S = x[2];
+            let t3: S = u[0];
+            let t4: S = u[1];
+            let t5: S = ::mpc_runtime::Scalar::cos(t2);
+            let t7: S = ::mpc_runtime::Scalar::sin(t2);
+            let t14: S = t4 * S::constant(0.025);
+            let t15: S = t2 + t14;
+            let t16: S = ::mpc_runtime::Scalar::cos(t15);
+            let t17: S = t3 * t16;
+            let t18: S = ::mpc_runtime::Scalar::sin(t15);
+            let t19: S = t3 * t18;
+            let t29: S = t4 * S::constant(0.05);
+            let t30: S = t2 + t29;
+            let t31: S = ::mpc_runtime::Scalar::cos(t30);
+            let t33: S = ::mpc_runtime::Scalar::sin(t30);
+            let t41: S = (t3 * t31 + (t3 * t5 + (t17 + t17) * S::constant(2.0)))
+                * S::constant(0.008333333333333333);
+            let t53: S = S::constant(0.008333333333333333)
+                * (t4 + (t4 + S::constant(2.0) * (t4 + t4)));
+            let t54: S = t2 + t53;
+            let t55: S = ::mpc_runtime::Scalar::cos(t54);
+            let t57: S = ::mpc_runtime::Scalar::sin(t54);
+            let t63: S = t14 + t54;
+            let t64: S = ::mpc_runtime::Scalar::cos(t63);
+            let t65: S = t3 * t64;
+            let t66: S = ::mpc_runtime::Scalar::sin(t63);
+            let t67: S = t3 * t66;
+            let t76: S = t29 + t54;
+            let t77: S = ::mpc_runtime::Scalar::cos(t76);
+            let t79: S = ::mpc_runtime::Scalar::sin(t76);
+            let t85: S = S::constant(0.008333333333333333)
+                * (t3 * t77 + (t3 * t55 + S::constant(2.0) * (t65 + t65)));
+            let t86: S = x[0] + t41 + t85;
+            let t92: S = x[1]
+                + S::constant(0.008333333333333333)
+                    * (t3 * t33 + (t3 * t7 + S::constant(2.0) * (t19 + t19)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t79 + (t3 * t57 + S::constant(2.0) * (t67 + t67)));
+            let t93: S = t53 + t54;
+            let t123: S = -t18;
+            let t124: S = t3 * t123;
+            let t127: S = -t33;
+            let t134: S = -t57;
+            let t139: S = -t66;
+            let t140: S = t3 * t139;
+            let t147: S = -t79;
+            let t154: S = S::constant(0.008333333333333333)
+                * (t3 * t127 + (t3 * -t7 + S::constant(2.0) * (t124 + t124)))
+                + S::constant(0.008333333333333333)
+                    * (t3 * t147 + (t3 * t134 + S::constant(2.0) * (t140 + t140)));
+            let t155: S = t41 + t85;
+            let t189: S = S::constant(0.008333333333333333)
+                * (t31 + (t5 + S::constant(2.0) * (t16 + t16)))
+                + S::constant(0.008333333333333333)
+                    * (t77 + (t55 + S::constant(2.0) * (t64 + t64)));
+            let t195: S = S::constant(0.008333333333333333)
+                * (t33 + (t7 + S::constant(2.0) * (t18 + t18)))
+                + S::constant(0.008333333333333333)
+                    * (t79 + (t57 + S::constant(2.0) * (t66 + t66)));
+            let t197: S = t3 * (S::constant(0.025) * t123);
+            let t198: S = t3 * (S::constant(0.025) * t16);
+            let t227: S = t3 * (t139 * S::constant(0.07500000000000001));
+            let t229: S = t3 * (t64 * S::constant(0.07500000000000001));
+            let t248: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t127) + S::constant(2.0) * (t197 + t197))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t147 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t134)
+                            + S::constant(2.0) * (t227 + t227)));
+            let t254: S = S::constant(0.008333333333333333)
+                * (t3 * (S::constant(0.05) * t31) + S::constant(2.0) * (t198 + t198))
+                + S::constant(0.008333333333333333)
+                    * (t3 * (t77 * S::constant(0.1))
+                        + (t3 * (S::constant(0.05) * t55)
+                            + S::constant(2.0) * (t229 + t229)));
+            ([t86, t92, t93], [t154, t155, t189, t248, t195, t254])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 3usize],
+            u: &[S; 2usize],
+            p: &[S; 0usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for ObstacleUnicycleMultiple<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "ObstacleUnicycleMultiple",
+            states: &["x", "y", "theta"],
+            inputs: &["v", "w"],
+            params: &[],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 15usize,
+            control: 3usize,
+            blocks: &[1usize, 1usize, 13usize],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    5f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    5f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.1f64, 0.1f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.05f64, 0.05f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-1.5f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(1.5f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 15usize,
+                    },
+                },
+            ],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: Some(0usize),
+                    once_per_move: false,
+                },
+            ],
+            arrays: &[("obstacles", 4usize, &["ox", "oy", "radius"])],
+            mode: ::mpc_runtime::mpc::Mode::Sqp {
+                max_iter: 200usize,
+                tol: 0.000000001f64,
+                hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Multiple,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&ObstacleUnicycleMultiple::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&ObstacleUnicycleMultiple::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 3usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 2usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 0usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    ObstacleUnicycleMultiple::penalty0(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 3usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 1usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycleMultipleKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+                nodes: None,
+                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
+    for ObstacleUnicycleMultipleKernels<T> {
+        type State = ObstacleUnicycleMultipleState<T>;
+        type Reference = ObstacleUnicycleMultipleReference<T>;
+        type Params = ObstacleUnicycleMultipleParams<T>;
+        type States = [[T; 3usize]; 15usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 13usize];
+        const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleMultiple::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = ObstacleUnicycleMultiple::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
+        fn check(
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            at_nodes: bool,
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            let nodes = self.nodes;
+            for k in 0..15usize {
+                let u = moves[k.min(2)];
+                let (next, jac) = ObstacleUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                finite_model = finite_model & finite(&next);
+                let next = match nodes {
+                    Some(nodes) if at_nodes => {
+                        let node = nodes[k];
+                        self.defect[k] = ::core::array::from_fn(|i| next[i] - node[i]);
+                        node
+                    }
+                    _ => {
+                        self.defect[k] = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                        next
+                    }
+                };
+                let (obs, obs_jac) = ObstacleUnicycleMultiple::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut h = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad, hess) = ObstacleUnicycleMultiple::penalty0(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    let hess = ::mpc_runtime::__private_0_1_0::clip_psd::<
+                        T,
+                        2usize,
+                        3usize,
+                    >(&hess);
+                    for i in 0..3usize {
+                        h[i] += hess[i];
+                    }
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&h) & finite(&g);
+                self.pen0_h[k] = h;
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleMultipleReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            {
+                let c0: T = moves[0][0];
+                let c1: T = moves[0][1];
+                let c2: T = moves[1][0];
+                let c3: T = moves[1][1];
+                let c4: T = moves[2][0];
+                let c5: T = moves[2][1];
+                let c13: T = uref[0] * T::constant(-0.2);
+                let c17: T = uref[1] * T::constant(-0.2);
+                let c23: T = c2 * T::constant(-0.1);
+                let c27: T = c3 * T::constant(-0.1);
+                let c50: T = self.jac[0][2];
+                let c51: T = self.jac[0][3];
+                let c52: T = self.jac[0][4];
+                let c53: T = self.jac[0][5];
+                let c59: T = self.pen0_h[0][0];
+                let c60: T = self.pen0_h[0][1];
+                let c61: T = self.pen0_h[0][2];
+                let c64: T = self.defect[0][0];
+                let c65: T = self.defect[0][1];
+                let c66: T = self.defect[0][2];
+                let c72: T = self.pen0_g[0][0] + c59 * c64 + c60 * c65;
+                let c76: T = self.pen0_g[0][1] + c60 * c64 + c61 * c65;
+                let c85: T = self.obs[0][0] + c64 - reference.track[0][0];
+                let c87: T = c50 * T::constant(10.0);
+                let c90: T = c50 * c87;
+                let c92: T = c51 * T::constant(10.0);
+                let c98: T = self.obs[0][1] + c65 - reference.track[0][1];
+                let c99: T = c52 * T::constant(10.0);
+                let c102: T = c52 * c99;
+                let c104: T = c53 * T::constant(10.0);
+                let c113: T = c50 * c59 + c52 * c60;
+                let c119: T = c50 * c60 + c52 * c61;
+                let c143: T = self.jac[1][0];
+                let c144: T = self.jac[1][1];
+                let c145: T = self.jac[1][2];
+                let c146: T = self.jac[1][3];
+                let c147: T = self.jac[1][4];
+                let c148: T = self.jac[1][5];
+                let c153: T = self.pen0_h[1][0];
+                let c154: T = self.pen0_h[1][1];
+                let c155: T = self.pen0_h[1][2];
+                let c163: T = c64 + self.defect[1][0] + c66 * c143;
+                let c166: T = c65 + self.defect[1][1] + c66 * c144;
+                let c167: T = c66 + self.defect[1][2];
+                let c173: T = self.pen0_g[1][0] + c153 * c163 + c154 * c166;
+                let c177: T = self.pen0_g[1][1] + c154 * c163 + c155 * c166;
+                let c179: T = c51 + T::constant(0.1) * c143;
+                let c181: T = c53 + T::constant(0.1) * c144;
+                let c196: T = self.obs[1][0] + c163 - reference.track[1][0];
+                let c200: T = T::constant(10.0) * c179;
+                let c207: T = T::constant(10.0) * c145;
+                let c210: T = c50 * c207;
+                let c213: T = c145 * c207;
+                let c215: T = T::constant(10.0) * c146;
+                let c224: T = self.obs[1][1] + c166 - reference.track[1][1];
+                let c228: T = T::constant(10.0) * c181;
+                let c235: T = T::constant(10.0) * c147;
+                let c238: T = c52 * c235;
+                let c242: T = c147 * c235;
+                let c244: T = T::constant(10.0) * c148;
+                let c257: T = c50 * c153 + c52 * c154;
+                let c260: T = c153 * c179 + c154 * c181;
+                let c263: T = c145 * c153 + c147 * c154;
+                let c269: T = c50 * c154 + c52 * c155;
+                let c272: T = c154 * c179 + c155 * c181;
+                let c275: T = c145 * c154 + c147 * c155;
+                let c335: T = self.jac[2][0];
+                let c336: T = self.jac[2][1];
+                let c337: T = self.jac[2][2];
+                let c338: T = self.jac[2][3];
+                let c339: T = self.jac[2][4];
+                let c340: T = self.jac[2][5];
+                let c345: T = self.pen0_h[2][0];
+                let c346: T = self.pen0_h[2][1];
+                let c347: T = self.pen0_h[2][2];
+                let c355: T = c163 + self.defect[2][0] + c167 * c335;
+                let c358: T = c166 + self.defect[2][1] + c167 * c336;
+                let c359: T = c167 + self.defect[2][2];
+                let c365: T = self.pen0_g[2][0] + c345 * c355 + c346 * c358;
+                let c369: T = self.pen0_g[2][1] + c346 * c355 + c347 * c358;
+                let c370: T = T::constant(0.1) * c335;
+                let c371: T = c179 + c370;
+                let c372: T = c146 + c370;
+                let c373: T = T::constant(0.1) * c336;
+                let c374: T = c181 + c373;
+                let c375: T = c148 + c373;
+                let c396: T = self.obs[2][0] + c355 - reference.track[2][0];
+                let c400: T = T::constant(10.0) * c371;
+                let c413: T = T::constant(10.0) * c372;
+                let c424: T = T::constant(10.0) * c337;
+                let c434: T = T::constant(10.0) * c338;
+                let c445: T = self.obs[2][1] + c358 - reference.track[2][1];
+                let c449: T = T::constant(10.0) * c374;
+                let c462: T = T::constant(10.0) * c375;
+                let c473: T = T::constant(10.0) * c339;
+                let c486: T = T::constant(10.0) * c340;
+                let c503: T = c50 * c345 + c52 * c346;
+                let c506: T = c345 * c371 + c346 * c374;
+                let c509: T = c145 * c345 + c147 * c346;
+                let c512: T = c345 * c372 + c346 * c375;
+                let c515: T = c337 * c345 + c339 * c346;
+                let c521: T = c50 * c346 + c52 * c347;
+                let c524: T = c346 * c371 + c347 * c374;
+                let c527: T = c145 * c346 + c147 * c347;
+                let c530: T = c346 * c372 + c347 * c375;
+                let c533: T = c337 * c346 + c339 * c347;
+                let c645: T = self.jac[3][0];
+                let c646: T = self.jac[3][1];
+                let c655: T = self.pen0_h[3][0];
+                let c656: T = self.pen0_h[3][1];
+                let c657: T = self.pen0_h[3][2];
+                let c665: T = c355 + self.defect[3][0] + c359 * c645;
+                let c668: T = c358 + self.defect[3][1] + c359 * c646;
+                let c669: T = c359 + self.defect[3][2];
+                let c675: T = self.pen0_g[3][0] + c655 * c665 + c656 * c668;
+                let c679: T = self.pen0_g[3][1] + c656 * c665 + c657 * c668;
+                let c680: T = T::constant(0.1) * c645;
+                let c681: T = c371 + c680;
+                let c682: T = c372 + c680;
+                let c683: T = c337 + self.jac[3][2];
+                let c685: T = self.jac[3][3] + (c338 + c680);
+                let c686: T = T::constant(0.1) * c646;
+                let c687: T = c374 + c686;
+                let c688: T = c375 + c686;
+                let c689: T = c339 + self.jac[3][4];
+                let c691: T = self.jac[3][5] + (c340 + c686);
+                let c713: T = self.obs[3][0] + c665 - reference.track[3][0];
+                let c717: T = T::constant(10.0) * c681;
+                let c730: T = T::constant(10.0) * c682;
+                let c741: T = T::constant(10.0) * c683;
+                let c754: T = T::constant(10.0) * c685;
+                let c769: T = self.obs[3][1] + c668 - reference.track[3][1];
+                let c773: T = T::constant(10.0) * c687;
+                let c786: T = T::constant(10.0) * c688;
+                let c797: T = T::constant(10.0) * c689;
+                let c810: T = T::constant(10.0) * c691;
+                let c827: T = c50 * c655 + c52 * c656;
+                let c830: T = c655 * c681 + c656 * c687;
+                let c833: T = c145 * c655 + c147 * c656;
+                let c836: T = c655 * c682 + c656 * c688;
+                let c839: T = c655 * c683 + c656 * c689;
+                let c845: T = c50 * c656 + c52 * c657;
+                let c848: T = c656 * c681 + c657 * c687;
+                let c851: T = c145 * c656 + c147 * c657;
+                let c854: T = c656 * c682 + c657 * c688;
+                let c857: T = c656 * c683 + c657 * c689;
+                let c969: T = self.jac[4][0];
+                let c970: T = self.jac[4][1];
+                let c979: T = self.pen0_h[4][0];
+                let c980: T = self.pen0_h[4][1];
+                let c981: T = self.pen0_h[4][2];
+                let c989: T = c665 + self.defect[4][0] + c669 * c969;
+                let c992: T = c668 + self.defect[4][1] + c669 * c970;
+                let c993: T = c669 + self.defect[4][2];
+                let c999: T = self.pen0_g[4][0] + c979 * c989 + c980 * c992;
+                let c1003: T = self.pen0_g[4][1] + c980 * c989 + c981 * c992;
+                let c1004: T = T::constant(0.1) * c969;
+                let c1005: T = c681 + c1004;
+                let c1006: T = c682 + c1004;
+                let c1007: T = c683 + self.jac[4][2];
+                let c1010: T = self.jac[4][3] + (c685 + T::constant(0.2) * c969);
+                let c1011: T = T::constant(0.1) * c970;
+                let c1012: T = c687 + c1011;
+                let c1013: T = c688 + c1011;
+                let c1014: T = c689 + self.jac[4][4];
+                let c1017: T = self.jac[4][5] + (c691 + T::constant(0.2) * c970);
+                let c1038: T = self.obs[4][0] + c989 - reference.track[4][0];
+                let c1042: T = T::constant(10.0) * c1005;
+                let c1055: T = T::constant(10.0) * c1006;
+                let c1066: T = T::constant(10.0) * c1007;
+                let c1079: T = T::constant(10.0) * c1010;
+                let c1094: T = self.obs[4][1] + c992 - reference.track[4][1];
+                let c1098: T = T::constant(10.0) * c1012;
+                let c1111: T = T::constant(10.0) * c1013;
+                let c1122: T = T::constant(10.0) * c1014;
+                let c1135: T = T::constant(10.0) * c1017;
+                let c1152: T = c50 * c979 + c52 * c980;
+                let c1155: T = c979 * c1005 + c980 * c1012;
+                let c1158: T = c145 * c979 + c147 * c980;
+                let c1161: T = c979 * c1006 + c980 * c1013;
+                let c1164: T = c979 * c1007 + c980 * c1014;
+                let c1170: T = c50 * c980 + c52 * c981;
+                let c1173: T = c980 * c1005 + c981 * c1012;
+                let c1176: T = c145 * c980 + c147 * c981;
+                let c1179: T = c980 * c1006 + c981 * c1013;
+                let c1182: T = c980 * c1007 + c981 * c1014;
+                let c1294: T = self.jac[5][0];
+                let c1295: T = self.jac[5][1];
+                let c1304: T = self.pen0_h[5][0];
+                let c1305: T = self.pen0_h[5][1];
+                let c1306: T = self.pen0_h[5][2];
+                let c1314: T = c989 + self.defect[5][0] + c993 * c1294;
+                let c1317: T = c992 + self.defect[5][1] + c993 * c1295;
+                let c1318: T = c993 + self.defect[5][2];
+                let c1324: T = self.pen0_g[5][0] + c1304 * c1314 + c1305 * c1317;
+                let c1328: T = self.pen0_g[5][1] + c1305 * c1314 + c1306 * c1317;
+                let c1329: T = T::constant(0.1) * c1294;
+                let c1330: T = c1005 + c1329;
+                let c1331: T = c1006 + c1329;
+                let c1332: T = c1007 + self.jac[5][2];
+                let c1335: T = self.jac[5][3]
+                    + (c1010 + T::constant(0.30000000000000004) * c1294);
+                let c1336: T = T::constant(0.1) * c1295;
+                let c1337: T = c1012 + c1336;
+                let c1338: T = c1013 + c1336;
+                let c1339: T = c1014 + self.jac[5][4];
+                let c1342: T = self.jac[5][5]
+                    + (c1017 + T::constant(0.30000000000000004) * c1295);
+                let c1363: T = self.obs[5][0] + c1314 - reference.track[5][0];
+                let c1367: T = T::constant(10.0) * c1330;
+                let c1380: T = T::constant(10.0) * c1331;
+                let c1391: T = T::constant(10.0) * c1332;
+                let c1404: T = T::constant(10.0) * c1335;
+                let c1419: T = self.obs[5][1] + c1317 - reference.track[5][1];
+                let c1423: T = T::constant(10.0) * c1337;
+                let c1436: T = T::constant(10.0) * c1338;
+                let c1447: T = T::constant(10.0) * c1339;
+                let c1460: T = T::constant(10.0) * c1342;
+                let c1477: T = c50 * c1304 + c52 * c1305;
+                let c1480: T = c1304 * c1330 + c1305 * c1337;
+                let c1483: T = c145 * c1304 + c147 * c1305;
+                let c1486: T = c1304 * c1331 + c1305 * c1338;
+                let c1489: T = c1304 * c1332 + c1305 * c1339;
+                let c1495: T = c50 * c1305 + c52 * c1306;
+                let c1498: T = c1305 * c1330 + c1306 * c1337;
+                let c1501: T = c145 * c1305 + c147 * c1306;
+                let c1504: T = c1305 * c1331 + c1306 * c1338;
+                let c1507: T = c1305 * c1332 + c1306 * c1339;
+                let c1619: T = self.jac[6][0];
+                let c1620: T = self.jac[6][1];
+                let c1629: T = self.pen0_h[6][0];
+                let c1630: T = self.pen0_h[6][1];
+                let c1631: T = self.pen0_h[6][2];
+                let c1639: T = c1314 + self.defect[6][0] + c1318 * c1619;
+                let c1642: T = c1317 + self.defect[6][1] + c1318 * c1620;
+                let c1643: T = c1318 + self.defect[6][2];
+                let c1649: T = self.pen0_g[6][0] + c1629 * c1639 + c1630 * c1642;
+                let c1653: T = self.pen0_g[6][1] + c1630 * c1639 + c1631 * c1642;
+                let c1654: T = T::constant(0.1) * c1619;
+                let c1655: T = c1330 + c1654;
+                let c1656: T = c1331 + c1654;
+                let c1657: T = c1332 + self.jac[6][2];
+                let c1660: T = self.jac[6][3] + (c1335 + T::constant(0.4) * c1619);
+                let c1661: T = T::constant(0.1) * c1620;
+                let c1662: T = c1337 + c1661;
+                let c1663: T = c1338 + c1661;
+                let c1664: T = c1339 + self.jac[6][4];
+                let c1667: T = self.jac[6][5] + (c1342 + T::constant(0.4) * c1620);
+                let c1689: T = self.obs[6][0] + c1639 - reference.track[6][0];
+                let c1693: T = T::constant(10.0) * c1655;
+                let c1706: T = T::constant(10.0) * c1656;
+                let c1717: T = T::constant(10.0) * c1657;
+                let c1730: T = T::constant(10.0) * c1660;
+                let c1745: T = self.obs[6][1] + c1642 - reference.track[6][1];
+                let c1749: T = T::constant(10.0) * c1662;
+                let c1762: T = T::constant(10.0) * c1663;
+                let c1773: T = T::constant(10.0) * c1664;
+                let c1786: T = T::constant(10.0) * c1667;
+                let c1803: T = c50 * c1629 + c52 * c1630;
+                let c1806: T = c1629 * c1655 + c1630 * c1662;
+                let c1809: T = c145 * c1629 + c147 * c1630;
+                let c1812: T = c1629 * c1656 + c1630 * c1663;
+                let c1815: T = c1629 * c1657 + c1630 * c1664;
+                let c1821: T = c50 * c1630 + c52 * c1631;
+                let c1824: T = c1630 * c1655 + c1631 * c1662;
+                let c1827: T = c145 * c1630 + c147 * c1631;
+                let c1830: T = c1630 * c1656 + c1631 * c1663;
+                let c1833: T = c1630 * c1657 + c1631 * c1664;
+                let c1945: T = self.jac[7][0];
+                let c1946: T = self.jac[7][1];
+                let c1955: T = self.pen0_h[7][0];
+                let c1956: T = self.pen0_h[7][1];
+                let c1957: T = self.pen0_h[7][2];
+                let c1965: T = c1639 + self.defect[7][0] + c1643 * c1945;
+                let c1968: T = c1642 + self.defect[7][1] + c1643 * c1946;
+                let c1969: T = c1643 + self.defect[7][2];
+                let c1975: T = self.pen0_g[7][0] + c1955 * c1965 + c1956 * c1968;
+                let c1979: T = self.pen0_g[7][1] + c1956 * c1965 + c1957 * c1968;
+                let c1980: T = T::constant(0.1) * c1945;
+                let c1981: T = c1655 + c1980;
+                let c1982: T = c1656 + c1980;
+                let c1983: T = c1657 + self.jac[7][2];
+                let c1986: T = self.jac[7][3] + (c1660 + T::constant(0.5) * c1945);
+                let c1987: T = T::constant(0.1) * c1946;
+                let c1988: T = c1662 + c1987;
+                let c1989: T = c1663 + c1987;
+                let c1990: T = c1664 + self.jac[7][4];
+                let c1993: T = self.jac[7][5] + (c1667 + T::constant(0.5) * c1946);
+                let c2015: T = self.obs[7][0] + c1965 - reference.track[7][0];
+                let c2019: T = T::constant(10.0) * c1981;
+                let c2032: T = T::constant(10.0) * c1982;
+                let c2043: T = T::constant(10.0) * c1983;
+                let c2056: T = T::constant(10.0) * c1986;
+                let c2071: T = self.obs[7][1] + c1968 - reference.track[7][1];
+                let c2075: T = T::constant(10.0) * c1988;
+                let c2088: T = T::constant(10.0) * c1989;
+                let c2099: T = T::constant(10.0) * c1990;
+                let c2112: T = T::constant(10.0) * c1993;
+                let c2129: T = c50 * c1955 + c52 * c1956;
+                let c2132: T = c1955 * c1981 + c1956 * c1988;
+                let c2135: T = c145 * c1955 + c147 * c1956;
+                let c2138: T = c1955 * c1982 + c1956 * c1989;
+                let c2141: T = c1955 * c1983 + c1956 * c1990;
+                let c2147: T = c50 * c1956 + c52 * c1957;
+                let c2150: T = c1956 * c1981 + c1957 * c1988;
+                let c2153: T = c145 * c1956 + c147 * c1957;
+                let c2156: T = c1956 * c1982 + c1957 * c1989;
+                let c2159: T = c1956 * c1983 + c1957 * c1990;
+                let c2271: T = self.jac[8][0];
+                let c2272: T = self.jac[8][1];
+                let c2281: T = self.pen0_h[8][0];
+                let c2282: T = self.pen0_h[8][1];
+                let c2283: T = self.pen0_h[8][2];
+                let c2291: T = c1965 + self.defect[8][0] + c1969 * c2271;
+                let c2294: T = c1968 + self.defect[8][1] + c1969 * c2272;
+                let c2295: T = c1969 + self.defect[8][2];
+                let c2301: T = self.pen0_g[8][0] + c2281 * c2291 + c2282 * c2294;
+                let c2305: T = self.pen0_g[8][1] + c2282 * c2291 + c2283 * c2294;
+                let c2306: T = T::constant(0.1) * c2271;
+                let c2307: T = c1981 + c2306;
+                let c2308: T = c1982 + c2306;
+                let c2309: T = c1983 + self.jac[8][2];
+                let c2312: T = self.jac[8][3] + (c1986 + T::constant(0.6) * c2271);
+                let c2313: T = T::constant(0.1) * c2272;
+                let c2314: T = c1988 + c2313;
+                let c2315: T = c1989 + c2313;
+                let c2316: T = c1990 + self.jac[8][4];
+                let c2319: T = self.jac[8][5] + (c1993 + T::constant(0.6) * c2272);
+                let c2341: T = self.obs[8][0] + c2291 - reference.track[8][0];
+                let c2345: T = T::constant(10.0) * c2307;
+                let c2358: T = T::constant(10.0) * c2308;
+                let c2369: T = T::constant(10.0) * c2309;
+                let c2382: T = T::constant(10.0) * c2312;
+                let c2397: T = self.obs[8][1] + c2294 - reference.track[8][1];
+                let c2401: T = T::constant(10.0) * c2314;
+                let c2414: T = T::constant(10.0) * c2315;
+                let c2425: T = T::constant(10.0) * c2316;
+                let c2438: T = T::constant(10.0) * c2319;
+                let c2455: T = c50 * c2281 + c52 * c2282;
+                let c2458: T = c2281 * c2307 + c2282 * c2314;
+                let c2461: T = c145 * c2281 + c147 * c2282;
+                let c2464: T = c2281 * c2308 + c2282 * c2315;
+                let c2467: T = c2281 * c2309 + c2282 * c2316;
+                let c2473: T = c50 * c2282 + c52 * c2283;
+                let c2476: T = c2282 * c2307 + c2283 * c2314;
+                let c2479: T = c145 * c2282 + c147 * c2283;
+                let c2482: T = c2282 * c2308 + c2283 * c2315;
+                let c2485: T = c2282 * c2309 + c2283 * c2316;
+                let c2597: T = self.jac[9][0];
+                let c2598: T = self.jac[9][1];
+                let c2607: T = self.pen0_h[9][0];
+                let c2608: T = self.pen0_h[9][1];
+                let c2609: T = self.pen0_h[9][2];
+                let c2617: T = c2291 + self.defect[9][0] + c2295 * c2597;
+                let c2620: T = c2294 + self.defect[9][1] + c2295 * c2598;
+                let c2621: T = c2295 + self.defect[9][2];
+                let c2627: T = self.pen0_g[9][0] + c2607 * c2617 + c2608 * c2620;
+                let c2631: T = self.pen0_g[9][1] + c2608 * c2617 + c2609 * c2620;
+                let c2632: T = T::constant(0.1) * c2597;
+                let c2633: T = c2307 + c2632;
+                let c2634: T = c2308 + c2632;
+                let c2635: T = c2309 + self.jac[9][2];
+                let c2638: T = self.jac[9][3] + (c2312 + T::constant(0.7) * c2597);
+                let c2639: T = T::constant(0.1) * c2598;
+                let c2640: T = c2314 + c2639;
+                let c2641: T = c2315 + c2639;
+                let c2642: T = c2316 + self.jac[9][4];
+                let c2645: T = self.jac[9][5] + (c2319 + T::constant(0.7) * c2598);
+                let c2667: T = self.obs[9][0] + c2617 - reference.track[9][0];
+                let c2671: T = T::constant(10.0) * c2633;
+                let c2684: T = T::constant(10.0) * c2634;
+                let c2695: T = T::constant(10.0) * c2635;
+                let c2708: T = T::constant(10.0) * c2638;
+                let c2723: T = self.obs[9][1] + c2620 - reference.track[9][1];
+                let c2727: T = T::constant(10.0) * c2640;
+                let c2740: T = T::constant(10.0) * c2641;
+                let c2751: T = T::constant(10.0) * c2642;
+                let c2764: T = T::constant(10.0) * c2645;
+                let c2781: T = c50 * c2607 + c52 * c2608;
+                let c2784: T = c2607 * c2633 + c2608 * c2640;
+                let c2787: T = c145 * c2607 + c147 * c2608;
+                let c2790: T = c2607 * c2634 + c2608 * c2641;
+                let c2793: T = c2607 * c2635 + c2608 * c2642;
+                let c2799: T = c50 * c2608 + c52 * c2609;
+                let c2802: T = c2608 * c2633 + c2609 * c2640;
+                let c2805: T = c145 * c2608 + c147 * c2609;
+                let c2808: T = c2608 * c2634 + c2609 * c2641;
+                let c2811: T = c2608 * c2635 + c2609 * c2642;
+                let c2923: T = self.jac[10][0];
+                let c2924: T = self.jac[10][1];
+                let c2933: T = self.pen0_h[10][0];
+                let c2934: T = self.pen0_h[10][1];
+                let c2935: T = self.pen0_h[10][2];
+                let c2943: T = c2617 + self.defect[10][0] + c2621 * c2923;
+                let c2946: T = c2620 + self.defect[10][1] + c2621 * c2924;
+                let c2947: T = c2621 + self.defect[10][2];
+                let c2953: T = self.pen0_g[10][0] + c2933 * c2943 + c2934 * c2946;
+                let c2957: T = self.pen0_g[10][1] + c2934 * c2943 + c2935 * c2946;
+                let c2958: T = T::constant(0.1) * c2923;
+                let c2959: T = c2633 + c2958;
+                let c2960: T = c2634 + c2958;
+                let c2961: T = c2635 + self.jac[10][2];
+                let c2964: T = self.jac[10][3]
+                    + (c2638 + T::constant(0.7999999999999999) * c2923);
+                let c2965: T = T::constant(0.1) * c2924;
+                let c2966: T = c2640 + c2965;
+                let c2967: T = c2641 + c2965;
+                let c2968: T = c2642 + self.jac[10][4];
+                let c2971: T = self.jac[10][5]
+                    + (c2645 + T::constant(0.7999999999999999) * c2924);
+                let c2993: T = self.obs[10][0] + c2943 - reference.track[10][0];
+                let c2997: T = T::constant(10.0) * c2959;
+                let c3010: T = T::constant(10.0) * c2960;
+                let c3021: T = T::constant(10.0) * c2961;
+                let c3034: T = T::constant(10.0) * c2964;
+                let c3049: T = self.obs[10][1] + c2946 - reference.track[10][1];
+                let c3053: T = T::constant(10.0) * c2966;
+                let c3066: T = T::constant(10.0) * c2967;
+                let c3077: T = T::constant(10.0) * c2968;
+                let c3090: T = T::constant(10.0) * c2971;
+                let c3107: T = c50 * c2933 + c52 * c2934;
+                let c3110: T = c2933 * c2959 + c2934 * c2966;
+                let c3113: T = c145 * c2933 + c147 * c2934;
+                let c3116: T = c2933 * c2960 + c2934 * c2967;
+                let c3119: T = c2933 * c2961 + c2934 * c2968;
+                let c3125: T = c50 * c2934 + c52 * c2935;
+                let c3128: T = c2934 * c2959 + c2935 * c2966;
+                let c3131: T = c145 * c2934 + c147 * c2935;
+                let c3134: T = c2934 * c2960 + c2935 * c2967;
+                let c3137: T = c2934 * c2961 + c2935 * c2968;
+                let c3249: T = self.jac[11][0];
+                let c3250: T = self.jac[11][1];
+                let c3259: T = self.pen0_h[11][0];
+                let c3260: T = self.pen0_h[11][1];
+                let c3261: T = self.pen0_h[11][2];
+                let c3269: T = c2943 + self.defect[11][0] + c2947 * c3249;
+                let c3272: T = c2946 + self.defect[11][1] + c2947 * c3250;
+                let c3273: T = c2947 + self.defect[11][2];
+                let c3279: T = self.pen0_g[11][0] + c3259 * c3269 + c3260 * c3272;
+                let c3283: T = self.pen0_g[11][1] + c3260 * c3269 + c3261 * c3272;
+                let c3284: T = T::constant(0.1) * c3249;
+                let c3285: T = c2959 + c3284;
+                let c3286: T = c2960 + c3284;
+                let c3287: T = c2961 + self.jac[11][2];
+                let c3290: T = self.jac[11][3]
+                    + (c2964 + T::constant(0.8999999999999999) * c3249);
+                let c3291: T = T::constant(0.1) * c3250;
+                let c3292: T = c2966 + c3291;
+                let c3293: T = c2967 + c3291;
+                let c3294: T = c2968 + self.jac[11][4];
+                let c3297: T = self.jac[11][5]
+                    + (c2971 + T::constant(0.8999999999999999) * c3250);
+                let c3319: T = self.obs[11][0] + c3269 - reference.track[11][0];
+                let c3323: T = T::constant(10.0) * c3285;
+                let c3336: T = T::constant(10.0) * c3286;
+                let c3347: T = T::constant(10.0) * c3287;
+                let c3360: T = T::constant(10.0) * c3290;
+                let c3375: T = self.obs[11][1] + c3272 - reference.track[11][1];
+                let c3379: T = T::constant(10.0) * c3292;
+                let c3392: T = T::constant(10.0) * c3293;
+                let c3403: T = T::constant(10.0) * c3294;
+                let c3416: T = T::constant(10.0) * c3297;
+                let c3433: T = c50 * c3259 + c52 * c3260;
+                let c3436: T = c3259 * c3285 + c3260 * c3292;
+                let c3439: T = c145 * c3259 + c147 * c3260;
+                let c3442: T = c3259 * c3286 + c3260 * c3293;
+                let c3445: T = c3259 * c3287 + c3260 * c3294;
+                let c3451: T = c50 * c3260 + c52 * c3261;
+                let c3454: T = c3260 * c3285 + c3261 * c3292;
+                let c3457: T = c145 * c3260 + c147 * c3261;
+                let c3460: T = c3260 * c3286 + c3261 * c3293;
+                let c3463: T = c3260 * c3287 + c3261 * c3294;
+                let c3575: T = self.jac[12][0];
+                let c3576: T = self.jac[12][1];
+                let c3585: T = self.pen0_h[12][0];
+                let c3586: T = self.pen0_h[12][1];
+                let c3587: T = self.pen0_h[12][2];
+                let c3595: T = c3269 + self.defect[12][0] + c3273 * c3575;
+                let c3598: T = c3272 + self.defect[12][1] + c3273 * c3576;
+                let c3599: T = c3273 + self.defect[12][2];
+                let c3605: T = self.pen0_g[12][0] + c3585 * c3595 + c3586 * c3598;
+                let c3609: T = self.pen0_g[12][1] + c3586 * c3595 + c3587 * c3598;
+                let c3610: T = T::constant(0.1) * c3575;
+                let c3611: T = c3285 + c3610;
+                let c3612: T = c3286 + c3610;
+                let c3613: T = c3287 + self.jac[12][2];
+                let c3616: T = self.jac[12][3]
+                    + (c3290 + T::constant(0.9999999999999999) * c3575);
+                let c3617: T = T::constant(0.1) * c3576;
+                let c3618: T = c3292 + c3617;
+                let c3619: T = c3293 + c3617;
+                let c3620: T = c3294 + self.jac[12][4];
+                let c3623: T = self.jac[12][5]
+                    + (c3297 + T::constant(0.9999999999999999) * c3576);
+                let c3645: T = self.obs[12][0] + c3595 - reference.track[12][0];
+                let c3649: T = T::constant(10.0) * c3611;
+                let c3662: T = T::constant(10.0) * c3612;
+                let c3673: T = T::constant(10.0) * c3613;
+                let c3686: T = T::constant(10.0) * c3616;
+                let c3701: T = self.obs[12][1] + c3598 - reference.track[12][1];
+                let c3705: T = T::constant(10.0) * c3618;
+                let c3718: T = T::constant(10.0) * c3619;
+                let c3729: T = T::constant(10.0) * c3620;
+                let c3742: T = T::constant(10.0) * c3623;
+                let c3759: T = c50 * c3585 + c52 * c3586;
+                let c3762: T = c3585 * c3611 + c3586 * c3618;
+                let c3765: T = c145 * c3585 + c147 * c3586;
+                let c3768: T = c3585 * c3612 + c3586 * c3619;
+                let c3771: T = c3585 * c3613 + c3586 * c3620;
+                let c3777: T = c50 * c3586 + c52 * c3587;
+                let c3780: T = c3586 * c3611 + c3587 * c3618;
+                let c3783: T = c145 * c3586 + c147 * c3587;
+                let c3786: T = c3586 * c3612 + c3587 * c3619;
+                let c3789: T = c3586 * c3613 + c3587 * c3620;
+                let c3901: T = self.jac[13][0];
+                let c3902: T = self.jac[13][1];
+                let c3911: T = self.pen0_h[13][0];
+                let c3912: T = self.pen0_h[13][1];
+                let c3913: T = self.pen0_h[13][2];
+                let c3921: T = c3595 + self.defect[13][0] + c3599 * c3901;
+                let c3924: T = c3598 + self.defect[13][1] + c3599 * c3902;
+                let c3925: T = c3599 + self.defect[13][2];
+                let c3931: T = self.pen0_g[13][0] + c3911 * c3921 + c3912 * c3924;
+                let c3935: T = self.pen0_g[13][1] + c3912 * c3921 + c3913 * c3924;
+                let c3936: T = T::constant(0.1) * c3901;
+                let c3937: T = c3611 + c3936;
+                let c3938: T = c3612 + c3936;
+                let c3939: T = c3613 + self.jac[13][2];
+                let c3942: T = self.jac[13][3]
+                    + (c3616 + T::constant(1.0999999999999999) * c3901);
+                let c3943: T = T::constant(0.1) * c3902;
+                let c3944: T = c3618 + c3943;
+                let c3945: T = c3619 + c3943;
+                let c3946: T = c3620 + self.jac[13][4];
+                let c3949: T = self.jac[13][5]
+                    + (c3623 + T::constant(1.0999999999999999) * c3902);
+                let c3971: T = self.obs[13][0] + c3921 - reference.track[13][0];
+                let c3975: T = T::constant(10.0) * c3937;
+                let c3988: T = T::constant(10.0) * c3938;
+                let c3999: T = T::constant(10.0) * c3939;
+                let c4012: T = T::constant(10.0) * c3942;
+                let c4027: T = self.obs[13][1] + c3924 - reference.track[13][1];
+                let c4031: T = T::constant(10.0) * c3944;
+                let c4044: T = T::constant(10.0) * c3945;
+                let c4055: T = T::constant(10.0) * c3946;
+                let c4068: T = T::constant(10.0) * c3949;
+                let c4085: T = c50 * c3911 + c52 * c3912;
+                let c4088: T = c3911 * c3937 + c3912 * c3944;
+                let c4091: T = c145 * c3911 + c147 * c3912;
+                let c4094: T = c3911 * c3938 + c3912 * c3945;
+                let c4097: T = c3911 * c3939 + c3912 * c3946;
+                let c4103: T = c50 * c3912 + c52 * c3913;
+                let c4106: T = c3912 * c3937 + c3913 * c3944;
+                let c4109: T = c145 * c3912 + c147 * c3913;
+                let c4112: T = c3912 * c3938 + c3913 * c3945;
+                let c4115: T = c3912 * c3939 + c3913 * c3946;
+                let c4227: T = self.jac[14][0];
+                let c4228: T = self.jac[14][1];
+                let c4237: T = self.pen0_h[14][0];
+                let c4238: T = self.pen0_h[14][1];
+                let c4239: T = self.pen0_h[14][2];
+                let c4247: T = c3921 + self.defect[14][0] + c3925 * c4227;
+                let c4250: T = c3924 + self.defect[14][1] + c3925 * c4228;
+                let c4257: T = self.pen0_g[14][0] + c4237 * c4247 + c4238 * c4250;
+                let c4261: T = self.pen0_g[14][1] + c4238 * c4247 + c4239 * c4250;
+                let c4262: T = T::constant(0.1) * c4227;
+                let c4263: T = c3937 + c4262;
+                let c4264: T = c3938 + c4262;
+                let c4265: T = c3939 + self.jac[14][2];
+                let c4268: T = self.jac[14][3] + (c3942 + T::constant(1.2) * c4227);
+                let c4269: T = T::constant(0.1) * c4228;
+                let c4270: T = c3944 + c4269;
+                let c4271: T = c3945 + c4269;
+                let c4272: T = c3946 + self.jac[14][4];
+                let c4275: T = self.jac[14][5] + (c3949 + T::constant(1.2) * c4228);
+                let c4297: T = self.obs[14][0] + c4247 - reference.track[14][0];
+                let c4301: T = T::constant(10.0) * c4263;
+                let c4314: T = T::constant(10.0) * c4264;
+                let c4325: T = T::constant(10.0) * c4265;
+                let c4338: T = T::constant(10.0) * c4268;
+                let c4353: T = self.obs[14][1] + c4250 - reference.track[14][1];
+                let c4357: T = T::constant(10.0) * c4270;
+                let c4370: T = T::constant(10.0) * c4271;
+                let c4381: T = T::constant(10.0) * c4272;
+                let c4394: T = T::constant(10.0) * c4275;
+                let c4411: T = c50 * c4237 + c52 * c4238;
+                let c4414: T = c4237 * c4263 + c4238 * c4270;
+                let c4417: T = c145 * c4237 + c147 * c4238;
+                let c4420: T = c4237 * c4264 + c4238 * c4271;
+                let c4423: T = c4237 * c4265 + c4238 * c4272;
+                let c4429: T = c50 * c4238 + c52 * c4239;
+                let c4432: T = c4238 * c4263 + c4239 * c4270;
+                let c4435: T = c145 * c4238 + c147 * c4239;
+                let c4438: T = c4238 * c4264 + c4239 * c4271;
+                let c4441: T = c4238 * c4265 + c4239 * c4272;
+                let c4448: T = c13 + uprev[0] * T::constant(-0.1) + c0 * T::constant(0.4)
+                    + c23 + c85 * c87 + c98 * c99 + c50 * c72 + c52 * c76 + c87 * c196
+                    + c99 * c224 + c50 * c173 + c52 * c177 + c87 * c396 + c99 * c445
+                    + c50 * c365 + c52 * c369 + c87 * c713 + c99 * c769 + c50 * c675
+                    + c52 * c679 + c87 * c1038 + c99 * c1094 + c50 * c999 + c52 * c1003
+                    + c87 * c1363 + c99 * c1419 + c50 * c1324 + c52 * c1328 + c87 * c1689
+                    + c99 * c1745 + c50 * c1649 + c52 * c1653 + c87 * c2015 + c99 * c2071
+                    + c50 * c1975 + c52 * c1979 + c87 * c2341 + c99 * c2397 + c50 * c2301
+                    + c52 * c2305 + c87 * c2667 + c99 * c2723 + c50 * c2627 + c52 * c2631
+                    + c87 * c2993 + c99 * c3049 + c50 * c2953 + c52 * c2957 + c87 * c3319
+                    + c99 * c3375 + c50 * c3279 + c52 * c3283 + c87 * c3645 + c99 * c3701
+                    + c50 * c3605 + c52 * c3609 + c87 * c3971 + c99 * c4027 + c50 * c3931
+                    + c52 * c3935 + c87 * c4297 + c99 * c4353 + c50 * c4257
+                    + c52 * c4261;
+                let c4452: T = c102
+                    + (c90
+                        + (c102
+                            + (c90
+                                + (c102
+                                    + (c90
+                                        + (c102
+                                            + (c90
+                                                + (c102
+                                                    + (c90
+                                                        + (c102
+                                                            + (c90
+                                                                + (c102
+                                                                    + (c90
+                                                                        + (c102
+                                                                            + (c90
+                                                                                + (c102
+                                                                                    + (c90
+                                                                                        + (c102
+                                                                                            + (c90
+                                                                                                + (c102
+                                                                                                    + (c90
+                                                                                                        + (c102
+                                                                                                            + (c90
+                                                                                                                + (c102
+                                                                                                                    + (c90
+                                                                                                                        + (c102
+                                                                                                                            + (c90
+                                                                                                                                + (T::constant(0.4) + c90 + c102 + c50 * c113 + c52 * c119))
+                                                                                                                            + c50 * c257 + c52 * c269)) + c50 * c503 + c52 * c521))
+                                                                                                            + c50 * c827 + c52 * c845)) + c50 * c1152 + c52 * c1170))
+                                                                                            + c50 * c1477 + c52 * c1495)) + c50 * c1803 + c52 * c1821))
+                                                                            + c50 * c2129 + c52 * c2147)) + c50 * c2455 + c52 * c2473))
+                                                            + c50 * c2781 + c52 * c2799)) + c50 * c3107 + c52 * c3125))
+                                            + c50 * c3433 + c52 * c3451)) + c50 * c3759 + c52 * c3777))
+                            + c50 * c4085 + c52 * c4103)) + c50 * c4411 + c52 * c4429;
+                let c4456: T = c17 + uprev[1] * T::constant(-0.1) + c1 * T::constant(0.4)
+                    + c27 + c85 * c92 + c98 * c104 + c51 * c72 + c53 * c76 + c196 * c200
+                    + c224 * c228 + c173 * c179 + c177 * c181 + c396 * c400 + c445 * c449
+                    + c365 * c371 + c369 * c374 + c713 * c717 + c769 * c773 + c675 * c681
+                    + c679 * c687 + c1038 * c1042 + c1094 * c1098 + c999 * c1005
+                    + c1003 * c1012 + c1363 * c1367 + c1419 * c1423 + c1324 * c1330
+                    + c1328 * c1337 + c1689 * c1693 + c1745 * c1749 + c1649 * c1655
+                    + c1653 * c1662 + c2015 * c2019 + c2071 * c2075 + c1975 * c1981
+                    + c1979 * c1988 + c2341 * c2345 + c2397 * c2401 + c2301 * c2307
+                    + c2305 * c2314 + c2667 * c2671 + c2723 * c2727 + c2627 * c2633
+                    + c2631 * c2640 + c2993 * c2997 + c3049 * c3053 + c2953 * c2959
+                    + c2957 * c2966 + c3319 * c3323 + c3375 * c3379 + c3279 * c3285
+                    + c3283 * c3292 + c3645 * c3649 + c3701 * c3705 + c3605 * c3611
+                    + c3609 * c3618 + c3971 * c3975 + c4027 * c4031 + c3931 * c3937
+                    + c3935 * c3944 + c4297 * c4301 + c4353 * c4357 + c4257 * c4263
+                    + c4261 * c4270;
+                let c4460: T = c50 * c92 + c52 * c104 + c51 * c113 + c53 * c119
+                    + c50 * c200 + c52 * c228 + c179 * c257 + c181 * c269 + c50 * c400
+                    + c52 * c449 + c371 * c503 + c374 * c521 + c50 * c717 + c52 * c773
+                    + c681 * c827 + c687 * c845 + c50 * c1042 + c52 * c1098
+                    + c1005 * c1152 + c1012 * c1170 + c50 * c1367 + c52 * c1423
+                    + c1330 * c1477 + c1337 * c1495 + c50 * c1693 + c52 * c1749
+                    + c1655 * c1803 + c1662 * c1821 + c50 * c2019 + c52 * c2075
+                    + c1981 * c2129 + c1988 * c2147 + c50 * c2345 + c52 * c2401
+                    + c2307 * c2455 + c2314 * c2473 + c50 * c2671 + c52 * c2727
+                    + c2633 * c2781 + c2640 * c2799 + c50 * c2997 + c52 * c3053
+                    + c2959 * c3107 + c2966 * c3125 + c50 * c3323 + c52 * c3379
+                    + c3285 * c3433 + c3292 * c3451 + c50 * c3649 + c52 * c3705
+                    + c3611 * c3759 + c3618 * c3777 + c50 * c3975 + c52 * c4031
+                    + c3937 * c4085 + c3944 * c4103 + c50 * c4301 + c52 * c4357
+                    + c4263 * c4411 + c4270 * c4429;
+                let c4464: T = T::constant(0.4) + c51 * c92 + c53 * c104
+                    + c51 * (c51 * c59 + c53 * c60) + c53 * (c51 * c60 + c53 * c61)
+                    + c179 * c200 + c181 * c228 + c179 * c260 + c181 * c272 + c371 * c400
+                    + c374 * c449 + c371 * c506 + c374 * c524 + c681 * c717 + c687 * c773
+                    + c681 * c830 + c687 * c848 + c1005 * c1042 + c1012 * c1098
+                    + c1005 * c1155 + c1012 * c1173 + c1330 * c1367 + c1337 * c1423
+                    + c1330 * c1480 + c1337 * c1498 + c1655 * c1693 + c1662 * c1749
+                    + c1655 * c1806 + c1662 * c1824 + c1981 * c2019 + c1988 * c2075
+                    + c1981 * c2132 + c1988 * c2150 + c2307 * c2345 + c2314 * c2401
+                    + c2307 * c2458 + c2314 * c2476 + c2633 * c2671 + c2640 * c2727
+                    + c2633 * c2784 + c2640 * c2802 + c2959 * c2997 + c2966 * c3053
+                    + c2959 * c3110 + c2966 * c3128 + c3285 * c3323 + c3292 * c3379
+                    + c3285 * c3436 + c3292 * c3454 + c3611 * c3649 + c3618 * c3705
+                    + c3611 * c3762 + c3618 * c3780 + c3937 * c3975 + c3944 * c4031
+                    + c3937 * c4088 + c3944 * c4106 + c4263 * c4301 + c4270 * c4357
+                    + c4263 * c4414 + c4270 * c4432;
+                let c4468: T = c13 + c0 * T::constant(-0.1) + c2 * T::constant(0.4)
+                    + c4 * T::constant(-0.1) + c196 * c207 + c224 * c235 + c145 * c173
+                    + c147 * c177 + c207 * c396 + c235 * c445 + c145 * c365 + c147 * c369
+                    + c207 * c713 + c235 * c769 + c145 * c675 + c147 * c679
+                    + c207 * c1038 + c235 * c1094 + c145 * c999 + c147 * c1003
+                    + c207 * c1363 + c235 * c1419 + c145 * c1324 + c147 * c1328
+                    + c207 * c1689 + c235 * c1745 + c145 * c1649 + c147 * c1653
+                    + c207 * c2015 + c235 * c2071 + c145 * c1975 + c147 * c1979
+                    + c207 * c2341 + c235 * c2397 + c145 * c2301 + c147 * c2305
+                    + c207 * c2667 + c235 * c2723 + c145 * c2627 + c147 * c2631
+                    + c207 * c2993 + c235 * c3049 + c145 * c2953 + c147 * c2957
+                    + c207 * c3319 + c235 * c3375 + c145 * c3279 + c147 * c3283
+                    + c207 * c3645 + c235 * c3701 + c145 * c3605 + c147 * c3609
+                    + c207 * c3971 + c235 * c4027 + c145 * c3931 + c147 * c3935
+                    + c207 * c4297 + c235 * c4353 + c145 * c4257 + c147 * c4261;
+                let c4472: T = c238
+                    + (c210
+                        + (c238
+                            + (c210
+                                + (c238
+                                    + (c210
+                                        + (c238
+                                            + (c210
+                                                + (c238
+                                                    + (c210
+                                                        + (c238
+                                                            + (c210
+                                                                + (c238
+                                                                    + (c210
+                                                                        + (c238
+                                                                            + (c210
+                                                                                + (c238
+                                                                                    + (c210
+                                                                                        + (c238
+                                                                                            + (c210
+                                                                                                + (c238
+                                                                                                    + (c210
+                                                                                                        + (c238
+                                                                                                            + (c210
+                                                                                                                + (c238
+                                                                                                                    + (c210
+                                                                                                                        + (T::constant(-0.1) + c210 + c238 + c145 * c257
+                                                                                                                            + c147 * c269)) + c145 * c503 + c147 * c521)) + c145 * c827
+                                                                                                            + c147 * c845)) + c145 * c1152 + c147 * c1170))
+                                                                                            + c145 * c1477 + c147 * c1495)) + c145 * c1803
+                                                                                    + c147 * c1821)) + c145 * c2129 + c147 * c2147))
+                                                                    + c145 * c2455 + c147 * c2473)) + c145 * c2781
+                                                            + c147 * c2799)) + c145 * c3107 + c147 * c3125))
+                                            + c145 * c3433 + c147 * c3451)) + c145 * c3759
+                                    + c147 * c3777)) + c145 * c4085 + c147 * c4103))
+                    + c145 * c4411 + c147 * c4429;
+                let c4476: T = c179 * c207 + c181 * c235 + c145 * c260 + c147 * c272
+                    + c207 * c371 + c235 * c374 + c145 * c506 + c147 * c524 + c207 * c681
+                    + c235 * c687 + c145 * c830 + c147 * c848 + c207 * c1005
+                    + c235 * c1012 + c145 * c1155 + c147 * c1173 + c207 * c1330
+                    + c235 * c1337 + c145 * c1480 + c147 * c1498 + c207 * c1655
+                    + c235 * c1662 + c145 * c1806 + c147 * c1824 + c207 * c1981
+                    + c235 * c1988 + c145 * c2132 + c147 * c2150 + c207 * c2307
+                    + c235 * c2314 + c145 * c2458 + c147 * c2476 + c207 * c2633
+                    + c235 * c2640 + c145 * c2784 + c147 * c2802 + c207 * c2959
+                    + c235 * c2966 + c145 * c3110 + c147 * c3128 + c207 * c3285
+                    + c235 * c3292 + c145 * c3436 + c147 * c3454 + c207 * c3611
+                    + c235 * c3618 + c145 * c3762 + c147 * c3780 + c207 * c3937
+                    + c235 * c3944 + c145 * c4088 + c147 * c4106 + c207 * c4263
+                    + c235 * c4270 + c145 * c4414 + c147 * c4432;
+                let c4480: T = c242
+                    + (c213
+                        + (c242
+                            + (c213
+                                + (c242
+                                    + (c213
+                                        + (c242
+                                            + (c213
+                                                + (c242
+                                                    + (c213
+                                                        + (c242
+                                                            + (c213
+                                                                + (c242
+                                                                    + (c213
+                                                                        + (c242
+                                                                            + (c213
+                                                                                + (c242
+                                                                                    + (c213
+                                                                                        + (c242
+                                                                                            + (c213
+                                                                                                + (c242
+                                                                                                    + (c213
+                                                                                                        + (c242
+                                                                                                            + (c213
+                                                                                                                + (c242
+                                                                                                                    + (c213
+                                                                                                                        + (T::constant(0.4) + c213 + c242 + c145 * c263
+                                                                                                                            + c147 * c275)) + c145 * c509 + c147 * c527)) + c145 * c833
+                                                                                                            + c147 * c851)) + c145 * c1158 + c147 * c1176))
+                                                                                            + c145 * c1483 + c147 * c1501)) + c145 * c1809
+                                                                                    + c147 * c1827)) + c145 * c2135 + c147 * c2153))
+                                                                    + c145 * c2461 + c147 * c2479)) + c145 * c2787
+                                                            + c147 * c2805)) + c145 * c3113 + c147 * c3131))
+                                            + c145 * c3439 + c147 * c3457)) + c145 * c3765
+                                    + c147 * c3783)) + c145 * c4091 + c147 * c4109))
+                    + c145 * c4417 + c147 * c4435;
+                let c4484: T = c17 + c1 * T::constant(-0.1) + c3 * T::constant(0.4)
+                    + c5 * T::constant(-0.1) + c196 * c215 + c224 * c244 + c146 * c173
+                    + c148 * c177 + c396 * c413 + c445 * c462 + c365 * c372 + c369 * c375
+                    + c713 * c730 + c769 * c786 + c675 * c682 + c679 * c688
+                    + c1038 * c1055 + c1094 * c1111 + c999 * c1006 + c1003 * c1013
+                    + c1363 * c1380 + c1419 * c1436 + c1324 * c1331 + c1328 * c1338
+                    + c1689 * c1706 + c1745 * c1762 + c1649 * c1656 + c1653 * c1663
+                    + c2015 * c2032 + c2071 * c2088 + c1975 * c1982 + c1979 * c1989
+                    + c2341 * c2358 + c2397 * c2414 + c2301 * c2308 + c2305 * c2315
+                    + c2667 * c2684 + c2723 * c2740 + c2627 * c2634 + c2631 * c2641
+                    + c2993 * c3010 + c3049 * c3066 + c2953 * c2960 + c2957 * c2967
+                    + c3319 * c3336 + c3375 * c3392 + c3279 * c3286 + c3283 * c3293
+                    + c3645 * c3662 + c3701 * c3718 + c3605 * c3612 + c3609 * c3619
+                    + c3971 * c3988 + c4027 * c4044 + c3931 * c3938 + c3935 * c3945
+                    + c4297 * c4314 + c4353 * c4370 + c4257 * c4264 + c4261 * c4271;
+                let c4488: T = c50 * c215 + c52 * c244 + c146 * c257 + c148 * c269
+                    + c50 * c413 + c52 * c462 + c372 * c503 + c375 * c521 + c50 * c730
+                    + c52 * c786 + c682 * c827 + c688 * c845 + c50 * c1055 + c52 * c1111
+                    + c1006 * c1152 + c1013 * c1170 + c50 * c1380 + c52 * c1436
+                    + c1331 * c1477 + c1338 * c1495 + c50 * c1706 + c52 * c1762
+                    + c1656 * c1803 + c1663 * c1821 + c50 * c2032 + c52 * c2088
+                    + c1982 * c2129 + c1989 * c2147 + c50 * c2358 + c52 * c2414
+                    + c2308 * c2455 + c2315 * c2473 + c50 * c2684 + c52 * c2740
+                    + c2634 * c2781 + c2641 * c2799 + c50 * c3010 + c52 * c3066
+                    + c2960 * c3107 + c2967 * c3125 + c50 * c3336 + c52 * c3392
+                    + c3286 * c3433 + c3293 * c3451 + c50 * c3662 + c52 * c3718
+                    + c3612 * c3759 + c3619 * c3777 + c50 * c3988 + c52 * c4044
+                    + c3938 * c4085 + c3945 * c4103 + c50 * c4314 + c52 * c4370
+                    + c4264 * c4411 + c4271 * c4429;
+                let c4492: T = T::constant(-0.1) + c179 * c215 + c181 * c244
+                    + c146 * c260 + c148 * c272 + c371 * c413 + c374 * c462 + c372 * c506
+                    + c375 * c524 + c681 * c730 + c687 * c786 + c682 * c830 + c688 * c848
+                    + c1005 * c1055 + c1012 * c1111 + c1006 * c1155 + c1013 * c1173
+                    + c1330 * c1380 + c1337 * c1436 + c1331 * c1480 + c1338 * c1498
+                    + c1655 * c1706 + c1662 * c1762 + c1656 * c1806 + c1663 * c1824
+                    + c1981 * c2032 + c1988 * c2088 + c1982 * c2132 + c1989 * c2150
+                    + c2307 * c2358 + c2314 * c2414 + c2308 * c2458 + c2315 * c2476
+                    + c2633 * c2684 + c2640 * c2740 + c2634 * c2784 + c2641 * c2802
+                    + c2959 * c3010 + c2966 * c3066 + c2960 * c3110 + c2967 * c3128
+                    + c3285 * c3336 + c3292 * c3392 + c3286 * c3436 + c3293 * c3454
+                    + c3611 * c3662 + c3618 * c3718 + c3612 * c3762 + c3619 * c3780
+                    + c3937 * c3988 + c3944 * c4044 + c3938 * c4088 + c3945 * c4106
+                    + c4263 * c4314 + c4270 * c4370 + c4264 * c4414 + c4271 * c4432;
+                let c4496: T = c145 * c215 + c147 * c244 + c146 * c263 + c148 * c275
+                    + c145 * c413 + c147 * c462 + c372 * c509 + c375 * c527 + c145 * c730
+                    + c147 * c786 + c682 * c833 + c688 * c851 + c145 * c1055
+                    + c147 * c1111 + c1006 * c1158 + c1013 * c1176 + c145 * c1380
+                    + c147 * c1436 + c1331 * c1483 + c1338 * c1501 + c145 * c1706
+                    + c147 * c1762 + c1656 * c1809 + c1663 * c1827 + c145 * c2032
+                    + c147 * c2088 + c1982 * c2135 + c1989 * c2153 + c145 * c2358
+                    + c147 * c2414 + c2308 * c2461 + c2315 * c2479 + c145 * c2684
+                    + c147 * c2740 + c2634 * c2787 + c2641 * c2805 + c145 * c3010
+                    + c147 * c3066 + c2960 * c3113 + c2967 * c3131 + c145 * c3336
+                    + c147 * c3392 + c3286 * c3439 + c3293 * c3457 + c145 * c3662
+                    + c147 * c3718 + c3612 * c3765 + c3619 * c3783 + c145 * c3988
+                    + c147 * c4044 + c3938 * c4091 + c3945 * c4109 + c145 * c4314
+                    + c147 * c4370 + c4264 * c4417 + c4271 * c4435;
+                let c4500: T = T::constant(0.4) + c146 * c215 + c148 * c244
+                    + c146 * (c146 * c153 + c148 * c154)
+                    + c148 * (c146 * c154 + c148 * c155) + c372 * c413 + c375 * c462
+                    + c372 * c512 + c375 * c530 + c682 * c730 + c688 * c786 + c682 * c836
+                    + c688 * c854 + c1006 * c1055 + c1013 * c1111 + c1006 * c1161
+                    + c1013 * c1179 + c1331 * c1380 + c1338 * c1436 + c1331 * c1486
+                    + c1338 * c1504 + c1656 * c1706 + c1663 * c1762 + c1656 * c1812
+                    + c1663 * c1830 + c1982 * c2032 + c1989 * c2088 + c1982 * c2138
+                    + c1989 * c2156 + c2308 * c2358 + c2315 * c2414 + c2308 * c2464
+                    + c2315 * c2482 + c2634 * c2684 + c2641 * c2740 + c2634 * c2790
+                    + c2641 * c2808 + c2960 * c3010 + c2967 * c3066 + c2960 * c3116
+                    + c2967 * c3134 + c3286 * c3336 + c3293 * c3392 + c3286 * c3442
+                    + c3293 * c3460 + c3612 * c3662 + c3619 * c3718 + c3612 * c3768
+                    + c3619 * c3786 + c3938 * c3988 + c3945 * c4044 + c3938 * c4094
+                    + c3945 * c4112 + c4264 * c4314 + c4271 * c4370 + c4264 * c4420
+                    + c4271 * c4438;
+                let c4504: T = c13 + c23 + c4 * T::constant(0.30000000000000004)
+                    + c396 * c424 + c445 * c473 + c337 * c365 + c339 * c369 + c713 * c741
+                    + c769 * c797 + c675 * c683 + c679 * c689 + c1038 * c1066
+                    + c1094 * c1122 + c999 * c1007 + c1003 * c1014 + c1363 * c1391
+                    + c1419 * c1447 + c1324 * c1332 + c1328 * c1339 + c1689 * c1717
+                    + c1745 * c1773 + c1649 * c1657 + c1653 * c1664 + c2015 * c2043
+                    + c2071 * c2099 + c1975 * c1983 + c1979 * c1990 + c2341 * c2369
+                    + c2397 * c2425 + c2301 * c2309 + c2305 * c2316 + c2667 * c2695
+                    + c2723 * c2751 + c2627 * c2635 + c2631 * c2642 + c2993 * c3021
+                    + c3049 * c3077 + c2953 * c2961 + c2957 * c2968 + c3319 * c3347
+                    + c3375 * c3403 + c3279 * c3287 + c3283 * c3294 + c3645 * c3673
+                    + c3701 * c3729 + c3605 * c3613 + c3609 * c3620 + c3971 * c3999
+                    + c4027 * c4055 + c3931 * c3939 + c3935 * c3946 + c4297 * c4325
+                    + c4353 * c4381 + c4257 * c4265 + c4261 * c4272;
+                let c4508: T = c50 * c424 + c52 * c473 + c337 * c503 + c339 * c521
+                    + c50 * c741 + c52 * c797 + c683 * c827 + c689 * c845 + c50 * c1066
+                    + c52 * c1122 + c1007 * c1152 + c1014 * c1170 + c50 * c1391
+                    + c52 * c1447 + c1332 * c1477 + c1339 * c1495 + c50 * c1717
+                    + c52 * c1773 + c1657 * c1803 + c1664 * c1821 + c50 * c2043
+                    + c52 * c2099 + c1983 * c2129 + c1990 * c2147 + c50 * c2369
+                    + c52 * c2425 + c2309 * c2455 + c2316 * c2473 + c50 * c2695
+                    + c52 * c2751 + c2635 * c2781 + c2642 * c2799 + c50 * c3021
+                    + c52 * c3077 + c2961 * c3107 + c2968 * c3125 + c50 * c3347
+                    + c52 * c3403 + c3287 * c3433 + c3294 * c3451 + c50 * c3673
+                    + c52 * c3729 + c3613 * c3759 + c3620 * c3777 + c50 * c3999
+                    + c52 * c4055 + c3939 * c4085 + c3946 * c4103 + c50 * c4325
+                    + c52 * c4381 + c4265 * c4411 + c4272 * c4429;
+                let c4512: T = c371 * c424 + c374 * c473 + c337 * c506 + c339 * c524
+                    + c681 * c741 + c687 * c797 + c683 * c830 + c689 * c848
+                    + c1005 * c1066 + c1012 * c1122 + c1007 * c1155 + c1014 * c1173
+                    + c1330 * c1391 + c1337 * c1447 + c1332 * c1480 + c1339 * c1498
+                    + c1655 * c1717 + c1662 * c1773 + c1657 * c1806 + c1664 * c1824
+                    + c1981 * c2043 + c1988 * c2099 + c1983 * c2132 + c1990 * c2150
+                    + c2307 * c2369 + c2314 * c2425 + c2309 * c2458 + c2316 * c2476
+                    + c2633 * c2695 + c2640 * c2751 + c2635 * c2784 + c2642 * c2802
+                    + c2959 * c3021 + c2966 * c3077 + c2961 * c3110 + c2968 * c3128
+                    + c3285 * c3347 + c3292 * c3403 + c3287 * c3436 + c3294 * c3454
+                    + c3611 * c3673 + c3618 * c3729 + c3613 * c3762 + c3620 * c3780
+                    + c3937 * c3999 + c3944 * c4055 + c3939 * c4088 + c3946 * c4106
+                    + c4263 * c4325 + c4270 * c4381 + c4265 * c4414 + c4272 * c4432;
+                let c4516: T = T::constant(-0.1) + c145 * c424 + c147 * c473
+                    + c337 * c509 + c339 * c527 + c145 * c741 + c147 * c797 + c683 * c833
+                    + c689 * c851 + c145 * c1066 + c147 * c1122 + c1007 * c1158
+                    + c1014 * c1176 + c145 * c1391 + c147 * c1447 + c1332 * c1483
+                    + c1339 * c1501 + c145 * c1717 + c147 * c1773 + c1657 * c1809
+                    + c1664 * c1827 + c145 * c2043 + c147 * c2099 + c1983 * c2135
+                    + c1990 * c2153 + c145 * c2369 + c147 * c2425 + c2309 * c2461
+                    + c2316 * c2479 + c145 * c2695 + c147 * c2751 + c2635 * c2787
+                    + c2642 * c2805 + c145 * c3021 + c147 * c3077 + c2961 * c3113
+                    + c2968 * c3131 + c145 * c3347 + c147 * c3403 + c3287 * c3439
+                    + c3294 * c3457 + c145 * c3673 + c147 * c3729 + c3613 * c3765
+                    + c3620 * c3783 + c145 * c3999 + c147 * c4055 + c3939 * c4091
+                    + c3946 * c4109 + c145 * c4325 + c147 * c4381 + c4265 * c4417
+                    + c4272 * c4435;
+                let c4520: T = c372 * c424 + c375 * c473 + c337 * c512 + c339 * c530
+                    + c682 * c741 + c688 * c797 + c683 * c836 + c689 * c854
+                    + c1006 * c1066 + c1013 * c1122 + c1007 * c1161 + c1014 * c1179
+                    + c1331 * c1391 + c1338 * c1447 + c1332 * c1486 + c1339 * c1504
+                    + c1656 * c1717 + c1663 * c1773 + c1657 * c1812 + c1664 * c1830
+                    + c1982 * c2043 + c1989 * c2099 + c1983 * c2138 + c1990 * c2156
+                    + c2308 * c2369 + c2315 * c2425 + c2309 * c2464 + c2316 * c2482
+                    + c2634 * c2695 + c2641 * c2751 + c2635 * c2790 + c2642 * c2808
+                    + c2960 * c3021 + c2967 * c3077 + c2961 * c3116 + c2968 * c3134
+                    + c3286 * c3347 + c3293 * c3403 + c3287 * c3442 + c3294 * c3460
+                    + c3612 * c3673 + c3619 * c3729 + c3613 * c3768 + c3620 * c3786
+                    + c3938 * c3999 + c3945 * c4055 + c3939 * c4094 + c3946 * c4112
+                    + c4264 * c4325 + c4271 * c4381 + c4265 * c4420 + c4272 * c4438;
+                let c4524: T = T::constant(0.30000000000000004) + c337 * c424
+                    + c339 * c473 + c337 * c515 + c339 * c533 + c683 * c741 + c689 * c797
+                    + c683 * c839 + c689 * c857 + c1007 * c1066 + c1014 * c1122
+                    + c1007 * c1164 + c1014 * c1182 + c1332 * c1391 + c1339 * c1447
+                    + c1332 * c1489 + c1339 * c1507 + c1657 * c1717 + c1664 * c1773
+                    + c1657 * c1815 + c1664 * c1833 + c1983 * c2043 + c1990 * c2099
+                    + c1983 * c2141 + c1990 * c2159 + c2309 * c2369 + c2316 * c2425
+                    + c2309 * c2467 + c2316 * c2485 + c2635 * c2695 + c2642 * c2751
+                    + c2635 * c2793 + c2642 * c2811 + c2961 * c3021 + c2968 * c3077
+                    + c2961 * c3119 + c2968 * c3137 + c3287 * c3347 + c3294 * c3403
+                    + c3287 * c3445 + c3294 * c3463 + c3613 * c3673 + c3620 * c3729
+                    + c3613 * c3771 + c3620 * c3789 + c3939 * c3999 + c3946 * c4055
+                    + c3939 * c4097 + c3946 * c4115 + c4265 * c4325 + c4272 * c4381
+                    + c4265 * c4423 + c4272 * c4441;
+                let c4528: T = c17 + c27 + c5 * T::constant(0.30000000000000004)
+                    + c396 * c434 + c445 * c486 + c338 * c365 + c340 * c369 + c713 * c754
+                    + c769 * c810 + c675 * c685 + c679 * c691 + c1038 * c1079
+                    + c1094 * c1135 + c999 * c1010 + c1003 * c1017 + c1363 * c1404
+                    + c1419 * c1460 + c1324 * c1335 + c1328 * c1342 + c1689 * c1730
+                    + c1745 * c1786 + c1649 * c1660 + c1653 * c1667 + c2015 * c2056
+                    + c2071 * c2112 + c1975 * c1986 + c1979 * c1993 + c2341 * c2382
+                    + c2397 * c2438 + c2301 * c2312 + c2305 * c2319 + c2667 * c2708
+                    + c2723 * c2764 + c2627 * c2638 + c2631 * c2645 + c2993 * c3034
+                    + c3049 * c3090 + c2953 * c2964 + c2957 * c2971 + c3319 * c3360
+                    + c3375 * c3416 + c3279 * c3290 + c3283 * c3297 + c3645 * c3686
+                    + c3701 * c3742 + c3605 * c3616 + c3609 * c3623 + c3971 * c4012
+                    + c4027 * c4068 + c3931 * c3942 + c3935 * c3949 + c4297 * c4338
+                    + c4353 * c4394 + c4257 * c4268 + c4261 * c4275;
+                let c4532: T = c50 * c434 + c52 * c486 + c338 * c503 + c340 * c521
+                    + c50 * c754 + c52 * c810 + c685 * c827 + c691 * c845 + c50 * c1079
+                    + c52 * c1135 + c1010 * c1152 + c1017 * c1170 + c50 * c1404
+                    + c52 * c1460 + c1335 * c1477 + c1342 * c1495 + c50 * c1730
+                    + c52 * c1786 + c1660 * c1803 + c1667 * c1821 + c50 * c2056
+                    + c52 * c2112 + c1986 * c2129 + c1993 * c2147 + c50 * c2382
+                    + c52 * c2438 + c2312 * c2455 + c2319 * c2473 + c50 * c2708
+                    + c52 * c2764 + c2638 * c2781 + c2645 * c2799 + c50 * c3034
+                    + c52 * c3090 + c2964 * c3107 + c2971 * c3125 + c50 * c3360
+                    + c52 * c3416 + c3290 * c3433 + c3297 * c3451 + c50 * c3686
+                    + c52 * c3742 + c3616 * c3759 + c3623 * c3777 + c50 * c4012
+                    + c52 * c4068 + c3942 * c4085 + c3949 * c4103 + c50 * c4338
+                    + c52 * c4394 + c4268 * c4411 + c4275 * c4429;
+                let c4536: T = c371 * c434 + c374 * c486 + c338 * c506 + c340 * c524
+                    + c681 * c754 + c687 * c810 + c685 * c830 + c691 * c848
+                    + c1005 * c1079 + c1012 * c1135 + c1010 * c1155 + c1017 * c1173
+                    + c1330 * c1404 + c1337 * c1460 + c1335 * c1480 + c1342 * c1498
+                    + c1655 * c1730 + c1662 * c1786 + c1660 * c1806 + c1667 * c1824
+                    + c1981 * c2056 + c1988 * c2112 + c1986 * c2132 + c1993 * c2150
+                    + c2307 * c2382 + c2314 * c2438 + c2312 * c2458 + c2319 * c2476
+                    + c2633 * c2708 + c2640 * c2764 + c2638 * c2784 + c2645 * c2802
+                    + c2959 * c3034 + c2966 * c3090 + c2964 * c3110 + c2971 * c3128
+                    + c3285 * c3360 + c3292 * c3416 + c3290 * c3436 + c3297 * c3454
+                    + c3611 * c3686 + c3618 * c3742 + c3616 * c3762 + c3623 * c3780
+                    + c3937 * c4012 + c3944 * c4068 + c3942 * c4088 + c3949 * c4106
+                    + c4263 * c4338 + c4270 * c4394 + c4268 * c4414 + c4275 * c4432;
+                let c4540: T = c145 * c434 + c147 * c486 + c338 * c509 + c340 * c527
+                    + c145 * c754 + c147 * c810 + c685 * c833 + c691 * c851
+                    + c145 * c1079 + c147 * c1135 + c1010 * c1158 + c1017 * c1176
+                    + c145 * c1404 + c147 * c1460 + c1335 * c1483 + c1342 * c1501
+                    + c145 * c1730 + c147 * c1786 + c1660 * c1809 + c1667 * c1827
+                    + c145 * c2056 + c147 * c2112 + c1986 * c2135 + c1993 * c2153
+                    + c145 * c2382 + c147 * c2438 + c2312 * c2461 + c2319 * c2479
+                    + c145 * c2708 + c147 * c2764 + c2638 * c2787 + c2645 * c2805
+                    + c145 * c3034 + c147 * c3090 + c2964 * c3113 + c2971 * c3131
+                    + c145 * c3360 + c147 * c3416 + c3290 * c3439 + c3297 * c3457
+                    + c145 * c3686 + c147 * c3742 + c3616 * c3765 + c3623 * c3783
+                    + c145 * c4012 + c147 * c4068 + c3942 * c4091 + c3949 * c4109
+                    + c145 * c4338 + c147 * c4394 + c4268 * c4417 + c4275 * c4435;
+                let c4544: T = T::constant(-0.1) + c372 * c434 + c375 * c486
+                    + c338 * c512 + c340 * c530 + c682 * c754 + c688 * c810 + c685 * c836
+                    + c691 * c854 + c1006 * c1079 + c1013 * c1135 + c1010 * c1161
+                    + c1017 * c1179 + c1331 * c1404 + c1338 * c1460 + c1335 * c1486
+                    + c1342 * c1504 + c1656 * c1730 + c1663 * c1786 + c1660 * c1812
+                    + c1667 * c1830 + c1982 * c2056 + c1989 * c2112 + c1986 * c2138
+                    + c1993 * c2156 + c2308 * c2382 + c2315 * c2438 + c2312 * c2464
+                    + c2319 * c2482 + c2634 * c2708 + c2641 * c2764 + c2638 * c2790
+                    + c2645 * c2808 + c2960 * c3034 + c2967 * c3090 + c2964 * c3116
+                    + c2971 * c3134 + c3286 * c3360 + c3293 * c3416 + c3290 * c3442
+                    + c3297 * c3460 + c3612 * c3686 + c3619 * c3742 + c3616 * c3768
+                    + c3623 * c3786 + c3938 * c4012 + c3945 * c4068 + c3942 * c4094
+                    + c3949 * c4112 + c4264 * c4338 + c4271 * c4394 + c4268 * c4420
+                    + c4275 * c4438;
+                let c4548: T = c337 * c434 + c339 * c486 + c338 * c515 + c340 * c533
+                    + c683 * c754 + c689 * c810 + c685 * c839 + c691 * c857
+                    + c1007 * c1079 + c1014 * c1135 + c1010 * c1164 + c1017 * c1182
+                    + c1332 * c1404 + c1339 * c1460 + c1335 * c1489 + c1342 * c1507
+                    + c1657 * c1730 + c1664 * c1786 + c1660 * c1815 + c1667 * c1833
+                    + c1983 * c2056 + c1990 * c2112 + c1986 * c2141 + c1993 * c2159
+                    + c2309 * c2382 + c2316 * c2438 + c2312 * c2467 + c2319 * c2485
+                    + c2635 * c2708 + c2642 * c2764 + c2638 * c2793 + c2645 * c2811
+                    + c2961 * c3034 + c2968 * c3090 + c2964 * c3119 + c2971 * c3137
+                    + c3287 * c3360 + c3294 * c3416 + c3290 * c3445 + c3297 * c3463
+                    + c3613 * c3686 + c3620 * c3742 + c3616 * c3771 + c3623 * c3789
+                    + c3939 * c4012 + c3946 * c4068 + c3942 * c4097 + c3949 * c4115
+                    + c4265 * c4338 + c4272 * c4394 + c4268 * c4423 + c4275 * c4441;
+                let c4552: T = T::constant(0.30000000000000004) + c338 * c434
+                    + c340 * c486 + c338 * (c338 * c345 + c340 * c346)
+                    + c340 * (c338 * c346 + c340 * c347) + c685 * c754 + c691 * c810
+                    + c685 * (c655 * c685 + c656 * c691)
+                    + c691 * (c656 * c685 + c657 * c691) + c1010 * c1079 + c1017 * c1135
+                    + c1010 * (c979 * c1010 + c980 * c1017)
+                    + c1017 * (c980 * c1010 + c981 * c1017) + c1335 * c1404
+                    + c1342 * c1460 + c1335 * (c1304 * c1335 + c1305 * c1342)
+                    + c1342 * (c1305 * c1335 + c1306 * c1342) + c1660 * c1730
+                    + c1667 * c1786 + c1660 * (c1629 * c1660 + c1630 * c1667)
+                    + c1667 * (c1630 * c1660 + c1631 * c1667) + c1986 * c2056
+                    + c1993 * c2112 + c1986 * (c1955 * c1986 + c1956 * c1993)
+                    + c1993 * (c1956 * c1986 + c1957 * c1993) + c2312 * c2382
+                    + c2319 * c2438 + c2312 * (c2281 * c2312 + c2282 * c2319)
+                    + c2319 * (c2282 * c2312 + c2283 * c2319) + c2638 * c2708
+                    + c2645 * c2764 + c2638 * (c2607 * c2638 + c2608 * c2645)
+                    + c2645 * (c2608 * c2638 + c2609 * c2645) + c2964 * c3034
+                    + c2971 * c3090 + c2964 * (c2933 * c2964 + c2934 * c2971)
+                    + c2971 * (c2934 * c2964 + c2935 * c2971) + c3290 * c3360
+                    + c3297 * c3416 + c3290 * (c3259 * c3290 + c3260 * c3297)
+                    + c3297 * (c3260 * c3290 + c3261 * c3297) + c3616 * c3686
+                    + c3623 * c3742 + c3616 * (c3585 * c3616 + c3586 * c3623)
+                    + c3623 * (c3586 * c3616 + c3587 * c3623) + c3942 * c4012
+                    + c3949 * c4068 + c3942 * (c3911 * c3942 + c3912 * c3949)
+                    + c3949 * (c3912 * c3942 + c3913 * c3949) + c4268 * c4338
+                    + c4275 * c4394 + c4268 * (c4237 * c4268 + c4238 * c4275)
+                    + c4275 * (c4238 * c4268 + c4239 * c4275);
+                qp.h[0][0] = c4452;
+                qp.h[1][0] = c4460;
+                qp.h[0][1] = c4460;
+                qp.h[1][1] = c4464;
+                qp.h[2][0] = c4472;
+                qp.h[0][2] = c4472;
+                qp.h[2][1] = c4476;
+                qp.h[1][2] = c4476;
+                qp.h[2][2] = c4480;
+                qp.h[3][0] = c4488;
+                qp.h[0][3] = c4488;
+                qp.h[3][1] = c4492;
+                qp.h[1][3] = c4492;
+                qp.h[3][2] = c4496;
+                qp.h[2][3] = c4496;
+                qp.h[3][3] = c4500;
+                qp.h[4][0] = c4508;
+                qp.h[0][4] = c4508;
+                qp.h[4][1] = c4512;
+                qp.h[1][4] = c4512;
+                qp.h[4][2] = c4516;
+                qp.h[2][4] = c4516;
+                qp.h[4][3] = c4520;
+                qp.h[3][4] = c4520;
+                qp.h[4][4] = c4524;
+                qp.h[5][0] = c4532;
+                qp.h[0][5] = c4532;
+                qp.h[5][1] = c4536;
+                qp.h[1][5] = c4536;
+                qp.h[5][2] = c4540;
+                qp.h[2][5] = c4540;
+                qp.h[5][3] = c4544;
+                qp.h[3][5] = c4544;
+                qp.h[5][4] = c4548;
+                qp.h[4][5] = c4548;
+                qp.h[5][5] = c4552;
+                qp.g[0] = c4448;
+                qp.g[1] = c4456;
+                qp.g[2] = c4468;
+                qp.g[3] = c4484;
+                qp.g[4] = c4504;
+                qp.g[5] = c4528;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 2usize] = [T::constant(0.0), T::constant(-1.5)];
+            let hi: [T; 2usize] = [T::constant(1.0), T::constant(1.5)];
+            for j in 0..3usize {
+                for i in 0..2usize {
+                    qp.lb[j * 2usize + i] = lo[i];
+                    qp.ub[j * 2usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> [(T, T); 2usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 2usize], [T; 2usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<(T, [[T; 2usize]; 3usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..15usize {
+                let (next, jac) = ObstacleUnicycleMultiple::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(2)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = ObstacleUnicycleMultiple::observe(
+                    &next,
+                    &moves[k.min(2)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    let (value, grad) = ObstacleUnicycleMultiple::penalty0_gradient(
+                        &next,
+                        &moves[k.min(2)],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..2usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in (0..15usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(10.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(10.0) * (obs[1usize] - reference.track[k][1usize]);
+                let c: [[T; 3usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0), T::constant(0.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..3usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen0_g[k][i];
+                }
+                let b: [[T; 2usize]; 3usize] = [
+                    [self.jac[k][2usize], self.jac[k][3usize]],
+                    [self.jac[k][4usize], self.jac[k][5usize]],
+                    [T::constant(0.0), T::constant(0.1)],
+                ];
+                let m = k.min(2);
+                for i in 0..2usize {
+                    for r in 0..3usize {
+                        grad[m * 2usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 3usize]; 3usize] = [
+                    [T::constant(1.0), T::constant(0.0), self.jac[k][0usize]],
+                    [T::constant(0.0), T::constant(1.0), self.jac[k][1usize]],
+                    [T::constant(0.0), T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..3usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 2usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleMultipleReference<T>,
+        ) -> [[T; 2usize]; 3usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 2usize + 0usize]
+                    += T::constant(0.2) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.1) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 0usize]
+                        -= T::constant(0.1) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..3usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 2usize + 1usize]
+                    += T::constant(0.2) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.1) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 2usize + 1usize]
+                        -= T::constant(0.1) * (moves[j][1usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 2usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 2usize]; 3usize],
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> (T, T, [[T; 3usize]; 15usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            for k in 0..15usize {
+                x = ObstacleUnicycleMultiple::step(&x, &moves[k.min(2)], &p);
+                states[k] = x;
+                let obs = ObstacleUnicycleMultiple::observed(&x, &moves[k.min(2)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(5.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(5.0) * e * e;
+                for e in params.obstacles.as_slice().iter().map(|e| e.to_array()) {
+                    cost
+                        += ObstacleUnicycleMultiple::penalty0_value(
+                            &x,
+                            &moves[k.min(2)],
+                            &p,
+                            &e,
+                        );
+                }
+            }
+            for j in 0..3usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            for j in 0..3usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.1) * e * e + T::constant(0.05) * d * d;
+            }
+            (cost, violation, states)
+        }
+        const MULTIPLE_SHOOTING: bool = true;
+        fn max_defect(&self) -> T {
+            let mut worst = <T as ::mpc_runtime::Real>::ZERO;
+            for d in self.defect.as_flattened() {
+                worst = ::mpc_runtime::Real::max(worst, ::mpc_runtime::Real::abs(*d));
+            }
+            worst
+        }
+        fn nodes(&self) -> Option<[[T; 3usize]; 15usize]> {
+            self.nodes
+        }
+        fn set_nodes(&mut self, nodes: Option<[[T; 3usize]; 15usize]>) {
+            self.nodes = nodes;
+        }
+        fn keep_nodes(
+            &mut self,
+            ubar: &[[T; 2usize]; 3usize],
+            moves: &[[T; 2usize]; 3usize],
+            warm_start: ::mpc_runtime::mpc::WarmStart,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) {
+            let p = params.scalars();
+            let mut dx = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            let mut nodes = [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize];
+            let mut after = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+            for k in 0..15usize {
+                let m = k.min(2);
+                let du: [T; 2usize] = ::core::array::from_fn(|i| {
+                    moves[m][i] - ubar[m][i]
+                });
+                dx = [
+                    self.defect[k][0usize] + T::constant(1.0) * dx[0usize]
+                        + self.jac[k][0usize] * dx[2usize]
+                        + self.jac[k][2usize] * du[0usize]
+                        + self.jac[k][3usize] * du[1usize],
+                    self.defect[k][1usize] + T::constant(1.0) * dx[1usize]
+                        + self.jac[k][1usize] * dx[2usize]
+                        + self.jac[k][4usize] * du[0usize]
+                        + self.jac[k][5usize] * du[1usize],
+                    self.defect[k][2usize] + T::constant(1.0) * dx[2usize]
+                        + T::constant(0.1) * du[1usize],
+                ];
+                nodes[k] = ::core::array::from_fn(|i| self.xbar[k + 1][i] + dx[i]);
+                if k == 14usize {
+                    after = ObstacleUnicycleMultiple::step(&nodes[k], &moves[m], &p);
+                }
+            }
+            if warm_start == ::mpc_runtime::mpc::WarmStart::Shift {
+                for k in 1..15usize {
+                    nodes[k - 1] = nodes[k];
+                }
+                nodes[14usize] = after;
+            }
+            self.nodes = Some(nodes);
+        }
+        fn states(&self) -> [[T; 3usize]; 15usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl ObstacleUnicycleMultiple {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 7254usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 3453usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 1281usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = true;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for ObstacleUnicycleMultiple<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    ObstacleUnicycleMultipleKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleMultiple<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [ObstacleUnicycleMultipleInput<T>; 3usize] {
+            self.solver.moves().map(ObstacleUnicycleMultipleInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [ObstacleUnicycleMultipleInput<T>; 3usize] {
+            self.solver.start_moves().map(ObstacleUnicycleMultipleInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[ObstacleUnicycleMultipleInput<T>; 3usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &ObstacleUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &ObstacleUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> T {
+            <ObstacleUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &ObstacleUnicycleMultipleState<T>,
+            moves: &[[T; 2usize]; 3usize],
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <ObstacleUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <ObstacleUnicycleMultipleKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                2usize,
+                3usize,
+                6usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        /// The states the next solve linearises at (multiple shooting): the last answer's
+        /// predicted states taken as its moves are, or what [`Self::set_start_states`]
+        /// set; `None` when it will simulate them (before the first solve, after
+        /// [`Self::reset`] or [`Self::set_moves`]).
+        pub fn start_states(
+            &self,
+        ) -> Option<[ObstacleUnicycleMultipleState<T>; 15usize]> {
+            self.solver
+                .start_states()
+                .map(|s| s.map(ObstacleUnicycleMultipleState::from_array))
+        }
+        /// Sets the states `x_1 .. x_Np` the next solve linearises at (multiple
+        /// shooting), after [`Self::set_moves`] if both are set: the defects they leave
+        /// with the start moves are the QP's to close. A non-finite state is
+        /// `Err(NonFinite(State))` and sets nothing.
+        pub fn set_start_states(
+            &mut self,
+            states: &[ObstacleUnicycleMultipleState<T>; 15usize],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            let states = states.map(|s| s.to_array());
+            if !states.as_flattened().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+            {
+                return Err(
+                    ::mpc_runtime::mpc::SolveError::NonFinite(
+                        ::mpc_runtime::mpc::Argument::State,
+                    ),
+                );
+            }
+            self.solver.set_start_states(Some(states));
+            Ok(())
+        }
+        ///Solves one step: runs up to 200 SQP iterations from the previous plan moved on by one stage and the states kept from the last answer (multiple shooting: its predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them): each linearises at the current moves and states (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), condenses with the defects between the states as offsets, solves the QP and takes its step whole, the states becoming its prediction (no line search); it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, and the largest defect are below the tolerance, or when a QP's step vanishes relative to the moves with the defects within it; an answer that did not converge gives its moves' simulation as its states. The condensing is unrolled; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &ObstacleUnicycleMultipleState<T>,
+            reference: &ObstacleUnicycleMultipleReference<T>,
+            params: &ObstacleUnicycleMultipleParams<T>,
+        ) -> Result<ObstacleUnicycleMultipleStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_sqp(
+                    &::mpc_runtime::__private_0_1_0::SqpSettings {
+                        max_iter: 200usize,
+                        tol: 0.000000001f64,
+                        warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                    },
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for ObstacleUnicycleMultiple<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 3usize),
+                (a.track.len(), 30usize),
+                (a.input_reference.len(), 2usize),
+                (a.previous_input.len(), 2usize),
+                (a.params.len(), 0usize),
+                (decision.len(), 6usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = ObstacleUnicycleMultipleReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 2usize + c]
+                })),
+                input: ObstacleUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: ObstacleUnicycleMultipleInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = ObstacleUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let mut params = ObstacleUnicycleMultipleParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if a.arrays.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            if !a.arrays[0usize].len().is_multiple_of(3usize) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            params.obstacles.clear();
+            for e in a.arrays[0usize].chunks_exact(3usize) {
+                let entry = ObstacleUnicycleMultipleObstaclesEntry::from_array(
+                    ::core::array::from_fn(|i| e[i]),
+                );
+                if params.obstacles.push(entry).is_err() {
+                    return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+                }
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 2usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 2usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 2usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn set_states_flat(
+            &mut self,
+            states: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if states.len() != 15usize * 3usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let states = ::core::array::from_fn(|k| ObstacleUnicycleMultipleState::from_array(
+                ::core::array::from_fn(|i| states[k * 3usize + i]),
+            ));
+            self.set_start_states(&states)
+        }
+        fn reset(&mut self) {
+            ObstacleUnicycleMultiple::reset(self)
+        }
+    }
+};
+
+/// A unicycle that tracks a path and keeps clear of up to four obstacles.
+///
 ///The controller's workspace: its QP (6 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`ObstacleUnicycleExact::solve`] allocates nothing.
 #[derive(Clone, Debug)]
 pub struct ObstacleUnicycleExact<T = f64> {
@@ -2951,6 +5434,7 @@ const _: () = {
                 tol: 0.000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::Exact,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(

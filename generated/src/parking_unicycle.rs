@@ -5450,6 +5450,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {
@@ -7198,6 +7199,7 @@ const _: () = {
             }
             (cost, violation, states)
         }
+        const MULTIPLE_SHOOTING: bool = true;
         fn max_defect(&self) -> T {
             let mut worst = <T as ::mpc_runtime::Real>::ZERO;
             for d in self.defect.as_flattened() {

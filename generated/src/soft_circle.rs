@@ -343,6 +343,7 @@ const _: () = {
                 tol: 0.0000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -1591,6 +1592,7 @@ const _: () = {
                 tol: 0.0000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(
@@ -2854,6 +2856,7 @@ const _: () = {
                 tol: 0.0000000001f64,
                 hessian: ::mpc_runtime::mpc::Hessian::GaussNewton,
                 warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
             },
         };
         fn step_into<S: ::mpc_runtime::Scalar>(

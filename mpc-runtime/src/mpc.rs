@@ -419,6 +419,8 @@ pub enum Mode {
         hessian: Hessian,
         /// Where the first iterate comes from.
         warm_start: WarmStart,
+        /// Where the linearisations' states come from.
+        shooting: Shooting,
     },
 }
 
@@ -434,12 +436,14 @@ impl Mode {
         }
     }
 
-    /// Where the linearisation's states come from: single shooting but for `ltv` and `rti`
-    /// declared `shooting = multiple`.
+    /// Where the linearisation's states come from: single shooting but for `ltv`, `rti` and
+    /// `sqp` declared `shooting = multiple`.
     pub const fn shooting(&self) -> Shooting {
         match *self {
-            Mode::Ltv { shooting, .. } | Mode::Rti { shooting, .. } => shooting,
-            Mode::Qp | Mode::Sqp { .. } => Shooting::Single,
+            Mode::Ltv { shooting, .. }
+            | Mode::Rti { shooting, .. }
+            | Mode::Sqp { shooting, .. } => shooting,
+            Mode::Qp => Shooting::Single,
         }
     }
 

@@ -237,6 +237,17 @@ fn fenced_unicycle_verdicts_agree_with_the_witness() {
 /// residual, primal feasibility included, at most 1e-8 where converged).
 #[test]
 fn fenced_unicycle_sqp_is_optimal_for_the_witness() {
+    fenced_unicycle_sqp_agrees(&mut *Box::new(FencedUnicycleSqp::new()));
+}
+
+/// The same with multiple shooting (full steps, no merit): the fence's rows are linearised
+/// at the kept states, and the stopping test holds their violation and the defects to `tol`.
+#[test]
+fn fenced_unicycle_multiple_shooting_sqp_is_optimal_for_the_witness() {
+    fenced_unicycle_sqp_agrees(&mut *Box::new(FencedUnicycleSqpMultiple::new()));
+}
+
+fn fenced_unicycle_sqp_agrees<M: Model + Controller<f64>>(c: &mut M) {
     let on_fence = |case: &Case, z: &[f64]| {
         let mut x = case.state.clone();
         (0..15).any(|k| {
@@ -245,12 +256,7 @@ fn fenced_unicycle_sqp_is_optimal_for_the_witness() {
             x[0] * x[0] + x[1] * x[1] >= 1.0 - 1e-6
         })
     };
-    let t = sqp_agree(
-        100,
-        fenced_unicycle_cases(0.9),
-        &mut *Box::new(FencedUnicycleSqp::new()),
-        &on_fence,
-    );
+    let t = sqp_agree(100, fenced_unicycle_cases(0.9), c, &on_fence);
     t.assert_active_share("the fence binds");
     t.assert_mostly_converged();
 }

@@ -82,9 +82,15 @@ fn tracker_model_is_resolved() {
             max_iter: 10,
             tol: 1e-6,
             hessian: Hessian::GaussNewton,
-            warm_start: WarmStart::Shift
+            warm_start: WarmStart::Shift,
+            shooting: Shooting::Single
         }
     );
+    let multiple = model(&tracker().replace(
+        "solver rti",
+        "solver sqp(max_iter = 10, tol = 1e-6, shooting = multiple)",
+    ));
+    assert_eq!(multiple.unwrap().mode.shooting(), Shooting::Multiple);
     let track = m.cost.track.as_ref().unwrap();
     assert_eq!(
         track.targets,

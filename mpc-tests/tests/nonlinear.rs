@@ -282,6 +282,15 @@ fn obstacle_unicycle_is_optimal_for_the_witness() {
     );
 }
 
+/// Multiple shooting (full steps, the states kept between iterations, the cases' start
+/// moves simulated for the first): optimal for the witness where it converges, and it
+/// converges in all but a twentieth of the cases.
+#[test]
+fn obstacle_unicycle_multiple_shooting_is_optimal_for_the_witness() {
+    let t = obstacle_unicycle_agrees(&mut *Box::new(ObstacleUnicycleMultiple::new()));
+    t.assert_mostly_converged();
+}
+
 fn obstacle_unicycle_agrees<M: Model + Controller<f64>>(c: &mut M) -> SqpTally {
     // Active: the penalty is at least 1% of the objective at the answer.
     let active = |case: &Case, z: &[f64]| {

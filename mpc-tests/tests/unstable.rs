@@ -239,6 +239,20 @@ fn sqp_at_long_blocked_horizons_says_what_it_solved() {
     }
 }
 
+/// SQP with multiple shooting (full steps in the moves and the kept states) at 30 stages
+/// and 5 moves settles, as single shooting does; at 100 stages (printed: what the loop does)
+/// and at 30, each `Converged` step is optimal for the witness, and no step claims more:
+/// every answer's states are its moves' simulation unless it converged.
+#[test]
+fn multiple_shooting_sqp_settles_at_30_stages() {
+    let r30 = closed_loop(&mut *Box::new(InvertedPendulumSqpMultiple::new()));
+    let r100 = closed_loop(&mut *Box::new(InvertedPendulumSqpMultiple100::new()));
+    for r in [&r30, &r100] {
+        assert_converged_is_optimal(r);
+    }
+    assert!(r30.settled(), "{r30:?}");
+}
+
 /// The start moves and kept states of a cart-pole of multiple shooting, as the witness
 /// takes them.
 macro_rules! kept {

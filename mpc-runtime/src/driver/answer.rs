@@ -110,7 +110,8 @@ where
     /// the QP holds to its tolerance, and an answer at its iteration cap may miss in its
     /// rows), move by move within the increment limits; the states and objective of the
     /// last linearisation unless the projection moved the moves (or `ubar` is a QP's answer,
-    /// not a linearised point); the slacks of `at`.
+    /// not a linearised point, or the linearisation's states have defects); the slacks of
+    /// `at`.
     pub(crate) fn answer<const NSL: usize>(
         &mut self,
         mut run: Run<T>,
@@ -139,7 +140,13 @@ where
             AnswerAt::Linearisation => self.nominal_point(),
             AnswerAt::QpSolution => self.z,
         };
-        let (objective, states) = if bound_projection != T::ZERO || at == AnswerAt::QpSolution {
+        // Past the QP's answer, the bounds' projection or defects left between the states (an
+        // SQP's iterate with multiple shooting that did not converge), the moves' own
+        // simulation gives the states and the objective.
+        let simulate = bound_projection != T::ZERO
+            || at == AnswerAt::QpSolution
+            || self.kernels.max_defect() != T::ZERO;
+        let (objective, states) = if simulate {
             run.operations += K::OBJECTIVE_OPERATIONS;
             let (objective, _, states) = K::predict(&self.moves, state, reference, params);
             (objective, states)

@@ -46,6 +46,9 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// count)`: their Hessian entry is zero in the QP, and the driver solves their exact
     /// penalty (see the driver's `exact_penalty` module).
     const EXACT_PENALTY: &'static [(usize, usize)] = &[];
+    /// Whether the linearisations take their states from kept nodes (multiple shooting,
+    /// [`Kernels::nodes`]) rather than from the simulation of the moves.
+    const MULTIPLE_SHOOTING: bool = false;
     /// Whether [`Kernels::condense`] gives the exact Hessian of the objective, which may be
     /// indefinite, rather than a Gauss-Newton one, which is not.
     const EXACT_HESSIAN: bool = false;

@@ -12,6 +12,7 @@ mod exact_penalty;
 mod kernels;
 mod once;
 mod sqp;
+mod sqp_shooting;
 #[cfg(test)]
 mod tests;
 
@@ -232,6 +233,13 @@ where
             }
         }
         z
+    }
+
+    /// The residual of the current linearisation's own point (the moves `ubar`) with the QP's
+    /// last multipliers: its scaled KKT residual, and with multiple shooting at least its
+    /// largest defect.
+    fn point_residual(&self, reference: &K::Reference) -> T {
+        (self.kkt_residual(&self.nominal_point(), reference)).max(self.kernels.max_defect())
     }
 
     /// The scaled KKT residual of the current linearisation's point `z` with the QP's last

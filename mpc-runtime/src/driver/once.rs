@@ -75,9 +75,7 @@ where
         self.z = solution.z;
         self.y_bounds = solution.y_bounds;
         self.y_rows = solution.y_rows;
-        run.kkt = self
-            .kkt_residual(&self.nominal_point(), reference)
-            .max(self.kernels.max_defect());
+        run.kkt = self.point_residual(reference);
         let linearised = self.ubar;
         for (c, u) in self.ubar.as_flattened_mut().iter_mut().enumerate() {
             *u = self.z[c];

@@ -69,6 +69,9 @@ where
         reference: &K::Reference,
         params: &K::Params,
     ) -> Result<Answer<T, K::States, NU, NC, NSL>, SolveError> {
+        if K::MULTIPLE_SHOOTING {
+            return self.solve_sqp_multiple(settings, state, reference, params);
+        }
         let (mut run, set) = self.begin(state, reference, params)?;
         let tol = T::from_f64(settings.tol);
         // Whether the QP's Hessian has already served a step since its linearisation: right
@@ -79,50 +82,25 @@ where
         // The merit's weight on the hard rows' violation.
         let mut mu = T::ZERO;
         loop {
-            if run.iterations > 0 && !hessian_reused {
-                run.kkt = self.kkt_residual(&self.nominal_point(), reference);
-                if run.kkt <= tol {
-                    run.status = Status::Converged;
-                    break;
-                }
+            if run.iterations > 0
+                && !hessian_reused
+                && self.converged_here(&mut run, tol, reference)
+            {
+                break;
             }
             if run.iterations == settings.max_iter {
                 run.status = Status::MaxIterations;
                 break;
             }
-            let (solution, operations) = self.solve_qp();
-            run.qp_operations += operations;
-            run.qp_iterations += solution.iterations;
-            if let Some(e) = SolveError::from_qp(solution.status) {
-                if run.iterations == 0 {
-                    return self.fail(&set, e);
-                }
-                run.status = Status::QpFailed;
-                break;
-            }
-            run.iterations += 1;
+            let solution = match self.iteration_qp(&mut run) {
+                Ok(Some(solution)) => solution,
+                Ok(None) => break,
+                Err(e) => return self.fail(&set, e),
+            };
             mu = self.raised_penalty(mu, &solution);
             let decrease = self.take_qp(&mut run, &solution, mu);
-            if self.step_vanished(tol) {
-                // The QP's answer is its start, so its multipliers are the start's: the
-                // start has converged if its residual with them meets the test (a small step
-                // of an ill-conditioned QP can still leave a gradient).
-                let kkt = self.kkt_residual(&self.nominal_point(), reference);
-                // Two vanished steps in a row and the residual did not fall: it is at the
-                // problem's rounding (a slow but converging iteration still falls).
-                let stalled = vanished_at.is_some_and(|before| kkt >= before);
-                if kkt <= tol || stalled {
-                    run.kkt = kkt;
-                    run.status = if kkt <= tol {
-                        Status::Converged
-                    } else {
-                        Status::Stalled
-                    };
-                    break;
-                }
-                vanished_at = Some(kkt);
-            } else {
-                vanished_at = None;
+            if self.vanished_step_ends(&mut run, &mut vanished_at, tol, reference) {
+                break;
             }
             // Without soft or hard rows the KKT residual needs only the objective's gradient
             // (the box and the increment rows do not move with the linearisation).
@@ -159,6 +137,73 @@ where
         ))
     }
 
+    /// The stopping test at the current linearisation with the last QP's multipliers: the
+    /// run's residual, and whether it is `Converged`.
+    pub(super) fn converged_here(
+        &self,
+        run: &mut Run<T>,
+        tol: T,
+        reference: &K::Reference,
+    ) -> bool {
+        run.kkt = self.point_residual(reference);
+        if run.kkt <= tol {
+            run.status = Status::Converged;
+        }
+        run.kkt <= tol
+    }
+
+    /// One iteration's QP, counted: `Ok(None)` when it failed after the first iteration (the
+    /// run ends `QpFailed` at its last iterate), `Err` when the first failed.
+    pub(super) fn iteration_qp(
+        &mut self,
+        run: &mut Run<T>,
+    ) -> Result<Option<QpSolution<T, N, M>>, SolveError> {
+        let (solution, operations) = self.solve_qp();
+        run.qp_operations += operations;
+        run.qp_iterations += solution.iterations;
+        if let Some(e) = SolveError::from_qp(solution.status) {
+            if run.iterations == 0 {
+                return Err(e);
+            }
+            run.status = Status::QpFailed;
+            return Ok(None);
+        }
+        run.iterations += 1;
+        Ok(Some(solution))
+    }
+
+    /// The step test: whether the run ends because the last QP's step vanished. The QP's
+    /// answer is then its start, so its multipliers are the start's: the start has converged
+    /// if its residual with them meets the test (a small step of an ill-conditioned QP can
+    /// still leave a gradient). Two vanished steps in a row whose residual did not fall are
+    /// at the problem's rounding (a slow but converging iteration still falls): `Stalled`.
+    /// `vanished_at` keeps the residual of the last vanished step.
+    pub(super) fn vanished_step_ends(
+        &self,
+        run: &mut Run<T>,
+        vanished_at: &mut Option<T>,
+        tol: T,
+        reference: &K::Reference,
+    ) -> bool {
+        if !self.step_vanished(tol) {
+            *vanished_at = None;
+            return false;
+        }
+        let kkt = self.point_residual(reference);
+        let stalled = vanished_at.is_some_and(|before| kkt >= before);
+        if kkt <= tol || stalled {
+            run.kkt = kkt;
+            run.status = if kkt <= tol {
+                Status::Converged
+            } else {
+                Status::Stalled
+            };
+            return true;
+        }
+        *vanished_at = Some(kkt);
+        false
+    }
+
     /// The merit's weight `mu` after a QP: at least twice its hard rows' largest multiplier
     /// (doubled past it, so that it settles).
     fn raised_penalty(&self, mu: T, solution: &QpSolution<T, N, M>) -> T {
@@ -173,10 +218,7 @@ where
 
     /// Keeps the QP's answer and multipliers; the decrease its step must make in the merit.
     fn take_qp(&mut self, run: &mut Run<T>, solution: &QpSolution<T, N, M>, mu: T) -> Decrease<T> {
-        run.max_row_violation = solution.max_row_violation;
-        self.z = solution.z;
-        self.y_bounds = solution.y_bounds;
-        self.y_rows = solution.y_rows;
+        self.keep_answer(run, solution);
         // The QP's model at the current point is the objective there; its answer holds the
         // linearised hard rows, so the model of the violation falls to zero.
         let predicted =
@@ -295,6 +337,14 @@ where
         Ok(())
     }
 
+    /// Keeps the QP's answer and multipliers, and its rows' violation for the run.
+    pub(super) fn keep_answer(&mut self, run: &mut Run<T>, solution: &QpSolution<T, N, M>) {
+        run.max_row_violation = solution.max_row_violation;
+        self.z = solution.z;
+        self.y_bounds = solution.y_bounds;
+        self.y_rows = solution.y_rows;
+    }
+
     /// The step test's first half: the last QP's step in the moves is at most `tol` relative
     /// to the moves at either end, so the QP's answer is its start. Relative alone: a step of
     /// any size is large for moves that are all small.
@@ -317,7 +367,7 @@ where
     }
 
     /// The QP answer's moves.
-    fn moves_of_z(&self) -> [[T; NU]; NC] {
+    pub(super) fn moves_of_z(&self) -> [[T; NU]; NC] {
         core::array::from_fn(|j| core::array::from_fn(|i| self.z[j * NU + i]))
     }
 }

@@ -214,6 +214,26 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "solver ltv(shooting = multiple); unroll never;",
     ),
     (
+        "fenced_unicycle",
+        "FencedUnicycleSqpMultiple",
+        "solver sqp(max_iter = 50, tol = 1e-8, shooting = multiple);",
+    ),
+    (
+        "obstacle_unicycle",
+        "ObstacleUnicycleMultiple",
+        "solver sqp(max_iter = 200, tol = 1e-9, shooting = multiple);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqpMultiple",
+        "solver sqp(max_iter = 50, tol = 1e-8, shooting = multiple);",
+    ),
+    (
+        "inverted_pendulum",
+        "InvertedPendulumSqpMultiple100",
+        "horizon { prediction = 100, control = 5 } solver sqp(max_iter = 50, tol = 1e-8, shooting = multiple);",
+    ),
+    (
         "obstacle_unicycle",
         "ObstacleUnicycleExact",
         "unroll never; solver sqp(max_iter = 200, tol = 1e-9, hessian = exact);",

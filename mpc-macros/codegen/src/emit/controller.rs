@@ -184,6 +184,9 @@ impl Docs {
             Mode::Ltv { .. } | Mode::Rti { .. } => format!(
                 "linearises the model along the trajectory simulated under {nominal}, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's)"
             ),
+            Mode::Sqp { max_iter, .. } if layout.multiple_shooting => format!(
+                "runs up to {max_iter} SQP iterations from {nominal} and the states kept from the last answer (multiple shooting: its predicted states, shifted as its moves are; the first solve, and the first after [`Self::set_moves`] or [`Self::reset`], simulates them): each linearises at the current moves and states (Gauss-Newton Hessian for the squares, clipped Hessians for the penalties), condenses with the defects between the states as offsets, solves the QP and takes its step whole, the states becoming its prediction (no line search); it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, and the largest defect are below the tolerance, or when a QP's step vanishes relative to the moves with the defects within it; an answer that did not converge gives its moves' simulation as its states"
+            ),
             Mode::Sqp { max_iter, .. } => format!(
                 "runs up to {max_iter} SQP iterations from {nominal}: each linearises along the current moves ({}), solves the condensed QP, and backtracks along its step until the objective decreases enough; it stops (status `Converged`) when the KKT residual, relative to the largest of the stage terms' gradient, the move terms' and the constraints' force, is below the tolerance, or when a QP's step vanishes relative to the moves",
                 if layout.exact_hessian {

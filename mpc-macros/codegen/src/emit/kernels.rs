@@ -151,6 +151,8 @@ impl KernelCode<'_> {
         let (at_stage, stage_move) = (at_stage(self.model), stage_move(self.layout));
         let last = np - 1;
         Some(quote! {
+            const MULTIPLE_SHOOTING: bool = true;
+
             fn max_defect(&self) -> T {
                 let mut worst = #zero;
                 for d in self.defect.as_flattened() {

@@ -288,7 +288,7 @@ fn mode(mode: &Mode) -> TokenStream {
                 Hessian::GaussNewton => quote!(#rt::Hessian::GaussNewton),
                 Hessian::Exact => quote!(#rt::Hessian::Exact),
             };
-            quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol, hessian: #hessian, warm_start: #warm_start })
+            quote!(#rt::Mode::Sqp { max_iter: #max_iter, tol: #tol, hessian: #hessian, warm_start: #warm_start, shooting: #shooting })
         }
     }
 }

@@ -59,24 +59,19 @@ pub(super) fn mode(mode: &Ident, options: &[Setting], errors: &mut Errors) -> Mo
     }
 }
 
-/// `sqp(max_iter = .., tol = .., hessian = .., warm_start = ..)`.
+/// `sqp(max_iter = .., tol = .., hessian = .., warm_start = .., shooting = ..)`.
 fn sqp(options: &[Setting], errors: &mut Errors) -> Mode {
     let (mut max_iter, mut tol) = (20, 1e-6);
     let (mut hessian, mut warm_start) = (Hessian::GaussNewton, WarmStart::Shift);
+    let (mut shooting, mut shooting_span) = (Shooting::Single, None);
     for o in options {
         let v = o.value.value;
         let word = o.word.as_ref().map(|w| w.to_string());
         match o.name.to_string().as_str() {
             "warm_start" => warm_start = read_warm_start(o, errors),
             "shooting" => {
-                if read_shooting(o, errors) == Shooting::Multiple {
-                    errors.push(
-                        o.value.span,
-                        "`sqp` shoots singly: its line search and stopping test are over the \
-                         moves; multiple shooting is an option of `ltv` and `rti` (`solver \
-                         rti(shooting = multiple);`)",
-                    )
-                }
+                shooting = read_shooting(o, errors);
+                shooting_span = Some(o.value.span);
             }
             "hessian" => match word.as_deref() {
                 Some("exact") => hessian = Hessian::Exact,
@@ -98,11 +93,19 @@ fn sqp(options: &[Setting], errors: &mut Errors) -> Mode {
             ),
         }
     }
+    if let (Some(span), Shooting::Multiple, Hessian::Exact) = (shooting_span, shooting, hessian) {
+        errors.push(
+            span,
+            "the exact Hessian shoots singly: its second-order sensitivities follow the \
+             simulated trajectory; multiple shooting takes `hessian = gauss_newton`",
+        );
+    }
     Mode::Sqp {
         max_iter,
         tol,
         hessian,
         warm_start,
+        shooting,
     }
 }
 

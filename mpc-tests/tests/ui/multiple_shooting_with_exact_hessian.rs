@@ -7,7 +7,7 @@ mpc_macros::mpc! {
         horizon { prediction = 10, control = 2 }
         cost { track [angle] weight 1.0; input weight 0.1; }
         constraints { -2 <= torque <= 2; }
-        solver sqp(max_iter = 20, tol = 1e-8, shooting = multiple);
+        solver sqp(max_iter = 20, hessian = exact, shooting = multiple);
     }
 }
 
