@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::plant::Deviation;
 use crate::scenario::Scenario;
-use crate::summary::{Spread, Summary};
+use crate::summary::{Layers, Spread, Summary};
 use crate::two_layer::run_off;
 
 /// The largest relative error of the masses and of the damping.
@@ -124,7 +124,7 @@ pub struct Report {
     /// The runs' smallest clearance \[m\].
     pub min_clearance: Spread,
     /// The runs' median re-planner and tracker solve times \[s\].
-    pub solve_time: [Spread; 2],
+    pub solve_time: Layers<Spread>,
 }
 
 impl Report {
@@ -147,10 +147,10 @@ impl Report {
                     .copied()
                     .fold(f64::INFINITY, f64::min)
             }),
-            solve_time: [
-                of(&|o| o.summary.solve_time[0].median),
-                of(&|o| o.summary.solve_time[1].median),
-            ],
+            solve_time: Layers {
+                replanner: of(&|o| o.summary.solve_time.replanner.median),
+                tracker: of(&|o| o.summary.solve_time.tracker.median),
+            },
         }
     }
 
@@ -174,8 +174,8 @@ impl Report {
             m(&self.max_error),
             self.min_clearance.median,
             self.min_clearance.min,
-            self.solve_time[0].median * 1e6,
-            self.solve_time[1].median * 1e6,
+            self.solve_time.replanner.median * 1e6,
+            self.solve_time.tracker.median * 1e6,
         )
     }
 }

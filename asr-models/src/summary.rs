@@ -37,6 +37,34 @@ impl Spread {
     }
 }
 
+/// One value per layer of the two-layer controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Layers<T> {
+    /// The re-planner's.
+    pub replanner: T,
+    /// The tracker's.
+    pub tracker: T,
+}
+
+impl<T> Layers<T> {
+    /// `f` of each layer, the re-planner's index 0 and the tracker's 1 (as in a record).
+    pub fn of(f: impl Fn(usize) -> T) -> Layers<T> {
+        Layers {
+            replanner: f(0),
+            tracker: f(1),
+        }
+    }
+}
+
+/// Periods in which a layer's output came from a fallback, by kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Fallbacks {
+    /// Its last trusted output, shifted by the periods since.
+    pub shifted: usize,
+    /// The safe output (hold the pose; no thrust).
+    pub safe: usize,
+}
+
 /// The summary of one run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Summary {
@@ -65,15 +93,14 @@ pub struct Summary {
     pub soft_limit_violations: usize,
     /// Thrusts the loop changed after the tracker (0: the QP holds the limits).
     pub clamps: usize,
-    /// Periods in which the re-planner's and the tracker's output came from a fallback:
-    /// `[[re-planner shifted, re-planner safe], [tracker shifted, tracker safe]]`.
-    pub fallbacks: [[usize; 2]; 2],
+    /// Periods in which the re-planner's and the tracker's output came from a fallback.
+    pub fallbacks: Layers<Fallbacks>,
     /// Sign changes of the heading rate larger than 0.05 rad/s within 1 m of an obstacle.
     pub heading_oscillation: usize,
     /// Re-planner and tracker solve times \[s\].
-    pub solve_time: [Spread; 2],
+    pub solve_time: Layers<Spread>,
     /// Re-planner SQP iterations and tracker QP iterations.
-    pub iterations: [Spread; 2],
+    pub iterations: Layers<Spread>,
 }
 
 impl Summary {
@@ -142,21 +169,28 @@ impl Summary {
                 .filter(|r| r.state[3].abs() > scenario.u_max || r.state[4].abs() > scenario.r_max)
                 .count(),
             clamps: run.clamps,
-            fallbacks: [0, 1].map(|layer| {
-                [Source::Shifted, Source::Safe].map(|kind| {
+            fallbacks: Layers::of(|layer| {
+                let count = |kind| {
                     run.records
                         .iter()
                         .filter(|r| r.sources[layer] == kind)
                         .count()
-                })
+                };
+                Fallbacks {
+                    shifted: count(Source::Shifted),
+                    safe: count(Source::Safe),
+                }
             }),
             heading_oscillation,
-            solve_time: [layer(&|r| r.solve_time[0]), layer(&|r| r.solve_time[1])],
-            iterations: [
-                layer(&|r| r.iterations[0] as f64),
-                layer(&|r| r.iterations[1] as f64),
-            ],
+            solve_time: Layers::of(|l| layer(&|r| r.solve_time[l])),
+            iterations: Layers::of(|l| layer(&|r| r.iterations[l] as f64)),
         }
+    }
+
+    /// `summaries` as JSON: an array of objects with the fields above, named as here
+    /// (README gives the schema).
+    pub fn json(summaries: &[Summary]) -> String {
+        serde_json::to_string_pretty(summaries).expect("summaries serialise")
     }
 
     /// The header of [`Summary::markdown_row`].
@@ -194,22 +228,23 @@ impl Summary {
             self.clamps,
             fallbacks(&self.fallbacks),
             self.heading_oscillation,
-            us(&self.solve_time[0]),
-            us(&self.solve_time[1]),
-            self.iterations[0].median,
-            self.iterations[0].max,
+            us(&self.solve_time.replanner),
+            us(&self.solve_time.tracker),
+            self.iterations.replanner.median,
+            self.iterations.replanner.max,
         )
     }
 }
 
 /// Fallback counts as `none` or `re-planner s shifted + t safe, tracker ...`.
-fn fallbacks(f: &[[usize; 2]; 2]) -> String {
-    if f.iter().flatten().all(|n| *n == 0) {
+fn fallbacks(f: &Layers<Fallbacks>) -> String {
+    let (p, t) = (f.replanner, f.tracker);
+    if p == Fallbacks::default() && t == Fallbacks::default() {
         return "none".into();
     }
     format!(
         "{} + {}, {} + {} (shifted + safe)",
-        f[0][0], f[0][1], f[1][0], f[1][1]
+        p.shifted, p.safe, t.shifted, t.safe
     )
 }
 

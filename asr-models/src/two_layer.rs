@@ -207,7 +207,8 @@ impl Tracker for AsrTrackerRti {
 pub struct TwoLayer<K: Tracker = AsrTrackerRti> {
     replanner: Box<AsrReplanner>,
     tracker: Box<K>,
-    s_start: f64,
+    /// The last start point's arc length (`None` before the first period).
+    s_start: Option<f64>,
     previous_r: f64,
     previous_thrust: [f64; 4],
     /// The water current as estimated so far, and the last measured state with the thrust
@@ -285,12 +286,12 @@ impl TwoLayer {
 }
 
 impl<K: Tracker> TwoLayer<K> {
-    /// Both controllers fresh, the tracker a `K`, the start point at the path's beginning.
+    /// Both controllers fresh, the tracker a `K`, no start point yet.
     pub fn with_tracker() -> Self {
         Self {
             replanner: Box::new(AsrReplanner::new()),
             tracker: K::fresh(),
-            s_start: 0.0,
+            s_start: None,
             previous_r: 0.0,
             previous_thrust: [0.0; 4],
             current: [0.0; 2],
@@ -302,8 +303,8 @@ impl<K: Tracker> TwoLayer<K> {
         }
     }
 
-    /// Back to a fresh loop's state: both controllers reset, the start point at the path's
-    /// beginning, no previous input.
+    /// Back to a fresh loop's state: both controllers reset, no start point, no previous
+    /// input.
     pub fn reset(&mut self) {
         *self = Self::with_tracker();
     }
@@ -316,9 +317,17 @@ impl<K: Tracker> TwoLayer<K> {
     /// The start point's arc length (Fig. 4): the crossing of the path with the lines
     /// through the robot parallel to the axes nearest the path's end, searched within
     /// `window` ahead of the previous start and never moving back; without a crossing
-    /// there, the closest point of the path, held in the same window.
+    /// there, the closest point of the path, held in the same window. The first period has
+    /// no previous start: it takes the closest point (a window from the path's beginning
+    /// would start the plan behind a robot that starts along the path, which the APF
+    /// planner then drove back to).
     fn start_point(&mut self, scenario: &Scenario, p: [f64; 2]) -> f64 {
-        let (lo, hi) = (self.s_start, self.s_start + scenario.window);
+        let Some(previous) = self.s_start else {
+            let s = scenario.path.closest(p).1;
+            self.s_start = Some(s);
+            return s;
+        };
+        let (lo, hi) = (previous, previous + scenario.window);
         let best = scenario
             .path
             .crossings(p)
@@ -330,8 +339,9 @@ impl<K: Tracker> TwoLayer<K> {
         } else {
             scenario.path.closest(p).1.clamp(lo, hi)
         };
-        self.s_start = s.max(self.s_start);
-        self.s_start
+        let s = s.max(previous);
+        self.s_start = Some(s);
+        s
     }
 
     /// The re-planner's moves from `state`, rolled out over the tracker's horizon, and its

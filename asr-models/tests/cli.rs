@@ -111,7 +111,39 @@ fn a_failed_run_exits_two_and_says_why() {
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("did not reach the end"), "{stderr}");
-    assert!(out_dir.join("summary.md").exists() && out_dir.join("B-file.csv").exists());
+    assert!(out_dir.join("summary-B-file.md").exists() && out_dir.join("B-file.csv").exists());
+}
+
+/// Each invocation writes the summary named after it: a second run into the same folder
+/// leaves the first's summary as it was.
+#[test]
+fn summaries_do_not_replace_each_other() {
+    let dir = folder("summaries");
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/b.toml");
+    let text = std::fs::read_to_string(shipped).expect("the shipped scenario B");
+    let file = dir.join("short.toml");
+    std::fs::write(&file, with_duration(&text, "duration = 1.0")).expect("a scenario file");
+    let out_dir = dir.join("out");
+    let run = |apf: bool| {
+        let mut args = vec![
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ];
+        if apf {
+            args.push("--apf");
+        }
+        asr(&args)
+    };
+    run(false);
+    let first = std::fs::read_to_string(out_dir.join("summary-B-file.md")).expect("written");
+    run(true);
+    let again = std::fs::read_to_string(out_dir.join("summary-B-file.md")).expect("kept");
+    assert_eq!(first, again);
+    let apf = std::fs::read_to_string(out_dir.join("summary-B-file-apf.md")).expect("its own");
+    assert!(apf.contains("| B-file-apf |"), "{apf}");
+    assert!(out_dir.join("summary-B-file-apf.json").exists());
 }
 
 /// `text` with its `duration = ..` line replaced (or one added before the first table).

@@ -5,6 +5,8 @@
 use proc_macro::TokenStream;
 
 #[doc = include_str!("mpc.md")]
+#[doc = ""]
+#[doc = include_str!("language.md")]
 #[proc_macro]
 pub fn mpc(input: TokenStream) -> TokenStream {
     mpc_codegen::expand_or_stubs(input.into()).into()

@@ -279,6 +279,19 @@ fn summary_metrics_count_what_they_say() {
         }
     );
     assert!(s.markdown_row().starts_with("| A | 50 | yes |"));
+    // Every field of the JSON is named: the layers and the fallbacks' kinds too.
+    let json = Summary::json(std::slice::from_ref(&s));
+    for field in [
+        "\"fallbacks\": {",
+        "\"replanner\": {",
+        "\"tracker\": {",
+        "\"shifted\": 0",
+        "\"safe\": 0",
+        "\"solve_time\": {",
+        "\"median\": 0.0002",
+    ] {
+        assert!(json.contains(field), "{field} not in {json}");
+    }
 }
 
 /// The figures render, text included, without system font libraries: a short run's path
@@ -480,7 +493,7 @@ fn apf_oscillates_more_than_the_replanner_on_a() {
 #[test]
 fn sensor_faults_fall_back_and_recover() {
     use asr_models::scenario::Scenario;
-    use asr_models::summary::Summary;
+    use asr_models::summary::{Fallbacks, Summary};
     use asr_models::two_layer::{Source, run_measured};
     let faulty = |k: usize| (200..210).contains(&k) || (600..640).contains(&k);
     let scenario = Scenario::a();
@@ -508,7 +521,12 @@ fn sensor_faults_fall_back_and_recover() {
         assert_eq!(result.records[640].sources[layer], Source::Solved);
     }
     let summary = Summary::new(&scenario, &result);
-    assert_eq!(summary.fallbacks, [[29, 21], [29, 21]]);
+    let fallbacks = Fallbacks {
+        shifted: 29,
+        safe: 21,
+    };
+    assert_eq!(summary.fallbacks.replanner, fallbacks);
+    assert_eq!(summary.fallbacks.tracker, fallbacks);
     let clearance = result.clearance(&scenario);
     eprintln!(
         "scenario A with sensor faults: fallbacks {:?}, reached end {}, clearance {clearance:?}, max thrust {:.3} N, RMS error {:.3} m",
@@ -768,4 +786,24 @@ fn hard_state_limits_run_the_same_loop() {
             .iter()
             .all(|s| *s == Source::Solved)
     );
+}
+
+/// The thrust limit is written once in the tracker's spec (`-3.0 <= f1, f2, f3, f4 <= 3.0`);
+/// `params::F_MAX`, which the loop's clamp check and the figures use, is that box, as the
+/// tracker's own description holds it.
+#[test]
+fn the_thrust_limit_is_the_trackers_input_box() {
+    use mpc_runtime::mpc::{Limit, Model, Quantity};
+    let d = <AsrTrackerRti as Model>::DESCRIPTION;
+    for i in 0..d.inputs.len() {
+        let bound = (d.bounds.iter())
+            .find(|b| b.quantity == Quantity::Input(i))
+            .unwrap_or_else(|| panic!("{} has no box", d.inputs[i]));
+        assert_eq!(
+            (bound.lower, bound.upper),
+            (Limit::Constant(-F_MAX), Limit::Constant(F_MAX)),
+            "{}",
+            d.inputs[i]
+        );
+    }
 }

@@ -21,6 +21,19 @@ fn committed_expansions_are_fresh() {
     );
 }
 
+/// The `mpc!` macro's rustdoc holds README's language reference as it stands.
+#[test]
+fn the_macros_language_reference_is_readmes() {
+    let reference = mpc_regenerate::language_reference().expect("README has the section");
+    assert!(reference.contains("| `states { x, v }`, `inputs { f }` |"));
+    let committed =
+        std::fs::read_to_string(mpc_regenerate::language_reference_path()).unwrap_or_default();
+    assert!(
+        committed == reference,
+        "mpc-macros/src/language.md is stale: run `cargo run -p mpc-regenerate` and commit it"
+    );
+}
+
 /// `mpc-regenerate expand` on a user's file: each top-level spec's expansion with its sizes
 /// as the expansion declares them, and a mistake located at its token.
 #[test]

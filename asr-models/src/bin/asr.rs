@@ -1,7 +1,8 @@
 //! `asr`: runs the ASR's scenarios through the two-layer controller and writes, per run, a
 //! CSV of every period and its figures (path with obstacles and local plans, thrusts with
-//! their limits; SVG and PNG), and for all runs a summary (JSON and a Markdown table), the
-//! APF comparisons and, for a sweep, the S_obs figure.
+//! their limits; SVG and PNG), and for all runs a summary named after the command
+//! (`summary-all`, `summary-sweep`, `summary-<run>`; JSON and a Markdown table), the APF
+//! comparisons and, for a sweep, the S_obs figure.
 //!
 //! `asr run A` (or `B`, `fast`, `far`, or a scenario file `path.toml`; `--apf` for the APF
 //! baseline), `asr all` (A, B, the fast and far-off runs, A and B with APF, and the sweep),
@@ -123,6 +124,13 @@ fn scenarios(command: &Command) -> Result<Vec<Scenario>, String> {
     })
 }
 
+/// `robustness.json`: the totals per scenario, and every run's outcome per scenario.
+#[derive(serde::Serialize)]
+struct RobustnessJson<'a, R, O> {
+    reports: &'a [R],
+    runs: &'a [Vec<O>],
+}
+
 /// `runs` robustness runs of each scenario, in parallel, with one progress bar; writes
 /// `robustness.json`, `robustness.md` and the histograms, and returns the Markdown table.
 fn robustness(
@@ -143,7 +151,7 @@ fn robustness(
     );
     let mut reports = Vec::new();
     let mut rms = Vec::new();
-    let mut tracker_us = Vec::new();
+    let mut clearance = Vec::new();
     let mut all = Vec::new();
     for s in scenarios {
         let outcomes: Vec<_> = (0..runs as u64)
@@ -158,24 +166,33 @@ fn robustness(
             s.name.clone(),
             outcomes.iter().map(|o| o.summary.rms_error).collect(),
         ));
-        tracker_us.push((
+        clearance.push((
             s.name.clone(),
-            outcomes
-                .iter()
-                .map(|o| o.summary.solve_time[1].median * 1e6)
+            (outcomes.iter())
+                .map(|o| {
+                    o.summary
+                        .min_clearance
+                        .iter()
+                        .copied()
+                        .fold(f64::INFINITY, f64::min)
+                })
                 .collect(),
         ));
         reports.push(Report::new(&s.name, &outcomes));
         all.push(outcomes);
     }
     bar.finish();
-    robustness_figure(out, &rms, &tracker_us).map_err(|e| format!("robustness figure: {e}"))?;
+    robustness_figure(out, &clearance, &rms).map_err(|e| format!("robustness figure: {e}"))?;
     let mut markdown = format!("{}\n", Report::markdown_header());
     for r in &reports {
         markdown.push_str(&r.markdown_row());
         markdown.push('\n');
     }
-    let json = serde_json::to_string_pretty(&(&reports, &all)).expect("reports serialise");
+    let json = serde_json::to_string_pretty(&RobustnessJson {
+        reports: &reports,
+        runs: &all,
+    })
+    .expect("reports serialise");
     for (name, text) in [
         ("robustness.json", json),
         ("robustness.md", markdown.clone()),
@@ -195,12 +212,17 @@ fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, St
     );
     bar.set_message(format!("[{k}/{of}] {}", scenario.name));
     let result = run_with(scenario, &mut |p, _| bar.set_position(p as u64 + 1));
-    // Left where the run ended, out of the time cap's periods, and saying which it was.
+    // Saying how the run ended.
     let ended = match &result {
         Ok(run) if run.reached_end => "reached the end",
         Ok(_) => "stopped at the time cap",
         Err(_) => "failed",
     };
+    if let Ok(run) = &result {
+        // The bar ends where the run did, not at the time cap.
+        bar.set_length(run.records.len() as u64);
+        bar.set_position(run.records.len() as u64);
+    }
     bar.set_message(format!("[{k}/{of}] {}: {ended}", scenario.name));
     bar.abandon();
     result.map_err(|e| format!("scenario {}: {e}", scenario.name))
@@ -231,9 +253,34 @@ fn judged(command: &Command, scenario: &Scenario) -> bool {
     matches!(command, Command::Run { .. }) || !matches!(scenario.planner, Planner::Apf(_))
 }
 
+/// The name of the summary an invocation writes (`.md` and `.json`), after its command:
+/// `summary-all`, `summary-sweep`, `summary-<run>` (the run's own files are `<run>.csv` and
+/// `<run>_*.png`/`.svg`, so the two never meet), so that one command's summary never
+/// replaces another's.
+fn summary_name(command: &Command, scenarios: &[Scenario]) -> String {
+    match command {
+        Command::All => "summary-all".into(),
+        Command::Sweep => "summary-sweep".into(),
+        Command::Run { .. } | Command::Robustness { .. } => {
+            format!(
+                "summary-{}",
+                scenarios.first().map_or("run", |s| s.name.as_str())
+            )
+        }
+    }
+}
+
 /// The Markdown summary, and what the judged runs failed at (one line per run).
 fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
     let scenarios = scenarios(&cli.command)?;
+    for (k, s) in scenarios.iter().enumerate() {
+        if scenarios[..k].iter().any(|t| t.name == s.name) {
+            return Err(format!(
+                "two runs are named `{}`: their files would clash",
+                s.name
+            ));
+        }
+    }
     let out = &cli.out;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     if let Command::Robustness { runs, seed } = cli.command {
@@ -280,9 +327,12 @@ fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
         markdown.push_str(&s.markdown_row());
         markdown.push('\n');
     }
-    let json = serde_json::to_string_pretty(&summaries).expect("summaries serialise");
-    for (name, text) in [("summary.json", json), ("summary.md", markdown.clone())] {
-        std::fs::write(out.join(name), text).map_err(|e| format!("{name}: {e}"))?;
+    let name = summary_name(&cli.command, &scenarios);
+    for (file, text) in [
+        (format!("{name}.json"), Summary::json(&summaries)),
+        (format!("{name}.md"), markdown.clone()),
+    ] {
+        std::fs::write(out.join(&file), text).map_err(|e| format!("{file}: {e}"))?;
     }
     let failures = scenarios
         .iter()

@@ -430,3 +430,26 @@ pub fn spec_tokens(module: &str) -> Result<TokenStream, String> {
 pub fn expansion_path(module: &str) -> PathBuf {
     generated_dir().join("src").join(format!("{module}.rs"))
 }
+
+/// Where the `mpc!` macro's rustdoc finds the language reference: a copy of README's
+/// section, written here so that the one text serves both (README is the one to edit).
+pub fn language_reference_path() -> PathBuf {
+    generated_dir().join("../mpc-macros/src/language.md")
+}
+
+/// README's "Language reference" section, from its heading to the next heading of its level,
+/// as the macro's rustdoc holds it (the heading one level up, a note on where it comes from).
+pub fn language_reference() -> Result<String, String> {
+    let path = generated_dir().join("../README.md");
+    let readme = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let heading = "### Language reference\n";
+    let start = (readme.find(&format!("\n{heading}")))
+        .ok_or_else(|| format!("{}: no `{}` section", path.display(), heading.trim()))?
+        + 1;
+    let body = &readme[start + heading.len()..];
+    let end = body.find("\n### ").map_or(body.len(), |e| e + 1);
+    Ok(format!(
+        "<!-- Written by `cargo run -p mpc-regenerate` from README.md's \"Language reference\": edit it there. -->\n\n# Language reference\n{}",
+        &body[..end]
+    ))
+}

@@ -102,6 +102,14 @@ fn main() -> std::process::ExitCode {
         return expand(Path::new(file));
     }
     let compile = args.iter().any(|a| a == "--compile-times");
+    let reference = mpc_regenerate::language_reference().and_then(|text| {
+        let path = mpc_regenerate::language_reference_path();
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))
+    });
+    if let Err(err) = reference {
+        eprintln!("{err}");
+        return std::process::ExitCode::FAILURE;
+    }
     let root = mpc_regenerate::generated_dir().join("../target/generation-cost");
     let mut failed = false;
     println!(
