@@ -1,4 +1,4 @@
-// The ASR re-planner (the paper's upper layer, DESIGN.md's reading): the kinematic model at
+// The ASR re-planner (the paper's upper layer, as docs/paper.md reads it): the kinematic model at
 // the fixed surge u0 with the yaw rate as input in [-0.5, 0.5] rad/s, Euler T = 0.05 s,
 // Np = 15, Nc = 2, Q = diag(10, 10, 0.5), input weight 0.1, and the obstacle term
 // `S_obs * v / (clearance^2 + zeta)` for every obstacle, v = u0^2, with the smoothed

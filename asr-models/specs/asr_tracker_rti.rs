@@ -1,4 +1,4 @@
-// The ASR tracker (the paper's lower layer, DESIGN.md's reading): the nonlinear five-state
+// The ASR tracker (the paper's lower layer, as docs/paper.md reads it): the nonlinear five-state
 // model with the thrust allocation, the four thrusts as inputs in [-3, 3] N (the saturation
 // as box constraints), Np = 20, Nc = 2, RK4 with 5 sub-steps per T = 0.05 s, Q = diag(100,
 // 100, 10) on (x, y, theta), R = 0.01 I, and the state limits as soft bounds.

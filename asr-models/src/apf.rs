@@ -4,8 +4,9 @@
 //! repulsive potential around each obstacle; its trajectory is handed to the same tracker
 //! the same way.
 
-use crate::path::unwrap_near;
-use crate::scenario::{Obstacle, Scenario};
+use crate::obstacle::Obstacle;
+use crate::params::T;
+use crate::path::{Path, unwrap_near};
 
 /// The APF planner's gains.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,26 +60,26 @@ impl Apf {
         f
     }
 
-    /// The local plan: `steps + 1` poses from `pose`, every `dt` at `scenario.speed` along
-    /// the force, the goal starting `lookahead` ahead of arc length `s0` and moving along the
-    /// path at the same speed; headings continuous from the robot's.
+    /// The local plan: `steps + 1` poses from `pose`, one control period
+    /// [`T`] apart at `speed` along the force, the goal starting
+    /// `lookahead` ahead of arc length `s0` on `path` and moving along it at the same speed;
+    /// headings continuous from the robot's.
     pub fn rollout(
         &self,
-        scenario: &Scenario,
+        path: &Path,
+        obstacles: &[Obstacle],
+        speed: f64,
         s0: f64,
         pose: [f64; 3],
         steps: usize,
-        dt: f64,
     ) -> Vec<[f64; 3]> {
+        let step = speed * T;
         let mut plan = vec![pose];
         for k in 0..steps {
             let [x, y, theta] = plan[k];
-            let goal = scenario
-                .path
-                .point(s0 + self.lookahead + scenario.speed * dt * (k + 1) as f64);
-            let f = self.force(&scenario.obstacles, [x, y], goal);
+            let goal = path.point(s0 + self.lookahead + step * (k + 1) as f64);
+            let f = self.force(obstacles, [x, y], goal);
             let heading = unwrap_near(f[1].atan2(f[0]), theta);
-            let step = scenario.speed * dt;
             plan.push([x + step * heading.cos(), y + step * heading.sin(), heading]);
         }
         plan

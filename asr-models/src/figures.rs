@@ -9,9 +9,11 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
+use crate::course::Planner;
+use crate::obstacle::Obstacle;
 use crate::params::{F_MAX, ROBOT_RADIUS};
-use crate::scenario::{Obstacle, Planner, Scenario};
-use crate::two_layer::Run;
+use crate::scenario::Scenario;
+use crate::simulation::{Record, Run};
 
 /// Periods between the local plans drawn.
 const PLAN_EVERY: usize = 20;
@@ -185,11 +187,12 @@ impl PathView {
         let n = 400;
         let global: Vec<(f64, f64)> = (0..=n)
             .map(|k| {
-                let p = (scenario.path).point(scenario.path.length() * k as f64 / n as f64);
+                let p = (scenario.course.path)
+                    .point(scenario.course.path.length() * k as f64 / n as f64);
                 (p[0], p[1])
             })
             .collect();
-        let circles: Vec<Vec<(f64, f64)>> = (scenario.obstacles.iter())
+        let circles: Vec<Vec<(f64, f64)>> = (scenario.course.obstacles.iter())
             .map(|o| ring(o.centre(), o.planning_radius()))
             .collect();
         let robots =
@@ -265,9 +268,9 @@ where
     for ((label, run), colour) in runs.iter().zip(TRACES) {
         let trace = run.records.iter().map(|r| (r.state[0], r.state[1]));
         chart.draw_series(LineSeries::new(trace, colour))?;
-        for o in &scenario.obstacles {
+        for o in &scenario.course.obstacles {
             let closest = (run.records.iter()).min_by(|a, b| {
-                let d = |r: &&crate::two_layer::Record| o.distance([r.state[0], r.state[1]]);
+                let d = |r: &&Record| o.distance([r.state[0], r.state[1]]);
                 d(a).total_cmp(&d(b))
             });
             if let Some(r) = closest {
@@ -277,7 +280,7 @@ where
         }
         legend.push(Entry::new(*label, colour, Mark::Line));
     }
-    if !scenario.obstacles.is_empty() {
+    if !scenario.course.obstacles.is_empty() {
         legend.push(Entry::new(
             "body at closest approach",
             BLUE.mix(0.7),
@@ -298,7 +301,7 @@ where
     DB::ErrorType: 'static,
 {
     let fill = RED.mix(0.5).filled();
-    for (o, circle) in scenario.obstacles.iter().zip(circles) {
+    for (o, circle) in scenario.course.obstacles.iter().zip(circles) {
         match *o {
             Obstacle::Rectangle { centre: c, size: s } => {
                 let corners = [
@@ -384,8 +387,8 @@ fn thrust_groups(run: &Run) -> Vec<Vec<usize>> {
 
 /// What planned a run, for its figures' titles.
 fn planner_of(scenario: &Scenario) -> String {
-    match scenario.planner {
-        Planner::Mpc => format!("the MPC re-planner (S_obs = {})", scenario.s_obs),
+    match scenario.course.planner {
+        Planner::Mpc => format!("the MPC re-planner (S_obs = {})", scenario.course.s_obs),
         Planner::Apf(_) => "the APF planner".to_string(),
     }
 }
@@ -425,7 +428,7 @@ pub fn run_figures(dir: &Path, scenario: &Scenario, run: &Run) -> Result<()> {
 pub fn comparison_figure(dir: &Path, scenario: &Scenario, mpc: &Run, apf: &Run) -> Result<()> {
     let title = format!(
         "scenario {}: MPC re-planner (S_obs = {}) against APF, both with the MPC tracker",
-        scenario.name, scenario.s_obs
+        scenario.name, scenario.course.s_obs
     );
     let runs = [("robot, MPC re-planner", mpc), ("robot, APF planner", apf)];
     let view = PathView::new(scenario, &runs);

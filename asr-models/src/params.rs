@@ -1,4 +1,4 @@
-//! The paper's parameters (Section IV) with DESIGN.md's reading: SI units, damping as
+//! The paper's parameters (Section IV) as docs/paper.md reads them: SI units, damping as
 //! dissipative magnitudes, the H-layout allocation with `b = 0.10 m`.
 
 /// Surge mass with added mass \[kg\].

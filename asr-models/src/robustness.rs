@@ -1,7 +1,7 @@
 //! Robustness of the closed loop: many runs of a scenario with the plant off the
 //! controllers' model (masses and damping off by up to [`MODEL_ERROR`], a constant current of
 //! up to [`CURRENT`]) and noise on every measured state ([`NOISE`]), each run seeded so that
-//! a sample is reproducible; and what they add up to.
+//! a sample is reproducible; and what they add up to ([`report`](crate::report) renders it).
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -10,8 +10,8 @@ use serde::Serialize;
 
 use crate::plant::Deviation;
 use crate::scenario::Scenario;
+use crate::simulation::run_off;
 use crate::summary::{Layers, Spread, Summary};
-use crate::two_layer::run_off;
 
 /// The largest relative error of the masses and of the damping.
 pub const MODEL_ERROR: f64 = 0.2;
@@ -78,8 +78,8 @@ pub fn run_trial(scenario: &Scenario, trial: &Trial) -> Outcome {
     // Time for the path against the strongest current: the surge speed through the water
     // is the re-planner's, so a current against the path slows the robot by up to CURRENT.
     let scenario = &Scenario {
-        duration: scenario.duration * scenario.speed
-            / (scenario.speed - CURRENT).max(0.5 * scenario.speed),
+        duration: scenario.duration * scenario.course.speed
+            / (scenario.course.speed - CURRENT).max(0.5 * scenario.course.speed),
         ..scenario.clone()
     };
     let run = run_off(scenario, &trial.deviation, &mut measure, &mut |_, _| {})
@@ -152,30 +152,5 @@ impl Report {
                 tracker: of(&|o| o.summary.solve_time.tracker.median),
             },
         }
-    }
-
-    /// The header of [`Report::markdown_row`].
-    pub fn markdown_header() -> &'static str {
-        "| scenario | runs | collisions | runs with a limit violation | reached the end | fallback periods | RMS error median / p99 / max [m] | max error median / p99 / max [m] | min clearance median / worst [m] | median solve time re-planner / tracker [us] |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
-    }
-
-    /// One Markdown table row.
-    pub fn markdown_row(&self) -> String {
-        let m = |s: &Spread| format!("{:.3} / {:.3} / {:.3}", s.median, s.p99, s.max);
-        format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.0} / {:.0} |",
-            self.scenario,
-            self.runs,
-            self.collisions,
-            self.runs_with_violations,
-            self.reached_end,
-            self.fallback_periods,
-            m(&self.rms_error),
-            m(&self.max_error),
-            self.min_clearance.median,
-            self.min_clearance.min,
-            self.solve_time.replanner.median * 1e6,
-            self.solve_time.tracker.median * 1e6,
-        )
     }
 }

@@ -35,9 +35,11 @@ use toml::Spanned;
 
 use crate::apf::Apf;
 use crate::controllers::AsrReplannerParams;
+use crate::course::Planner;
+use crate::obstacle::Obstacle;
 use crate::params::ROBOT_RADIUS;
 use crate::path::Path;
-use crate::scenario::{Obstacle, Planner, Scenario};
+use crate::scenario::Scenario;
 
 /// A mistake in a scenario file, at a line.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -179,7 +181,7 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
         name,
         ..Scenario::a()
     };
-    scenario.obstacles.clear();
+    scenario.course.obstacles.clear();
     let span = file.start.span();
     scenario.start = *file.start.get_ref();
     if !scenario.start.iter().all(|x| x.is_finite()) {
@@ -191,7 +193,7 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     if let Some(d) = file.duration {
         scenario.duration = within(d, &at, "duration", MAX_DURATION, "s")?;
     }
-    scenario.path = path(file.path).map_err(|(span, m)| at(span, m))?;
+    scenario.course.path = path(file.path).map_err(|(span, m)| at(span, m))?;
     for o in file.obstacles {
         let span = o.span();
         let obstacle = obstacle(o.into_inner()).map_err(|(span, m)| at(span, m))?;
@@ -207,26 +209,38 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
                 ),
             ));
         }
-        scenario.obstacles.push(obstacle);
+        scenario.course.obstacles.push(obstacle);
     }
     let capacity = AsrReplannerParams::<f64>::default().obstacles.capacity();
-    if scenario.obstacles.len() > capacity {
+    if scenario.course.obstacles.len() > capacity {
         return Err(FileError {
             line: 1,
             message: format!(
                 "{} obstacles: the re-planner takes at most {capacity}",
-                scenario.obstacles.len()
+                scenario.course.obstacles.len()
             ),
         });
     }
     if let Some(c) = file.controller {
         let top = crate::params::top_speed();
         for (field, value, name, max, unit) in [
-            (&mut scenario.speed, c.speed, "speed", top, "m/s"),
-            (&mut scenario.s_obs, c.s_obs, "s_obs", MAX_S_OBS, ""),
-            (&mut scenario.window, c.window, "window", MAX_WINDOW, "m"),
-            (&mut scenario.u_max, c.u_max, "u_max", top, "m/s"),
-            (&mut scenario.r_max, c.r_max, "r_max", MAX_YAW_RATE, "rad/s"),
+            (&mut scenario.course.speed, c.speed, "speed", top, "m/s"),
+            (&mut scenario.course.s_obs, c.s_obs, "s_obs", MAX_S_OBS, ""),
+            (
+                &mut scenario.course.window,
+                c.window,
+                "window",
+                MAX_WINDOW,
+                "m",
+            ),
+            (&mut scenario.course.u_max, c.u_max, "u_max", top, "m/s"),
+            (
+                &mut scenario.course.r_max,
+                c.r_max,
+                "r_max",
+                MAX_YAW_RATE,
+                "rad/s",
+            ),
         ] {
             if let Some(v) = value {
                 *field = within(v, &at, name, max, unit)?;
@@ -234,7 +248,7 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
         }
         if let Some(p) = c.planner {
             let span = p.span();
-            scenario.planner = match p.into_inner().as_str() {
+            scenario.course.planner = match p.into_inner().as_str() {
                 "mpc" => Planner::Mpc,
                 "apf" => Planner::Apf(Apf::default()),
                 other => {
@@ -246,7 +260,7 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
             };
         }
     }
-    if let (Some(gains), Planner::Apf(apf)) = (file.apf, &mut scenario.planner) {
+    if let (Some(gains), Planner::Apf(apf)) = (file.apf, &mut scenario.course.planner) {
         for (field, value) in [
             (&mut apf.attraction, gains.attraction),
             (&mut apf.repulsion, gains.repulsion),

@@ -1,11 +1,12 @@
-//! What a run is judged by: clearance, path error, thrust use, limit violations, heading
-//! oscillation near obstacles, and the two layers' solve times and iterations.
+//! What a run is judged by, as data: clearance, path error, thrust use, limit violations,
+//! heading oscillation near obstacles, and the two layers' times and iterations; what a run
+//! of a controller under test can fail at. [`report`](crate::report) renders it.
 
 use serde::Serialize;
 
 use crate::scenario::Scenario;
-use crate::two_layer::Run;
-use crate::two_layer::{Source, at_thrust_limit};
+use crate::simulation::{Record, Run, at_thrust_limit};
+use crate::two_layer::Source;
 
 /// Smallest, median, 99th percentile and largest of a sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -65,6 +66,30 @@ pub struct Fallbacks {
     pub safe: usize,
 }
 
+/// What a run of a controller under test can fail at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Failure {
+    /// It did not reach the path's end in the scenario's time.
+    DidNotReachEnd,
+    /// The body touched this many obstacles.
+    Touched(usize),
+    /// This many periods beyond the soft state limits.
+    BeyondSoftLimits(usize),
+    /// This many thrusts clamped after the tracker.
+    Clamped(usize),
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::DidNotReachEnd => write!(f, "did not reach the end"),
+            Failure::Touched(n) => write!(f, "touched {n} obstacle(s)"),
+            Failure::BeyondSoftLimits(n) => write!(f, "{n} period(s) beyond the soft state limits"),
+            Failure::Clamped(n) => write!(f, "{n} thrust(s) clamped after the tracker"),
+        }
+    }
+}
+
 /// The summary of one run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Summary {
@@ -107,32 +132,25 @@ impl Summary {
     /// What a controller under test failed at in this run: not reaching the end, touching an
     /// obstacle, leaving the soft state limits, or a thrust the loop had to clamp. Empty when
     /// the run succeeded.
-    pub fn failures(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        if !self.reached_end {
-            out.push("did not reach the end".to_string());
-        }
+    pub fn failures(&self) -> Vec<Failure> {
         let touching = self.min_clearance.iter().filter(|c| **c < 0.0).count();
-        if touching > 0 {
-            out.push(format!("touched {touching} obstacle(s)"));
-        }
-        if self.soft_limit_violations > 0 {
-            let n = self.soft_limit_violations;
-            out.push(format!("{n} period(s) beyond the soft state limits"));
-        }
-        if self.clamps > 0 {
-            out.push(format!(
-                "{} thrust(s) clamped after the tracker",
-                self.clamps
-            ));
-        }
-        out
+        [
+            (!self.reached_end).then_some(Failure::DidNotReachEnd),
+            (touching > 0).then_some(Failure::Touched(touching)),
+            (self.soft_limit_violations > 0)
+                .then_some(Failure::BeyondSoftLimits(self.soft_limit_violations)),
+            (self.clamps > 0).then_some(Failure::Clamped(self.clamps)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
     }
 
     /// The summary of `run` on `scenario`.
     pub fn new(scenario: &Scenario, run: &Run) -> Summary {
         let (rms_error, max_error) = run.path_error();
-        let near = |p: [f64; 2]| scenario.obstacles.iter().any(|o| o.distance(p) <= 1.0);
+        let course = &scenario.course;
+        let near = |p: [f64; 2]| course.obstacles.iter().any(|o| o.distance(p) <= 1.0);
         let mut heading_oscillation = 0;
         let mut last_sign = 0.0;
         for r in &run.records {
@@ -145,15 +163,13 @@ impl Summary {
                 last_sign = sign;
             }
         }
-        let layer = |f: &dyn Fn(&crate::two_layer::Record) -> f64| {
-            Spread::of(run.records.iter().map(f).collect())
-        };
+        let layer = |f: &dyn Fn(&Record) -> f64| Spread::of(run.records.iter().map(f).collect());
         Summary {
             scenario: scenario.name.clone(),
-            s_obs: scenario.s_obs,
+            s_obs: course.s_obs,
             periods: run.records.len(),
             reached_end: run.reached_end,
-            min_clearance: run.clearance(scenario),
+            min_clearance: run.clearance(&course.obstacles),
             rms_error,
             max_error,
             max_thrust: run.max_thrust(),
@@ -166,7 +182,7 @@ impl Summary {
             soft_limit_violations: run
                 .records
                 .iter()
-                .filter(|r| r.state[3].abs() > scenario.u_max || r.state[4].abs() > scenario.r_max)
+                .filter(|r| r.state[3].abs() > course.u_max || r.state[4].abs() > course.r_max)
                 .count(),
             clamps: run.clamps,
             fallbacks: Layers::of(|layer| {
@@ -186,101 +202,4 @@ impl Summary {
             iterations: Layers::of(|l| layer(&|r| r.iterations[l] as f64)),
         }
     }
-
-    /// `summaries` as JSON: an array of objects with the fields above, named as here
-    /// (README gives the schema).
-    pub fn json(summaries: &[Summary]) -> String {
-        serde_json::to_string_pretty(summaries).expect("summaries serialise")
-    }
-
-    /// The header of [`Summary::markdown_row`].
-    pub fn markdown_header() -> &'static str {
-        "| scenario | S_obs | reached end | min clearance [m] | RMS / max error [m] | max thrust [N] | periods at a thrust limit (longest run) | soft-limit violations | clamps | fallbacks (re-planner, tracker) | heading oscillation | re-planner time median / p99 / max [us] | tracker time median / p99 / max [us] | re-planner iterations median / max |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
-    }
-
-    /// One Markdown table row.
-    pub fn markdown_row(&self) -> String {
-        let us = |s: &Spread| {
-            format!(
-                "{:.0} / {:.0} / {:.0}",
-                s.median * 1e6,
-                s.p99 * 1e6,
-                s.max * 1e6
-            )
-        };
-        let clearance: Vec<String> = self
-            .min_clearance
-            .iter()
-            .map(|c| format!("{c:.3}"))
-            .collect();
-        format!(
-            "| {} | {} | {} | {} | {:.3} / {:.3} | {:.3} | {} ({}) | {} | {} | {} | {} | {} | {} | {:.0} / {:.0} |",
-            self.scenario,
-            self.s_obs,
-            if self.reached_end { "yes" } else { "no" },
-            clearance.join(", "),
-            self.rms_error,
-            self.max_error,
-            self.max_thrust,
-            self.periods_at_thrust_limit,
-            self.longest_at_thrust_limit,
-            self.soft_limit_violations,
-            self.clamps,
-            fallbacks(&self.fallbacks),
-            self.heading_oscillation,
-            us(&self.solve_time.replanner),
-            us(&self.solve_time.tracker),
-            self.iterations.replanner.median,
-            self.iterations.replanner.max,
-        )
-    }
-}
-
-/// Fallback counts as `none` or `re-planner s shifted + t safe, tracker ...`.
-fn fallbacks(f: &Layers<Fallbacks>) -> String {
-    let (p, t) = (f.replanner, f.tracker);
-    if p == Fallbacks::default() && t == Fallbacks::default() {
-        return "none".into();
-    }
-    format!(
-        "{} + {}, {} + {} (shifted + safe)",
-        p.shifted, p.safe, t.shifted, t.safe
-    )
-}
-
-/// The run as CSV: time, state, start point, local plan, thrusts, errors, per-layer
-/// iterations and solve times.
-pub fn csv(run: &Run) -> String {
-    let mut out = String::from(
-        "time,x,y,theta,u,r,start_x,start_y,plan_x,plan_y,plan_theta,f1,f2,f3,f4,path_error,replanner_iterations,tracker_iterations,replanner_time,tracker_time,replanner_source,tracker_source\n",
-    );
-    for r in &run.records {
-        let s = &r.state;
-        out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:?},{:?}\n",
-            r.time,
-            s[0],
-            s[1],
-            s[2],
-            s[3],
-            s[4],
-            r.start[0],
-            r.start[1],
-            r.local_plan[0][0],
-            r.local_plan[0][1],
-            r.local_plan[0][2],
-            r.thrust[0],
-            r.thrust[1],
-            r.thrust[2],
-            r.thrust[3],
-            r.path_error,
-            r.iterations[0],
-            r.iterations[1],
-            r.solve_time[0],
-            r.solve_time[1],
-            r.sources[0],
-            r.sources[1]
-        ));
-    }
-    out
 }

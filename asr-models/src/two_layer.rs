@@ -1,17 +1,18 @@
-//! The two-layer controller of the paper: each period `T` the re-planner bends the local
-//! reference around the obstacles, its moves are rolled out over the tracker's horizon and
-//! fitted by quintic least squares (the paper's "5 times multiform fitting"), and the
-//! tracker follows that plan with the four thrusters; the plant integrates the thrusts.
-
-use std::time::Instant;
+//! The two-layer controller of the paper, on a [`Course`]: each period `T` the re-planner
+//! bends the local reference around the obstacles ([`TwoLayer::plan`]), its moves are rolled
+//! out over the tracker's horizon and fitted by quintic least squares (the paper's "5 times
+//! multiform fitting", [`hand_over`]), and the tracker follows that plan with the four
+//! thrusters ([`TwoLayer::track`]). A layer whose solve fails or is not to be trusted is
+//! replaced by its last trusted output, then by a safe one: that is the controller's own
+//! behaviour, which a deployed robot needs as much as a simulation. Running it against a
+//! plant, and timing it, is [`simulation`](crate::simulation)'s.
 
 use mpc_runtime::mpc::{SolveError, Status};
 
 use crate::controllers::*;
-use crate::params::{F_MAX, ROBOT_RADIUS, T};
+use crate::course::{Course, Planner};
+use crate::params::T;
 use crate::path::unwrap_near;
-use crate::plant::{Deviation, Plant};
-use crate::scenario::{Planner, Scenario};
 
 /// Degree of the hand-over fit.
 pub const FIT_DEGREE: usize = 5;
@@ -31,104 +32,6 @@ pub fn quintic_fit(values: &[f64]) -> Vec<f64> {
         .solve(&y, 1e-14)
         .expect("the SVD was computed with both factors");
     (v * coefficients).iter().copied().collect()
-}
-
-/// Whether some thruster is at its limit (within 1e-6 N).
-pub fn at_thrust_limit(thrust: &[f64; 4]) -> bool {
-    thrust.iter().any(|f| f.abs() >= F_MAX - 1e-6)
-}
-
-/// One control period's record.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Record {
-    /// Time \[s\].
-    pub time: f64,
-    /// The plant's state `(x, y, theta, u, r)`.
-    pub state: [f64; 5],
-    /// The start point of the local reference on the global path.
-    pub start: [f64; 2],
-    /// The local plan handed to the tracker: its reference `(x, y, theta)` at stages
-    /// `1..=20`.
-    pub local_plan: [[f64; 3]; AsrTrackerRti::HORIZON],
-    /// The thrusts applied \[N\].
-    pub thrust: [f64; 4],
-    /// Distance to the global path \[m\].
-    pub path_error: f64,
-    /// Re-planner and tracker iterations (SQP, 0 for the APF planner; QP for the tracker).
-    pub iterations: [usize; 2],
-    /// Re-planner and tracker solve times \[s\].
-    pub solve_time: [f64; 2],
-    /// Whether the re-planner converged.
-    pub replanner_converged: bool,
-    /// Whether the tracker's QP was solved (else it stopped at its iteration cap): its one
-    /// real-time iteration was made in full.
-    pub tracker_solved: bool,
-    /// How far the tracker's raw QP thrusts lay outside [-3, 3] N (its `bound_projection`).
-    pub bound_projection: f64,
-    /// Where the re-planner's and the tracker's outputs came from.
-    pub sources: [Source; 2],
-}
-
-/// A whole run.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Run {
-    /// One record per period.
-    pub records: Vec<Record>,
-    /// Whether the robot came within twice its radius of the path's last point.
-    pub reached_end: bool,
-    /// Thrusts changed by the loop after the tracker (none: the QP holds the limits).
-    pub clamps: usize,
-}
-
-impl Run {
-    /// The smallest distance between the robot's body and each obstacle \[m\] (negative: the
-    /// body overlaps it).
-    pub fn clearance(&self, scenario: &Scenario) -> Vec<f64> {
-        scenario
-            .obstacles
-            .iter()
-            .map(|o| {
-                self.records
-                    .iter()
-                    .map(|r| o.distance([r.state[0], r.state[1]]) - ROBOT_RADIUS)
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect()
-    }
-
-    /// RMS and largest distance to the global path \[m\].
-    pub fn path_error(&self) -> (f64, f64) {
-        let n = self.records.len().max(1) as f64;
-        let sq: f64 = self.records.iter().map(|r| r.path_error.powi(2)).sum();
-        let max = self
-            .records
-            .iter()
-            .map(|r| r.path_error)
-            .fold(0.0, f64::max);
-        ((sq / n).sqrt(), max)
-    }
-
-    /// The longest stretch of consecutive periods with some thruster at its limit.
-    pub fn longest_at_thrust_limit(&self) -> usize {
-        let (mut longest, mut current) = (0, 0);
-        for r in &self.records {
-            current = if at_thrust_limit(&r.thrust) {
-                current + 1
-            } else {
-                0
-            };
-            longest = longest.max(current);
-        }
-        longest
-    }
-
-    /// The largest thrust magnitude \[N\].
-    pub fn max_thrust(&self) -> f64 {
-        self.records
-            .iter()
-            .flat_map(|r| r.thrust)
-            .fold(0.0, |m, f| m.max(f.abs()))
-    }
 }
 
 /// What a layer was given in a period, the moves it started from, and what it returned:
@@ -202,9 +105,10 @@ impl Tracker for AsrTrackerRti {
     }
 }
 
-/// The two layers and what they carry from one period to the next; the tracker the paper's
-/// unless `K` says otherwise.
+/// The two layers on a course and what they carry from one period to the next; the tracker
+/// the paper's unless `K` says otherwise.
 pub struct TwoLayer<K: Tracker = AsrTrackerRti> {
+    course: Course,
     replanner: Box<AsrReplanner>,
     tracker: Box<K>,
     /// The last start point's arc length (`None` before the first period).
@@ -278,17 +182,60 @@ fn trusted(status: Status, kkt_residual: f64, done: Status) -> bool {
     status == done || kkt_residual <= TRUSTED_RESIDUAL
 }
 
+/// A period's local plan, as the upper layer hands it to the tracker.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LocalPlan {
+    /// The start point's arc length on the course's path.
+    pub s_start: f64,
+    /// `HORIZON + 1` poses `(x, y, theta)` from the robot's, one period apart: the
+    /// re-planner's moves rolled out, the APF's trajectory, or a fallback.
+    pub poses: Vec<[f64; 3]>,
+    /// The re-planner's SQP iterations (0 for the APF planner and for a fallback).
+    pub iterations: usize,
+    /// Whether the re-planner converged (the APF planner always does).
+    pub converged: bool,
+    /// Where the plan came from.
+    pub source: Source,
+}
+
+/// A period's thrusts, as the lower layer gives them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thrust {
+    /// The thrusts to apply \[N\].
+    pub thrust: [f64; 4],
+    /// The tracker's QP iterations (0 for a fallback).
+    pub qp_iterations: usize,
+    /// Whether the tracker's QP was solved (else it stopped at its iteration cap): its one
+    /// real-time iteration was made in full.
+    pub solved: bool,
+    /// How far the tracker's raw QP thrusts lay outside its input box (its
+    /// `bound_projection`).
+    pub bound_projection: f64,
+    /// Where the thrusts came from.
+    pub source: Source,
+}
+
+/// The tracker's reference window: the local plan at stages `1..=HORIZON`, each coordinate
+/// fitted by [`quintic_fit`] over the plan's `HORIZON + 1` poses.
+pub fn hand_over(plan: &LocalPlan) -> [[f64; 3]; AsrTrackerRti::HORIZON] {
+    let fitted: Vec<Vec<f64>> = (0..3)
+        .map(|i| quintic_fit(&plan.poses.iter().map(|x| x[i]).collect::<Vec<_>>()))
+        .collect();
+    std::array::from_fn(|k| [fitted[0][k + 1], fitted[1][k + 1], fitted[2][k + 1]])
+}
+
 impl TwoLayer {
-    /// Both controllers fresh (the paper's tracker), the start point at the path's beginning.
-    pub fn new() -> Self {
-        Self::with_tracker()
+    /// Both controllers fresh on `course` (the paper's tracker), no start point yet.
+    pub fn new(course: Course) -> Self {
+        Self::with_tracker(course)
     }
 }
 
 impl<K: Tracker> TwoLayer<K> {
-    /// Both controllers fresh, the tracker a `K`, no start point yet.
-    pub fn with_tracker() -> Self {
+    /// Both controllers fresh on `course`, the tracker a `K`, no start point yet.
+    pub fn with_tracker(course: Course) -> Self {
         Self {
+            course,
             replanner: Box::new(AsrReplanner::new()),
             tracker: K::fresh(),
             s_start: None,
@@ -303,15 +250,144 @@ impl<K: Tracker> TwoLayer<K> {
         }
     }
 
-    /// Back to a fresh loop's state: both controllers reset, no start point, no previous
-    /// input.
+    /// Back to a fresh controller's state on the same course: both layers reset, no start
+    /// point, no previous input.
     pub fn reset(&mut self) {
-        *self = Self::with_tracker();
+        *self = Self::with_tracker(self.course.clone());
+    }
+
+    /// The course it follows.
+    pub fn course(&self) -> &Course {
+        &self.course
     }
 
     /// The tracker (the paper's: its last QP is [`AsrTrackerRti::qp`]).
     pub fn tracker(&self) -> &K {
         &self.tracker
+    }
+
+    /// The current the controller estimates [m/s].
+    pub fn current(&self) -> [f64; 2] {
+        self.current
+    }
+
+    /// One period, both layers: [`plan`](Self::plan), [`hand_over`], [`track`](Self::track).
+    pub fn step(&mut self, state: &[f64; 5]) -> Result<(LocalPlan, Thrust), SolveError> {
+        let plan = self.plan(state)?;
+        let thrust = self.track(state, &hand_over(&plan));
+        Ok((plan, thrust))
+    }
+
+    /// The upper layer's period from the measured `state`: the current estimate updated, the
+    /// start point found, the local plan made by the course's planner, or the fallback's. `Err`
+    /// only for a course the layers cannot take (more obstacles than the re-planner's
+    /// capacity).
+    pub fn plan(&mut self, state: &[f64; 5]) -> Result<LocalPlan, SolveError> {
+        self.estimate_current(state);
+        let s_start = self.start_point([state[0], state[1]]);
+        let pose = [state[0], state[1], state[2]];
+        self.last_replan = None;
+        let planned = match self.course.planner {
+            Planner::Mpc => match self.replan(state, s_start) {
+                Ok((poses, step)) => trusted(step.status, step.kkt_residual, Status::Converged)
+                    .then_some((poses, step.iterations, step.status == Status::Converged)),
+                Err(SolveError::Dimensions) => return Err(SolveError::Dimensions),
+                Err(_) => None,
+            },
+            Planner::Apf(apf) => {
+                let c = &self.course;
+                let poses = apf.rollout(
+                    &c.path,
+                    &c.obstacles,
+                    c.speed,
+                    s_start,
+                    pose,
+                    AsrTrackerRti::HORIZON,
+                );
+                Some((poses, 0, true))
+            }
+        };
+        Ok(match planned {
+            Some((poses, iterations, converged)) => {
+                self.plan = Some((poses.clone(), 0));
+                LocalPlan {
+                    s_start,
+                    poses,
+                    iterations,
+                    converged,
+                    source: Source::Solved,
+                }
+            }
+            None => {
+                let (poses, source) = self.fallback_plan(pose);
+                LocalPlan {
+                    s_start,
+                    poses,
+                    iterations: 0,
+                    converged: false,
+                    source,
+                }
+            }
+        })
+    }
+
+    /// The lower layer's period: the tracker's thrusts from the measured `state` along
+    /// `reference` (the [`hand_over`] of this period's plan), or the fallback's.
+    pub fn track(
+        &mut self,
+        state: &[f64; 5],
+        reference: &[[f64; 3]; AsrTrackerRti::HORIZON],
+    ) -> Thrust {
+        let tracker_reference = AsrTrackerRtiReference {
+            track: *reference,
+            input: Default::default(),
+            previous_input: AsrTrackerRtiInput::from_array(self.previous_thrust),
+        };
+        let tracker_state = AsrTrackerRtiState::from_array(*state);
+        let tracker_params = self.tracker_params();
+        let start_moves = self.tracker.next_start();
+        let solved = self
+            .tracker
+            .solve_step(&tracker_state, &tracker_reference, &tracker_params);
+        self.last_track = None;
+        let trusted = solved
+            .ok()
+            .filter(|step| trusted(step.status, step.kkt_residual, Status::OneIteration));
+        let thrust = match trusted {
+            Some(step) => {
+                self.last_track = Some(Solved {
+                    state: tracker_state,
+                    reference: tracker_reference,
+                    params: tracker_params,
+                    start_moves,
+                    step,
+                });
+                self.thrusts = Some((step.moves.map(|m| m.to_array()), 0));
+                Thrust {
+                    thrust: step.input.to_array(),
+                    qp_iterations: step.qp_iterations,
+                    solved: step.status == Status::OneIteration,
+                    bound_projection: step.bound_projection,
+                    source: Source::Solved,
+                }
+            }
+            None => {
+                let (thrust, source) = self.fallback_thrust();
+                Thrust {
+                    thrust,
+                    qp_iterations: 0,
+                    solved: false,
+                    bound_projection: 0.0,
+                    source,
+                }
+            }
+        };
+        self.previous_thrust = thrust.thrust;
+        self.last_applied = state
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some((*state, thrust.thrust));
+        thrust
     }
 
     /// The start point's arc length (Fig. 4): the crossing of the path with the lines
@@ -321,14 +397,15 @@ impl<K: Tracker> TwoLayer<K> {
     /// no previous start: it takes the closest point (a window from the path's beginning
     /// would start the plan behind a robot that starts along the path, which the APF
     /// planner then drove back to).
-    fn start_point(&mut self, scenario: &Scenario, p: [f64; 2]) -> f64 {
+    fn start_point(&mut self, p: [f64; 2]) -> f64 {
         let Some(previous) = self.s_start else {
-            let s = scenario.path.closest(p).1;
+            let s = self.course.path.closest(p).1;
             self.s_start = Some(s);
             return s;
         };
-        let (lo, hi) = (previous, previous + scenario.window);
-        let best = scenario
+        let (lo, hi) = (previous, previous + self.course.window);
+        let best = self
+            .course
             .path
             .crossings(p)
             .into_iter()
@@ -337,7 +414,7 @@ impl<K: Tracker> TwoLayer<K> {
         let s = if best.is_finite() {
             best
         } else {
-            scenario.path.closest(p).1.clamp(lo, hi)
+            self.course.path.closest(p).1.clamp(lo, hi)
         };
         let s = s.max(previous);
         self.s_start = Some(s);
@@ -348,18 +425,18 @@ impl<K: Tracker> TwoLayer<K> {
     /// step.
     fn replan(
         &mut self,
-        scenario: &Scenario,
         state: &[f64; 5],
         s0: f64,
     ) -> Result<(Vec<[f64; 3]>, AsrReplannerStep), SolveError> {
         // The re-planner's reference: the path from the start point at the speed over
         // ground, headed into the estimated current by the crab angle that holds the path.
-        let aim = |s: f64| crab(scenario.path.heading(s), scenario.speed, self.current);
+        let course = &self.course;
+        let aim = |s: f64| crab(course.path.heading(s), course.speed, self.current);
         let (mut s, mut here) = (s0, aim(s0));
         let track = std::array::from_fn(|_| {
             s += here.1 * T;
             here = aim(s);
-            let q = scenario.path.point(s);
+            let q = course.path.point(s);
             [q[0], q[1], unwrap_near(here.0, state[2])]
         });
         let reference = AsrReplannerReference {
@@ -368,13 +445,13 @@ impl<K: Tracker> TwoLayer<K> {
             previous_input: AsrReplannerInput { r: self.previous_r },
         };
         let mut params = AsrReplannerParams {
-            u0: scenario.speed,
-            s_obs: scenario.s_obs,
+            u0: course.speed,
+            s_obs: course.s_obs,
             cx: self.current[0],
             cy: self.current[1],
             ..Default::default()
         };
-        for o in &scenario.obstacles {
+        for o in &course.obstacles {
             let [ox, oy] = o.centre();
             let entry = AsrReplannerObstaclesEntry {
                 ox,
@@ -409,120 +486,18 @@ impl<K: Tracker> TwoLayer<K> {
         Ok((rollout, plan))
     }
 
-    /// One period: plan locally (the re-planner, or the APF baseline), hand over, track.
-    /// A layer that fails (an error, or a capped solve with a residual above
-    /// [`TRUSTED_RESIDUAL`]) is replaced by its last trusted output shifted, then by a safe
-    /// one; the record says which. `Err` only for a scenario the layers cannot take (more
-    /// obstacles than the re-planner's capacity).
-    pub fn step(&mut self, scenario: &Scenario, state: &[f64; 5]) -> Result<Record, SolveError> {
-        self.estimate_current(scenario, state);
-        let p = [state[0], state[1]];
-        let s0 = self.start_point(scenario, p);
-        let pose = [state[0], state[1], state[2]];
-        let steps = AsrTrackerRti::HORIZON;
-        let clock = Instant::now();
-        self.last_replan = None;
-        let planned = match &scenario.planner {
-            Planner::Mpc => match self.replan(scenario, state, s0) {
-                Ok((rollout, step)) => trusted(step.status, step.kkt_residual, Status::Converged)
-                    .then_some((rollout, step.iterations, step.status == Status::Converged)),
-                Err(SolveError::Dimensions) => return Err(SolveError::Dimensions),
-                Err(_) => None,
-            },
-            Planner::Apf(apf) => Some((apf.rollout(scenario, s0, pose, steps, T), 0, true)),
-        };
-        let replan_time = clock.elapsed().as_secs_f64();
-        let (rollout, replanner_iterations, replanner_converged, replanner_source) = match planned {
-            Some((rollout, iterations, converged)) => {
-                self.plan = Some((rollout.clone(), 0));
-                (rollout, iterations, converged, Source::Solved)
-            }
-            None => {
-                let (rollout, source) = self.fallback_plan(pose);
-                (rollout, 0, false, source)
-            }
-        };
-        // Hand-over: the local plan over the tracker's horizon, fitted.
-        let fitted: Vec<Vec<f64>> = (0..3)
-            .map(|i| quintic_fit(&rollout.iter().map(|x| x[i]).collect::<Vec<_>>()))
-            .collect();
-        let local_plan: [[f64; 3]; AsrTrackerRti::HORIZON] =
-            std::array::from_fn(|k| [fitted[0][k + 1], fitted[1][k + 1], fitted[2][k + 1]]);
-        let tracker_reference = AsrTrackerRtiReference {
-            track: local_plan,
-            input: Default::default(),
-            previous_input: AsrTrackerRtiInput::from_array(self.previous_thrust),
-        };
-        let tracker_state = AsrTrackerRtiState::from_array(*state);
-        let tracker_params = self.tracker_params(scenario);
-        let start_moves = self.tracker.next_start();
-        let clock = Instant::now();
-        let solved = self
-            .tracker
-            .solve_step(&tracker_state, &tracker_reference, &tracker_params);
-        let track_time = clock.elapsed().as_secs_f64();
-        self.last_track = None;
-        let trusted = solved
-            .ok()
-            .filter(|step| trusted(step.status, step.kkt_residual, Status::OneIteration));
-        let (thrust, qp_iterations, tracker_solved, bound_projection, tracker_source) =
-            match trusted {
-                Some(step) => {
-                    self.last_track = Some(Solved {
-                        state: tracker_state,
-                        reference: tracker_reference,
-                        params: tracker_params,
-                        start_moves,
-                        step,
-                    });
-                    self.thrusts = Some((step.moves.map(|m| m.to_array()), 0));
-                    (
-                        step.input.to_array(),
-                        step.qp_iterations,
-                        step.status == Status::OneIteration,
-                        step.bound_projection,
-                        Source::Solved,
-                    )
-                }
-                None => {
-                    let (thrust, source) = self.fallback_thrust();
-                    (thrust, 0, false, 0.0, source)
-                }
-            };
-        self.previous_thrust = thrust;
-        self.last_applied = state
-            .iter()
-            .all(|v| v.is_finite())
-            .then_some((*state, thrust));
-        Ok(Record {
-            time: 0.0,
-            state: *state,
-            start: scenario.path.point(s0),
-            local_plan,
-            thrust,
-            path_error: scenario.path.closest(p).0,
-            iterations: [replanner_iterations, qp_iterations],
-            solve_time: [replan_time, track_time],
-            replanner_converged,
-            tracker_solved,
-            bound_projection,
-            sources: [replanner_source, tracker_source],
-        })
-    }
-
     /// The current estimate, corrected by how far `state` lies from where the tracker's
     /// model (with the estimate) put it a period ago: an exponential average of that
     /// velocity error with gain [`CURRENT_GAIN`], bounded by [`CURRENT_BOUND`] (offset-free
     /// MPC's disturbance estimate, for the one disturbance the water brings).
-    fn estimate_current(&mut self, scenario: &Scenario, state: &[f64; 5]) {
+    fn estimate_current(&mut self, state: &[f64; 5]) {
         let Some((last, thrust)) = self.last_applied else {
             return;
         };
         if !state.iter().all(|v| v.is_finite()) {
             return;
         }
-        let predicted =
-            AsrTrackerRti::step(&last, &thrust, &self.tracker_params(scenario).scalars());
+        let predicted = AsrTrackerRti::step(&last, &thrust, &self.tracker_params().scalars());
         for i in 0..2 {
             let error = (state[i] - predicted[i]) / T;
             self.current[i] =
@@ -530,19 +505,14 @@ impl<K: Tracker> TwoLayer<K> {
         }
     }
 
-    /// The tracker's run-time parameters: the scenario's soft limits, the estimated current.
-    fn tracker_params(&self, scenario: &Scenario) -> AsrTrackerRtiParams {
+    /// The tracker's run-time parameters: the course's soft limits, the estimated current.
+    fn tracker_params(&self) -> AsrTrackerRtiParams {
         AsrTrackerRtiParams {
-            u_max: scenario.u_max,
-            r_max: scenario.r_max,
+            u_max: self.course.u_max,
+            r_max: self.course.r_max,
             cx: self.current[0],
             cy: self.current[1],
         }
-    }
-
-    /// The current the loop estimates [m/s].
-    pub fn current(&self) -> [f64; 2] {
-        self.current
     }
 
     /// The last trusted local plan advanced by one more period (its last pose held), while
@@ -583,94 +553,4 @@ impl<K: Tracker> TwoLayer<K> {
             }
         }
     }
-}
-
-impl Default for TwoLayer {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-/// Runs `scenario` until the robot reaches the path's end or the scenario's duration.
-pub fn run(scenario: &Scenario) -> Result<Run, SolveError> {
-    run_with(scenario, &mut |_, _| {})
-}
-
-/// [`run`], showing `on_period` each period's index and the layers as it ends (for a
-/// progress bar, or to check each period's solves).
-pub fn run_with(
-    scenario: &Scenario,
-    on_period: &mut dyn FnMut(usize, &TwoLayer),
-) -> Result<Run, SolveError> {
-    run_measured(scenario, &mut |_, x| x, on_period)
-}
-
-/// [`run_with`], the layers given `measure(period, true state)` instead of the true state
-/// (noise, faults); the records keep the true state and its distance to the path.
-pub fn run_measured(
-    scenario: &Scenario,
-    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
-    on_period: &mut dyn FnMut(usize, &TwoLayer),
-) -> Result<Run, SolveError> {
-    run_off(scenario, &Deviation::default(), measure, on_period)
-}
-
-/// [`run_measured`] with a plant that deviates from the controllers' model by `deviation`.
-pub fn run_off(
-    scenario: &Scenario,
-    deviation: &Deviation,
-    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
-    on_period: &mut dyn FnMut(usize, &TwoLayer),
-) -> Result<Run, SolveError> {
-    run_layers(
-        &mut TwoLayer::new(),
-        scenario,
-        deviation,
-        measure,
-        on_period,
-    )
-}
-
-/// [`run_off`] with the tracker a `K` (`layers` fresh, or as a previous run left them).
-pub fn run_layers<K: Tracker>(
-    layers: &mut TwoLayer<K>,
-    scenario: &Scenario,
-    deviation: &Deviation,
-    measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5],
-    on_period: &mut dyn FnMut(usize, &TwoLayer<K>),
-) -> Result<Run, SolveError> {
-    let mut plant = Plant::new(scenario.start);
-    plant.deviation = *deviation;
-    let mut records = Vec::new();
-    let mut clamps = 0;
-    let mut reached_end = false;
-    for k in 0..periods(scenario) {
-        let mut record = layers.step(scenario, &measure(k, plant.state))?;
-        record.time = k as f64 * T;
-        record.state = plant.state;
-        record.path_error = scenario.path.closest([plant.state[0], plant.state[1]]).0;
-        // The tracker's QP holds the thrust limits: nothing here clamps (counted, to prove it).
-        let applied = record.thrust.map(|f| f.clamp(-F_MAX, F_MAX));
-        clamps += usize::from(applied != record.thrust);
-        plant.advance(&applied, T);
-        records.push(record);
-        on_period(k, layers);
-        // The end: the path's last point within reach (the body's radius twice over).
-        let end = scenario.path.end();
-        let to_end = ((plant.state[0] - end[0]).powi(2) + (plant.state[1] - end[1]).powi(2)).sqrt();
-        if to_end <= 2.0 * ROBOT_RADIUS {
-            reached_end = true;
-            break;
-        }
-    }
-    Ok(Run {
-        records,
-        reached_end,
-        clamps,
-    })
-}
-
-/// The most periods a run of `scenario` takes.
-pub fn periods(scenario: &Scenario) -> usize {
-    (scenario.duration / T).ceil() as usize
 }

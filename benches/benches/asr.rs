@@ -265,7 +265,7 @@ fn two_layer_step(c: &mut Criterion) {
     let scenario = Scenario::a();
     let periods = record(&scenario, 2 * RECORDED);
     let mut g = c.benchmark_group("two_layer_step");
-    let mut layers = TwoLayer::new();
+    let mut layers = TwoLayer::new(scenario.course.clone());
     let mut k = 0;
     g.bench_function("generated", |b| {
         b.iter(|| {
@@ -273,9 +273,9 @@ fn two_layer_step(c: &mut Criterion) {
             if k == 0 {
                 layers.reset();
             }
-            let record = layers.step(&scenario, black_box(&periods[k].state));
+            let step = layers.step(black_box(&periods[k].state));
             k = (k + 1) % periods.len();
-            record.map(|r| r.thrust[0])
+            step.map(|(_, thrust)| thrust.thrust[0])
         })
     });
     g.finish();

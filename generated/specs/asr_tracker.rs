@@ -1,4 +1,4 @@
-// DESIGN.md's sketch of the ASR tracker, with a run-time limit on a soft bound, an output,
+// A sketch of the ASR tracker, with a run-time limit on a soft bound, an output,
 // an unused run-time array and increment bounds: the largest instance here (88 QP
 // variables), so it is also the one the unrolled and looped forms are measured on.
 mpc_macros::mpc! {

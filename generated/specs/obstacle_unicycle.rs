@@ -1,4 +1,4 @@
-// A unicycle steered around obstacles by a penalty (mode `sqp`): DESIGN.md's smoothed
+// A unicycle steered around obstacles by a penalty (mode `sqp`): the smoothed
 // clearance to each obstacle's circle, `pos(|p - c|_eps - radius)` with `|v|_eps =
 // sqrt(|v|^2 + eps^2)` and `pos(t) = (t + |t|_eps) / 2`, finite with a gradient pointing
 // outward everywhere, even at an obstacle's centre.

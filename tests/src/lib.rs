@@ -5,14 +5,15 @@ pub mod dense;
 pub mod mpc_like;
 pub mod qp_cases;
 
-/// The paper's ASR parameters with DESIGN.md's reading (`asr-models`' own, the one place
+/// The paper's ASR parameters as docs/paper.md reads them (`asr-models`' own, the one place
 /// test models and generated problems take them from), and the two layers' closed-loop
 /// solves posed to the witness.
 pub mod asr {
     pub use asr_models::params::*;
 
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::{ReplannerSolve, TrackerSolve, run_with};
+    use asr_models::simulation::run_with;
+    use asr_models::two_layer::{ReplannerSolve, TrackerSolve};
     use mpc_runtime::reference::mpc::StepData;
 
     /// The witness's data for the re-planner's solve of a period.

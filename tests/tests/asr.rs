@@ -138,10 +138,10 @@ fn replanner_is_optimal_for_the_witness() {
 #[test]
 fn scenarios_a_and_b_reach_the_end_without_touching() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run;
+    use asr_models::simulation::run;
     for (scenario, rms_limit) in [(Scenario::a(), 0.40), (Scenario::b(), 0.50)] {
         let result = run(&scenario).expect("the loop runs");
-        let clearance = result.clearance(&scenario);
+        let clearance = result.clearance(&scenario.course.obstacles);
         let (rms, max) = result.path_error();
         let converged = result
             .records
@@ -192,17 +192,15 @@ fn scenarios_a_and_b_reach_the_end_without_touching() {
 #[test]
 fn larger_obstacle_weights_keep_further_away_and_track_worse() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run;
+    use asr_models::simulation::run;
     for base in [Scenario::a(), Scenario::b()] {
         let mut rows = Vec::new();
         for s_obs in [10.0, 25.0, 50.0, 100.0, 200.0] {
-            let scenario = Scenario {
-                s_obs,
-                ..base.clone()
-            };
+            let mut scenario = base.clone();
+            scenario.course.s_obs = s_obs;
             let result = run(&scenario).expect("the loop runs");
             let clearance = result
-                .clearance(&scenario)
+                .clearance(&scenario.course.obstacles)
                 .into_iter()
                 .fold(f64::INFINITY, f64::min);
             let (rms, _) = result.path_error();
@@ -236,8 +234,8 @@ fn larger_obstacle_weights_keep_further_away_and_track_worse() {
 #[test]
 fn summary_metrics_count_what_they_say() {
     use asr_models::scenario::Scenario;
+    use asr_models::simulation::{Record, Run};
     use asr_models::summary::{Spread, Summary};
-    use asr_models::two_layer::{Record, Run};
     let scenario = Scenario::a();
     let record = |x: f64, u: f64, r: f64, f: f64| Record {
         time: 0.0,
@@ -278,9 +276,15 @@ fn summary_metrics_count_what_they_say() {
             max: 3.0
         }
     );
-    assert!(s.markdown_row().starts_with("| A | 50 | yes |"));
+    let table = asr_models::report::summary_table(std::slice::from_ref(&s));
+    assert!(
+        table
+            .lines()
+            .nth(2)
+            .is_some_and(|row| row.starts_with("| A | 50 | yes |"))
+    );
     // Every field of the JSON is named: the layers and the fallbacks' kinds too.
-    let json = Summary::json(std::slice::from_ref(&s));
+    let json = asr_models::report::summary_json(std::slice::from_ref(&s));
     for field in [
         "\"fallbacks\": {",
         "\"replanner\": {",
@@ -300,7 +304,7 @@ fn summary_metrics_count_what_they_say() {
 fn figures_render_in_svg_and_png() {
     use asr_models::figures::{run_figures, sweep_figure};
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run;
+    use asr_models::simulation::run;
     let scenario = Scenario {
         duration: 3.0,
         ..Scenario::a()
@@ -337,7 +341,7 @@ fn figures_render_in_svg_and_png() {
 #[test]
 fn scenario_a_solves_are_the_witness_solves() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run_with;
+    use asr_models::simulation::run_with;
     use mpc_runtime::mpc::Status;
     use mpc_runtime::reference::mpc::{condensed, kkt_residual, solve as witness};
     use mpc_runtime::reference::qp::ReferenceStatus;
@@ -420,7 +424,7 @@ fn scenario_a_solves_are_the_witness_solves() {
 #[test]
 fn saturating_runs_hold_the_limits_and_converge() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run;
+    use asr_models::simulation::run;
     for scenario in [Scenario::fast(), Scenario::far_off()] {
         let result = run(&scenario).expect("the loop runs");
         let longest = result.longest_at_thrust_limit();
@@ -436,7 +440,7 @@ fn saturating_runs_hold_the_limits_and_converge() {
             .iter()
             .map(|r| r.bound_projection)
             .fold(0.0, f64::max);
-        let clearance = result.clearance(&scenario);
+        let clearance = result.clearance(&scenario.course.obstacles);
         eprintln!(
             "scenario {}: {} periods, {longest} consecutive at a thrust limit, max thrust {:.4} N, raw QP outside by {projection:e}, path error over the last second {last:.3} m, clearance {clearance:?}",
             scenario.name,
@@ -464,14 +468,13 @@ fn saturating_runs_hold_the_limits_and_converge() {
 #[test]
 fn apf_oscillates_more_than_the_replanner_on_a() {
     use asr_models::apf::Apf;
-    use asr_models::scenario::{Planner, Scenario};
+    use asr_models::course::Planner;
+    use asr_models::scenario::Scenario;
+    use asr_models::simulation::run;
     use asr_models::summary::Summary;
-    use asr_models::two_layer::run;
     let mpc = Scenario::a();
-    let apf = Scenario {
-        planner: Planner::Apf(Apf::default()),
-        ..Scenario::a()
-    };
+    let mut apf = Scenario::a();
+    apf.course.planner = Planner::Apf(Apf::default());
     let [m, a] = [&mpc, &apf].map(|s| Summary::new(s, &run(s).expect("the loop runs")));
     eprintln!(
         "scenario A: heading oscillation index MPC {} APF {}; clearance MPC {:?} APF {:?}; RMS error MPC {:.3} APF {:.3}",
@@ -493,8 +496,9 @@ fn apf_oscillates_more_than_the_replanner_on_a() {
 #[test]
 fn sensor_faults_fall_back_and_recover() {
     use asr_models::scenario::Scenario;
+    use asr_models::simulation::run_measured;
     use asr_models::summary::{Fallbacks, Summary};
-    use asr_models::two_layer::{Source, run_measured};
+    use asr_models::two_layer::Source;
     let faulty = |k: usize| (200..210).contains(&k) || (600..640).contains(&k);
     let scenario = Scenario::a();
     let result = run_measured(
@@ -527,7 +531,7 @@ fn sensor_faults_fall_back_and_recover() {
     };
     assert_eq!(summary.fallbacks.replanner, fallbacks);
     assert_eq!(summary.fallbacks.tracker, fallbacks);
-    let clearance = result.clearance(&scenario);
+    let clearance = result.clearance(&scenario.course.obstacles);
     eprintln!(
         "scenario A with sensor faults: fallbacks {:?}, reached end {}, clearance {clearance:?}, max thrust {:.3} N, RMS error {:.3} m",
         summary.fallbacks,
@@ -555,7 +559,8 @@ fn robustness_sample_has_no_collision_or_violation() {
             .map(|k| run_trial(&scenario, &Trial::draw(1, k)))
             .collect();
         let report = Report::new(&scenario.name, &outcomes);
-        eprintln!("{}", report.markdown_row());
+        let row = asr_models::report::robustness_table(std::slice::from_ref(&report));
+        eprintln!("{row}");
         for o in &outcomes {
             eprintln!(
                 "  mass x{:.3}, damping x{:.3}, current {:.3?}: clearance {:?}, RMS error {:.3} m, fallbacks {}",
@@ -567,9 +572,9 @@ fn robustness_sample_has_no_collision_or_violation() {
                 o.fallbacks
             );
         }
-        assert_eq!(report.collisions, 0, "{}", report.markdown_row());
-        assert_eq!(report.runs_with_violations, 0, "{}", report.markdown_row());
-        assert_eq!(report.reached_end, report.runs, "{}", report.markdown_row());
+        assert_eq!(report.collisions, 0, "{row}");
+        assert_eq!(report.runs_with_violations, 0, "{row}");
+        assert_eq!(report.reached_end, report.runs, "{row}");
     }
 }
 
@@ -578,7 +583,7 @@ fn robustness_sample_has_no_collision_or_violation() {
 #[test]
 fn runs_are_bit_identical_across_threads() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::run;
+    use asr_models::simulation::run;
     let scenario = Scenario {
         duration: 20.0,
         ..Scenario::b()
@@ -590,7 +595,7 @@ fn runs_are_bit_identical_across_threads() {
         })
         .map(|h| h.join().expect("the thread ends"))
         .collect();
-    let strip = |r: &asr_models::two_layer::Run| {
+    let strip = |r: &asr_models::simulation::Run| {
         r.records
             .iter()
             .map(|x| {
@@ -617,6 +622,35 @@ fn runs_are_bit_identical_across_threads() {
         );
     }
     assert_eq!(a, b);
+}
+
+/// The controller stands on its own: `TwoLayer` on B's course, stepped by a plain loop of
+/// this test's own (`step` from the plant's state, the thrusts into the plant), gives the
+/// simulation harness's thrusts bit for bit over 200 periods, and its plans' start points,
+/// sources and iterations.
+#[test]
+fn the_controller_steps_without_the_harness() {
+    use asr_models::scenario::Scenario;
+    use asr_models::simulation::run;
+    use asr_models::two_layer::{Source, TwoLayer};
+    let mut scenario = Scenario::b();
+    scenario.duration = 200.0 * T;
+    let harness = run(&scenario).expect("the loop runs");
+    let mut controller = TwoLayer::new(scenario.course.clone());
+    let mut plant = Plant::new(scenario.start);
+    for record in &harness.records {
+        let (plan, thrust) = controller.step(&plant.state).expect("B fits the layers");
+        let start = scenario.course.path.point(plan.s_start);
+        assert_eq!(
+            thrust.thrust.map(f64::to_bits),
+            record.thrust.map(f64::to_bits)
+        );
+        assert_eq!(start, record.start);
+        assert_eq!([plan.source, thrust.source], [Source::Solved; 2]);
+        assert_eq!([plan.iterations, thrust.qp_iterations], record.iterations);
+        plant.advance(&thrust.thrust, T);
+    }
+    assert_eq!(harness.records.len(), 200);
 }
 
 /// The re-planner's reference heading in a current: the velocity through the water at the
@@ -720,9 +754,10 @@ impl asr_models::two_layer::Tracker for HardLimits {
 #[test]
 fn hard_state_limits_run_the_same_loop() {
     use asr_models::scenario::Scenario;
-    use asr_models::two_layer::{Run, Source, TwoLayer, run_layers, run_measured};
+    use asr_models::simulation::{Run, run_layers, run_measured};
+    use asr_models::two_layer::{Source, TwoLayer};
     let hard = |scenario: &Scenario, measure: &mut dyn FnMut(usize, [f64; 5]) -> [f64; 5]| {
-        let mut layers = TwoLayer::<HardLimits>::with_tracker();
+        let mut layers = TwoLayer::<HardLimits>::with_tracker(scenario.course.clone());
         run_layers(
             &mut layers,
             scenario,
@@ -744,7 +779,7 @@ fn hard_state_limits_run_the_same_loop() {
     for scenario in [Scenario::a(), Scenario::b()] {
         let (hard, soft) = (
             hard(&scenario, &mut |_, x| x),
-            asr_models::two_layer::run(&scenario).unwrap(),
+            asr_models::simulation::run(&scenario).unwrap(),
         );
         let gap = largest_gap(&hard, &soft);
         eprintln!(
@@ -773,7 +808,13 @@ fn hard_state_limits_run_the_same_loop() {
     assert!(sources[200..210].iter().all(|s| *s == Source::Shifted));
     assert!(sources[619..640].iter().all(|s| *s == Source::Safe));
     assert_eq!(sources[640], Source::Solved);
-    assert!(hard_run.reached_end && hard_run.clearance(&scenario).iter().all(|c| *c > 0.0));
+    assert!(
+        hard_run.reached_end
+            && hard_run
+                .clearance(&scenario.course.obstacles)
+                .iter()
+                .all(|c| *c > 0.0)
+    );
     let surge = |k: usize, mut x: [f64; 5]| {
         if (300..304).contains(&k) {
             x[3] = 4.0 * U_MAX;

@@ -19,7 +19,7 @@ use crate::controllers::{Case, agree, in_box, relative_gap, solve_outcome};
 
 // --- Hand-written models -------------------------------------------------------------
 
-/// DESIGN.md's smoothed clearance penalty, written out: `s / (pos(|p - c|_e - r)^2 + zeta)`.
+/// The smoothed clearance penalty, written out: `s / (pos(|p - c|_e - r)^2 + zeta)`.
 fn obstacle_penalty(x: f64, y: f64, o: &[f64; 3]) -> f64 {
     let (s, zeta, eps) = (0.5, 0.01, 0.01);
     let d = ((x - o[0]).powi(2) + (y - o[1]).powi(2) + eps * eps).sqrt();

@@ -1,8 +1,10 @@
 //! Scenario files (`asr_models::scenario_file`) and the run-time formulas their paths are
 //! written in (`mpc_codegen::formula`): what they read, and the line each mistake names.
 
+use asr_models::course::Planner;
+use asr_models::obstacle::Obstacle;
 use asr_models::params::top_speed;
-use asr_models::scenario::{Obstacle, Planner, Scenario};
+use asr_models::scenario::Scenario;
 use asr_models::scenario_file::{
     FileError, MAX_DURATION, MAX_NAME, MAX_S_OBS, MAX_WINDOW, MAX_YAW_RATE, parse,
 };
@@ -64,12 +66,17 @@ fn shipped_files_read_and_b_is_scenario_b() {
     assert_eq!(names, ["B-file", "arc", "slalom"]);
     let file = asr_models::scenario_file::read(&dir.join("b.toml")).unwrap();
     let b = Scenario::b();
-    assert_eq!(file.obstacles, b.obstacles);
+    assert_eq!(file.course.obstacles, b.course.obstacles);
     assert_eq!(
-        (file.start, file.speed, file.s_obs, file.planner),
-        (b.start, b.speed, b.s_obs, b.planner)
+        (
+            file.start,
+            file.course.speed,
+            file.course.s_obs,
+            file.course.planner
+        ),
+        (b.start, b.course.speed, b.course.s_obs, b.course.planner)
     );
-    let (p, q) = (file.path.points(), b.path.points());
+    let (p, q) = (file.course.path.points(), b.course.path.points());
     assert_eq!(p.len(), q.len());
     for (a, b) in p.iter().zip(q) {
         assert!((a[0] - b[0]).abs() <= 1e-12 && (a[1] - b[1]).abs() <= 1e-12);
@@ -110,12 +117,12 @@ fn a_file_sets_what_it_says() {
     let s = parse(GOOD, "good").unwrap();
     assert_eq!(s.name, "good");
     assert_eq!(s.duration, 30.0);
-    assert_eq!(s.speed, 0.2);
-    assert_eq!(s.path.points().len(), 300);
-    let end = s.path.end();
+    assert_eq!(s.course.speed, 0.2);
+    assert_eq!(s.course.path.points().len(), 300);
+    let end = s.course.path.end();
     assert!((end[0] - 6.0).abs() < 1e-12 && (end[1] - 0.5 * 6.0f64.sin()).abs() < 1e-12);
     assert_eq!(
-        s.obstacles,
+        s.course.obstacles,
         vec![
             Obstacle::Point { at: [3.0, 0.1] },
             Obstacle::Circle {
@@ -124,7 +131,7 @@ fn a_file_sets_what_it_says() {
             }
         ]
     );
-    match s.planner {
+    match s.course.planner {
         Planner::Apf(a) => assert_eq!(a.repulsion, 0.08),
         Planner::Mpc => panic!("the file asks for the APF planner"),
     }

@@ -108,7 +108,7 @@ proptest! {
     }
 }
 
-/// The ASR's five-state model with the thrust allocation (DESIGN.md's reading).
+/// The ASR's five-state model with the thrust allocation (as docs/paper.md reads it).
 fn asr(g: &mut Graph, x: &[Id], u: &[Id]) -> Vec<Id> {
     use mpc_tests::asr::{
         B as b, D11 as d11, D22 as d22, M_R as m_r, M_U as m_u, NR as nr, XU as xu,

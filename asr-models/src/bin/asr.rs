@@ -14,11 +14,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use asr_models::apf::Apf;
+use asr_models::course::Planner;
 use asr_models::figures::{comparison_figure, robustness_figure, run_figures, sweep_figure};
-use asr_models::scenario::{Planner, Scenario};
+use asr_models::report::{csv, summary_json, summary_table};
+use asr_models::scenario::Scenario;
 use asr_models::scenario_file;
-use asr_models::summary::{Summary, csv};
-use asr_models::two_layer::{Run, periods, run_with};
+use asr_models::simulation::{Run, run_with};
+use asr_models::summary::Summary;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -30,8 +32,9 @@ use indicatif::{ProgressBar, ProgressStyle};
                   obstacle, stayed within the soft state limits, no thrust clamped); 2 when one \
                   did not (the outputs are written, the failures printed); 1 on a bad argument \
                   or scenario file, or a failed write. `run` judges its run, `--apf` included; \
-                  `all` and `sweep` judge the re-planner's runs and report the APF baselines \
-                  without judging them; `robustness` reports."
+                  `all` judges A, B, fast and far and reports the APF baselines and the sweep's \
+                  points without judging them; `sweep` judges its points; `robustness` \
+                  reports."
 )]
 struct Cli {
     /// Where the CSV files and the summary go.
@@ -67,30 +70,72 @@ enum Command {
     },
 }
 
-fn sweep() -> Vec<Scenario> {
-    [Scenario::a(), Scenario::b()]
+/// What a run is within an invocation: what decides whether it is judged and which figures
+/// it joins.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Role {
+    /// A run of the controller under test.
+    Test,
+    /// The APF baseline of the experiment at this index, drawn beside it.
+    Baseline { of: usize },
+    /// A point of the S_obs sweep on the base scenario called `base`.
+    SweepPoint { base: &'static str },
+}
+
+/// A run to make: the scenario and its role.
+struct Experiment {
+    scenario: Scenario,
+    role: Role,
+}
+
+impl Experiment {
+    fn test(scenario: Scenario) -> Experiment {
+        Experiment {
+            scenario,
+            role: Role::Test,
+        }
+    }
+
+    /// Whether this run's outcome decides the exit status: a run of the controller under
+    /// test, and the sweep's points when the sweep is what was asked for; baselines are
+    /// reported, not judged.
+    fn judged(&self, command: &Command) -> bool {
+        match self.role {
+            Role::Test => true,
+            Role::Baseline { .. } => false,
+            Role::SweepPoint { .. } => matches!(command, Command::Sweep),
+        }
+    }
+}
+
+/// Scenario C: S_obs 10, 25, 50, 100, 200 on A and B, named `C<base>-<S_obs>`.
+fn sweep() -> Vec<Experiment> {
+    [("A", Scenario::a()), ("B", Scenario::b())]
         .into_iter()
-        .flat_map(|base| {
-            [10.0, 25.0, 50.0, 100.0, 200.0].map(|s_obs| Scenario {
-                name: format!("C{}-{s_obs}", base.name),
-                s_obs,
-                ..base.clone()
+        .flat_map(|(base, scenario)| {
+            [10.0, 25.0, 50.0, 100.0, 200.0].map(|s_obs| {
+                let mut point = scenario.clone();
+                point.name = format!("C{base}-{s_obs}");
+                point.course.s_obs = s_obs;
+                Experiment {
+                    scenario: point,
+                    role: Role::SweepPoint { base },
+                }
             })
         })
         .collect()
 }
 
 /// `scenario` planned by the APF baseline, named `<name>-apf`.
-fn with_apf(scenario: Scenario) -> Scenario {
-    Scenario {
-        name: format!("{}-apf", scenario.name),
-        planner: Planner::Apf(Apf::default()),
-        ..scenario
-    }
+fn with_apf(scenario: &Scenario) -> Scenario {
+    let mut apf = scenario.clone();
+    apf.name = format!("{}-apf", scenario.name);
+    apf.course.planner = Planner::Apf(Apf::default());
+    apf
 }
 
-/// The scenarios a command runs.
-fn scenarios(command: &Command) -> Result<Vec<Scenario>, String> {
+/// The runs a command makes.
+fn experiments(command: &Command) -> Result<Vec<Experiment>, String> {
     Ok(match command {
         Command::Run { scenario, apf } => {
             let s = match Scenario::named(scenario) {
@@ -105,22 +150,33 @@ fn scenarios(command: &Command) -> Result<Vec<Scenario>, String> {
                     ));
                 }
             };
-            vec![if *apf { with_apf(s) } else { s }]
+            vec![Experiment::test(if *apf { with_apf(&s) } else { s })]
         }
         Command::All => {
-            let mut v = vec![
+            let mut v: Vec<Experiment> = [
                 Scenario::a(),
                 Scenario::b(),
                 Scenario::fast(),
                 Scenario::far_off(),
-                with_apf(Scenario::a()),
-                with_apf(Scenario::b()),
-            ];
+            ]
+            .into_iter()
+            .map(Experiment::test)
+            .collect();
+            for of in 0..2 {
+                let scenario = with_apf(&v[of].scenario);
+                v.push(Experiment {
+                    scenario,
+                    role: Role::Baseline { of },
+                });
+            }
             v.extend(sweep());
             v
         }
         Command::Sweep => sweep(),
-        Command::Robustness { .. } => vec![Scenario::a(), Scenario::b()],
+        Command::Robustness { .. } => vec![Scenario::a(), Scenario::b()]
+            .into_iter()
+            .map(Experiment::test)
+            .collect(),
     })
 }
 
@@ -134,11 +190,12 @@ struct RobustnessJson<'a, R, O> {
 /// `runs` robustness runs of each scenario, in parallel, with one progress bar; writes
 /// `robustness.json`, `robustness.md` and the histograms, and returns the Markdown table.
 fn robustness(
-    scenarios: &[Scenario],
+    scenarios: &[&Scenario],
     runs: usize,
     seed: u64,
     out: &std::path::Path,
 ) -> Result<String, String> {
+    use asr_models::report::robustness_table;
     use asr_models::robustness::{Report, Trial, run_trial};
     use rayon::prelude::*;
     let bar = ProgressBar::new((runs * scenarios.len()) as u64);
@@ -183,11 +240,7 @@ fn robustness(
     }
     bar.finish();
     robustness_figure(out, &clearance, &rms).map_err(|e| format!("robustness figure: {e}"))?;
-    let mut markdown = format!("{}\n", Report::markdown_header());
-    for r in &reports {
-        markdown.push_str(&r.markdown_row());
-        markdown.push('\n');
-    }
+    let markdown = robustness_table(&reports);
     let json = serde_json::to_string_pretty(&RobustnessJson {
         reports: &reports,
         runs: &all,
@@ -204,7 +257,7 @@ fn robustness(
 
 /// Runs `scenario` with a progress bar over its periods.
 fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, String> {
-    let bar = ProgressBar::new(periods(scenario) as u64);
+    let bar = ProgressBar::new(scenario.periods() as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} periods ({elapsed})")
             .expect("a valid template")
@@ -247,32 +300,25 @@ fn main() -> ExitCode {
     }
 }
 
-/// Whether a run's outcome decides the exit status: `run` judges what it was asked to run,
-/// the other commands the re-planner's runs (the APF runs are baselines).
-fn judged(command: &Command, scenario: &Scenario) -> bool {
-    matches!(command, Command::Run { .. }) || !matches!(scenario.planner, Planner::Apf(_))
-}
-
 /// The name of the summary an invocation writes (`.md` and `.json`), after its command:
 /// `summary-all`, `summary-sweep`, `summary-<run>` (the run's own files are `<run>.csv` and
 /// `<run>_*.png`/`.svg`, so the two never meet), so that one command's summary never
 /// replaces another's.
-fn summary_name(command: &Command, scenarios: &[Scenario]) -> String {
+fn summary_name(command: &Command, experiments: &[Experiment]) -> String {
     match command {
         Command::All => "summary-all".into(),
         Command::Sweep => "summary-sweep".into(),
         Command::Run { .. } | Command::Robustness { .. } => {
-            format!(
-                "summary-{}",
-                scenarios.first().map_or("run", |s| s.name.as_str())
-            )
+            let first = experiments.first().map(|e| e.scenario.name.as_str());
+            format!("summary-{}", first.unwrap_or("run"))
         }
     }
 }
 
 /// The Markdown summary, and what the judged runs failed at (one line per run).
 fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
-    let scenarios = scenarios(&cli.command)?;
+    let experiments = experiments(&cli.command)?;
+    let scenarios: Vec<&Scenario> = experiments.iter().map(|e| &e.scenario).collect();
     for (k, s) in scenarios.iter().enumerate() {
         if scenarios[..k].iter().any(|t| t.name == s.name) {
             return Err(format!(
@@ -296,51 +342,43 @@ fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
         summaries.push(Summary::new(s, &result));
         runs.push(result);
     }
-    // The APF comparisons: a run `<name>-apf` beside a run `<name>`.
-    for (s, apf) in scenarios.iter().zip(&runs) {
-        let Some(base) = s.name.strip_suffix("-apf") else {
-            continue;
-        };
-        if let Some(k) = scenarios.iter().position(|m| m.name == base) {
-            comparison_figure(out, &scenarios[k], &runs[k], apf)
-                .map_err(|e| format!("comparison figure of {base}: {e}"))?;
+    let mut sweep_rows = Vec::new();
+    for (k, e) in experiments.iter().enumerate() {
+        match e.role {
+            Role::Test => {}
+            Role::Baseline { of } => {
+                comparison_figure(out, scenarios[of], &runs[of], &runs[k])
+                    .map_err(|e| format!("comparison figure of {}: {e}", scenarios[of].name))?;
+            }
+            Role::SweepPoint { base } => {
+                let s = &summaries[k];
+                let clearance = s
+                    .min_clearance
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min);
+                sweep_rows.push((base.to_string(), s.s_obs, clearance, s.rms_error));
+            }
         }
     }
-    // The sweep's figure: runs named `C<base>-<S_obs>`.
-    let rows: Vec<(String, f64, f64, f64)> = summaries
-        .iter()
-        .filter_map(|s| {
-            let base = s.scenario.strip_prefix('C')?.split('-').next()?.to_string();
-            let clearance = s
-                .min_clearance
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min);
-            Some((base, s.s_obs, clearance, s.rms_error))
-        })
-        .collect();
-    if !rows.is_empty() {
-        sweep_figure(out, &rows).map_err(|e| format!("sweep figure: {e}"))?;
+    if !sweep_rows.is_empty() {
+        sweep_figure(out, &sweep_rows).map_err(|e| format!("sweep figure: {e}"))?;
     }
-    let mut markdown = format!("{}\n", Summary::markdown_header());
-    for s in &summaries {
-        markdown.push_str(&s.markdown_row());
-        markdown.push('\n');
-    }
-    let name = summary_name(&cli.command, &scenarios);
+    let markdown = summary_table(&summaries);
+    let name = summary_name(&cli.command, &experiments);
     for (file, text) in [
-        (format!("{name}.json"), Summary::json(&summaries)),
+        (format!("{name}.json"), summary_json(&summaries)),
         (format!("{name}.md"), markdown.clone()),
     ] {
         std::fs::write(out.join(&file), text).map_err(|e| format!("{file}: {e}"))?;
     }
-    let failures = scenarios
+    let failures = experiments
         .iter()
         .zip(&summaries)
-        .filter(|(s, _)| judged(&cli.command, s))
-        .filter_map(|(s, summary)| {
-            let f = summary.failures();
-            (!f.is_empty()).then(|| format!("{} failed: {}", s.name, f.join(", ")))
+        .filter(|(e, _)| e.judged(&cli.command))
+        .filter_map(|(e, summary)| {
+            let f: Vec<String> = summary.failures().iter().map(|f| f.to_string()).collect();
+            (!f.is_empty()).then(|| format!("{} failed: {}", e.scenario.name, f.join(", ")))
         })
         .collect();
     Ok((markdown, failures))
