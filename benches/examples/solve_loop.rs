@@ -4,7 +4,8 @@
 //! `tracker` (the ASR re-planner and the ASR tracker (`AsrTrackerRti`) on the benchmarks'
 //! recorded solves: 300 periods of scenario A, then 300 of B, replayed in order from their
 //! recorded warm starts), `mass_spring_damper` (mode `qp`, a soft state bound) and
-//! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles). The difference
+//! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles), and the dense QP alone,
+//! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
@@ -107,6 +108,34 @@ fn obstacle_unicycle(count: usize) -> f64 {
     sum
 }
 
+/// The dense QP alone: the 200 drifting box QPs of the `qp_tracker` benchmark group, solved
+/// cold in order (`factored`: with the factor of each Hessian computed beforehand, as
+/// `dense_factored` does).
+fn qp_tracker(count: usize, factored: bool) -> f64 {
+    use mpc_runtime::qp::{DenseQpSolver, QpFactor, QpProblem, Start};
+    let steps = mpc_tests::mpc_like::tracker_steps(7, mpc_benches::INSTANCES);
+    let problems: Vec<QpProblem<f64, 8, 0>> = steps
+        .iter()
+        .map(|s| mpc_tests::dense::to_problem(&mpc_tests::mpc_like::tracker_qp(s, false)))
+        .collect();
+    let factors: Vec<QpFactor<f64, 8>> = problems
+        .iter()
+        .map(|p| QpFactor::new(&p.h).expect("convex"))
+        .collect();
+    let mut solver = DenseQpSolver::<f64, 8, 0>::default();
+    (0..count)
+        .map(|k| {
+            let k = k % problems.len();
+            let solution = if factored {
+                solver.solve_factored(&problems[k], &factors[k], Start::Cold)
+            } else {
+                solver.solve(&problems[k], Start::Cold)
+            };
+            solution.z[0]
+        })
+        .sum()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("unicycle", |s| s.as_str());
@@ -196,6 +225,8 @@ fn main() {
         }
         "mass_spring_damper" => mass_spring_damper(count),
         "obstacle_unicycle" => obstacle_unicycle(count),
+        "qp_tracker" => qp_tracker(count, false),
+        "qp_tracker_factored" => qp_tracker(count, true),
         other => panic!("unknown controller {other}"),
     };
     println!("{which}: {count} steps, sum of first inputs {sum}");

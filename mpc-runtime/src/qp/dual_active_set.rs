@@ -33,6 +33,9 @@ pub struct DenseQpSolver<T, const N: usize, const M: usize> {
     jc: [[T; N]; N],
     /// `r[i][j]`, upper triangular, the leading `q x q` block in use.
     r: [[T; N]; N],
+    /// `1 / r[k][k]`: the triangular solves multiply by it, so that their recurrences wait
+    /// on a multiplication per entry instead of a division.
+    r_diag_inv: [T; N],
     /// The working set in the order of `R`'s columns, and its multipliers `u`.
     w: [Entry; N],
     u: [T; N],
@@ -66,6 +69,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             settings,
             jc: [[T::ZERO; N]; N],
             r: [[T::ZERO; N]; N],
+            r_diag_inv: [T::ZERO; N],
             w: [Entry::default(); N],
             u: [T::ZERO; N],
             q: 0,
@@ -226,7 +230,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                     // iterations end).
                     let bound = if side == Side::Upper { hi } else { lo };
                     let miss = -self.slack(qp, p, side);
-                    let tol = self.settings.infeasibility_tol * T::ONE.max(bound.abs());
+                    let tol = self.settings.infeasibility_tol * bound_scale(bound);
                     let clear = miss > tol * T::from_f64(1e3);
                     if !clear && !fresh && restarted_for != Some(p) {
                         restarted_for = Some(p);
@@ -425,7 +429,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             for i in 0..k {
                 s -= self.r[i][k] * v[i];
             }
-            v[k] = s / self.r[k][k];
+            v[k] = s * self.r_diag_inv[k];
         }
         let mut du = [T::ZERO; N];
         for k in (0..q).rev() {
@@ -433,7 +437,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             for j in k + 1..q {
                 s -= self.r[k][j] * du[j];
             }
-            du[k] = s / self.r[k][k];
+            du[k] = s * self.r_diag_inv[k];
         }
         let dz = self.j_times(&v, 0, q, T::ONE);
         for i in 0..N {
@@ -467,7 +471,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             for j in k + 1..self.q {
                 s -= self.r[k][j] * self.u[j];
             }
-            self.u[k] = s / self.r[k][k];
+            self.u[k] = s * self.r_diag_inv[k];
         }
     }
 
@@ -498,8 +502,8 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             let (lo, hi) = qp.sides(c);
             let v = qp.value(c, &self.z);
             let tol = self.settings.infeasibility_tol;
-            let below = lo - v > tol * T::ONE.max(lo.abs());
-            let above = v - hi > tol * T::ONE.max(hi.abs());
+            let below = lo - v > tol * bound_scale(lo);
+            let above = v - hi > tol * bound_scale(hi);
             if below || above || v.is_nan() {
                 return QpStatus::Inaccurate;
             }
@@ -569,7 +573,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             for j in k + 1..self.q {
                 s -= self.r[k][j] * self.rd[j];
             }
-            self.rd[k] = s / self.r[k][k];
+            self.rd[k] = s * self.r_diag_inv[k];
         }
         independent
     }
@@ -596,14 +600,41 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
 
     /// Appends `e` (whose `d = J' n` is current) to the working set with multiplier `u`:
     /// Givens rotations fold `d[q..]` into `d[q]`, turning `J`'s columns alike.
+    ///
+    /// The rotation of `(d[k-1], d[k])` leaves the norm of the tail `d[k-1..]` in `d[k-1]`,
+    /// so every rotation's length is known before the first: square roots of the tail's
+    /// running sums of squares, computed in a loop of their own. Each rotation then waits for no other's square root and
+    /// divisions, which as one chain were most of an addition's time. A sum of squares that
+    /// overflowed, or is so small that squares below the smallest normal number may have
+    /// dropped out of it (under `1 / (MAX EPSILON^2)`), leaves its rotation to the scaled
+    /// formula of its own pair.
     fn add(&mut self, e: Entry, u: T) {
         let q = self.q;
-        for k in (q + 1..N).rev() {
+        // Past the last non-zero entry there is nothing to fold (a slack's normal is sparse).
+        let end = (q..N)
+            .rev()
+            .find(|&k| self.d[k] != T::ZERO)
+            .map_or(q, |k| k + 1);
+        let mut tail = [T::ZERO; N];
+        let mut sum = T::ZERO;
+        for k in (q..end).rev() {
+            sum += self.d[k] * self.d[k];
+            tail[k] = sum;
+        }
+        let smallest = T::ONE / (T::MAX * T::EPSILON * T::EPSILON);
+        for k in (q + 1..end).rev() {
             let (a, b) = (self.d[k - 1], self.d[k]);
             if b == T::ZERO {
                 continue;
             }
-            let (h, c, s) = givens(a, b);
+            let squares = tail[k - 1];
+            let (h, c, s) = if squares >= smallest && squares <= T::MAX {
+                let h = squares.sqrt();
+                let inv = T::ONE / h;
+                (h, a * inv, b * inv)
+            } else {
+                givens(a, b)
+            };
             self.d[k - 1] = h;
             self.d[k] = T::ZERO;
             rotate_columns(&mut self.jc, k - 1, c, s);
@@ -611,6 +642,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         for i in 0..=q {
             self.r[i][q] = self.d[i];
         }
+        self.r_diag_inv[q] = T::ONE / self.d[q];
         self.w[q] = e;
         self.u[q] = u;
         self.q = q + 1;
@@ -652,6 +684,9 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
                 self.r[k + 1][j] = c * y - s * x;
             }
             rotate_columns(&mut self.jc, k, c, s);
+        }
+        for k in l..q - 1 {
+            self.r_diag_inv[k] = T::ONE / self.r[k][k];
         }
         self.q = q - 1;
     }
@@ -706,6 +741,14 @@ fn rotate_columns<T: Real, const N: usize>(jc: &mut [[T; N]; N], k: usize, c: T,
         a[i] = c * x + s * y;
         b[i] = c * y - s * x;
     }
+}
+
+/// `max(1, |x|)` for a bound `x`, the scale of its tolerance; bounds are never NaN (the
+/// problem's check refuses them), so it needs no NaN test of its own.
+#[inline]
+fn bound_scale<T: Real>(x: T) -> T {
+    let a = x.abs();
+    if a > T::ONE { a } else { T::ONE }
 }
 
 /// `n'z - b` for constraint `c` held at `side`, at `z` (negative when violated).

@@ -159,15 +159,12 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
     }
 }
 
-/// Whether every value is finite, without a branch per value: `x * 0` is 0 for a finite `x`
-/// and NaN otherwise, and NaN sticks in the sum.
+/// Whether every value is finite, without a branch per value: the verdicts are and-ed,
+/// which (unlike a sum of floats) the compiler may reorder into vector operations instead of
+/// one chain of additions.
 #[inline]
 pub(crate) fn all_finite<T: Real>(values: &[T]) -> bool {
-    let mut acc = T::ZERO;
-    for x in values {
-        acc += *x * T::ZERO;
-    }
-    acc == T::ZERO
+    values.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
 #[inline]
