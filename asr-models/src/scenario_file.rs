@@ -223,24 +223,13 @@ pub fn parse(text: &str, stem: &str) -> Result<Scenario, FileError> {
     }
     if let Some(c) = file.controller {
         let top = crate::params::top_speed();
+        let course = &mut scenario.course;
         for (field, value, name, max, unit) in [
-            (&mut scenario.course.speed, c.speed, "speed", top, "m/s"),
-            (&mut scenario.course.s_obs, c.s_obs, "s_obs", MAX_S_OBS, ""),
-            (
-                &mut scenario.course.window,
-                c.window,
-                "window",
-                MAX_WINDOW,
-                "m",
-            ),
-            (&mut scenario.course.u_max, c.u_max, "u_max", top, "m/s"),
-            (
-                &mut scenario.course.r_max,
-                c.r_max,
-                "r_max",
-                MAX_YAW_RATE,
-                "rad/s",
-            ),
+            (&mut course.speed, c.speed, "speed", top, "m/s"),
+            (&mut course.s_obs, c.s_obs, "s_obs", MAX_S_OBS, ""),
+            (&mut course.window, c.window, "window", MAX_WINDOW, "m"),
+            (&mut course.u_max, c.u_max, "u_max", top, "m/s"),
+            (&mut course.r_max, c.r_max, "r_max", MAX_YAW_RATE, "rad/s"),
         ] {
             if let Some(v) = value {
                 *field = within(v, &at, name, max, unit)?;

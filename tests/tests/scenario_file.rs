@@ -49,6 +49,9 @@ fn formula_mistakes_say_what_to_write() {
     assert!(err("sinh(x)").contains("unsupported function `sinh`"));
     assert!(err("x +").contains("`x +`"));
     assert!(err("x y").contains("`x y`"));
+    assert!(err("sin(x").contains("the `(` at character 4 is never closed"));
+    assert!(err("x)").contains("`)` at character 2 closes nothing"));
+    assert!(err("(x]").contains("`]` at character 3 does not close the `(` at character 1"));
 }
 
 /// The shipped example files read, and `b.toml` is scenario B: the same path to 1e-12,

@@ -29,6 +29,9 @@ impl Formula {
                 Err(input.error("unexpected text after the formula"))
             }
         };
+        if let Some(m) = unbalanced(text) {
+            return Err(format!("`{text}`: {m}"));
+        }
         let e = parser
             .parse_str(text)
             .map_err(|e| format!("`{text}`: {e}"))?;
@@ -81,4 +84,34 @@ fn check(e: &Expr, variables: &[&str]) -> Result<(), String> {
             args.iter().try_for_each(|a| check(a, variables))
         }
     }
+}
+
+/// Where the brackets of `text` do not pair up, said plainly: the tokeniser refuses such a
+/// text with only "cannot parse string into token stream".
+fn unbalanced(text: &str) -> Option<String> {
+    let mut open: Vec<(usize, char)> = Vec::new();
+    for (i, ch) in text.chars().enumerate() {
+        let opener = match ch {
+            '(' | '[' | '{' => {
+                open.push((i + 1, ch));
+                continue;
+            }
+            ')' => '(',
+            ']' => '[',
+            '}' => '{',
+            _ => continue,
+        };
+        match open.pop() {
+            Some((_, o)) if o == opener => {}
+            Some((at, o)) => {
+                return Some(format!(
+                    "`{ch}` at character {} does not close the `{o}` at character {at}",
+                    i + 1
+                ));
+            }
+            None => return Some(format!("`{ch}` at character {} closes nothing", i + 1)),
+        }
+    }
+    open.pop()
+        .map(|(at, o)| format!("the `{o}` at character {at} is never closed"))
 }
