@@ -4,7 +4,8 @@
 //! `tracker` (the ASR re-planner and the ASR tracker (`AsrTrackerRti`) on the benchmarks'
 //! recorded solves: 300 periods of scenario A, then 300 of B, replayed in order from their
 //! recorded warm starts), `mass_spring_damper` (mode `qp`, a soft state bound) and
-//! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles), and the dense QP alone,
+//! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles), `two_mass_spring_damper`
+//! (mode `qp`, 30 free moves and 60 soft rows, set-points 1 m apart), and the dense QP alone,
 //! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
@@ -225,6 +226,12 @@ fn main() {
         }
         "mass_spring_damper" => mass_spring_damper(count),
         "obstacle_unicycle" => obstacle_unicycle(count),
+        "two_mass_spring_damper" => {
+            // Set-points 1 m apart every 8 s: the dense QP's many-iteration case (30 free
+            // moves, 60 soft rows), the hand-written plant in the loop.
+            let (t, _) = mpc_vehicles::two_mass_spring_damper::run(count).expect("the loop runs");
+            t.inputs.iter().map(|u| u[0]).sum()
+        }
         "qp_tracker" => qp_tracker(count, false),
         "qp_tracker_factored" => qp_tracker(count, true),
         other => panic!("unknown controller {other}"),

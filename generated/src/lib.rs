@@ -105,6 +105,8 @@ pub mod rate_limited;
 #[rustfmt::skip]
 pub mod soft_circle;
 #[rustfmt::skip]
+pub mod two_mass_spring_damper;
+#[rustfmt::skip]
 pub mod unicycle;
 #[rustfmt::skip]
 pub mod vessel;

@@ -8,6 +8,7 @@ use mpc_vehicles::diff_drive::{self, DiffDrive};
 use mpc_vehicles::diff_drive::{DiffDriveInput, DiffDriveReference, DiffDriveState};
 use mpc_vehicles::mass_spring_damper::{self, MassSpringDamper};
 use mpc_vehicles::quadrotor::{self, Quadrotor};
+use mpc_vehicles::two_mass_spring_damper::{self, TwoMassSpringDamper};
 use mpc_vehicles::vessel::{self, Vessel};
 use proptest::prelude::*;
 
@@ -40,6 +41,9 @@ proptest! {
         prop_assert!(close(&d, &quadrotor::derivative(&x6, &[u[0], u[1]]), 1e-12));
         let d = MassSpringDamper::dynamics(&[s[0], s[3]], &[u[0]], &[]);
         prop_assert!(close(&d, &mass_spring_damper::derivative(&[s[0], s[3]], &[u[0]]), 1e-12));
+        let x4: [f64; 4] = std::array::from_fn(|i| s[i + 2]);
+        let d = TwoMassSpringDamper::dynamics(&x4, &[u[0]], &[]);
+        prop_assert!(close(&d, &two_mass_spring_damper::derivative(&x4, &[u[0]]), 1e-12));
     }
 }
 
@@ -142,6 +146,21 @@ fn vehicles_agree_with_the_witness() {
         &mut MassSpringDamper::new(),
     );
     assert!(t.input_active > 0 && t.soft_active > 0, "{t:?}");
+    // Every move free and 60 soft rows: the reference columns are [p2, p1, v1, v2].
+    let t = agree(
+        60,
+        cases(
+            (vec![-1.0, -0.5, -1.0, -0.5], vec![1.0, 0.5, 1.0, 0.5]),
+            (vec![-1.0, -1.0, -0.2, -0.2], vec![1.0, 1.0, 0.2, 0.2]),
+            (vec![-3.0], vec![3.0]),
+            30,
+            30,
+            vec![0.0],
+            (vec![], vec![]),
+        ),
+        &mut *Box::new(TwoMassSpringDamper::new()),
+    );
+    assert!(t.input_active > 0 && t.soft_active > 0, "{t:?}");
 }
 
 /// The largest input magnitude of a run, per input.
@@ -215,6 +234,35 @@ fn closed_loops_reach_their_goals_within_their_limits() {
         "{end:?}"
     );
     assert!(largest(&t)[0] <= mass_spring_damper::F_MAX + 1e-9);
+
+    // Two masses between set-points 1 m apart: each reached by the end of its phase, the
+    // force within its limits, the soft speed limits binding (the many-iteration case).
+    use two_mass_spring_damper::{SWITCH, V_MAX, set_point};
+    let (t, iterations) = two_mass_spring_damper::run(4 * SWITCH).expect("the loop runs");
+    let mut sorted = iterations.clone();
+    sorted.sort_unstable();
+    let speed = t
+        .states
+        .iter()
+        .map(|x| x[1].abs().max(x[3].abs()))
+        .fold(0.0, f64::max);
+    eprintln!(
+        "two-mass spring-damper: QP working-set changes median {} / max {}, force at most {:.3} N, speed at most {speed:.3} m/s",
+        sorted[sorted.len() / 2],
+        sorted[sorted.len() - 1],
+        largest(&t)[0]
+    );
+    for phase in 1..=4 {
+        let k = phase * SWITCH;
+        let (goal, _) = set_point(k - 1);
+        let x = &t.states[k];
+        assert!(
+            (x[2] - goal[2]).abs() <= 1e-2 && x[3].abs() <= 1e-2,
+            "period {k}: {x:?}"
+        );
+    }
+    assert!(largest(&t)[0] <= two_mass_spring_damper::F_MAX + 1e-9);
+    assert!(speed >= V_MAX, "the soft speed limits bind");
 }
 
 /// The differential drive in `f32`: its closed loop follows the `f64` one within 1e-3 m

@@ -7,7 +7,9 @@
 //! - [`vessel`]: a three-degree-of-freedom surface vessel (Fossen's model) in a current
 //!   given at run time (`rti`);
 //! - [`quadrotor`]: a planar quadrotor, thrust limits (`rti`);
-//! - [`mass_spring_damper`]: linear, on the compile-time path (`qp`).
+//! - [`mass_spring_damper`]: linear, on the compile-time path (`qp`);
+//! - [`two_mass_spring_damper`]: two masses, 30 free moves and 60 soft rows (`qp`): the
+//!   dense QP's many-iteration case.
 
 use mpc_runtime::mpc::{Arguments, Controller, Model, SolveError};
 
@@ -306,5 +308,90 @@ pub mod mass_spring_damper {
             params: &[],
         };
         crate::closed_loop(&mut MassSpringDamper::new(), &setup, &START, periods)
+    }
+}
+
+/// The two-mass spring-damper, steered between set-points of the second mass.
+pub mod two_mass_spring_damper {
+    include!("../specs/two_mass_spring_damper.rs");
+
+    /// Masses \[kg\].
+    pub const MASS: [f64; 2] = [1.0, 1.0];
+    /// Stiffness of the wall's spring and of the one between the masses [N/m].
+    pub const K: [f64; 2] = [4.0, 2.0];
+    /// Damping of the wall's damper and of the one between the masses [N s/m].
+    pub const C: [f64; 2] = [0.4, 0.4];
+    /// Force limit \[N\].
+    pub const F_MAX: f64 = 3.0;
+    /// The soft speed limit of each mass [m/s].
+    pub const V_MAX: f64 = 0.3;
+
+    /// The hand-written model: `(p1, v1, p2, v2)'` under the force on the first mass.
+    pub fn derivative(s: &[f64; 4], f: &[f64; 1]) -> [f64; 4] {
+        let [p1, v1, p2, v2] = *s;
+        let coupling = K[1] * (p1 - p2) + C[1] * (v1 - v2);
+        [
+            v1,
+            (f[0] - K[0] * p1 - C[0] * v1 - coupling) / MASS[0],
+            v2,
+            coupling / MASS[1],
+        ]
+    }
+
+    /// Control period \[s\].
+    pub const PERIOD: f64 = 0.05;
+    /// Start: at rest at the springs' rest lengths.
+    pub const START: [f64; 4] = [0.0; 4];
+    /// The second mass's set-points, switched every [`SWITCH`] periods \[m\].
+    pub const SET_POINTS: [f64; 2] = [0.5, -0.5];
+    /// Periods between set-point changes.
+    pub const SWITCH: usize = 160;
+
+    /// One period of the plant.
+    pub fn plant(x: &[f64], f: &[f64]) -> Vec<f64> {
+        let (x, f) = ([x[0], x[1], x[2], x[3]], [f[0]]);
+        crate::rk4(|s| derivative(s, &f), &x, PERIOD, crate::PLANT_STEPS).to_vec()
+    }
+
+    /// The set-point of period `k`: the second mass at [`SET_POINTS`], switched every
+    /// [`SWITCH`] periods, both masses there at rest (the springs' equilibrium: the first
+    /// mass level with the second, the force `K[0]` times the position).
+    pub fn set_point(k: usize) -> ([f64; 4], f64) {
+        let p = SET_POINTS[(k / SWITCH) % SET_POINTS.len()];
+        ([p, 0.0, p, 0.0], K[0] * p)
+    }
+
+    /// A closed loop of `periods` periods from [`START`] between the set-points: the
+    /// trajectory and each solve's QP working-set changes. The reference's columns are
+    /// `[p2, p1, v1, v2]` (the tracked quantity, then the terminal ones).
+    pub fn run(
+        periods: usize,
+    ) -> Result<(crate::Trajectory, Vec<usize>), ::mpc_runtime::mpc::SolveError> {
+        let mut c = TwoMassSpringDamper::new();
+        let (mut x, mut previous) = (START, 0.0);
+        let mut out = crate::Trajectory::default();
+        let mut iterations = Vec::new();
+        for k in 0..periods {
+            let (goal, force) = set_point(k);
+            let reference = TwoMassSpringDamperReference {
+                track: [[goal[2], goal[0], goal[1], goal[3]]; 30],
+                input: TwoMassSpringDamperInput { f: force },
+                previous_input: TwoMassSpringDamperInput { f: previous },
+            };
+            let step = c.solve(
+                &TwoMassSpringDamperState::from_array(x),
+                &reference,
+                &Default::default(),
+            )?;
+            out.states.push(x.to_vec());
+            out.moves.push(step.moves.iter().map(|m| m.f).collect());
+            out.inputs.push(vec![step.input.f]);
+            iterations.push(step.qp_iterations);
+            let next = plant(&x, &[step.input.f]);
+            x = [next[0], next[1], next[2], next[3]];
+            previous = step.input.f;
+        }
+        out.states.push(x.to_vec());
+        Ok((out, iterations))
     }
 }
