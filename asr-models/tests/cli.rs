@@ -22,14 +22,15 @@ fn folder(name: &str) -> PathBuf {
 #[test]
 fn version_is_printed() {
     let out = asr(&["--version"]);
-    assert!(out.status.success());
+    assert_eq!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stdout).starts_with("asr-models "));
 }
 
 #[test]
 fn zero_robustness_runs_are_refused() {
     let out = asr(&["robustness", "--runs", "0"]);
-    assert!(!out.status.success());
+    // 1, a bad argument: 2 would say a run failed.
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--runs"));
 }
 

@@ -282,7 +282,20 @@ fn run_with_progress(scenario: &Scenario, k: usize, of: usize) -> Result<Run, St
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    // A bad argument exits 1 as the help says, not clap's 2, which here means a failed run.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::SUCCESS
+            };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match run(cli) {
         Ok((markdown, failures)) => {
             print!("{markdown}");
             if failures.is_empty() {
