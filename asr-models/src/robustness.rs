@@ -140,13 +140,7 @@ impl Report {
             fallback_periods: outcomes.iter().map(|o| o.fallbacks).sum(),
             rms_error: of(&|o| o.summary.rms_error),
             max_error: of(&|o| o.summary.max_error),
-            min_clearance: of(&|o| {
-                o.summary
-                    .min_clearance
-                    .iter()
-                    .copied()
-                    .fold(f64::INFINITY, f64::min)
-            }),
+            min_clearance: of(&|o| o.summary.worst_clearance()),
             solve_time: Layers {
                 replanner: of(&|o| o.summary.solve_time.replanner.median),
                 tracker: of(&|o| o.summary.solve_time.tracker.median),

@@ -9,6 +9,7 @@ use mpc_runtime::mpc::SolveError;
 use crate::controllers::AsrTrackerRti;
 use crate::obstacle::Obstacle;
 use crate::params::{F_MAX, ROBOT_RADIUS, T};
+use crate::path::Path;
 use crate::plant::{Deviation, Plant};
 use crate::scenario::Scenario;
 use crate::two_layer::{Source, Tracker, TwoLayer, hand_over};
@@ -163,7 +164,7 @@ pub fn run_layers<K: Tracker>(
     let mut clamps = 0;
     let mut reached_end = false;
     for k in 0..scenario.periods() {
-        let record = period(layers, &measure(k, plant.state), &plant.state, k)?;
+        let record = period(layers, path, &measure(k, plant.state), &plant.state, k)?;
         // The tracker's QP holds the thrust limits: nothing here clamps (counted, to prove it).
         let applied = record.thrust.map(|f| f.clamp(-F_MAX, F_MAX));
         clamps += usize::from(applied != record.thrust);
@@ -186,9 +187,10 @@ pub fn run_layers<K: Tracker>(
 }
 
 /// Period `k` of `layers` from the `measured` state, each layer timed; the record keeps the
-/// `true_state` and its distance to the path.
+/// `true_state` and its distance to `path`.
 fn period<K: Tracker>(
     layers: &mut TwoLayer<K>,
+    path: &Path,
     measured: &[f64; 5],
     true_state: &[f64; 5],
     k: usize,
@@ -200,7 +202,6 @@ fn period<K: Tracker>(
     let clock = Instant::now();
     let thrust = layers.track(measured, &local_plan);
     let track_time = clock.elapsed().as_secs_f64();
-    let path = &layers.course().path;
     Ok(Record {
         time: k as f64 * T,
         state: *true_state,

@@ -129,6 +129,14 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The body's smallest clearance to any obstacle \[m\] (infinite without obstacles).
+    pub fn worst_clearance(&self) -> f64 {
+        self.min_clearance
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// What a controller under test failed at in this run: not reaching the end, touching an
     /// obstacle, leaving the soft state limits, or a thrust the loop had to clamp. Empty when
     /// the run succeeded.

@@ -229,7 +229,7 @@ fn main() {
         "two_mass_spring_damper" => {
             // Set-points 1 m apart every 8 s: the dense QP's many-iteration case (30 free
             // moves, 60 soft rows), the hand-written plant in the loop.
-            let (t, _) = mpc_vehicles::two_mass_spring_damper::run(count).expect("the loop runs");
+            let t = mpc_vehicles::two_mass_spring_damper::run(count).expect("the loop runs");
             t.inputs.iter().map(|u| u[0]).sum()
         }
         "qp_tracker" => qp_tracker(count, false),

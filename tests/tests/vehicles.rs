@@ -238,8 +238,8 @@ fn closed_loops_reach_their_goals_within_their_limits() {
     // Two masses between set-points 1 m apart: each reached by the end of its phase, the
     // force within its limits, the soft speed limits binding (the many-iteration case).
     use two_mass_spring_damper::{SWITCH, V_MAX, set_point};
-    let (t, iterations) = two_mass_spring_damper::run(4 * SWITCH).expect("the loop runs");
-    let mut sorted = iterations.clone();
+    let t = two_mass_spring_damper::run(4 * SWITCH).expect("the loop runs");
+    let mut sorted = t.qp_iterations.clone();
     sorted.sort_unstable();
     let speed = t
         .states

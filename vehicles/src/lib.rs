@@ -45,6 +45,8 @@ pub struct Trajectory {
     pub inputs: Vec<Vec<f64>>,
     /// Each solve's moves, flat (the next solve's starting point, shifted).
     pub moves: Vec<Vec<f64>>,
+    /// Each solve's QP working-set changes.
+    pub qp_iterations: Vec<usize>,
 }
 
 /// A plant over one control period: the next state from the state and the input.
@@ -70,29 +72,47 @@ pub fn closed_loop<C: Model + Controller<f64>>(
     start: &[f64],
     periods: usize,
 ) -> Result<Trajectory, SolveError> {
+    let goal = |_| (setup.goal.to_vec(), setup.input_reference.to_vec());
+    let (plant, params, previous) = (setup.plant, setup.params, setup.input_reference);
+    closed_loop_between(controller, plant, params, start, previous, periods, &goal)
+}
+
+/// [`closed_loop`] between set-points: the goal row and the input reference of period `k`
+/// are `set_point(k)`, the input applied before the first period `previous`.
+pub fn closed_loop_between<C: Model + Controller<f64>>(
+    controller: &mut C,
+    plant: &PlantStep,
+    params: &[f64],
+    start: &[f64],
+    previous: &[f64],
+    periods: usize,
+    set_point: &dyn Fn(usize) -> (Vec<f64>, Vec<f64>),
+) -> Result<Trajectory, SolveError> {
     let d = C::DESCRIPTION;
-    let track: Vec<f64> = (0..d.prediction)
-        .flat_map(|_| setup.goal.iter().copied())
-        .collect();
     let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
     let mut x = start.to_vec();
-    let mut previous = setup.input_reference.to_vec();
+    let mut previous = previous.to_vec();
     let mut out = Trajectory::default();
-    for _ in 0..periods {
+    for k in 0..periods {
+        let (goal, input_reference) = set_point(k);
+        let track: Vec<f64> = (0..d.prediction)
+            .flat_map(|_| goal.iter().copied())
+            .collect();
         let args = Arguments {
             state: &x,
             track: &track,
-            input_reference: setup.input_reference,
+            input_reference: &input_reference,
             previous_input: &previous,
-            params: setup.params,
+            params,
             arrays: &[],
         };
-        controller.solve_flat(&args, &mut z)?;
+        let outcome = controller.solve_flat(&args, &mut z)?;
         let mut u = vec![0.0; d.inputs.len()];
         controller.input_flat(&mut u)?;
         out.moves.push(z[..d.inputs.len() * d.control].to_vec());
+        out.qp_iterations.push(outcome.qp_iterations);
         out.states.push(x.clone());
-        x = (setup.plant)(&x, &u);
+        x = plant(&x, &u);
         previous.clone_from(&u);
         out.inputs.push(u);
     }
@@ -361,37 +381,15 @@ pub mod two_mass_spring_damper {
         ([p, 0.0, p, 0.0], K[0] * p)
     }
 
-    /// A closed loop of `periods` periods from [`START`] between the set-points: the
-    /// trajectory and each solve's QP working-set changes. The reference's columns are
-    /// `[p2, p1, v1, v2]` (the tracked quantity, then the terminal ones).
-    pub fn run(
-        periods: usize,
-    ) -> Result<(crate::Trajectory, Vec<usize>), ::mpc_runtime::mpc::SolveError> {
-        let mut c = TwoMassSpringDamper::new();
-        let (mut x, mut previous) = (START, 0.0);
-        let mut out = crate::Trajectory::default();
-        let mut iterations = Vec::new();
-        for k in 0..periods {
+    /// A closed loop of `periods` periods from [`START`] between the set-points. The
+    /// reference's columns are `[p2, p1, v1, v2]` (the tracked quantity, then the terminal
+    /// ones).
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let reference = |k| {
             let (goal, force) = set_point(k);
-            let reference = TwoMassSpringDamperReference {
-                track: [[goal[2], goal[0], goal[1], goal[3]]; 30],
-                input: TwoMassSpringDamperInput { f: force },
-                previous_input: TwoMassSpringDamperInput { f: previous },
-            };
-            let step = c.solve(
-                &TwoMassSpringDamperState::from_array(x),
-                &reference,
-                &Default::default(),
-            )?;
-            out.states.push(x.to_vec());
-            out.moves.push(step.moves.iter().map(|m| m.f).collect());
-            out.inputs.push(vec![step.input.f]);
-            iterations.push(step.qp_iterations);
-            let next = plant(&x, &[step.input.f]);
-            x = [next[0], next[1], next[2], next[3]];
-            previous = step.input.f;
-        }
-        out.states.push(x.to_vec());
-        Ok((out, iterations))
+            (vec![goal[2], goal[0], goal[1], goal[3]], vec![force])
+        };
+        let mut c = TwoMassSpringDamper::new();
+        crate::closed_loop_between(&mut c, &plant, &[], &START, &[0.0], periods, &reference)
     }
 }

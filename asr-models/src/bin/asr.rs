@@ -225,14 +225,9 @@ fn robustness(
         ));
         clearance.push((
             s.name.clone(),
-            (outcomes.iter())
-                .map(|o| {
-                    o.summary
-                        .min_clearance
-                        .iter()
-                        .copied()
-                        .fold(f64::INFINITY, f64::min)
-                })
+            outcomes
+                .iter()
+                .map(|o| o.summary.worst_clearance())
                 .collect(),
         ));
         reports.push(Report::new(&s.name, &outcomes));
@@ -365,12 +360,7 @@ fn run(cli: Cli) -> Result<(String, Vec<String>), String> {
             }
             Role::SweepPoint { base } => {
                 let s = &summaries[k];
-                let clearance = s
-                    .min_clearance
-                    .iter()
-                    .copied()
-                    .fold(f64::INFINITY, f64::min);
-                sweep_rows.push((base.to_string(), s.s_obs, clearance, s.rms_error));
+                sweep_rows.push((base.to_string(), s.s_obs, s.worst_clearance(), s.rms_error));
             }
         }
     }

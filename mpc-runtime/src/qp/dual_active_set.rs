@@ -602,12 +602,12 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     /// Givens rotations fold `d[q..]` into `d[q]`, turning `J`'s columns alike.
     ///
     /// The rotation of `(d[k-1], d[k])` leaves the norm of the tail `d[k-1..]` in `d[k-1]`,
-    /// so every rotation's length is known before the first: square roots of the tail's
-    /// running sums of squares, computed in a loop of their own. Each rotation then waits for no other's square root and
-    /// divisions, which as one chain were most of an addition's time. A sum of squares that
-    /// overflowed, or is so small that squares below the smallest normal number may have
-    /// dropped out of it (under `1 / (MAX EPSILON^2)`), leaves its rotation to the scaled
-    /// formula of its own pair.
+    /// so every rotation's length is known before the first: the square roots of the tail's
+    /// running sums of squares, computed in a loop of their own. No rotation then waits on
+    /// another's square root and divisions, which as one chain were most of an addition's
+    /// time. A sum of squares that overflowed, or is so small that squares below the
+    /// smallest normal number may have dropped out of it (under `1 / (MAX EPSILON^2)`),
+    /// leaves its rotation to the scaled formula of its own pair.
     fn add(&mut self, e: Entry, u: T) {
         let q = self.q;
         // Past the last non-zero entry there is nothing to fold (a slack's normal is sparse).
@@ -744,7 +744,9 @@ fn rotate_columns<T: Real, const N: usize>(jc: &mut [[T; N]; N], k: usize, c: T,
 }
 
 /// `max(1, |x|)` for a bound `x`, the scale of its tolerance; bounds are never NaN (the
-/// problem's check refuses them), so it needs no NaN test of its own.
+/// problem's check refuses them), so it needs no NaN test of its own. The constraint scan
+/// (`most_violated`) keeps `Real::max`: there this select compiled to a branch the data
+/// mispredicts, 15% slower for fewer instructions.
 #[inline]
 fn bound_scale<T: Real>(x: T) -> T {
     let a = x.abs();
