@@ -2,7 +2,8 @@
 //! uncondensed from the run-time description and solved by Clarabel): the unicycle and the
 //! ASR tracker sketch (each also in the other form of the condensing code, unrolled or
 //! looped), and the other vehicles of `mpc-vehicles`, their data recorded in closed loops
-//! with their hand-written plants.
+//! with their hand-written plants; the long-horizon issue's unblocked ASR tracker
+//! (`tracker20_step`) and the quadrotor at hover over 100 stages (`quadrotor_long_step`).
 //!
 //! Each group replays `STEPS` consecutive steps of a closed loop (the model as the plant,
 //! the reference moving along a line), so warm starts meet realistic, changing problems.
@@ -349,6 +350,54 @@ fn vehicles(c: &mut Criterion) {
     vehicle::<mass_spring_damper::MassSpringDamper>(c, "mass_spring_damper_step", &setup, &s, 100);
 }
 
+/// The long-horizon issue's large model: the quadrotor linearised at hover over 100 stages
+/// (`HoverQuadrotor100`, 5 moves), closed loops to its goal.
+fn quadrotor_long(c: &mut Criterion) {
+    use mpc_generated::hover_quadrotor::HoverQuadrotor100;
+    use mpc_vehicles::hover_quadrotor::{GOAL, HOVER, START, plant};
+    let setup = Setup {
+        plant: &plant,
+        goal: &GOAL,
+        input_reference: &[HOVER; 4],
+        params: &[],
+    };
+    let spread = [&[0.5; 3][..], &[0.1; 3], &[0.0; 6]].concat();
+    let s = starts(&START, &spread, 5);
+    vehicle::<HoverQuadrotor100>(c, "quadrotor_long_step", &setup, &s, 100);
+}
+
+/// The ASR tracker unblocked (`control = 20`, 80 moves, mode `rti`, no soft state limits) on
+/// the recorded periods of A and B (`dense`, `generic_clarabel`) and on the line run
+/// (`dense_line`), each step from the start moves its own solve of the step before left.
+fn tracker20(c: &mut Criterion) {
+    use mpc_generated::asr_tracker_rti::AsrTrackerUnblocked;
+    use mpc_tests::asr::{line_run, tracker_periods};
+    use mpc_tests::replay::{solve_step, warm_started};
+    let mut dense = Box::new(AsrTrackerUnblocked::new());
+    let periods = warm_started(&mut *dense, &tracker_periods()).expect("the tracker solves");
+    let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
+    let line = warm_started(&mut *dense, &line).expect("the tracker solves");
+    let mut z = vec![0.0; AsrTrackerUnblocked::QP_VARIABLES];
+    let mut g = c.benchmark_group("tracker20_step");
+    for (name, steps) in [("dense", &periods), ("dense_line", &line)] {
+        let mut k = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                k = (k + 1) % steps.len();
+                solve_step(&mut *dense, black_box(&steps[k]), &mut z).map(|o| o.objective)
+            })
+        });
+    }
+    let mut k = 0;
+    g.bench_function("generic_clarabel", |b| {
+        b.iter(|| {
+            k = (k + 1) % periods.len();
+            witness::<AsrTrackerUnblocked>(black_box(&periods[k])).z[0]
+        })
+    });
+    g.finish();
+}
+
 /// The cart-pole of the unstable-plants issue from `(0, 0, 0.3, 0)`, the model as the plant:
 /// one step of a controller's own closed loop per iteration (after 200 steps, or a failed
 /// one, the loop starts again), so each meets the problems its loop makes. The data a step
@@ -449,6 +498,6 @@ criterion_group! {
     name = benches;
     config = Criterion::default()
         .measurement_time(std::time::Duration::from_secs(5));
-    targets = asr_tracker, unicycle, vehicles, cartpole
+    targets = asr_tracker, unicycle, vehicles, cartpole, tracker20, quadrotor_long
 }
 criterion_main!(benches);

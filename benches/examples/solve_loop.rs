@@ -6,14 +6,22 @@
 //! recorded warm starts), `mass_spring_damper` (mode `qp`, a soft state bound) and
 //! `obstacle_unicycle` (Gauss-Newton `sqp` past two obstacles), `two_mass_spring_damper`
 //! (mode `qp`, 30 free moves and 60 soft rows, set-points 1 m apart), and the dense QP alone,
-//! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs). The difference
+//! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs), and the
+//! long-horizon issue's ASR trackers without soft state limits, `tracker_blocked` (`control =
+//! 2`) and `tracker_unblocked` (`control = 20`) on the recorded periods of A and B, and with
+//! `_line` on the line run (each from its own warm starts). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
 use mpc_generated::asr_tracker::*;
+use mpc_generated::asr_tracker_rti::{AsrTrackerBlocked, AsrTrackerUnblocked};
 use mpc_generated::mass_spring_damper::*;
 use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::unicycle::*;
+use mpc_runtime::mpc::{Controller, Model};
+use mpc_runtime::reference::mpc::StepData;
+use mpc_tests::asr::{line_run, tracker_periods};
+use mpc_tests::replay::{solve_step, warm_started};
 
 fn unicycle<C>(
     count: usize,
@@ -137,6 +145,28 @@ fn qp_tracker(count: usize, factored: bool) -> f64 {
         .sum()
 }
 
+/// `count` steps of `steps` replayed in order through `c` from their start moves (see
+/// `mpc_tests::replay`).
+fn replay<C: Model + Controller<f64>>(c: &mut C, steps: &[StepData], count: usize) -> f64 {
+    let d = C::DESCRIPTION;
+    let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+    (0..count)
+        .map(|k| solve_step(c, &steps[k % steps.len()], &mut z).map_or(0.0, |_| z[0]))
+        .sum()
+}
+
+/// The long-horizon issue's ASR trackers on their sequences: `periods` (the recorded
+/// periods of A and B) or the line run, warm-started by `c` itself.
+fn tracker_sequence<C: Model + Controller<f64>>(c: &mut C, line: bool, count: usize) -> f64 {
+    let steps = if line {
+        line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs")
+    } else {
+        tracker_periods()
+    };
+    let steps = warm_started(c, &steps).expect("the tracker solves");
+    replay(c, &steps, count)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("unicycle", |s| s.as_str());
@@ -231,6 +261,18 @@ fn main() {
             // moves, 60 soft rows), the hand-written plant in the loop.
             let t = mpc_vehicles::two_mass_spring_damper::run(count).expect("the loop runs");
             t.inputs.iter().map(|u| u[0]).sum()
+        }
+        "tracker_blocked" => {
+            tracker_sequence(&mut *Box::new(AsrTrackerBlocked::new()), false, count)
+        }
+        "tracker_unblocked" => {
+            tracker_sequence(&mut *Box::new(AsrTrackerUnblocked::new()), false, count)
+        }
+        "tracker_blocked_line" => {
+            tracker_sequence(&mut *Box::new(AsrTrackerBlocked::new()), true, count)
+        }
+        "tracker_unblocked_line" => {
+            tracker_sequence(&mut *Box::new(AsrTrackerUnblocked::new()), true, count)
         }
         "qp_tracker" => qp_tracker(count, false),
         "qp_tracker_factored" => qp_tracker(count, true),

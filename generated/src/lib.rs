@@ -87,6 +87,8 @@ pub mod fenced_unicycle;
 #[rustfmt::skip]
 pub mod heating;
 #[rustfmt::skip]
+pub mod hover_quadrotor;
+#[rustfmt::skip]
 pub mod inverted_pendulum;
 #[rustfmt::skip]
 pub mod mass_spring;

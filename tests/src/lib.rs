@@ -4,6 +4,7 @@
 pub mod dense;
 pub mod mpc_like;
 pub mod qp_cases;
+pub mod replay;
 
 /// The paper's ASR parameters as docs/paper.md reads them (`asr-models`' own, the one place
 /// test models and generated problems take them from), and the two layers' closed-loop
@@ -14,7 +15,8 @@ pub mod asr {
     use asr_models::scenario::Scenario;
     use asr_models::simulation::run_with;
     use asr_models::two_layer::{ReplannerSolve, TrackerSolve};
-    use mpc_runtime::reference::mpc::StepData;
+    use mpc_runtime::mpc::{Controller, Model, SolveError};
+    use mpc_runtime::reference::mpc::{StepData, discrete_step};
 
     /// The witness's data for the re-planner's solve of a period.
     pub fn replanner_data(r: &ReplannerSolve) -> StepData {
@@ -75,6 +77,58 @@ pub mod asr {
         let mut v = record(&Scenario::a(), per_scenario);
         v.extend(record(&Scenario::b(), per_scenario));
         v
+    }
+
+    /// The tracker's solves of the benchmarks' periods ([`record_a_then_b`]`(300)`), as the
+    /// witness's data without start moves (see [`crate::replay::warm_started`]).
+    pub fn tracker_periods() -> Vec<StepData> {
+        record_a_then_b(300)
+            .iter()
+            .map(|p| StepData {
+                start_moves: Vec::new(),
+                ..tracker_data(&p.track)
+            })
+            .collect()
+    }
+
+    /// The line run: `c` (a variant of the tracker, its parameters `[u_max, r_max, cx,
+    /// cy]`) steers its own model for `periods` periods from 0.5 m and 0.8 rad off a
+    /// straight line along `x` that moves 0.5 m sideways every 50 periods, its reference
+    /// points advancing along the line at 0.3 m/s, still water; the steps it solved.
+    pub fn line_run<C: Model + Controller<f64>>(
+        c: &mut C,
+        periods: usize,
+    ) -> Result<Vec<StepData>, SolveError> {
+        let d = C::DESCRIPTION;
+        let params = vec![0.35, 2.0, 0.0, 0.0];
+        let mut x = vec![0.0, -0.5, 0.8, 0.0, 0.0];
+        let mut previous = vec![0.0; 4];
+        let mut steps = Vec::with_capacity(periods);
+        let mut z = vec![0.0; 4 * d.control + d.slacks()];
+        let mut start = vec![vec![0.0; 4]; d.control];
+        c.reset();
+        for t in 0..periods {
+            let line = 0.5 * (t / 50) as f64;
+            let track = (0..d.prediction)
+                .map(|k| vec![0.3 * T * (t + k + 1) as f64, line, 0.0])
+                .collect();
+            let step = StepData {
+                start_states: Vec::new(),
+                state: x.clone(),
+                track,
+                input_reference: vec![0.0; 4],
+                previous_input: previous.clone(),
+                params: params.clone(),
+                start_moves: start.clone(),
+                arrays: vec![],
+            };
+            crate::replay::solve_step(c, &step, &mut z)?;
+            c.input_flat(&mut previous)?;
+            start = crate::replay::next_start::<C>(&z);
+            x = discrete_step::<C>(&x, &previous, &params);
+            steps.push(step);
+        }
+        Ok(steps)
     }
 
     /// The first `periods` periods of `scenario` in the closed loop (fewer if it ends).

@@ -10,6 +10,7 @@ mod generated;
 mod hard;
 mod language;
 mod linalg;
+mod long_horizon;
 mod model;
 mod nonlinear;
 mod parse;

@@ -6,6 +6,7 @@
 use mpc_vehicles::Trajectory;
 use mpc_vehicles::diff_drive::{self, DiffDrive};
 use mpc_vehicles::diff_drive::{DiffDriveInput, DiffDriveReference, DiffDriveState};
+use mpc_vehicles::hover_quadrotor::{self, HoverQuadrotor};
 use mpc_vehicles::mass_spring_damper::{self, MassSpringDamper};
 use mpc_vehicles::quadrotor::{self, Quadrotor};
 use mpc_vehicles::two_mass_spring_damper::{self, TwoMassSpringDamper};
@@ -31,6 +32,8 @@ proptest! {
         s in in_box(vec![-5.0, -5.0, -3.2, -2.0, -2.0, -2.0], vec![5.0, 5.0, 3.2, 2.0, 2.0, 2.0]),
         u in in_box(vec![-10.0, -10.0], vec![10.0, 10.0]),
         current in in_box(vec![-0.3, -0.3], vec![0.3, 0.3]),
+        s12 in in_box(vec![-2.0; 12], vec![2.0; 12]),
+        f4 in in_box(vec![0.0; 4], vec![6.0; 4]),
     ) {
         let d = DiffDrive::dynamics(&[s[0], s[1], s[2]], &[u[0], u[1]], &[]);
         prop_assert!(close(&d, &diff_drive::derivative(&[s[0], s[1], s[2]], &[u[0], u[1]]), 1e-12));
@@ -44,6 +47,9 @@ proptest! {
         let x4: [f64; 4] = std::array::from_fn(|i| s[i + 2]);
         let d = TwoMassSpringDamper::dynamics(&x4, &[u[0]], &[]);
         prop_assert!(close(&d, &two_mass_spring_damper::derivative(&x4, &[u[0]]), 1e-12));
+        let (x12, f): ([f64; 12], [f64; 4]) = (std::array::from_fn(|i| s12[i]), std::array::from_fn(|i| f4[i]));
+        let d = HoverQuadrotor::dynamics(&x12, &f, &[]);
+        prop_assert!(close(&d, &hover_quadrotor::derivative(&x12, &f), 1e-12));
     }
 }
 
@@ -161,6 +167,22 @@ fn vehicles_agree_with_the_witness() {
         &mut *Box::new(TwoMassSpringDamper::new()),
     );
     assert!(t.input_active > 0 && t.soft_active > 0, "{t:?}");
+    // Twelve states, the thrust limits active where the goal is far.
+    let (near, far) = (vec![-1.0, -1.0, -1.0, -0.3], vec![1.0, 1.0, 1.0, 0.3]);
+    let t = agree(
+        60,
+        cases(
+            (vec![-0.5; 12], vec![0.5; 12]),
+            ([near, vec![0.0; 8]].concat(), [far, vec![0.0; 8]].concat()),
+            (vec![0.0; 4], vec![hover_quadrotor::F_MAX; 4]),
+            5,
+            20,
+            vec![hover_quadrotor::HOVER; 4],
+            (vec![], vec![]),
+        ),
+        &mut *Box::new(HoverQuadrotor::new()),
+    );
+    assert!(t.input_active > 0 && t.none_active > 0, "{t:?}");
 }
 
 /// The largest input magnitude of a run, per input.
@@ -220,6 +242,29 @@ fn closed_loops_reach_their_goals_within_their_limits() {
     assert!(lo >= -1e-9 && hi <= quadrotor::T_MAX + 1e-9);
     assert!(
         lo <= 1e-9 || hi >= quadrotor::T_MAX - 1e-9,
+        "the thrust limits bind somewhere"
+    );
+
+    let t = hover_quadrotor::run(200).expect("the loop runs");
+    let end = t.states.last().unwrap();
+    let (lo, hi) = t
+        .inputs
+        .iter()
+        .flatten()
+        .fold((f64::MAX, f64::MIN), |(a, b), f| (a.min(*f), b.max(*f)));
+    let miss = (0..3)
+        .map(|i| end[i] - hover_quadrotor::GOAL[i])
+        .fold(0.0f64, |m, e| m.hypot(e));
+    eprintln!(
+        "hover quadrotor: end {end:.3?}, {miss:.4} m from the goal, thrusts in [{lo:.2}, {hi:.2}] N"
+    );
+    assert!(
+        miss <= 0.02 && (end[5] - hover_quadrotor::GOAL[3]).abs() <= 0.02,
+        "{end:?}"
+    );
+    assert!(lo >= -1e-9 && hi <= hover_quadrotor::F_MAX + 1e-9);
+    assert!(
+        lo <= 1e-9 || hi >= hover_quadrotor::F_MAX - 1e-9,
         "the thrust limits bind somewhere"
     );
 

@@ -7,6 +7,8 @@
 //! - [`vessel`]: a three-degree-of-freedom surface vessel (Fossen's model) in a current
 //!   given at run time (`rti`);
 //! - [`quadrotor`]: a planar quadrotor, thrust limits (`rti`);
+//! - [`hover_quadrotor`]: a quadrotor linearised at hover, twelve states and four rotor
+//!   thrusts (`qp`): the long-horizon issue's large model;
 //! - [`mass_spring_damper`]: linear, on the compile-time path (`qp`);
 //! - [`two_mass_spring_damper`]: two masses, 30 free moves and 60 soft rows (`qp`): the
 //!   dense QP's many-iteration case.
@@ -285,6 +287,74 @@ pub mod quadrotor {
             params: &[],
         };
         crate::closed_loop(&mut Quadrotor::new(), &setup, &START, periods)
+    }
+}
+
+/// The quadrotor linearised at hover.
+pub mod hover_quadrotor {
+    include!("../specs/hover_quadrotor.rs");
+
+    /// Mass \[kg\].
+    pub const MASS: f64 = 1.0;
+    /// Gravity [m/s^2].
+    pub const G: f64 = 9.81;
+    /// Rotor arm \[m\].
+    pub const ARM: f64 = 0.2;
+    /// Inertias about the body axes [kg m^2].
+    pub const INERTIA: [f64; 3] = [0.01, 0.01, 0.02];
+    /// Yaw moment per newton of thrust \[m\].
+    pub const KAPPA: f64 = 0.016;
+    /// Thrust limit per rotor \[N\].
+    pub const F_MAX: f64 = 6.0;
+    /// Each rotor's thrust at hover \[N\].
+    pub const HOVER: f64 = MASS * G / 4.0;
+
+    /// The hand-written model, `(position, roll pitch yaw, velocity, body rates)`: the
+    /// rotors' torques `(arm (f2 - f4), arm (f3 - f1), kappa (f1 - f2 + f3 - f4))`, the
+    /// thrust tilted by the small angles.
+    pub fn derivative(s: &[f64; 12], f: &[f64; 4]) -> [f64; 12] {
+        let (angles, velocity, rates) = (&s[3..6], &s[6..9], &s[9..12]);
+        let torque = [
+            ARM * (f[1] - f[3]),
+            ARM * (f[2] - f[0]),
+            KAPPA * (f[0] - f[1] + f[2] - f[3]),
+        ];
+        let thrust: f64 = f.iter().sum();
+        let acceleration = [G * angles[1], -G * angles[0], thrust / MASS - G];
+        let mut d = [0.0; 12];
+        d[..3].copy_from_slice(velocity);
+        d[3..6].copy_from_slice(rates);
+        d[6..9].copy_from_slice(&acceleration);
+        for i in 0..3 {
+            d[9 + i] = torque[i] / INERTIA[i];
+        }
+        d
+    }
+
+    /// Control period \[s\].
+    pub const PERIOD: f64 = 0.05;
+    /// Start: hovering at the origin.
+    pub const START: [f64; 12] = [0.0; 12];
+    /// Goal: hovering 1 m ahead, 1 m to the side and 0.5 m up, turned 0.5 rad. The
+    /// reference's columns are `[x, y, z, psi]` (tracked), then `phi, theta` and the rates.
+    pub const GOAL: [f64; 12] = [1.0, 1.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+    /// One period of the plant.
+    pub fn plant(x: &[f64], f: &[f64]) -> Vec<f64> {
+        let x: [f64; 12] = std::array::from_fn(|i| x[i]);
+        let f = [f[0], f[1], f[2], f[3]];
+        crate::rk4(|s| derivative(s, &f), &x, PERIOD, crate::PLANT_STEPS).to_vec()
+    }
+
+    /// The closed loop from [`START`] to [`GOAL`], the hover thrust as input reference.
+    pub fn run(periods: usize) -> Result<crate::Trajectory, ::mpc_runtime::mpc::SolveError> {
+        let setup = crate::Setup {
+            plant: &plant,
+            goal: &GOAL,
+            input_reference: &[HOVER; 4],
+            params: &[],
+        };
+        crate::closed_loop(&mut HoverQuadrotor::new(), &setup, &START, periods)
     }
 }
 

@@ -48,6 +48,17 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
          -r_max <= r <= r_max hard; }",
     ),
     (
+        "asr_tracker_rti",
+        "AsrTrackerBlocked",
+        "constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; }",
+    ),
+    (
+        "asr_tracker_rti",
+        "AsrTrackerUnblocked",
+        "horizon { prediction = 20, control = 20 } \
+         constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; }",
+    ),
+    (
         "economic_unicycle",
         "EconomicUnicycleLooped",
         "unroll never;",
@@ -232,6 +243,11 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "inverted_pendulum",
         "InvertedPendulumSqpMultiple100",
         "horizon { prediction = 100, control = 5 } solver sqp(max_iter = 50, tol = 1e-8, shooting = multiple);",
+    ),
+    (
+        "hover_quadrotor",
+        "HoverQuadrotor100",
+        "horizon { prediction = 100, control = 5 }",
     ),
     (
         "obstacle_unicycle",
