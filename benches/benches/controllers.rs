@@ -235,6 +235,20 @@ fn vehicle<C: Model + Controller<f64> + Default>(
     starts: &[Vec<f64>],
     periods: usize,
 ) {
+    let steps = recorded_steps::<C>(setup, starts, periods);
+    let mut g = c.benchmark_group(group);
+    bench_generated::<C>(&mut g, "generated", &steps);
+    bench_witness::<C>(&mut g, "generic_clarabel", &steps);
+    g.finish();
+}
+
+/// The steps of closed loops of `C` from `starts` (the hand-written plant, `periods` each),
+/// each with the start moves its solve began from.
+fn recorded_steps<C: Model + Controller<f64> + Default>(
+    setup: &Setup,
+    starts: &[Vec<f64>],
+    periods: usize,
+) -> Vec<StepData> {
     let d = C::DESCRIPTION;
     let (nu, nc) = (d.inputs.len(), d.control);
     let mut steps: Vec<StepData> = Vec::new();
@@ -261,6 +275,16 @@ fn vehicle<C: Model + Controller<f64> + Default>(
             });
         }
     }
+    steps
+}
+
+/// `C` replaying `steps` in order from their start moves.
+fn bench_generated<C: Model + Controller<f64> + Default>(
+    g: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
+    name: &str,
+    steps: &[StepData],
+) {
+    let d = C::DESCRIPTION;
     let flat: Vec<(Vec<f64>, Vec<f64>)> = steps
         .iter()
         .map(|s| {
@@ -270,11 +294,10 @@ fn vehicle<C: Model + Controller<f64> + Default>(
             )
         })
         .collect();
-    let mut g = c.benchmark_group(group);
     let mut ctl = Box::new(C::default());
-    let mut z = vec![0.0; nu * nc + d.slacks()];
+    let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
     let mut k = 0;
-    g.bench_function("generated", |b| {
+    g.bench_function(name, |b| {
         b.iter(|| {
             k = (k + 1) % steps.len();
             let (s, (track, moves)) = (&steps[k], &flat[k]);
@@ -290,13 +313,21 @@ fn vehicle<C: Model + Controller<f64> + Default>(
             ctl.solve_flat(&args, &mut z).map(|o| o.objective)
         })
     });
-    g.bench_function("generic_clarabel", |b| {
+}
+
+/// The generic path (the witness) on `steps`, in order.
+fn bench_witness<C: Model>(
+    g: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
+    name: &str,
+    steps: &[StepData],
+) {
+    let mut k = 0;
+    g.bench_function(name, |b| {
         b.iter(|| {
             k = (k + 1) % steps.len();
             witness::<C>(black_box(&steps[k])).z[0]
         })
     });
-    g.finish();
 }
 
 /// Starts around `start`: `count` of them, each coordinate moved by up to `spread`.
@@ -350,10 +381,12 @@ fn vehicles(c: &mut Criterion) {
     vehicle::<mass_spring_damper::MassSpringDamper>(c, "mass_spring_damper_step", &setup, &s, 100);
 }
 
-/// The long-horizon issue's large model: the quadrotor linearised at hover over 100 stages
-/// (`HoverQuadrotor100`, 5 moves), closed loops to its goal.
+/// The long-horizon issue's large model: the quadrotor linearised at hover over 100 stages,
+/// with 5 moves (`HoverQuadrotor100`) and 50 (`HoverQuadrotor100x50`), each on closed loops
+/// of its own to its goal; the generic path on the first's (its dense polish of the
+/// 2,600-row KKT system takes seconds).
 fn quadrotor_long(c: &mut Criterion) {
-    use mpc_generated::hover_quadrotor::HoverQuadrotor100;
+    use mpc_generated::hover_quadrotor::{HoverQuadrotor100, HoverQuadrotor100x50};
     use mpc_vehicles::hover_quadrotor::{GOAL, HOVER, START, plant};
     let setup = Setup {
         plant: &plant,
@@ -363,7 +396,13 @@ fn quadrotor_long(c: &mut Criterion) {
     };
     let spread = [&[0.5; 3][..], &[0.1; 3], &[0.0; 6]].concat();
     let s = starts(&START, &spread, 5);
-    vehicle::<HoverQuadrotor100>(c, "quadrotor_long_step", &setup, &s, 100);
+    let few = recorded_steps::<HoverQuadrotor100>(&setup, &s, 100);
+    let many = recorded_steps::<HoverQuadrotor100x50>(&setup, &s, 100);
+    let mut g = c.benchmark_group("quadrotor_long_step");
+    bench_generated::<HoverQuadrotor100>(&mut g, "dense_100_5", &few);
+    bench_generated::<HoverQuadrotor100x50>(&mut g, "dense_100_50", &many);
+    bench_witness::<HoverQuadrotor100>(&mut g, "generic_clarabel_100_5", &few);
+    g.finish();
 }
 
 /// The ASR tracker unblocked (`control = 20`, 80 moves, mode `rti`, no soft state limits) on

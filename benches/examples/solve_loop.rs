@@ -9,7 +9,9 @@
 //! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs), and the
 //! long-horizon issue's ASR trackers without soft state limits, `tracker_blocked` (`control =
 //! 2`) and `tracker_unblocked` (`control = 20`) on the recorded periods of A and B, and with
-//! `_line` on the line run (each from its own warm starts). The difference
+//! `_line` on the line run (each from its own warm starts), and `hover_quadrotor_long` (the
+//! hover quadrotor over 100 stages with 50 moves, between its start and its goal every 100
+//! periods, the hand-written plant in the loop). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
@@ -273,6 +275,28 @@ fn main() {
         }
         "tracker_unblocked_line" => {
             tracker_sequence(&mut *Box::new(AsrTrackerUnblocked::new()), true, count)
+        }
+        "hover_quadrotor_long" => {
+            // 100 stages, 50 moves: the hover quadrotor to its goal and back, the
+            // hand-written plant in the loop.
+            use mpc_vehicles::hover_quadrotor::{GOAL, HOVER, START, plant};
+            let mut c = Box::new(mpc_generated::hover_quadrotor::HoverQuadrotor100x50::new());
+            let t = mpc_vehicles::closed_loop_between(
+                &mut *c,
+                &plant,
+                &[],
+                &START,
+                &[HOVER; 4],
+                count,
+                &|k| {
+                    (
+                        if (k / 100) % 2 == 0 { GOAL } else { START }.to_vec(),
+                        vec![HOVER; 4],
+                    )
+                },
+            )
+            .expect("the loop runs");
+            t.inputs.iter().map(|u| u[0]).sum()
         }
         "qp_tracker" => qp_tracker(count, false),
         "qp_tracker_factored" => qp_tracker(count, true),

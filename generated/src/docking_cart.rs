@@ -1780,9 +1780,8 @@ struct DockingCartLoopedKernels<T> {
     obs: [[T; 2usize]; 20usize],
     obs_jac: [[T; 0usize]; 20usize],
     offset: [T; 40usize],
-    sens: [[T; 7usize]; 2usize],
-    gsum: [T; 7usize],
     factor: ::mpc_runtime::qp::QpFactor<T, 27usize>,
+    factored: bool,
 }
 #[allow(clippy::all, unused_variables, unused_mut)]
 const _: () = {
@@ -2103,12 +2102,8 @@ const _: () = {
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
                 offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 7usize]; 2usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 7usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &DockingCartLooped::FACTOR,
-                    DockingCartLooped::SLACK_FACTOR,
-                ),
+                factor: ::mpc_runtime::qp::QpFactor::zeros(),
+                factored: false,
             }
         }
     }
@@ -2128,335 +2123,236 @@ const _: () = {
         const OBJECTIVE_OPERATIONS: usize = DockingCartLooped::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 20usize;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 27usize, 40usize>) {
-            qp.h[0][0] = T::constant(5.430000000000005);
-            qp.h[1][0] = T::constant(4.930500000000004);
-            qp.h[0][1] = T::constant(4.930500000000004);
-            qp.h[1][1] = T::constant(4.669500000000005);
-            qp.h[2][0] = T::constant(8.672500000000008);
-            qp.h[0][2] = T::constant(8.672500000000008);
-            qp.h[2][1] = T::constant(8.059500000000007);
-            qp.h[1][2] = T::constant(8.059500000000007);
-            qp.h[2][2] = T::constant(14.380500000000014);
-            qp.h[3][0] = T::constant(12.773000000000012);
-            qp.h[0][3] = T::constant(12.773000000000012);
-            qp.h[3][1] = T::constant(11.927000000000012);
-            qp.h[1][3] = T::constant(11.927000000000012);
-            qp.h[3][2] = T::constant(21.316000000000017);
-            qp.h[2][3] = T::constant(21.316000000000017);
-            qp.h[3][3] = T::constant(32.59700000000003);
-            qp.h[4][0] = T::constant(7.317000000000006);
-            qp.h[0][4] = T::constant(7.317000000000006);
-            qp.h[4][1] = T::constant(6.871000000000005);
-            qp.h[1][4] = T::constant(6.871000000000005);
-            qp.h[4][2] = T::constant(12.404000000000009);
-            qp.h[2][4] = T::constant(12.404000000000009);
-            qp.h[4][3] = T::constant(19.456000000000014);
-            qp.h[3][4] = T::constant(19.456000000000014);
-            qp.h[4][4] = T::constant(12.437000000000006);
-            qp.h[5][0] = T::constant(3.0770000000000026);
-            qp.h[0][5] = T::constant(3.0770000000000026);
-            qp.h[5][1] = T::constant(2.9030000000000022);
-            qp.h[1][5] = T::constant(2.9030000000000022);
-            qp.h[5][2] = T::constant(5.284000000000004);
-            qp.h[2][5] = T::constant(5.284000000000004);
-            qp.h[5][3] = T::constant(8.480000000000004);
-            qp.h[3][5] = T::constant(8.480000000000004);
-            qp.h[5][4] = T::constant(5.696000000000002);
-            qp.h[4][5] = T::constant(5.696000000000002);
-            qp.h[5][5] = T::constant(3.029000000000001);
-            qp.h[6][0] = T::constant(0.5650000000000004);
-            qp.h[0][6] = T::constant(0.5650000000000004);
-            qp.h[6][1] = T::constant(0.5350000000000004);
-            qp.h[1][6] = T::constant(0.5350000000000004);
-            qp.h[6][2] = T::constant(0.9800000000000008);
-            qp.h[2][6] = T::constant(0.9800000000000008);
-            qp.h[6][3] = T::constant(1.600000000000001);
-            qp.h[3][6] = T::constant(1.600000000000001);
-            qp.h[6][4] = T::constant(1.1200000000000006);
-            qp.h[4][6] = T::constant(1.1200000000000006);
-            qp.h[6][5] = T::constant(0.6400000000000003);
-            qp.h[5][6] = T::constant(0.6400000000000003);
-            qp.h[6][6] = T::constant(0.2770000000000001);
-            qp.a[0][0] = T::constant(0.1);
-            qp.a[0][1] = T::constant(0.0);
-            qp.a[0][2] = T::constant(0.0);
-            qp.a[0][3] = T::constant(0.0);
-            qp.a[0][4] = T::constant(0.0);
-            qp.a[0][5] = T::constant(0.0);
-            qp.a[0][6] = T::constant(0.0);
-            qp.a[10][0] = T::constant(0.1);
-            qp.a[10][1] = T::constant(0.0);
-            qp.a[10][2] = T::constant(0.0);
-            qp.a[10][3] = T::constant(0.0);
-            qp.a[10][4] = T::constant(0.0);
-            qp.a[10][5] = T::constant(0.0);
-            qp.a[10][6] = T::constant(0.0);
-            qp.a[1][0] = T::constant(0.1);
-            qp.a[1][1] = T::constant(0.1);
-            qp.a[1][2] = T::constant(0.0);
-            qp.a[1][3] = T::constant(0.0);
-            qp.a[1][4] = T::constant(0.0);
-            qp.a[1][5] = T::constant(0.0);
-            qp.a[1][6] = T::constant(0.0);
-            qp.a[11][0] = T::constant(0.1);
-            qp.a[11][1] = T::constant(0.1);
-            qp.a[11][2] = T::constant(0.0);
-            qp.a[11][3] = T::constant(0.0);
-            qp.a[11][4] = T::constant(0.0);
-            qp.a[11][5] = T::constant(0.0);
-            qp.a[11][6] = T::constant(0.0);
-            qp.a[2][0] = T::constant(0.1);
-            qp.a[2][1] = T::constant(0.1);
-            qp.a[2][2] = T::constant(0.1);
-            qp.a[2][3] = T::constant(0.0);
-            qp.a[2][4] = T::constant(0.0);
-            qp.a[2][5] = T::constant(0.0);
-            qp.a[2][6] = T::constant(0.0);
-            qp.a[12][0] = T::constant(0.1);
-            qp.a[12][1] = T::constant(0.1);
-            qp.a[12][2] = T::constant(0.1);
-            qp.a[12][3] = T::constant(0.0);
-            qp.a[12][4] = T::constant(0.0);
-            qp.a[12][5] = T::constant(0.0);
-            qp.a[12][6] = T::constant(0.0);
-            qp.a[3][0] = T::constant(0.1);
-            qp.a[3][1] = T::constant(0.1);
-            qp.a[3][2] = T::constant(0.2);
-            qp.a[3][3] = T::constant(0.0);
-            qp.a[3][4] = T::constant(0.0);
-            qp.a[3][5] = T::constant(0.0);
-            qp.a[3][6] = T::constant(0.0);
-            qp.a[13][0] = T::constant(0.1);
-            qp.a[13][1] = T::constant(0.1);
-            qp.a[13][2] = T::constant(0.2);
-            qp.a[13][3] = T::constant(0.0);
-            qp.a[13][4] = T::constant(0.0);
-            qp.a[13][5] = T::constant(0.0);
-            qp.a[13][6] = T::constant(0.0);
-            qp.a[4][0] = T::constant(0.1);
-            qp.a[4][1] = T::constant(0.1);
-            qp.a[4][2] = T::constant(0.2);
-            qp.a[4][3] = T::constant(0.1);
-            qp.a[4][4] = T::constant(0.0);
-            qp.a[4][5] = T::constant(0.0);
-            qp.a[4][6] = T::constant(0.0);
-            qp.a[14][0] = T::constant(0.1);
-            qp.a[14][1] = T::constant(0.1);
-            qp.a[14][2] = T::constant(0.2);
-            qp.a[14][3] = T::constant(0.1);
-            qp.a[14][4] = T::constant(0.0);
-            qp.a[14][5] = T::constant(0.0);
-            qp.a[14][6] = T::constant(0.0);
-            qp.a[24][0] = T::constant(0.045000000000000005);
-            qp.a[24][1] = T::constant(0.035);
-            qp.a[24][2] = T::constant(0.04000000000000001);
-            qp.a[24][3] = T::constant(0.005000000000000001);
-            qp.a[24][4] = T::constant(0.0);
-            qp.a[24][5] = T::constant(0.0);
-            qp.a[24][6] = T::constant(0.0);
-            qp.a[5][0] = T::constant(0.1);
-            qp.a[5][1] = T::constant(0.1);
-            qp.a[5][2] = T::constant(0.2);
-            qp.a[5][3] = T::constant(0.2);
-            qp.a[5][4] = T::constant(0.0);
-            qp.a[5][5] = T::constant(0.0);
-            qp.a[5][6] = T::constant(0.0);
-            qp.a[15][0] = T::constant(0.1);
-            qp.a[15][1] = T::constant(0.1);
-            qp.a[15][2] = T::constant(0.2);
-            qp.a[15][3] = T::constant(0.2);
-            qp.a[15][4] = T::constant(0.0);
-            qp.a[15][5] = T::constant(0.0);
-            qp.a[15][6] = T::constant(0.0);
-            qp.a[25][0] = T::constant(0.05500000000000001);
-            qp.a[25][1] = T::constant(0.045000000000000005);
-            qp.a[25][2] = T::constant(0.06000000000000001);
-            qp.a[25][3] = T::constant(0.020000000000000004);
-            qp.a[25][4] = T::constant(0.0);
-            qp.a[25][5] = T::constant(0.0);
-            qp.a[25][6] = T::constant(0.0);
-            qp.a[6][0] = T::constant(0.1);
-            qp.a[6][1] = T::constant(0.1);
-            qp.a[6][2] = T::constant(0.2);
-            qp.a[6][3] = T::constant(0.30000000000000004);
-            qp.a[6][4] = T::constant(0.0);
-            qp.a[6][5] = T::constant(0.0);
-            qp.a[6][6] = T::constant(0.0);
-            qp.a[16][0] = T::constant(0.1);
-            qp.a[16][1] = T::constant(0.1);
-            qp.a[16][2] = T::constant(0.2);
-            qp.a[16][3] = T::constant(0.30000000000000004);
-            qp.a[16][4] = T::constant(0.0);
-            qp.a[16][5] = T::constant(0.0);
-            qp.a[16][6] = T::constant(0.0);
-            qp.a[26][0] = T::constant(0.065);
-            qp.a[26][1] = T::constant(0.05500000000000001);
-            qp.a[26][2] = T::constant(0.08000000000000002);
-            qp.a[26][3] = T::constant(0.04500000000000001);
-            qp.a[26][4] = T::constant(0.0);
-            qp.a[26][5] = T::constant(0.0);
-            qp.a[26][6] = T::constant(0.0);
-            qp.a[7][0] = T::constant(0.1);
-            qp.a[7][1] = T::constant(0.1);
-            qp.a[7][2] = T::constant(0.2);
-            qp.a[7][3] = T::constant(0.4);
-            qp.a[7][4] = T::constant(0.0);
-            qp.a[7][5] = T::constant(0.0);
-            qp.a[7][6] = T::constant(0.0);
-            qp.a[17][0] = T::constant(0.1);
-            qp.a[17][1] = T::constant(0.1);
-            qp.a[17][2] = T::constant(0.2);
-            qp.a[17][3] = T::constant(0.4);
-            qp.a[17][4] = T::constant(0.0);
-            qp.a[17][5] = T::constant(0.0);
-            qp.a[17][6] = T::constant(0.0);
-            qp.a[27][0] = T::constant(0.07500000000000001);
-            qp.a[27][1] = T::constant(0.065);
-            qp.a[27][2] = T::constant(0.10000000000000002);
-            qp.a[27][3] = T::constant(0.08000000000000002);
-            qp.a[27][4] = T::constant(0.0);
-            qp.a[27][5] = T::constant(0.0);
-            qp.a[27][6] = T::constant(0.0);
-            qp.a[8][0] = T::constant(0.1);
-            qp.a[8][1] = T::constant(0.1);
-            qp.a[8][2] = T::constant(0.2);
-            qp.a[8][3] = T::constant(0.4);
-            qp.a[8][4] = T::constant(0.1);
-            qp.a[8][5] = T::constant(0.0);
-            qp.a[8][6] = T::constant(0.0);
-            qp.a[18][0] = T::constant(0.1);
-            qp.a[18][1] = T::constant(0.1);
-            qp.a[18][2] = T::constant(0.2);
-            qp.a[18][3] = T::constant(0.4);
-            qp.a[18][4] = T::constant(0.1);
-            qp.a[18][5] = T::constant(0.0);
-            qp.a[18][6] = T::constant(0.0);
-            qp.a[28][0] = T::constant(0.08500000000000002);
-            qp.a[28][1] = T::constant(0.07500000000000001);
-            qp.a[28][2] = T::constant(0.12000000000000002);
-            qp.a[28][3] = T::constant(0.12000000000000002);
-            qp.a[28][4] = T::constant(0.005000000000000001);
-            qp.a[28][5] = T::constant(0.0);
-            qp.a[28][6] = T::constant(0.0);
-            qp.a[9][0] = T::constant(0.1);
-            qp.a[9][1] = T::constant(0.1);
-            qp.a[9][2] = T::constant(0.2);
-            qp.a[9][3] = T::constant(0.4);
-            qp.a[9][4] = T::constant(0.2);
-            qp.a[9][5] = T::constant(0.0);
-            qp.a[9][6] = T::constant(0.0);
-            qp.a[19][0] = T::constant(0.1);
-            qp.a[19][1] = T::constant(0.1);
-            qp.a[19][2] = T::constant(0.2);
-            qp.a[19][3] = T::constant(0.4);
-            qp.a[19][4] = T::constant(0.2);
-            qp.a[19][5] = T::constant(0.0);
-            qp.a[19][6] = T::constant(0.0);
-            qp.a[29][0] = T::constant(0.09500000000000003);
-            qp.a[29][1] = T::constant(0.08500000000000002);
-            qp.a[29][2] = T::constant(0.14);
-            qp.a[29][3] = T::constant(0.16000000000000003);
-            qp.a[29][4] = T::constant(0.020000000000000004);
-            qp.a[29][5] = T::constant(0.0);
-            qp.a[29][6] = T::constant(0.0);
-            qp.a[30][0] = T::constant(0.10500000000000004);
-            qp.a[30][1] = T::constant(0.09500000000000003);
-            qp.a[30][2] = T::constant(0.16000000000000003);
-            qp.a[30][3] = T::constant(0.20000000000000004);
-            qp.a[30][4] = T::constant(0.04500000000000001);
-            qp.a[30][5] = T::constant(0.0);
-            qp.a[30][6] = T::constant(0.0);
-            qp.a[31][0] = T::constant(0.11500000000000005);
-            qp.a[31][1] = T::constant(0.10500000000000004);
-            qp.a[31][2] = T::constant(0.18000000000000005);
-            qp.a[31][3] = T::constant(0.24000000000000005);
-            qp.a[31][4] = T::constant(0.08000000000000002);
-            qp.a[31][5] = T::constant(0.0);
-            qp.a[31][6] = T::constant(0.0);
-            qp.a[32][0] = T::constant(0.12500000000000006);
-            qp.a[32][1] = T::constant(0.11500000000000005);
-            qp.a[32][2] = T::constant(0.20000000000000007);
-            qp.a[32][3] = T::constant(0.28);
-            qp.a[32][4] = T::constant(0.12000000000000002);
-            qp.a[32][5] = T::constant(0.005000000000000001);
-            qp.a[32][6] = T::constant(0.0);
-            qp.a[33][0] = T::constant(0.13500000000000006);
-            qp.a[33][1] = T::constant(0.12500000000000006);
-            qp.a[33][2] = T::constant(0.22000000000000008);
-            qp.a[33][3] = T::constant(0.32000000000000006);
-            qp.a[33][4] = T::constant(0.16000000000000003);
-            qp.a[33][5] = T::constant(0.020000000000000004);
-            qp.a[33][6] = T::constant(0.0);
-            qp.a[34][0] = T::constant(0.14500000000000007);
-            qp.a[34][1] = T::constant(0.13500000000000006);
-            qp.a[34][2] = T::constant(0.2400000000000001);
-            qp.a[34][3] = T::constant(0.3600000000000001);
-            qp.a[34][4] = T::constant(0.20000000000000004);
-            qp.a[34][5] = T::constant(0.04500000000000001);
-            qp.a[34][6] = T::constant(0.0);
-            qp.a[35][0] = T::constant(0.15500000000000008);
-            qp.a[35][1] = T::constant(0.14500000000000007);
-            qp.a[35][2] = T::constant(0.2600000000000001);
-            qp.a[35][3] = T::constant(0.40000000000000013);
-            qp.a[35][4] = T::constant(0.24000000000000005);
-            qp.a[35][5] = T::constant(0.08000000000000002);
-            qp.a[35][6] = T::constant(0.0);
-            qp.a[36][0] = T::constant(0.1650000000000001);
-            qp.a[36][1] = T::constant(0.15500000000000008);
-            qp.a[36][2] = T::constant(0.28000000000000014);
-            qp.a[36][3] = T::constant(0.44000000000000017);
-            qp.a[36][4] = T::constant(0.28);
-            qp.a[36][5] = T::constant(0.12000000000000002);
-            qp.a[36][6] = T::constant(0.005000000000000001);
-            qp.a[37][0] = T::constant(0.1750000000000001);
-            qp.a[37][1] = T::constant(0.1650000000000001);
-            qp.a[37][2] = T::constant(0.30000000000000016);
-            qp.a[37][3] = T::constant(0.4800000000000002);
-            qp.a[37][4] = T::constant(0.32000000000000006);
-            qp.a[37][5] = T::constant(0.16000000000000003);
-            qp.a[37][6] = T::constant(0.020000000000000004);
-            qp.a[38][0] = T::constant(0.1850000000000001);
-            qp.a[38][1] = T::constant(0.1750000000000001);
-            qp.a[38][2] = T::constant(0.3200000000000002);
-            qp.a[38][3] = T::constant(0.5200000000000002);
-            qp.a[38][4] = T::constant(0.3600000000000001);
-            qp.a[38][5] = T::constant(0.20000000000000004);
-            qp.a[38][6] = T::constant(0.04500000000000001);
-            qp.a[20][0] = T::constant(0.19500000000000012);
-            qp.a[20][1] = T::constant(0.1850000000000001);
-            qp.a[20][2] = T::constant(0.3400000000000002);
-            qp.a[20][3] = T::constant(0.5600000000000003);
-            qp.a[20][4] = T::constant(0.40000000000000013);
-            qp.a[20][5] = T::constant(0.24000000000000005);
-            qp.a[20][6] = T::constant(0.08000000000000002);
-            qp.a[21][0] = T::constant(0.19500000000000012);
-            qp.a[21][1] = T::constant(0.1850000000000001);
-            qp.a[21][2] = T::constant(0.3400000000000002);
-            qp.a[21][3] = T::constant(0.5600000000000003);
-            qp.a[21][4] = T::constant(0.40000000000000013);
-            qp.a[21][5] = T::constant(0.24000000000000005);
-            qp.a[21][6] = T::constant(0.08000000000000002);
-            qp.a[22][0] = T::constant(0.1);
-            qp.a[22][1] = T::constant(0.1);
-            qp.a[22][2] = T::constant(0.2);
-            qp.a[22][3] = T::constant(0.4);
-            qp.a[22][4] = T::constant(0.4);
-            qp.a[22][5] = T::constant(0.4);
-            qp.a[22][6] = T::constant(0.4);
-            qp.a[23][0] = T::constant(0.1);
-            qp.a[23][1] = T::constant(0.1);
-            qp.a[23][2] = T::constant(0.2);
-            qp.a[23][3] = T::constant(0.4);
-            qp.a[23][4] = T::constant(0.4);
-            qp.a[23][5] = T::constant(0.4);
-            qp.a[23][6] = T::constant(0.4);
-            qp.a[39][0] = T::constant(0.19500000000000012);
-            qp.a[39][1] = T::constant(0.1850000000000001);
-            qp.a[39][2] = T::constant(0.3400000000000002);
-            qp.a[39][3] = T::constant(0.5600000000000003);
-            qp.a[39][4] = T::constant(0.40000000000000013);
-            qp.a[39][5] = T::constant(0.24000000000000005);
-            qp.a[39][6] = T::constant(0.08000000000000002);
+            {
+                const HESSIAN: [f64; 28usize] = [
+                    5.430000000000005f64,
+                    4.930500000000004f64,
+                    4.669500000000005f64,
+                    8.672500000000008f64,
+                    8.059500000000007f64,
+                    14.380500000000014f64,
+                    12.773000000000012f64,
+                    11.927000000000012f64,
+                    21.316000000000017f64,
+                    32.59700000000003f64,
+                    7.317000000000006f64,
+                    6.871000000000005f64,
+                    12.404000000000009f64,
+                    19.456000000000014f64,
+                    12.437000000000006f64,
+                    3.0770000000000026f64,
+                    2.9030000000000022f64,
+                    5.284000000000004f64,
+                    8.480000000000004f64,
+                    5.696000000000002f64,
+                    3.029000000000001f64,
+                    0.5650000000000004f64,
+                    0.5350000000000004f64,
+                    0.9800000000000008f64,
+                    1.600000000000001f64,
+                    1.1200000000000006f64,
+                    0.6400000000000003f64,
+                    0.2770000000000001f64,
+                ];
+                for a in 0..7usize {
+                    for b in 0..=a {
+                        let v = T::constant(HESSIAN[a * (a + 1) / 2 + b]);
+                        qp.h[a][b] = v;
+                        qp.h[b][a] = v;
+                    }
+                }
+                const ROW_COEFFICIENTS: [(usize, usize, f64); 186usize] = [
+                    (0usize, 0usize, 0.1f64),
+                    (10usize, 0usize, 0.1f64),
+                    (1usize, 0usize, 0.1f64),
+                    (1usize, 1usize, 0.1f64),
+                    (11usize, 0usize, 0.1f64),
+                    (11usize, 1usize, 0.1f64),
+                    (2usize, 0usize, 0.1f64),
+                    (2usize, 1usize, 0.1f64),
+                    (2usize, 2usize, 0.1f64),
+                    (12usize, 0usize, 0.1f64),
+                    (12usize, 1usize, 0.1f64),
+                    (12usize, 2usize, 0.1f64),
+                    (3usize, 0usize, 0.1f64),
+                    (3usize, 1usize, 0.1f64),
+                    (3usize, 2usize, 0.2f64),
+                    (13usize, 0usize, 0.1f64),
+                    (13usize, 1usize, 0.1f64),
+                    (13usize, 2usize, 0.2f64),
+                    (4usize, 0usize, 0.1f64),
+                    (4usize, 1usize, 0.1f64),
+                    (4usize, 2usize, 0.2f64),
+                    (4usize, 3usize, 0.1f64),
+                    (14usize, 0usize, 0.1f64),
+                    (14usize, 1usize, 0.1f64),
+                    (14usize, 2usize, 0.2f64),
+                    (14usize, 3usize, 0.1f64),
+                    (24usize, 0usize, 0.045000000000000005f64),
+                    (24usize, 1usize, 0.035f64),
+                    (24usize, 2usize, 0.04000000000000001f64),
+                    (24usize, 3usize, 0.005000000000000001f64),
+                    (5usize, 0usize, 0.1f64),
+                    (5usize, 1usize, 0.1f64),
+                    (5usize, 2usize, 0.2f64),
+                    (5usize, 3usize, 0.2f64),
+                    (15usize, 0usize, 0.1f64),
+                    (15usize, 1usize, 0.1f64),
+                    (15usize, 2usize, 0.2f64),
+                    (15usize, 3usize, 0.2f64),
+                    (25usize, 0usize, 0.05500000000000001f64),
+                    (25usize, 1usize, 0.045000000000000005f64),
+                    (25usize, 2usize, 0.06000000000000001f64),
+                    (25usize, 3usize, 0.020000000000000004f64),
+                    (6usize, 0usize, 0.1f64),
+                    (6usize, 1usize, 0.1f64),
+                    (6usize, 2usize, 0.2f64),
+                    (6usize, 3usize, 0.30000000000000004f64),
+                    (16usize, 0usize, 0.1f64),
+                    (16usize, 1usize, 0.1f64),
+                    (16usize, 2usize, 0.2f64),
+                    (16usize, 3usize, 0.30000000000000004f64),
+                    (26usize, 0usize, 0.065f64),
+                    (26usize, 1usize, 0.05500000000000001f64),
+                    (26usize, 2usize, 0.08000000000000002f64),
+                    (26usize, 3usize, 0.04500000000000001f64),
+                    (7usize, 0usize, 0.1f64),
+                    (7usize, 1usize, 0.1f64),
+                    (7usize, 2usize, 0.2f64),
+                    (7usize, 3usize, 0.4f64),
+                    (17usize, 0usize, 0.1f64),
+                    (17usize, 1usize, 0.1f64),
+                    (17usize, 2usize, 0.2f64),
+                    (17usize, 3usize, 0.4f64),
+                    (27usize, 0usize, 0.07500000000000001f64),
+                    (27usize, 1usize, 0.065f64),
+                    (27usize, 2usize, 0.10000000000000002f64),
+                    (27usize, 3usize, 0.08000000000000002f64),
+                    (8usize, 0usize, 0.1f64),
+                    (8usize, 1usize, 0.1f64),
+                    (8usize, 2usize, 0.2f64),
+                    (8usize, 3usize, 0.4f64),
+                    (8usize, 4usize, 0.1f64),
+                    (18usize, 0usize, 0.1f64),
+                    (18usize, 1usize, 0.1f64),
+                    (18usize, 2usize, 0.2f64),
+                    (18usize, 3usize, 0.4f64),
+                    (18usize, 4usize, 0.1f64),
+                    (28usize, 0usize, 0.08500000000000002f64),
+                    (28usize, 1usize, 0.07500000000000001f64),
+                    (28usize, 2usize, 0.12000000000000002f64),
+                    (28usize, 3usize, 0.12000000000000002f64),
+                    (28usize, 4usize, 0.005000000000000001f64),
+                    (9usize, 0usize, 0.1f64),
+                    (9usize, 1usize, 0.1f64),
+                    (9usize, 2usize, 0.2f64),
+                    (9usize, 3usize, 0.4f64),
+                    (9usize, 4usize, 0.2f64),
+                    (19usize, 0usize, 0.1f64),
+                    (19usize, 1usize, 0.1f64),
+                    (19usize, 2usize, 0.2f64),
+                    (19usize, 3usize, 0.4f64),
+                    (19usize, 4usize, 0.2f64),
+                    (29usize, 0usize, 0.09500000000000003f64),
+                    (29usize, 1usize, 0.08500000000000002f64),
+                    (29usize, 2usize, 0.14f64),
+                    (29usize, 3usize, 0.16000000000000003f64),
+                    (29usize, 4usize, 0.020000000000000004f64),
+                    (30usize, 0usize, 0.10500000000000004f64),
+                    (30usize, 1usize, 0.09500000000000003f64),
+                    (30usize, 2usize, 0.16000000000000003f64),
+                    (30usize, 3usize, 0.20000000000000004f64),
+                    (30usize, 4usize, 0.04500000000000001f64),
+                    (31usize, 0usize, 0.11500000000000005f64),
+                    (31usize, 1usize, 0.10500000000000004f64),
+                    (31usize, 2usize, 0.18000000000000005f64),
+                    (31usize, 3usize, 0.24000000000000005f64),
+                    (31usize, 4usize, 0.08000000000000002f64),
+                    (32usize, 0usize, 0.12500000000000006f64),
+                    (32usize, 1usize, 0.11500000000000005f64),
+                    (32usize, 2usize, 0.20000000000000007f64),
+                    (32usize, 3usize, 0.28f64),
+                    (32usize, 4usize, 0.12000000000000002f64),
+                    (32usize, 5usize, 0.005000000000000001f64),
+                    (33usize, 0usize, 0.13500000000000006f64),
+                    (33usize, 1usize, 0.12500000000000006f64),
+                    (33usize, 2usize, 0.22000000000000008f64),
+                    (33usize, 3usize, 0.32000000000000006f64),
+                    (33usize, 4usize, 0.16000000000000003f64),
+                    (33usize, 5usize, 0.020000000000000004f64),
+                    (34usize, 0usize, 0.14500000000000007f64),
+                    (34usize, 1usize, 0.13500000000000006f64),
+                    (34usize, 2usize, 0.2400000000000001f64),
+                    (34usize, 3usize, 0.3600000000000001f64),
+                    (34usize, 4usize, 0.20000000000000004f64),
+                    (34usize, 5usize, 0.04500000000000001f64),
+                    (35usize, 0usize, 0.15500000000000008f64),
+                    (35usize, 1usize, 0.14500000000000007f64),
+                    (35usize, 2usize, 0.2600000000000001f64),
+                    (35usize, 3usize, 0.40000000000000013f64),
+                    (35usize, 4usize, 0.24000000000000005f64),
+                    (35usize, 5usize, 0.08000000000000002f64),
+                    (36usize, 0usize, 0.1650000000000001f64),
+                    (36usize, 1usize, 0.15500000000000008f64),
+                    (36usize, 2usize, 0.28000000000000014f64),
+                    (36usize, 3usize, 0.44000000000000017f64),
+                    (36usize, 4usize, 0.28f64),
+                    (36usize, 5usize, 0.12000000000000002f64),
+                    (36usize, 6usize, 0.005000000000000001f64),
+                    (37usize, 0usize, 0.1750000000000001f64),
+                    (37usize, 1usize, 0.1650000000000001f64),
+                    (37usize, 2usize, 0.30000000000000016f64),
+                    (37usize, 3usize, 0.4800000000000002f64),
+                    (37usize, 4usize, 0.32000000000000006f64),
+                    (37usize, 5usize, 0.16000000000000003f64),
+                    (37usize, 6usize, 0.020000000000000004f64),
+                    (38usize, 0usize, 0.1850000000000001f64),
+                    (38usize, 1usize, 0.1750000000000001f64),
+                    (38usize, 2usize, 0.3200000000000002f64),
+                    (38usize, 3usize, 0.5200000000000002f64),
+                    (38usize, 4usize, 0.3600000000000001f64),
+                    (38usize, 5usize, 0.20000000000000004f64),
+                    (38usize, 6usize, 0.04500000000000001f64),
+                    (20usize, 0usize, 0.19500000000000012f64),
+                    (20usize, 1usize, 0.1850000000000001f64),
+                    (20usize, 2usize, 0.3400000000000002f64),
+                    (20usize, 3usize, 0.5600000000000003f64),
+                    (20usize, 4usize, 0.40000000000000013f64),
+                    (20usize, 5usize, 0.24000000000000005f64),
+                    (20usize, 6usize, 0.08000000000000002f64),
+                    (21usize, 0usize, 0.19500000000000012f64),
+                    (21usize, 1usize, 0.1850000000000001f64),
+                    (21usize, 2usize, 0.3400000000000002f64),
+                    (21usize, 3usize, 0.5600000000000003f64),
+                    (21usize, 4usize, 0.40000000000000013f64),
+                    (21usize, 5usize, 0.24000000000000005f64),
+                    (21usize, 6usize, 0.08000000000000002f64),
+                    (22usize, 0usize, 0.1f64),
+                    (22usize, 1usize, 0.1f64),
+                    (22usize, 2usize, 0.2f64),
+                    (22usize, 3usize, 0.4f64),
+                    (22usize, 4usize, 0.4f64),
+                    (22usize, 5usize, 0.4f64),
+                    (22usize, 6usize, 0.4f64),
+                    (23usize, 0usize, 0.1f64),
+                    (23usize, 1usize, 0.1f64),
+                    (23usize, 2usize, 0.2f64),
+                    (23usize, 3usize, 0.4f64),
+                    (23usize, 4usize, 0.4f64),
+                    (23usize, 5usize, 0.4f64),
+                    (23usize, 6usize, 0.4f64),
+                    (39usize, 0usize, 0.19500000000000012f64),
+                    (39usize, 1usize, 0.1850000000000001f64),
+                    (39usize, 2usize, 0.3400000000000002f64),
+                    (39usize, 3usize, 0.5600000000000003f64),
+                    (39usize, 4usize, 0.40000000000000013f64),
+                    (39usize, 5usize, 0.24000000000000005f64),
+                    (39usize, 6usize, 0.08000000000000002f64),
+                ];
+                for (r, c, v) in ROW_COEFFICIENTS {
+                    qp.a[r][c] = T::constant(v);
+                }
+            }
             for k in 0..10usize {
                 let (v, r) = (7usize + 0usize + k, 0usize + k);
                 qp.h[v][v] = T::constant(1.0);
@@ -2471,6 +2367,7 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            self.factored = self.factor.refactor(&qp.h).is_ok();
         }
         fn check(
             state: &DockingCartLoopedState<T>,
@@ -2559,301 +2456,110 @@ const _: () = {
         ) {
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
-            {
-                let c12: T = uref[0] * T::constant(-0.1);
-                let c14: T = c12 + moves[0][0] * T::constant(0.1);
-                let c16: T = c12 + moves[1][0] * T::constant(0.1);
-                let c18: T = c12 + moves[2][0] * T::constant(0.1);
-                let c20: T = c12 + moves[3][0] * T::constant(0.1);
-                let c22: T = c12 + moves[4][0] * T::constant(0.1);
-                let c24: T = c12 + moves[5][0] * T::constant(0.1);
-                let c26: T = c12 + moves[6][0] * T::constant(0.1);
-                self.gsum[0] = c14;
-                self.gsum[1] = c16;
-                self.gsum[2] = c18;
-                self.gsum[3] = c20;
-                self.gsum[4] = c22;
-                self.gsum[5] = c24;
-                self.gsum[6] = c26;
-            }
-            self.sens = [[<T as ::mpc_runtime::Real>::ZERO; 7usize]; 2usize];
-            for k in 0..19usize {
-                {
-                    let c0: T = moves[0][0];
-                    let c1: T = moves[1][0];
-                    let c2: T = moves[2][0];
-                    let c3: T = moves[3][0];
-                    let c4: T = moves[4][0];
-                    let c5: T = moves[5][0];
-                    let c6: T = moves[6][0];
-                    let c15: T = self.sens[1][0];
-                    let c16: T = self.sens[1][1];
-                    let c17: T = self.sens[1][2];
-                    let c18: T = self.sens[1][3];
-                    let c19: T = self.sens[1][4];
-                    let c20: T = self.sens[1][5];
-                    let c21: T = self.sens[1][6];
-                    let c29: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 0
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c30: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 1
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c31: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 2
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c32: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 3
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c33: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 4
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c34: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 5
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c35: T = if [
-                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                    ][k] == 6
-                    {
-                        <T as ::mpc_runtime::Real>::ONE
-                    } else {
-                        <T as ::mpc_runtime::Real>::ZERO
-                    };
-                    let c39: T = self.obs[k][0];
-                    let c45: T = self.sens[0][0] + c15 * T::constant(0.1)
-                        + c29 * T::constant(0.005000000000000001);
-                    let c49: T = self.sens[0][1] + c16 * T::constant(0.1)
-                        + c30 * T::constant(0.005000000000000001);
-                    let c53: T = self.sens[0][2] + c17 * T::constant(0.1)
-                        + c31 * T::constant(0.005000000000000001);
-                    let c57: T = self.sens[0][3] + c18 * T::constant(0.1)
-                        + c32 * T::constant(0.005000000000000001);
-                    let c61: T = self.sens[0][4] + c19 * T::constant(0.1)
-                        + c33 * T::constant(0.005000000000000001);
-                    let c65: T = self.sens[0][5] + c20 * T::constant(0.1)
-                        + c34 * T::constant(0.005000000000000001);
-                    let c69: T = self.sens[0][6] + c21 * T::constant(0.1)
-                        + c35 * T::constant(0.005000000000000001);
-                    let c71: T = c15 + c29 * T::constant(0.1);
-                    let c73: T = c16 + c30 * T::constant(0.1);
-                    let c75: T = c17 + c31 * T::constant(0.1);
-                    let c77: T = c18 + c32 * T::constant(0.1);
-                    let c79: T = c19 + c33 * T::constant(0.1);
-                    let c81: T = c20 + c34 * T::constant(0.1);
-                    let c83: T = c21 + c35 * T::constant(0.1);
-                    let c97: T = c39 - c0 * c45 - c1 * c49 - c2 * c53 - c3 * c57
-                        - c4 * c61 - c5 * c65 - c6 * c69;
-                    let c111: T = self.obs[k][1] - c0 * c71 - c1 * c73 - c2 * c75
-                        - c3 * c77 - c4 * c79 - c5 * c81 - c6 * c83;
-                    let c112: T = c39 - reference.track[k][0];
-                    let c116: T = self.gsum[0] + c112 * (c45 * T::constant(20.0));
-                    let c120: T = self.gsum[1] + c112 * (c49 * T::constant(20.0));
-                    let c125: T = self.gsum[2] + c112 * (c53 * T::constant(20.0));
-                    let c131: T = self.gsum[3] + c112 * (c57 * T::constant(20.0));
-                    let c138: T = self.gsum[4] + c112 * (c61 * T::constant(20.0));
-                    let c146: T = self.gsum[5] + c112 * (c65 * T::constant(20.0));
-                    let c155: T = self.gsum[6] + c112 * (c69 * T::constant(20.0));
-                    self.sens[0][0] = c45;
-                    self.sens[0][1] = c49;
-                    self.sens[0][2] = c53;
-                    self.sens[0][3] = c57;
-                    self.sens[0][4] = c61;
-                    self.sens[0][5] = c65;
-                    self.sens[0][6] = c69;
-                    self.sens[1][0] = c71;
-                    self.sens[1][1] = c73;
-                    self.sens[1][2] = c75;
-                    self.sens[1][3] = c77;
-                    self.sens[1][4] = c79;
-                    self.sens[1][5] = c81;
-                    self.sens[1][6] = c83;
-                    self.gsum[0] = c116;
-                    self.gsum[1] = c120;
-                    self.gsum[2] = c125;
-                    self.gsum[3] = c131;
-                    self.gsum[4] = c138;
-                    self.gsum[5] = c146;
-                    self.gsum[6] = c155;
-                    if k <= 9 {
-                        self.offset[k] = c111;
-                    }
-                    if k <= 9 {
-                        self.offset[10 + k] = c111;
-                    }
-                    if k >= 4 {
-                        self.offset[20 + k] = c97;
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 7usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
                     }
                 }
-            }
-            {
-                let k: usize = 19usize;
-                {
-                    {
-                        let c0: T = moves[0][0];
-                        let c1: T = moves[1][0];
-                        let c2: T = moves[2][0];
-                        let c3: T = moves[3][0];
-                        let c4: T = moves[4][0];
-                        let c5: T = moves[5][0];
-                        let c6: T = moves[6][0];
-                        let c15: T = self.sens[1][0];
-                        let c16: T = self.sens[1][1];
-                        let c17: T = self.sens[1][2];
-                        let c18: T = self.sens[1][3];
-                        let c19: T = self.sens[1][4];
-                        let c20: T = self.sens[1][5];
-                        let c21: T = self.sens[1][6];
-                        let c29: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 0
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c30: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 1
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c31: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 2
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c32: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 3
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c33: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 4
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c34: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 5
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c35: T = if [
-                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6,
-                        ][k] == 6
-                        {
-                            <T as ::mpc_runtime::Real>::ONE
-                        } else {
-                            <T as ::mpc_runtime::Real>::ZERO
-                        };
-                        let c39: T = self.obs[k][0];
-                        let c45: T = self.sens[0][0] + c15 * T::constant(0.1)
-                            + c29 * T::constant(0.005000000000000001);
-                        let c49: T = self.sens[0][1] + c16 * T::constant(0.1)
-                            + c30 * T::constant(0.005000000000000001);
-                        let c53: T = self.sens[0][2] + c17 * T::constant(0.1)
-                            + c31 * T::constant(0.005000000000000001);
-                        let c57: T = self.sens[0][3] + c18 * T::constant(0.1)
-                            + c32 * T::constant(0.005000000000000001);
-                        let c61: T = self.sens[0][4] + c19 * T::constant(0.1)
-                            + c33 * T::constant(0.005000000000000001);
-                        let c65: T = self.sens[0][5] + c20 * T::constant(0.1)
-                            + c34 * T::constant(0.005000000000000001);
-                        let c69: T = self.sens[0][6] + c21 * T::constant(0.1)
-                            + c35 * T::constant(0.005000000000000001);
-                        let c71: T = c15 + c29 * T::constant(0.1);
-                        let c73: T = c16 + c30 * T::constant(0.1);
-                        let c75: T = c17 + c31 * T::constant(0.1);
-                        let c77: T = c18 + c32 * T::constant(0.1);
-                        let c79: T = c19 + c33 * T::constant(0.1);
-                        let c81: T = c20 + c34 * T::constant(0.1);
-                        let c83: T = c21 + c35 * T::constant(0.1);
-                        let c97: T = c39 - c0 * c45 - c1 * c49 - c2 * c53 - c3 * c57
-                            - c4 * c61 - c5 * c65 - c6 * c69;
-                        let c111: T = self.obs[k][1] - c0 * c71 - c1 * c73 - c2 * c75
-                            - c3 * c77 - c4 * c79 - c5 * c81 - c6 * c83;
-                        let c112: T = c39 - reference.track[k][0];
-                        let c116: T = self.gsum[0] + c112 * (c45 * T::constant(20.0));
-                        let c120: T = self.gsum[1] + c112 * (c49 * T::constant(20.0));
-                        let c125: T = self.gsum[2] + c112 * (c53 * T::constant(20.0));
-                        let c131: T = self.gsum[3] + c112 * (c57 * T::constant(20.0));
-                        let c138: T = self.gsum[4] + c112 * (c61 * T::constant(20.0));
-                        let c146: T = self.gsum[5] + c112 * (c65 * T::constant(20.0));
-                        let c155: T = self.gsum[6] + c112 * (c69 * T::constant(20.0));
-                        self.sens[0][0] = c45;
-                        self.sens[0][1] = c49;
-                        self.sens[0][2] = c53;
-                        self.sens[0][3] = c57;
-                        self.sens[0][4] = c61;
-                        self.sens[0][5] = c65;
-                        self.sens[0][6] = c69;
-                        self.sens[1][0] = c71;
-                        self.sens[1][1] = c73;
-                        self.sens[1][2] = c75;
-                        self.sens[1][3] = c77;
-                        self.sens[1][4] = c79;
-                        self.sens[1][5] = c81;
-                        self.sens[1][6] = c83;
-                        self.gsum[0] = c116;
-                        self.gsum[1] = c120;
-                        self.gsum[2] = c125;
-                        self.gsum[3] = c131;
-                        self.gsum[4] = c138;
-                        self.gsum[5] = c146;
-                        self.gsum[6] = c155;
-                        self.offset[1 + k] = c97;
-                        self.offset[2 + k] = c97;
-                        self.offset[3 + k] = c111;
-                        self.offset[4 + k] = c111;
-                        self.offset[20 + k] = c97;
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.005000000000000001)],
+                    [T::constant(0.1)],
+                ];
+                let m = [0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 6, 6, 6, 6][k];
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
                     }
                 }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.1)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
-            for a in 0..7usize {
-                qp.g[a] = self.gsum[a];
+            for j in 0..7usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            qp.g[..7usize].copy_from_slice(&grad);
+            for k in 0usize..=9usize {
+                let r = 0usize + k - 0usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 0usize..=9usize {
+                let r = 10usize + k - 0usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 19usize..=19usize {
+                let r = 20usize + k - 19usize;
+                let mut v = self.obs[k][0usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 19usize..=19usize {
+                let r = 21usize + k - 19usize;
+                let mut v = self.obs[k][0usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 19usize..=19usize {
+                let r = 22usize + k - 19usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 19usize..=19usize {
+                let r = 23usize + k - 19usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 4usize..=19usize {
+                let r = 24usize + k - 4usize;
+                let mut v = self.obs[k][0usize];
+                for c in 0..7usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
             }
         }
         #[inline(always)]
@@ -3146,7 +2852,7 @@ const _: () = {
             (cost, violation, states)
         }
         fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 27usize>> {
-            Some(&self.factor)
+            self.factored.then_some(&self.factor)
         }
         fn states(&self) -> [[T; 2usize]; 20usize] {
             ::core::array::from_fn(|k| self.xbar[k + 1])
@@ -3160,7 +2866,7 @@ const _: () = {
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
         /// one entry).
-        pub const GENERATED_OPERATIONS: usize = 2073usize;
+        pub const GENERATED_OPERATIONS: usize = 1258usize;
         /// Arithmetic operations of one adjoint gradient with the objective (the
         /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
         pub const GRADIENT_OPERATIONS: usize = 656usize;
@@ -3168,58 +2874,6 @@ const _: () = {
         pub const OBJECTIVE_OPERATIONS: usize = 282usize;
         /// Whether the condensing code is unrolled over the stages (else a loop).
         pub const UNROLLED: bool = false;
-        /// Rows of `L^-1` for the constant condensed Hessian `H = L L'`: the moves' block.
-        const FACTOR: [[f64; 7usize]; 7usize] = [
-            [0.4291410754228744f64, 0f64, 0f64, 0f64, 0f64, 0f64, 0f64],
-            [-2.069272368986646f64, 2.2789065943813984f64, 0f64, 0f64, 0f64, 0f64, 0f64],
-            [
-                -1.2234482937860234f64,
-                -1.6175474848953426f64,
-                1.6856318373634582f64,
-                0f64,
-                0f64,
-                0f64,
-                0f64,
-            ],
-            [
-                0.44392089683731334f64,
-                -0.07388129000938568f64,
-                -1.73430386576335f64,
-                1.0173437333748785f64,
-                0f64,
-                0f64,
-                0f64,
-            ],
-            [
-                0.40299568190519275f64,
-                0.3471354011481112f64,
-                0.47188124656134006f64,
-                -1.3940077222927272f64,
-                1.341185305170947f64,
-                0f64,
-                0f64,
-            ],
-            [
-                -0.007361769379744836f64,
-                0.012557434031548196f64,
-                0.08474541795413948f64,
-                0.26770648144766185f64,
-                -1.2987689364437647f64,
-                1.7311611187716065f64,
-                0f64,
-            ],
-            [
-                -0.010753954923321873f64,
-                -0.008146803742578401f64,
-                -0.007076239123993715f64,
-                0.05151048420335552f64,
-                0.052106934930323714f64,
-                -0.7810664448035395f64,
-                2.6974549874957674f64,
-            ],
-        ];
-        /// The slacks' diagonal of `L^-1`: per soft side, its stages and their value.
-        const SLACK_FACTOR: &[(usize, f64)] = &[(10usize, 1f64), (10usize, 1f64)];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for DockingCartLooped<T> {

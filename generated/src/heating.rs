@@ -2047,3 +2047,1431 @@ const _: () = {
         }
     }
 };
+
+/// A room heated through its wall, buying energy at a run-time price.
+///
+///The controller's workspace: its QP (30 variables, 24 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`HeatingLooped::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct HeatingLooped<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        HeatingLoopedKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 30usize, 6usize, 24usize>,
+        1usize,
+        6usize,
+        6usize,
+        30usize,
+        24usize,
+    >,
+}
+///The states of [`HeatingLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HeatingLoopedState<S = f64> {
+    ///State `room`.
+    pub room: S,
+    ///State `wall`.
+    pub wall: S,
+}
+///The inputs of [`HeatingLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HeatingLoopedInput<S = f64> {
+    ///Input `heat`.
+    pub heat: S,
+}
+///The run-time parameters of [`HeatingLooped`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeatingLoopedParams<S = f64> {
+    ///Run-time parameter `price`.
+    pub price: S,
+}
+///What [`HeatingLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..24`), over the columns `[room]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeatingLoopedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 1usize]; 24usize],
+    /// The input reference of the input weight.
+    pub input: HeatingLoopedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: HeatingLoopedInput<S>,
+}
+///The answer of [`HeatingLooped::solve`].
+pub type HeatingLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    HeatingLoopedInput<T>,
+    [HeatingLoopedState<T>; 24usize],
+    6usize,
+    24usize,
+>;
+///The kernels of [`HeatingLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct HeatingLoopedKernels<T> {
+    xbar: [[T; 2usize]; 25usize],
+    jac: [[T; 0usize]; 24usize],
+    obs: [[T; 1usize]; 24usize],
+    obs_jac: [[T; 0usize]; 24usize],
+    pen0_g: [[T; 1usize]; 24usize],
+    pen1_g: [[T; 3usize]; 24usize],
+    offset: [T; 24usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 30usize>,
+    factored: bool,
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> HeatingLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.room, self.wall]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                room: values[0usize],
+                wall: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for HeatingLoopedState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            HeatingLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            HeatingLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> HeatingLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.heat]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { heat: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for HeatingLoopedInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            HeatingLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            HeatingLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for HeatingLoopedParams<S> {
+        fn default() -> Self {
+            Self { price: S::default() }
+        }
+    }
+    impl<S: Copy> HeatingLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 1usize] {
+            [self.price]
+        }
+    }
+    impl<S: Copy + Default> HeatingLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 1usize]) -> Self {
+            Self { price: values[0usize] }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> HeatingLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for HeatingLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 1usize]; 24usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> HeatingLoopedReference<S> {
+        ///The same reference row at every stage: the columns `[room]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 1usize]) -> Self {
+            Self {
+                track: [row; 24usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl HeatingLooped {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 1usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 24usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 6usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 1usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 24usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 30usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 24usize;
+        ///Penalty 0 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(heat)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty0<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize], [S; 1usize]) {
+            let t3: S = p[0];
+            let t38: S = u[0] * t3;
+            (t38, [t3], [S::constant(0.0)])
+        }
+        ///Penalty 0's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty0_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t38: S = u[0] * p[0];
+            t38
+        }
+        ///Penalty 0's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty0_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 1usize]) {
+            let t3: S = p[0];
+            let t38: S = u[0] * t3;
+            (t38, [t3])
+        }
+        ///Penalty 1 at a state and an input (and an entry of its array): its value, its gradient in its arguments `(room, wall, heat)` and their Hessian (packed lower triangle).
+        #[inline]
+        pub fn penalty1<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 3usize], [S; 6usize]) {
+            let t11: S = x[0] - x[1];
+            let t41: S = u[0] * S::constant(1.5);
+            let t42: S = t11 - t41;
+            let t44: S = S::constant(0.5) * (t42 * t42);
+            let t59: S = t42 * S::constant(-1.5);
+            let t60: S = t41 - t11;
+            (
+                t44,
+                [t42, t60, t59],
+                [
+                    S::constant(1.0),
+                    S::constant(-1.0),
+                    S::constant(1.0),
+                    S::constant(-1.5),
+                    S::constant(1.5),
+                    S::constant(2.25),
+                ],
+            )
+        }
+        ///Penalty 1's value alone (what the objective sums).
+        #[inline]
+        pub fn penalty1_value<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> S {
+            let t42: S = x[0] - x[1] - u[0] * S::constant(1.5);
+            let t44: S = S::constant(0.5) * (t42 * t42);
+            t44
+        }
+        ///Penalty 1's value and gradient (what the objective's gradient sums), without its Hessian.
+        #[inline]
+        pub fn penalty1_gradient<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+            e: &[S; 0usize],
+        ) -> (S, [S; 3usize]) {
+            let t11: S = x[0] - x[1];
+            let t41: S = u[0] * S::constant(1.5);
+            let t42: S = t11 - t41;
+            let t44: S = S::constant(0.5) * (t42 * t42);
+            let t59: S = t42 * S::constant(-1.5);
+            let t60: S = t41 - t11;
+            (t44, [t42, t60, t59])
+        }
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t9: S = S::constant(0.4) * (t1 - t0) + u[0] * S::constant(0.6);
+            let t17: S = S::constant(0.2) * (t0 - t1)
+                + S::constant(0.1) * (S::constant(5.0) - t1);
+            [t9, t17]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t27: S = S::constant(0.0223035195103463)
+                + t0 * S::constant(0.8270701697880481)
+                + t1 * S::constant(0.1684691263098822)
+                + t2 * S::constant(0.2727768570241351);
+            let t37: S = S::constant(0.23288992739769904)
+                + t0 * S::constant(0.0842345631549411)
+                + t1 * S::constant(0.8691874513655188)
+                + t2 * S::constant(0.013382111706207785);
+            [t27, t37]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = u[0];
+            let t27: S = S::constant(0.0223035195103463)
+                + t0 * S::constant(0.8270701697880481)
+                + t1 * S::constant(0.1684691263098822)
+                + t2 * S::constant(0.2727768570241351);
+            let t37: S = S::constant(0.23288992739769904)
+                + t0 * S::constant(0.0842345631549411)
+                + t1 * S::constant(0.8691874513655188)
+                + t2 * S::constant(0.013382111706207785);
+            ([t27, t37], [])
+        }
+        ///The 1 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> ([S; 1usize], [S; 0usize]) {
+            let t0: S = x[0];
+            ([t0], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 1usize] {
+            let t0: S = x[0];
+            [t0]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for HeatingLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "HeatingLooped",
+            states: &["room", "wall"],
+            inputs: &["heat"],
+            params: &["price"],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 24usize,
+            control: 6usize,
+            blocks: &[1usize, 1usize, 2usize, 4usize, 8usize, 8usize],
+            reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    2f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: Some(0.5f64),
+            input_weight: &[0.05f64],
+            input_per_stage: true,
+            input_rate_weight: &[0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(0f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(4f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 24usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(19f64),
+                    upper: ::mpc_runtime::mpc::Limit::None,
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 20f64,
+                        l2: 0.2f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 24usize,
+                    },
+                },
+            ],
+            penalties: &[
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+                ::mpc_runtime::mpc::Penalty {
+                    array: None,
+                    once_per_move: false,
+                },
+            ],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&HeatingLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&HeatingLooped::outputs(&x, &u, &p));
+        }
+        fn derivative_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            dx: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            dx.copy_from_slice(&HeatingLooped::dynamics(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            match j {
+                0usize => {
+                    HeatingLooped::penalty0(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                1usize => {
+                    HeatingLooped::penalty1(
+                            &x,
+                            &u,
+                            &p,
+                            &::core::array::from_fn::<S, 0usize, _>(|i| entry[i]),
+                        )
+                        .0
+                }
+                _ => panic!("penalty {j} of {}", 2usize),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for HeatingLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 25usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
+                factor: ::mpc_runtime::qp::QpFactor::zeros(),
+                factored: false,
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 6usize, 30usize, 24usize>
+    for HeatingLoopedKernels<T> {
+        type State = HeatingLoopedState<T>;
+        type Reference = HeatingLoopedReference<T>;
+        type Params = HeatingLoopedParams<T>;
+        type States = [[T; 2usize]; 24usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 2usize, 4usize, 8usize, 8usize,
+        ];
+        const LINEARIZATION_OPERATIONS: usize = HeatingLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = HeatingLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = HeatingLooped::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>) {
+            {
+                const HESSIAN: [f64; 21usize] = [
+                    3.182525796282099f64,
+                    1.1169502441981227f64,
+                    3.168344690205662f64,
+                    1.984598258487846f64,
+                    2.1167737714946404f64,
+                    8.463725530289828f64,
+                    3.2318023934319964f64,
+                    3.390476059294681f64,
+                    7.369365804873507f64,
+                    24.14488514481856f64,
+                    4.343856755771028f64,
+                    4.502047025679958f64,
+                    9.531564128164899f64,
+                    21.79796314666857f64,
+                    65.44787393929013f64,
+                    1.7766570237679182f64,
+                    1.834432374861954f64,
+                    3.851484870422197f64,
+                    8.515971640286404f64,
+                    21.728543569265632f64,
+                    36.20674947408006f64,
+                ];
+                for a in 0..6usize {
+                    for b in 0..=a {
+                        let v = T::constant(HESSIAN[a * (a + 1) / 2 + b]);
+                        qp.h[a][b] = v;
+                        qp.h[b][a] = v;
+                    }
+                }
+                const ROW_COEFFICIENTS: [(usize, usize, f64); 113usize] = [
+                    (0usize, 0usize, 0.2727768570241351f64),
+                    (1usize, 0usize, 0.22786007412052764f64),
+                    (1usize, 1usize, 0.2727768570241351f64),
+                    (2usize, 0usize, 0.1942867849877494f64),
+                    (2usize, 1usize, 0.22786007412052764f64),
+                    (2usize, 2usize, 0.2727768570241351f64),
+                    (3usize, 0usize, 0.16899015936973538f64),
+                    (3usize, 1usize, 0.1942867849877494f64),
+                    (3usize, 2usize, 0.5006369311446628f64),
+                    (4usize, 0usize, 0.14973926236026203f64),
+                    (4usize, 1usize, 0.16899015936973538f64),
+                    (4usize, 2usize, 0.42214685910827704f64),
+                    (4usize, 3usize, 0.2727768570241351f64),
+                    (5usize, 0usize, 0.13491101237698824f64),
+                    (5usize, 1usize, 0.14973926236026203f64),
+                    (5usize, 2usize, 0.36327694435748475f64),
+                    (5usize, 3usize, 0.5006369311446628f64),
+                    (6usize, 0usize, 0.12332435817346728f64),
+                    (6usize, 1usize, 0.13491101237698824f64),
+                    (6usize, 2usize, 0.3187294217299974f64),
+                    (6usize, 3usize, 0.6949237161324122f64),
+                    (7usize, 0usize, 0.11411969883165857f64),
+                    (7usize, 1usize, 0.12332435817346728f64),
+                    (7usize, 2usize, 0.2846502747372503f64),
+                    (7usize, 3usize, 0.8639138755021475f64),
+                    (8usize, 0usize, 0.10667120248990367f64),
+                    (8usize, 1usize, 0.11411969883165857f64),
+                    (8usize, 2usize, 0.25823537055045553f64),
+                    (8usize, 3usize, 0.7408762808382744f64),
+                    (8usize, 4usize, 0.2727768570241351f64),
+                    (9usize, 0usize, 0.10052304761215812f64),
+                    (9usize, 1usize, 0.10667120248990367f64),
+                    (9usize, 2usize, 0.23744405700512589f64),
+                    (9usize, 3usize, 0.6479272190947349f64),
+                    (9usize, 4usize, 0.5006369311446628f64),
+                    (10usize, 0usize, 0.09534305970309785f64),
+                    (10usize, 1usize, 0.10052304761215812f64),
+                    (10usize, 2usize, 0.22079090132156226f64),
+                    (10usize, 3usize, 0.5769647922804528f64),
+                    (10usize, 4usize, 0.6949237161324122f64),
+                    (11usize, 0usize, 0.09088899725096433f64),
+                    (11usize, 1usize, 0.09534305970309785f64),
+                    (11usize, 2usize, 0.2071942501020618f64),
+                    (11usize, 3usize, 0.5220943317423761f64),
+                    (11usize, 4usize, 0.8639138755021475f64),
+                    (12usize, 0usize, 0.08698403565584062f64),
+                    (12usize, 1usize, 0.09088899725096433f64),
+                    (12usize, 2usize, 0.195866107315256f64),
+                    (12usize, 3usize, 0.4790262718720177f64),
+                    (12usize, 4usize, 1.0136531378624096f64),
+                    (13usize, 0usize, 0.08349893955068186f64),
+                    (13usize, 1usize, 0.08698403565584062f64),
+                    (13usize, 2usize, 0.18623205695406223f64),
+                    (13usize, 3usize, 0.44463830710718755f64),
+                    (13usize, 4usize, 1.1485641502393977f64),
+                    (14usize, 0usize, 0.08033909864874635f64),
+                    (14usize, 1usize, 0.08349893955068186f64),
+                    (14usize, 2usize, 0.17787303290680498f64),
+                    (14usize, 3usize, 0.4166570086368181f64),
+                    (14usize, 4usize, 1.271888508412865f64),
+                    (15usize, 0usize, 0.07743510015403593f64),
+                    (15usize, 1usize, 0.08033909864874635f64),
+                    (15usize, 2usize, 0.17048297520652247f64),
+                    (15usize, 3usize, 0.39342630705612386f64),
+                    (15usize, 4usize, 1.3860082072445237f64),
+                    (16usize, 0usize, 0.0747358728245649f64),
+                    (16usize, 1usize, 0.07743510015403593f64),
+                    (16usize, 2usize, 0.1638380381994282f64),
+                    (16usize, 3usize, 0.3737391402220608f64),
+                    (16usize, 4usize, 1.2199025527102922f64),
+                    (16usize, 5usize, 0.2727768570241351f64),
+                    (17usize, 0usize, 0.07220370104750717f64),
+                    (17usize, 1usize, 0.0747358728245649f64),
+                    (17usize, 2usize, 0.15777419880278226f64),
+                    (17usize, 3usize, 0.35671503216058453f64),
+                    (17usize, 4usize, 1.0925655262019227f64),
+                    (17usize, 5usize, 0.5006369311446628f64),
+                    (18usize, 0usize, 0.06981059872312452f64),
+                    (18usize, 1usize, 0.07220370104750717f64),
+                    (18usize, 2usize, 0.15217097297860083f64),
+                    (18usize, 3usize, 0.34171107110623306f64),
+                    (18usize, 4usize, 0.9936218009172711f64),
+                    (18usize, 5usize, 0.6949237161324122f64),
+                    (19usize, 0usize, 0.06753567195960457f64),
+                    (19usize, 1usize, 0.06981059872312452f64),
+                    (19usize, 2usize, 0.14693957387207207f64),
+                    (19usize, 3usize, 0.32825717400930465f64),
+                    (19usize, 4usize, 0.9155206387985001f64),
+                    (19usize, 5usize, 0.8639138755021475f64),
+                    (20usize, 0usize, 0.06536320080488826f64),
+                    (20usize, 1usize, 0.06753567195960457f64),
+                    (20usize, 2usize, 0.14201429977063168f64),
+                    (20usize, 3usize, 0.31600901117802893f64),
+                    (20usize, 4usize, 0.8527654120940786f64),
+                    (20usize, 5usize, 1.0136531378624096f64),
+                    (21usize, 0usize, 0.06328124384719928f64),
+                    (21usize, 1usize, 0.06536320080488826f64),
+                    (21usize, 2usize, 0.13734627068272906f64),
+                    (21usize, 3usize, 0.3047137726748542f64),
+                    (21usize, 4usize, 0.8013533392677722f64),
+                    (21usize, 5usize, 1.1485641502393977f64),
+                    (22usize, 0usize, 0.0612806230387917f64),
+                    (22usize, 1usize, 0.06328124384719928f64),
+                    (22usize, 2usize, 0.1328988727644928f64),
+                    (22usize, 3usize, 0.2941852727492324f64),
+                    (22usize, 4usize, 0.7583680797430512f64),
+                    (22usize, 5usize, 1.271888508412865f64),
+                    (23usize, 0usize, 0.05935418501688235f64),
+                    (23usize, 1usize, 0.0612806230387917f64),
+                    (23usize, 2usize, 0.12864444465208752f64),
+                    (23usize, 3usize, 0.28428584455480105f64),
+                    (23usize, 4usize, 0.7216834810654286f64),
+                    (23usize, 5usize, 1.3860082072445237f64),
+                ];
+                for (r, c, v) in ROW_COEFFICIENTS {
+                    qp.a[r][c] = T::constant(v);
+                }
+            }
+            for k in 0..24usize {
+                let (v, r) = (6usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(0.4);
+                qp.g[v] = T::constant(20.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            self.factored = self.factor.refactor(&qp.h).is_ok();
+        }
+        fn check(
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 6usize],
+            _at_nodes: bool,
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..24usize {
+                let u = moves[[
+                    0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5, 5,
+                    5,
+                ][k]];
+                let next = HeatingLooped::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = HeatingLooped::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(2.0) * e * e;
+                let v = T::constant(19.0) - obs[0usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = HeatingLooped::penalty0_gradient(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = HeatingLooped::penalty1_gradient(
+                        &next,
+                        &u,
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..3usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..6usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.05),
+                        T::constant(0.05),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.4),
+                    ][j] * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>,
+            moves: &[[T; 1usize]; 6usize],
+            reference: &HeatingLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..24usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                dy[0usize]
+                    += T::constant(4.0) * (obs[0usize] - reference.track[k][0usize]);
+                let c: [[T; 2usize]; 1usize] = [[T::constant(1.0), T::constant(0.0)]];
+                for o in 0..1usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k] * 1usize + *v] += self.pen0_g[k][0usize + i];
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen1_g[k][i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k] * 1usize + *v] += self.pen1_g[k][2usize + i];
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.2727768570241351)],
+                    [T::constant(0.013382111706207785)],
+                ];
+                let m = [
+                    0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5, 5,
+                    5,
+                ][k];
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.8270701697880481), T::constant(0.1684691263098822)],
+                    [T::constant(0.0842345631549411), T::constant(0.8691874513655188)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..6usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(0.8),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            qp.g[..6usize].copy_from_slice(&grad);
+            for k in 0usize..=23usize {
+                let r = 0usize + k - 0usize;
+                let mut v = self.obs[k][0usize];
+                for c in 0..6usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(0.0)];
+            let hi: [T; 1usize] = [T::constant(4.0)];
+            for j in 0..6usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..24usize {
+                qp.lba[r] = T::constant(19.0) - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &HeatingLoopedParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 6usize],
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 6usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..24usize {
+                let (next, jac) = HeatingLooped::linearize(
+                    &self.xbar[k],
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = HeatingLooped::observe(
+                    &next,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(2.0) * e * e;
+                let v = T::constant(19.0) - obs[0usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = HeatingLooped::penalty0_gradient(
+                        &next,
+                        &moves[[
+                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5,
+                            5, 5, 5, 5,
+                        ][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..1usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen0_g[k] = g;
+                let mut g = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    let (value, grad) = HeatingLooped::penalty1_gradient(
+                        &next,
+                        &moves[[
+                            0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5,
+                            5, 5, 5, 5,
+                        ][k]],
+                        &p,
+                        &e,
+                    );
+                    cost += value;
+                    for i in 0..3usize {
+                        g[i] += grad[i];
+                    }
+                }
+                finite_model = finite_model & finite(&g);
+                self.pen1_g[k] = g;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..24usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 1usize];
+                dy[0usize]
+                    += T::constant(4.0) * (obs[0usize] - reference.track[k][0usize]);
+                let v = T::constant(19.0) - obs[0usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[0usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(20.0) + T::constant(0.4) * v);
+                }
+                let c: [[T; 2usize]; 1usize] = [[T::constant(1.0), T::constant(0.0)]];
+                for o in 0..1usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k] * 1usize + *v] += self.pen0_g[k][0usize + i];
+                }
+                for (i, s) in [0usize, 1usize].iter().enumerate() {
+                    lambda[*s] += self.pen1_g[k][i];
+                }
+                for (i, v) in [0usize].iter().enumerate() {
+                    grad[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k] * 1usize + *v] += self.pen1_g[k][2usize + i];
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.2727768570241351)],
+                    [T::constant(0.013382111706207785)],
+                ];
+                let m = [
+                    0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5, 5,
+                    5,
+                ][k];
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(0.8270701697880481), T::constant(0.1684691263098822)],
+                    [T::constant(0.0842345631549411), T::constant(0.8691874513655188)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..6usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(0.8),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..6usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.05),
+                        T::constant(0.05),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.4),
+                    ][j] * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 6usize],
+            reference: &HeatingLoopedReference<T>,
+        ) -> [[T; 1usize]; 6usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            for j in 0..6usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += [
+                        T::constant(0.1),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.8),
+                        T::constant(0.8),
+                    ][j] * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 6usize],
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> (T, T, [[T; 2usize]; 24usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 24usize];
+            for k in 0..24usize {
+                x = HeatingLooped::step(
+                    &x,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
+                states[k] = x;
+                let obs = HeatingLooped::observed(
+                    &x,
+                    &moves[[
+                        0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5, 5, 5,
+                        5, 5,
+                    ][k]],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(2.0) * e * e;
+                let v = T::constant(19.0) - obs[0usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(20.0) * v + T::constant(0.2) * v * v;
+                }
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += HeatingLooped::penalty0_value(
+                            &x,
+                            &moves[[
+                                0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5,
+                                5, 5, 5, 5,
+                            ][k]],
+                            &p,
+                            &e,
+                        );
+                }
+                for e in ::core::iter::once([<T as ::mpc_runtime::Real>::ZERO; 0]) {
+                    cost
+                        += HeatingLooped::penalty1_value(
+                            &x,
+                            &moves[[
+                                0, 1, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 5,
+                                5, 5, 5, 5,
+                            ][k]],
+                            &p,
+                            &e,
+                        );
+                }
+            }
+            for j in 0..6usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost
+                    += [
+                        T::constant(0.05),
+                        T::constant(0.05),
+                        T::constant(0.1),
+                        T::constant(0.2),
+                        T::constant(0.4),
+                        T::constant(0.4),
+                    ][j] * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 30usize>> {
+            self.factored.then_some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 24usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl HeatingLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 1272usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 960usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 540usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for HeatingLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    HeatingLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HeatingLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [HeatingLoopedInput<T>; 6usize] {
+            self.solver.moves().map(HeatingLoopedInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [HeatingLoopedInput<T>; 6usize] {
+            self.solver.start_moves().map(HeatingLoopedInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[HeatingLoopedInput<T>; 6usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 30usize, 24usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &HeatingLoopedState<T>,
+            moves: &[[T; 1usize]; 6usize],
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &HeatingLoopedState<T>,
+            moves: &[[T; 1usize]; 6usize],
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> T {
+            <HeatingLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                6usize,
+                30usize,
+                24usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &HeatingLoopedState<T>,
+            moves: &[[T; 1usize]; 6usize],
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<[T; 6usize], ::mpc_runtime::mpc::SolveError> {
+            <HeatingLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                6usize,
+                30usize,
+                24usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <HeatingLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                6usize,
+                30usize,
+                24usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 6usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: solves the QP of the linear model, which is the problem (status `Converged`). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &HeatingLoopedState<T>,
+            reference: &HeatingLoopedReference<T>,
+            params: &HeatingLoopedParams<T>,
+        ) -> Result<HeatingLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_exact(state, reference, params)
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for HeatingLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 24usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 1usize),
+                (decision.len(), 30usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = HeatingLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 1usize + c]
+                })),
+                input: HeatingLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: HeatingLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = HeatingLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = HeatingLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[6usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 6usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            HeatingLooped::reset(self)
+        }
+    }
+};

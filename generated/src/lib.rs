@@ -22,12 +22,13 @@
 //! - [`cartpole_lqr`]: TinyMPC's cart-pole linearised upright: a full stage weight matrix,
 //!   `terminal lqr`, the exact zero-order hold (`discretize zoh`);
 //! - [`heating`]: a heated room, mode `qp`: an economic cost on the input at every stage (a
-//!   run-time price), a least-squares penalty on a state and the input together;
+//!   run-time price), a least-squares penalty on a state and the input together; also
+//!   looped (its constants tables, its linear term by the adjoint);
 //! - [`economic_unicycle`]: penalties of a state and an input, of the inputs alone once per
 //!   move and per stage, mode `rti` with explicit blocks; also looped, and as mode `sqp`
 //!   with the exact Hessian;
 //! - [`windy_cart`]: a wind forecast per stage entering a linear model additively, mode
-//!   `qp`;
+//!   `qp`; also looped;
 //! - [`drifting_unicycle`]: a current forecast and a scheduled steering gain per stage (the
 //!   gain multiplies an input), mode `rti`;
 //! - [`fenced_cart`]: hard bounds on states, mode `qp` (`Err(Infeasible)` when they cannot

@@ -1464,3 +1464,1231 @@ const _: () = {
         }
     }
 };
+
+/// A cart on a track under a wind force forecast for each stage.
+///
+///The controller's workspace: its QP (45 variables, 40 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`WindyCartLooped::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct WindyCartLooped<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        WindyCartLoopedKernels<T>,
+        ::mpc_runtime::qp::SoftQpSolver<T, 45usize, 5usize, 40usize>,
+        1usize,
+        5usize,
+        5usize,
+        45usize,
+        40usize,
+    >,
+}
+///The states of [`WindyCartLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WindyCartLoopedState<S = f64> {
+    ///State `p`.
+    pub p: S,
+    ///State `v`.
+    pub v: S,
+}
+///The inputs of [`WindyCartLooped`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WindyCartLoopedInput<S = f64> {
+    ///Input `f`.
+    pub f: S,
+}
+///The run-time parameters of [`WindyCartLooped`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindyCartLoopedParams<S = f64> {
+    ///Run-time value `wind` per stage: `wind[k]` for stage `k` (`x_k` to `x_{k+1}`).
+    pub wind: [S; 20usize],
+}
+///What [`WindyCartLooped`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..20`), over the columns `[p]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindyCartLoopedReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 1usize]; 20usize],
+    /// The input reference of the input weight.
+    pub input: WindyCartLoopedInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: WindyCartLoopedInput<S>,
+}
+///The answer of [`WindyCartLooped::solve`].
+pub type WindyCartLoopedStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    WindyCartLoopedInput<T>,
+    [WindyCartLoopedState<T>; 20usize],
+    5usize,
+    40usize,
+>;
+///The kernels of [`WindyCartLooped`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct WindyCartLoopedKernels<T> {
+    xbar: [[T; 2usize]; 21usize],
+    jac: [[T; 0usize]; 20usize],
+    obs: [[T; 2usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    offset: [T; 40usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 45usize>,
+    factored: bool,
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> WindyCartLoopedState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 2usize] {
+            [self.p, self.v]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 2usize]) -> Self {
+            Self {
+                p: values[0usize],
+                v: values[1usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 2usize> for WindyCartLoopedState<S> {
+        fn to_array(&self) -> [S; 2usize] {
+            WindyCartLoopedState::to_array(self)
+        }
+        fn from_array(values: [S; 2usize]) -> Self {
+            WindyCartLoopedState::from_array(values)
+        }
+    }
+    impl<S: Copy> WindyCartLoopedInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 1usize] {
+            [self.f]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 1usize]) -> Self {
+            Self { f: values[0usize] }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 1usize> for WindyCartLoopedInput<S> {
+        fn to_array(&self) -> [S; 1usize] {
+            WindyCartLoopedInput::to_array(self)
+        }
+        fn from_array(values: [S; 1usize]) -> Self {
+            WindyCartLoopedInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for WindyCartLoopedParams<S> {
+        fn default() -> Self {
+            Self {
+                wind: [S::default(); 20usize],
+            }
+        }
+    }
+    impl<S: Copy> WindyCartLoopedParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 0usize] {
+            []
+        }
+    }
+    impl<S: Copy + Default> WindyCartLoopedParams<S> {
+        /// Parameters with these scalars (in declaration order), the values per stage at zero and the arrays empty.
+        pub fn from_scalars(values: [S; 0usize]) -> Self {
+            Self { ..Default::default() }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> WindyCartLoopedParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+                && self.wind.iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy> WindyCartLoopedParams<S> {
+        /// The parameters stage `k` takes: the scalars, then each value per stage at
+        /// `k`.
+        pub fn at(&self, k: usize) -> [S; 1usize] {
+            [self.wind[k]]
+        }
+    }
+    impl<S: Copy + Default> Default for WindyCartLoopedReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 1usize]; 20usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> WindyCartLoopedReference<S> {
+        ///The same reference row at every stage: the columns `[p]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 1usize]) -> Self {
+            Self {
+                track: [row; 20usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl WindyCartLooped {
+        /// Number of states.
+        pub const STATES: usize = 2usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 1usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 0usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 1usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 20usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 5usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 1usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 40usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 45usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 40usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t9: S = S::constant(0.5) * (u[0] + p[0] - t1 * S::constant(0.5));
+            [t1, t9]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        #[inline]
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t1: S = x[1];
+            let t4: S = u[0] + p[0];
+            let t7: S = t4 - t1 * S::constant(0.5);
+            let t15: S = t1 + t7 * S::constant(0.025);
+            let t17: S = t4 - S::constant(0.5) * t15;
+            let t22: S = t1 + S::constant(0.025) * t17;
+            let t24: S = t4 - S::constant(0.5) * t22;
+            let t30: S = t1 + S::constant(0.05) * t24;
+            let t40: S = x[0]
+                + (t30 + (t1 + S::constant(2.0) * (t15 + t22)))
+                    * S::constant(0.016666666666666666);
+            let t46: S = t1
+                + S::constant(0.016666666666666666)
+                    * (S::constant(0.5) * (t4 - S::constant(0.5) * t30)
+                        + (S::constant(0.5) * t7
+                            + S::constant(2.0)
+                                * (S::constant(0.5) * t17 + S::constant(0.5) * t24)));
+            [t40, t46]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 0 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t1: S = x[1];
+            let t4: S = u[0] + p[0];
+            let t7: S = t4 - t1 * S::constant(0.5);
+            let t15: S = t1 + t7 * S::constant(0.025);
+            let t17: S = t4 - S::constant(0.5) * t15;
+            let t22: S = t1 + S::constant(0.025) * t17;
+            let t24: S = t4 - S::constant(0.5) * t22;
+            let t30: S = t1 + S::constant(0.05) * t24;
+            let t40: S = x[0]
+                + (t30 + (t1 + S::constant(2.0) * (t15 + t22)))
+                    * S::constant(0.016666666666666666);
+            let t46: S = t1
+                + S::constant(0.016666666666666666)
+                    * (S::constant(0.5) * (t4 - S::constant(0.5) * t30)
+                        + (S::constant(0.5) * t7
+                            + S::constant(2.0)
+                                * (S::constant(0.5) * t17 + S::constant(0.5) * t24)));
+            ([t40, t46], [])
+        }
+        ///The 2 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> ([S; 2usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            ([t0, t1], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 2usize],
+            u: &[S; 1usize],
+            p: &[S; 1usize],
+        ) -> [S; 2usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            [t0, t1]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for WindyCartLooped<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "WindyCartLooped",
+            states: &["p", "v"],
+            inputs: &["f"],
+            params: &[],
+            stage_params: &["wind"],
+            outputs: &[],
+            prediction: 20usize,
+            control: 5usize,
+            blocks: &[1usize, 1usize, 1usize, 1usize, 16usize],
+            reference: &[::mpc_runtime::mpc::Quantity::State(0usize)],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.05f64],
+            input_per_stage: false,
+            input_rate_weight: &[0.1f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-2f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(2f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::State(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-0.8f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(0.8f64),
+                    soft: Some(::mpc_runtime::mpc::Soft {
+                        l1: 50f64,
+                        l2: 0.5f64,
+                        per_horizon: false,
+                    }),
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Qp,
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&WindyCartLooped::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&WindyCartLooped::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 2usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 1usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 1usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "WindyCartLooped")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for WindyCartLoopedKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+                factor: ::mpc_runtime::qp::QpFactor::zeros(),
+                factored: false,
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 45usize, 40usize>
+    for WindyCartLoopedKernels<T> {
+        type State = WindyCartLoopedState<T>;
+        type Reference = WindyCartLoopedReference<T>;
+        type Params = WindyCartLoopedParams<T>;
+        type States = [[T; 2usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[1usize, 1usize, 1usize, 1usize, 16usize];
+        const LINEARIZATION_OPERATIONS: usize = WindyCartLooped::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = WindyCartLooped::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = WindyCartLooped::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>) {
+            {
+                const HESSIAN: [f64; 15usize] = [
+                    1.4313644399908647f64,
+                    0.6687682790896649f64,
+                    1.312276231971686f64,
+                    0.8050844285069804f64,
+                    0.5544790862162944f64,
+                    1.2025926635906512f64,
+                    0.7407731098022615f64,
+                    0.6957157384258238f64,
+                    0.4495177342663165f64,
+                    1.1021502220674593f64,
+                    4.382912233690788f64,
+                    4.151164247517958f64,
+                    3.9135495331636134f64,
+                    3.469919573697255f64,
+                    24.72445116677887f64,
+                ];
+                for a in 0..5usize {
+                    for b in 0..=a {
+                        let v = T::constant(HESSIAN[a * (a + 1) / 2 + b]);
+                        qp.h[a][b] = v;
+                        qp.h[b][a] = v;
+                    }
+                }
+                const ROW_COEFFICIENTS: [(usize, usize, f64); 180usize] = [
+                    (0usize, 0usize, 0.04938017578125f64),
+                    (20usize, 0usize, 0.04938017578125f64),
+                    (1usize, 0usize, 0.04816097490115643f64),
+                    (1usize, 1usize, 0.04938017578125f64),
+                    (21usize, 0usize, 0.04816097490115643f64),
+                    (21usize, 1usize, 0.04938017578125f64),
+                    (2usize, 0usize, 0.046971876197948695f64),
+                    (2usize, 1usize, 0.04816097490115643f64),
+                    (2usize, 2usize, 0.04938017578125f64),
+                    (22usize, 0usize, 0.046971876197948695f64),
+                    (22usize, 1usize, 0.04816097490115643f64),
+                    (22usize, 2usize, 0.04938017578125f64),
+                    (3usize, 0usize, 0.04581213644623378f64),
+                    (3usize, 1usize, 0.046971876197948695f64),
+                    (3usize, 2usize, 0.04816097490115643f64),
+                    (3usize, 3usize, 0.04938017578125f64),
+                    (23usize, 0usize, 0.04581213644623378f64),
+                    (23usize, 1usize, 0.046971876197948695f64),
+                    (23usize, 2usize, 0.04816097490115643f64),
+                    (23usize, 3usize, 0.04938017578125f64),
+                    (4usize, 0usize, 0.044681030770918964f64),
+                    (4usize, 1usize, 0.04581213644623378f64),
+                    (4usize, 2usize, 0.046971876197948695f64),
+                    (4usize, 3usize, 0.04816097490115643f64),
+                    (4usize, 4usize, 0.04938017578125f64),
+                    (24usize, 0usize, 0.044681030770918964f64),
+                    (24usize, 1usize, 0.04581213644623378f64),
+                    (24usize, 2usize, 0.046971876197948695f64),
+                    (24usize, 3usize, 0.04816097490115643f64),
+                    (24usize, 4usize, 0.04938017578125f64),
+                    (5usize, 0usize, 0.04357785219414125f64),
+                    (5usize, 1usize, 0.044681030770918964f64),
+                    (5usize, 2usize, 0.04581213644623378f64),
+                    (5usize, 3usize, 0.046971876197948695f64),
+                    (5usize, 4usize, 0.09754115068240643f64),
+                    (25usize, 0usize, 0.04357785219414125f64),
+                    (25usize, 1usize, 0.044681030770918964f64),
+                    (25usize, 2usize, 0.04581213644623378f64),
+                    (25usize, 3usize, 0.046971876197948695f64),
+                    (25usize, 4usize, 0.09754115068240643f64),
+                    (6usize, 0usize, 0.042501911193383236f64),
+                    (6usize, 1usize, 0.04357785219414125f64),
+                    (6usize, 2usize, 0.044681030770918964f64),
+                    (6usize, 3usize, 0.04581213644623378f64),
+                    (6usize, 4usize, 0.1445130268803551f64),
+                    (26usize, 0usize, 0.042501911193383236f64),
+                    (26usize, 1usize, 0.04357785219414125f64),
+                    (26usize, 2usize, 0.044681030770918964f64),
+                    (26usize, 3usize, 0.04581213644623378f64),
+                    (26usize, 4usize, 0.1445130268803551f64),
+                    (7usize, 0usize, 0.041452535270499066f64),
+                    (7usize, 1usize, 0.042501911193383236f64),
+                    (7usize, 2usize, 0.04357785219414125f64),
+                    (7usize, 3usize, 0.044681030770918964f64),
+                    (7usize, 4usize, 0.1903251633265889f64),
+                    (27usize, 0usize, 0.041452535270499066f64),
+                    (27usize, 1usize, 0.042501911193383236f64),
+                    (27usize, 2usize, 0.04357785219414125f64),
+                    (27usize, 3usize, 0.044681030770918964f64),
+                    (27usize, 4usize, 0.1903251633265889f64),
+                    (8usize, 0usize, 0.040429068531381215f64),
+                    (8usize, 1usize, 0.041452535270499066f64),
+                    (8usize, 2usize, 0.042501911193383236f64),
+                    (8usize, 3usize, 0.04357785219414125f64),
+                    (8usize, 4usize, 0.23500619409750786f64),
+                    (28usize, 0usize, 0.040429068531381215f64),
+                    (28usize, 1usize, 0.041452535270499066f64),
+                    (28usize, 2usize, 0.042501911193383236f64),
+                    (28usize, 3usize, 0.04357785219414125f64),
+                    (28usize, 4usize, 0.23500619409750786f64),
+                    (9usize, 0usize, 0.039430871276005315f64),
+                    (9usize, 1usize, 0.040429068531381215f64),
+                    (9usize, 2usize, 0.041452535270499066f64),
+                    (9usize, 3usize, 0.042501911193383236f64),
+                    (9usize, 4usize, 0.2785840462916491f64),
+                    (29usize, 0usize, 0.039430871276005315f64),
+                    (29usize, 1usize, 0.040429068531381215f64),
+                    (29usize, 2usize, 0.041452535270499066f64),
+                    (29usize, 3usize, 0.042501911193383236f64),
+                    (29usize, 4usize, 0.2785840462916491f64),
+                    (10usize, 0usize, 0.03845731959859682f64),
+                    (10usize, 1usize, 0.039430871276005315f64),
+                    (10usize, 2usize, 0.040429068531381215f64),
+                    (10usize, 3usize, 0.041452535270499066f64),
+                    (10usize, 4usize, 0.3210859574850323f64),
+                    (30usize, 0usize, 0.03845731959859682f64),
+                    (30usize, 1usize, 0.039430871276005315f64),
+                    (30usize, 2usize, 0.040429068531381215f64),
+                    (30usize, 3usize, 0.041452535270499066f64),
+                    (30usize, 4usize, 0.3210859574850323f64),
+                    (11usize, 0usize, 0.03750780499766961f64),
+                    (11usize, 1usize, 0.03845731959859682f64),
+                    (11usize, 2usize, 0.039430871276005315f64),
+                    (11usize, 3usize, 0.040429068531381215f64),
+                    (11usize, 4usize, 0.3625384927555314f64),
+                    (31usize, 0usize, 0.03750780499766961f64),
+                    (31usize, 1usize, 0.03845731959859682f64),
+                    (31usize, 2usize, 0.039430871276005315f64),
+                    (31usize, 3usize, 0.040429068531381215f64),
+                    (31usize, 4usize, 0.3625384927555314f64),
+                    (12usize, 0usize, 0.03658173399569273f64),
+                    (12usize, 1usize, 0.03750780499766961f64),
+                    (12usize, 2usize, 0.03845731959859682f64),
+                    (12usize, 3usize, 0.039430871276005315f64),
+                    (12usize, 4usize, 0.4029675612869126f64),
+                    (32usize, 0usize, 0.03658173399569273f64),
+                    (32usize, 1usize, 0.03750780499766961f64),
+                    (32usize, 2usize, 0.03845731959859682f64),
+                    (32usize, 3usize, 0.039430871276005315f64),
+                    (32usize, 4usize, 0.4029675612869126f64),
+                    (13usize, 0usize, 0.03567852776814761f64),
+                    (13usize, 1usize, 0.03658173399569273f64),
+                    (13usize, 2usize, 0.03750780499766961f64),
+                    (13usize, 3usize, 0.03845731959859682f64),
+                    (13usize, 4usize, 0.4423984325629179f64),
+                    (33usize, 0usize, 0.03567852776814761f64),
+                    (33usize, 1usize, 0.03658173399569273f64),
+                    (33usize, 2usize, 0.03750780499766961f64),
+                    (33usize, 3usize, 0.03845731959859682f64),
+                    (33usize, 4usize, 0.4423984325629179f64),
+                    (14usize, 0usize, 0.03479762178174394f64),
+                    (14usize, 1usize, 0.03567852776814761f64),
+                    (14usize, 2usize, 0.03658173399569273f64),
+                    (14usize, 3usize, 0.03750780499766961f64),
+                    (14usize, 4usize, 0.4808557521615147f64),
+                    (34usize, 0usize, 0.03479762178174394f64),
+                    (34usize, 1usize, 0.03567852776814761f64),
+                    (34usize, 2usize, 0.03658173399569273f64),
+                    (34usize, 3usize, 0.03750780499766961f64),
+                    (34usize, 4usize, 0.4808557521615147f64),
+                    (15usize, 0usize, 0.03393846544156796f64),
+                    (15usize, 1usize, 0.03479762178174394f64),
+                    (15usize, 2usize, 0.03567852776814761f64),
+                    (15usize, 3usize, 0.03658173399569273f64),
+                    (15usize, 4usize, 0.5183635571591844f64),
+                    (35usize, 0usize, 0.03393846544156796f64),
+                    (35usize, 1usize, 0.03479762178174394f64),
+                    (35usize, 2usize, 0.03567852776814761f64),
+                    (35usize, 3usize, 0.03658173399569273f64),
+                    (35usize, 4usize, 0.5183635571591844f64),
+                    (16usize, 0usize, 0.0331005217469427f64),
+                    (16usize, 1usize, 0.03393846544156796f64),
+                    (16usize, 2usize, 0.03479762178174394f64),
+                    (16usize, 3usize, 0.03567852776814761f64),
+                    (16usize, 4usize, 0.5549452911548771f64),
+                    (36usize, 0usize, 0.0331005217469427f64),
+                    (36usize, 1usize, 0.03393846544156796f64),
+                    (36usize, 2usize, 0.03479762178174394f64),
+                    (36usize, 3usize, 0.03567852776814761f64),
+                    (36usize, 4usize, 0.5549452911548771f64),
+                    (17usize, 0usize, 0.03228326695578514f64),
+                    (17usize, 1usize, 0.0331005217469427f64),
+                    (17usize, 2usize, 0.03393846544156796f64),
+                    (17usize, 3usize, 0.03479762178174394f64),
+                    (17usize, 4usize, 0.5906238189230247f64),
+                    (37usize, 0usize, 0.03228326695578514f64),
+                    (37usize, 1usize, 0.0331005217469427f64),
+                    (37usize, 2usize, 0.03393846544156796f64),
+                    (37usize, 3usize, 0.03479762178174394f64),
+                    (37usize, 4usize, 0.5906238189230247f64),
+                    (18usize, 0usize, 0.0314861902572503f64),
+                    (18usize, 1usize, 0.03228326695578514f64),
+                    (18usize, 2usize, 0.0331005217469427f64),
+                    (18usize, 3usize, 0.03393846544156796f64),
+                    (18usize, 4usize, 0.6254214407047687f64),
+                    (38usize, 0usize, 0.0314861902572503f64),
+                    (38usize, 1usize, 0.03228326695578514f64),
+                    (38usize, 2usize, 0.0331005217469427f64),
+                    (38usize, 3usize, 0.03393846544156796f64),
+                    (38usize, 4usize, 0.6254214407047687f64),
+                    (19usize, 0usize, 0.03070879345245785f64),
+                    (19usize, 1usize, 0.0314861902572503f64),
+                    (19usize, 2usize, 0.03228326695578514f64),
+                    (19usize, 3usize, 0.0331005217469427f64),
+                    (19usize, 4usize, 0.6593599061463367f64),
+                    (39usize, 0usize, 0.03070879345245785f64),
+                    (39usize, 1usize, 0.0314861902572503f64),
+                    (39usize, 2usize, 0.03228326695578514f64),
+                    (39usize, 3usize, 0.0331005217469427f64),
+                    (39usize, 4usize, 0.6593599061463367f64),
+                ];
+                for (r, c, v) in ROW_COEFFICIENTS {
+                    qp.a[r][c] = T::constant(v);
+                }
+            }
+            for k in 0..20usize {
+                let (v, r) = (5usize + 0usize + k, 0usize + k);
+                qp.h[v][v] = T::constant(1.0);
+                qp.g[v] = T::constant(50.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(1.0);
+            }
+            for k in 0..20usize {
+                let (v, r) = (5usize + 20usize + k, 20usize + k);
+                qp.h[v][v] = T::constant(1.0);
+                qp.g[v] = T::constant(50.0);
+                qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
+                qp.a[r][v] = T::constant(-1.0);
+            }
+            self.factored = self.factor.refactor(&qp.h).is_ok();
+        }
+        fn check(
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            _at_nodes: bool,
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let p = params.at(k);
+                let u = moves[k.min(4)];
+                let next = WindyCartLooped::step(&self.xbar[k], &u, &p);
+                let (obs, obs_jac) = WindyCartLooped::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.1) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &WindyCartLoopedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.002479296875)],
+                    [T::constant(0.04938017578125)],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0987603515625)],
+                    [T::constant(0.0), T::constant(0.975309912109375)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
+                }
+            }
+            qp.g[..5usize].copy_from_slice(&grad);
+            for k in 0usize..=19usize {
+                let r = 0usize + k - 0usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..5usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+            for k in 0usize..=19usize {
+                let r = 20usize + k - 0usize;
+                let mut v = self.obs[k][1usize];
+                for c in 0..5usize {
+                    v -= qp.a[r][c] * moves[c / 1usize][c % 1usize];
+                }
+                self.offset[r] = v;
+            }
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 1usize] = [T::constant(-2.0)];
+            let hi: [T; 1usize] = [T::constant(2.0)];
+            for j in 0..5usize {
+                for i in 0..1usize {
+                    qp.lb[j * 1usize + i] = lo[i];
+                    qp.ub[j * 1usize + i] = hi[i];
+                }
+            }
+            for r in 0usize..20usize {
+                qp.lba[r] = T::constant(-0.8) - self.offset[r];
+            }
+            for r in 20usize..40usize {
+                qp.uba[r] = T::constant(0.8) - self.offset[r];
+            }
+        }
+        fn increment_limits(params: &WindyCartLoopedParams<T>) -> [(T, T); 1usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 1usize], [T; 1usize]) = (
+                [-<T as ::mpc_runtime::Real>::INFINITY],
+                [<T as ::mpc_runtime::Real>::INFINITY],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 1usize]; 5usize],
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<(T, [[T; 1usize]; 5usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let p = params.at(k);
+                let (next, jac) = WindyCartLooped::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(4)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = WindyCartLooped::observe(
+                    &next,
+                    &moves[k.min(4)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 2usize];
+                dy[0usize]
+                    += T::constant(20.0) * (obs[0usize] - reference.track[k][0usize]);
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += -<T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(50.0) + T::constant(1.0) * v);
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    dy[1usize]
+                        += <T as ::mpc_runtime::Real>::ONE
+                            * (T::constant(50.0) + T::constant(1.0) * v);
+                }
+                let c: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0)],
+                    [T::constant(0.0), T::constant(1.0)],
+                ];
+                for o in 0..2usize {
+                    for i in 0..2usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 1usize]; 2usize] = [
+                    [T::constant(0.002479296875)],
+                    [T::constant(0.04938017578125)],
+                ];
+                let m = k.min(4);
+                for i in 0..1usize {
+                    for r in 0..2usize {
+                        grad[m * 1usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 2usize]; 2usize] = [
+                    [T::constant(1.0), T::constant(0.0987603515625)],
+                    [T::constant(0.0), T::constant(0.975309912109375)],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..2usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.1) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 1usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 1usize]; 5usize],
+            reference: &WindyCartLoopedReference<T>,
+        ) -> [[T; 1usize]; 5usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for j in 0..5usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 1usize + 0usize]
+                    += T::constant(0.1) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.2) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 1usize + 0usize]
+                        -= T::constant(0.2) * (moves[j][0usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 1usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 1usize]; 5usize],
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> (T, T, [[T; 2usize]; 20usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize];
+            for k in 0..20usize {
+                let p = params.at(k);
+                x = WindyCartLooped::step(&x, &moves[k.min(4)], &p);
+                states[k] = x;
+                let obs = WindyCartLooped::observed(&x, &moves[k.min(4)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(10.0) * e * e;
+                let v = T::constant(-0.8) - obs[1usize];
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+                let v = obs[1usize] - T::constant(0.8);
+                if v > <T as ::mpc_runtime::Real>::ZERO {
+                    cost += T::constant(50.0) * v + T::constant(0.5) * v * v;
+                }
+            }
+            for j in 0..5usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.05) * e * e + T::constant(0.1) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 45usize>> {
+            self.factored.then_some(&self.factor)
+        }
+        fn states(&self) -> [[T; 2usize]; 20usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl WindyCartLooped {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 1550usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 1140usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 770usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for WindyCartLooped<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    WindyCartLoopedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> WindyCartLooped<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [WindyCartLoopedInput<T>; 5usize] {
+            self.solver.moves().map(WindyCartLoopedInput::from_array)
+        }
+        ///The moves the next solve would start from (a linear model's solve does not use them): the last answer's, or what [`Self::set_moves`] set.
+        pub fn start_moves(&self) -> [WindyCartLoopedInput<T>; 5usize] {
+            self.solver.start_moves().map(WindyCartLoopedInput::from_array)
+        }
+        ///Sets the moves the next solve starts from (a linear model's solve does not use them).
+        pub fn set_moves(&mut self, moves: &[WindyCartLoopedInput<T>; 5usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 45usize, 40usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &WindyCartLoopedState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &WindyCartLoopedState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> T {
+            <WindyCartLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                45usize,
+                40usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &WindyCartLoopedState<T>,
+            moves: &[[T; 1usize]; 5usize],
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<[T; 5usize], ::mpc_runtime::mpc::SolveError> {
+            <WindyCartLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                45usize,
+                40usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <WindyCartLoopedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                1usize,
+                5usize,
+                45usize,
+                40usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: solves the QP of the linear model, which is the problem (status `Converged`). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &WindyCartLoopedState<T>,
+            reference: &WindyCartLoopedReference<T>,
+            params: &WindyCartLoopedParams<T>,
+        ) -> Result<WindyCartLoopedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_exact(state, reference, params)
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for WindyCartLooped<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 2usize),
+                (a.track.len(), 20usize),
+                (a.input_reference.len(), 1usize),
+                (a.previous_input.len(), 1usize),
+                (a.params.len(), 20usize),
+                (decision.len(), 45usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = WindyCartLoopedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 1usize + c]
+                })),
+                input: WindyCartLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: WindyCartLoopedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = WindyCartLoopedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let mut params = WindyCartLoopedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            params.wind = ::core::array::from_fn(|k| {
+                a.params[0usize + k * 1usize + 0usize]
+            });
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 1usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[5usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 1usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 5usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 1usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            WindyCartLooped::reset(self)
+        }
+    }
+};

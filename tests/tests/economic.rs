@@ -41,6 +41,9 @@ fn heating_cases() -> impl Strategy<Value = Case> {
 fn heating_agrees_with_the_witness() {
     let t = agree(200, heating_cases(), &mut *Box::new(Heating::new()));
     t.assert_shares(&[Active::Input, Active::Soft]);
+    // Looped: the penalties' gradients through the adjoint of the linearisation.
+    let t = agree(200, heating_cases(), &mut *Box::new(HeatingLooped::new()));
+    t.assert_shares(&[Active::Input, Active::Soft]);
 }
 
 /// The energy price is a term the answer feels: paying the case's price rather than nothing

@@ -59,6 +59,13 @@ fn windy_cart_agrees_with_the_witness() {
     assert_eq!(<WindyCart as Model>::DESCRIPTION.stage_params, &["wind"]);
     let t = agree(200, windy_cart_cases(), &mut *Box::new(WindyCart::new()));
     t.assert_shares(&[Active::Input, Active::Soft]);
+    // Looped: the forecast through the linearisation the adjoint sweeps back.
+    let t = agree(
+        200,
+        windy_cart_cases(),
+        &mut *Box::new(WindyCartLooped::new()),
+    );
+    t.assert_shares(&[Active::Input, Active::Soft]);
 }
 
 /// A unicycle near the origin tracking a line at a random heading (beyond the soft heading

@@ -185,6 +185,30 @@ fn vehicles_agree_with_the_witness() {
     assert!(t.input_active > 0 && t.none_active > 0, "{t:?}");
 }
 
+/// The hover quadrotor over 100 stages with 50 moves (`HoverQuadrotor100x50`, 200 QP
+/// variables: its Hessian and factor made when the controller is, its linear term by the
+/// adjoint) on random steps: each witness solve polishes a 2,600-row KKT system densely, so
+/// a few cases.
+#[test]
+fn the_long_hover_quadrotor_agrees_with_the_witness() {
+    use mpc_generated::hover_quadrotor::HoverQuadrotor100x50;
+    let (near, far) = (vec![-1.0, -1.0, -1.0, -0.3], vec![1.0, 1.0, 1.0, 0.3]);
+    let t = agree(
+        4,
+        cases(
+            (vec![-0.5; 12], vec![0.5; 12]),
+            ([near, vec![0.0; 8]].concat(), [far, vec![0.0; 8]].concat()),
+            (vec![0.0; 4], vec![hover_quadrotor::F_MAX; 4]),
+            50,
+            100,
+            vec![hover_quadrotor::HOVER; 4],
+            (vec![], vec![]),
+        ),
+        &mut *Box::new(HoverQuadrotor100x50::new()),
+    );
+    assert!(t.input_active > 0, "{t:?}");
+}
+
 /// The largest input magnitude of a run, per input.
 fn largest(t: &Trajectory) -> Vec<f64> {
     let n = t.inputs[0].len();

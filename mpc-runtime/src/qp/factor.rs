@@ -22,9 +22,29 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
         if !h.iter().all(|row| all_finite(row)) {
             return Err(QpStatus::NonFinite);
         }
-        let mut l_inv = [[T::ZERO; N]; N];
-        factorise_into(h, &mut l_inv)?;
-        Ok(Self { l_inv })
+        let mut factor = Self {
+            l_inv: [[T::ZERO; N]; N],
+        };
+        factor.refactor(h)?;
+        Ok(factor)
+    }
+
+    /// A factor of zeros, to be set by [`QpFactor::refactor`].
+    pub fn zeros() -> Self {
+        Self {
+            l_inv: [[T::ZERO; N]; N],
+        }
+    }
+
+    /// Factorises `H` into this factor's own storage, as [`QpFactor::new`] does, with no
+    /// `N x N` temporary on the stack: a generated controller whose constant Hessian is too
+    /// large to emit as a literal factorises it this way once, when it is made. On `Err`
+    /// the factor is not one of `H`.
+    pub fn refactor(&mut self, h: &[[T; N]; N]) -> Result<(), QpStatus> {
+        if !h.iter().all(|row| all_finite(row)) {
+            return Err(QpStatus::NonFinite);
+        }
+        factorise_into(h, &mut self.l_inv)
     }
 
     /// A factor computed elsewhere (by the code generator): row `k` of `L^-1` for each `k`.

@@ -69,6 +69,8 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "solver sqp(max_iter = 100, tol = 1e-9, hessian = exact);",
     ),
     ("docking_cart", "DockingCartLooped", "unroll never;"),
+    ("heating", "HeatingLooped", "unroll never;"),
+    ("windy_cart", "WindyCartLooped", "unroll never;"),
     (
         "mass_spring",
         "MassSpringExact",
@@ -248,6 +250,11 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
         "hover_quadrotor",
         "HoverQuadrotor100",
         "horizon { prediction = 100, control = 5 }",
+    ),
+    (
+        "hover_quadrotor",
+        "HoverQuadrotor100x50",
+        "horizon { prediction = 100, control = 50 }",
     ),
     (
         "obstacle_unicycle",

@@ -58,7 +58,8 @@ pub struct Condensed {
     pub functions: ModelFunctions,
     /// The condensing.
     pub condensing: Condensing,
-    /// Mode `qp`: rows of `L^-1` for the constant Hessian `H = L L'` (moves, then slacks).
+    /// Mode `qp` unrolled: rows of `L^-1` for the constant Hessian `H = L L'` (moves, then
+    /// slacks), emitted; looped, the controller factorises its Hessian when it is made.
     pub factor: Option<Vec<Vec<f64>>>,
     /// The operations of one pass of each kind.
     pub operations: OperationCounts,
@@ -99,16 +100,15 @@ impl Condensed {
         let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
         let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);
         let condensing = Condensing::new(&layout, &functions, qp_mode, unroll);
+        // Every constant Hessian is checked here; the looped condensing's factor is
+        // computed again when the controller is made, not emitted.
         let factor = match &condensing.hessian {
-            Some(h) => Some(constant_factor(model, &layout, h)?),
+            Some(h) => Some(constant_factor(model, &layout, h)?)
+                .filter(|_| condensing.row_coefficients.is_none()),
             None => None,
         };
-        let operations = OperationCounts::new(
-            qp_mode,
-            &layout,
-            &functions,
-            condensing.operations(layout.np),
-        );
+        let operations =
+            OperationCounts::new(qp_mode, &layout, &functions, condensing.operations(&layout));
         Ok(Condensed {
             layout,
             functions,

@@ -155,49 +155,75 @@ pub struct Looped {
 
 /// The condensing of one controller.
 pub struct Condensing {
-    /// The stages chained in one program: the code when unrolled; in mode `qp`, also the
-    /// constants (the Hessian, the rows' coefficients) the workspace starts with.
+    /// The stages chained in one program: the code when unrolled; in mode `qp` unrolled,
+    /// also the constants (the Hessian, the rows' coefficients) the workspace starts with.
     pub unrolled: Option<Program>,
     /// The looped code, when not unrolled.
     pub looped: Option<Looped>,
     /// Mode `qp`: the Hessian's move block, a constant.
     pub hessian: Option<Vec<Vec<f64>>>,
+    /// Mode `qp` looped: the soft and hard rows' constant coefficients, `(row, move
+    /// variable, value)` where not zero. With [`Condensing::hessian`] they are tables the
+    /// workspace is filled from when it is made, which also factorises the Hessian there.
+    pub row_coefficients: Option<RowCoefficients>,
+    /// Mode `qp` looped without a feedback: no condensing per solve, the QP's linear term
+    /// taken by the adjoint of the linearisation and the rows' offsets from its observed
+    /// values (see the emitted `condense`).
+    pub adjoint: bool,
 }
+
+/// Constant row coefficients, `(row, move variable, value)`.
+pub type RowCoefficients = Vec<(usize, usize, f64)>;
 
 impl Condensing {
     /// The condensing of `layout` with the functions `f`; `qp_mode` when the Hessian is a
     /// constant, unrolled or looped by `unroll`.
+    ///
+    /// Mode `qp` looped never chains the stages symbolically: its constants come from the
+    /// loop's own programs with their Hessian sums, run in `f64` over the stages here, so
+    /// the macro's work and the emitted code grow with the moves, not with the horizon.
     pub fn new(layout: &Layout, f: &ModelFunctions, qp_mode: bool, unroll: bool) -> Condensing {
-        let unrolled = (qp_mode || unroll).then(|| unrolled(layout, f));
-        let hessian = unrolled
-            .as_ref()
-            .filter(|_| qp_mode)
-            .map(|p| constant_hessian(layout, p));
-        let looped = (!unroll).then(|| Looped {
-            start: loop_start(layout, qp_mode),
-            stage: loop_body(layout, f, qp_mode, false),
-            last: loop_body(layout, f, qp_mode, true),
-            sums_hessian: !qp_mode,
-        });
+        let unrolled = unroll.then(|| unrolled(layout, f));
+        let looped_with_sums = |sums: bool| Looped {
+            start: loop_start(layout, !sums),
+            stage: loop_body(layout, f, !sums, false),
+            last: loop_body(layout, f, !sums, true),
+            sums_hessian: sums,
+        };
+        let (hessian, row_coefficients) = match (&unrolled, qp_mode) {
+            (_, false) => (None, None),
+            (Some(p), true) => (Some(constant_hessian(layout, p)), None),
+            (None, true) => {
+                let (h, rows) = looped_constants(layout, &looped_with_sums(true));
+                (Some(h), Some(rows))
+            }
+        };
+        let adjoint = row_coefficients.is_some() && layout.feedback.is_none();
+        let looped = (!unroll && !adjoint).then(|| looped_with_sums(!qp_mode));
         Condensing {
             unrolled,
             looped,
             hessian,
+            row_coefficients,
+            adjoint,
         }
     }
 
-    /// Whether the code is unrolled over the stages (else a loop).
+    /// Whether the code is unrolled over the stages (else a loop, or no condensing per
+    /// solve).
     pub fn is_unrolled(&self) -> bool {
-        self.looped.is_none()
+        self.unrolled.is_some() && self.looped.is_none()
     }
 
     /// The arithmetic operations of one condensing at run time.
-    pub fn operations(&self, np: usize) -> usize {
+    pub fn operations(&self, layout: &Layout) -> usize {
+        let np = layout.np;
         match (&self.looped, &self.unrolled) {
             (Some(l), _) => {
                 l.start.operations() + l.stage.operations() * (np - 1) + l.last.operations()
             }
             (None, Some(u)) => u.operations(),
+            (None, None) if self.adjoint => adjoint_operations(layout),
             (None, None) => 0,
         }
     }
@@ -215,6 +241,68 @@ fn constant_hessian(layout: &Layout, p: &Program) -> Vec<Vec<f64>> {
         }
     }
     h
+}
+
+/// The Hessian's move block and the rows' coefficients of a linear model's condensing, by
+/// running the loop `l` (with its Hessian sums) over the stages in `f64`. They do not depend
+/// on the data (the state, the references, the nominal moves), which are read as zeros.
+fn looped_constants(layout: &Layout, l: &Looped) -> (Vec<Vec<f64>>, RowCoefficients) {
+    let (ns, nuc, np) = (layout.ns, layout.nuc, layout.np);
+    let mut sens = vec![vec![0.0; nuc]; ns];
+    let mut hsum = vec![vec![0.0; nuc]; nuc];
+    let mut gsum = vec![0.0; nuc];
+    let mut rows = Vec::new();
+    let mut run = |p: &Program, k: usize| {
+        let inputs: Vec<f64> = p
+            .sources
+            .iter()
+            .map(|s| match *s {
+                Source::Sens(i, c) => sens[i][c],
+                Source::H(a, b) => hsum[a][b],
+                Source::G(a) => gsum[a],
+                Source::Applies(j) => f64::from(u8::from(layout.move_of(k) == j)),
+                Source::StartsBlock => f64::from(u8::from(layout.starts_block(k))),
+                // What a linear model's loop reads besides: data, zero here. (Its Jacobians
+                // and curvatures are constants of the graph, never placeholders.)
+                _ => 0.0,
+            })
+            .collect();
+        let ids: Vec<Id> = p.stores.iter().map(|s| s.id).collect();
+        for (s, v) in p.stores.iter().zip(p.graph.eval(&inputs, &ids)) {
+            match s.place {
+                Place::HessianSum(a, b) => hsum[a][b] = v,
+                Place::GradientSum(a) => gsum[a] = v,
+                Place::Sensitivity(i, c) => sens[i][c] = v,
+                Place::RowCoefficient(r, c) if holds(r.guard, k) && v != 0.0 => {
+                    rows.push((r.base + k - r.first, c, v));
+                }
+                _ => {}
+            }
+        }
+    };
+    run(&l.start, 0);
+    for k in 0..np {
+        run(if k + 1 == np { &l.last } else { &l.stage }, k);
+    }
+    for a in 0..nuc {
+        for b in 0..a {
+            hsum[b][a] = hsum[a][b];
+        }
+    }
+    (hsum, rows)
+}
+
+/// The arithmetic of the adjoint's condensing: the backward sweep counted dense (each
+/// stage's `A' lambda`, `B' lambda` and `C' dy`) and the rows' `a' ubar`.
+fn adjoint_operations(layout: &Layout) -> usize {
+    let (ns, nu, nuc, no) = (layout.ns, layout.nu, layout.nuc, layout.observed.len());
+    let rows: usize = layout.sides().map(|s| s.rows()).sum();
+    layout.np * 2 * (ns * ns + ns * nu + no * ns + no) + 2 * nuc * rows
+}
+
+/// Whether a loop's stage `k` passes `guard` (at least, at most).
+fn holds(guard: StageGuard, k: usize) -> bool {
+    guard.0.is_none_or(|lo| k >= lo) && guard.1.is_none_or(|hi| k <= hi)
 }
 
 /// A condensing graph being built, and where its placeholders come from.

@@ -14,6 +14,9 @@ pub struct CondensingCode {
     pub unrolled: bool,
     /// A loop that sums the Hessian in the workspace (not mode `qp`'s, which is constant).
     pub sums_hessian: bool,
+    /// No condensing per solve: the kernels take the linear term by the adjoint
+    /// ([`Condensing::adjoint`]).
+    pub adjoint: bool,
     /// The stores of constants, run once when the workspace is made.
     pub init: TokenStream,
     /// The code of each condensing.
@@ -38,10 +41,14 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
         init.extend(constants);
         per_solve = code;
     }
+    if let (Some(h), Some(rows)) = (&c.hessian, &c.row_coefficients) {
+        init.extend(constant_tables(h, rows));
+    }
     let Some(l) = &c.looped else {
         return CondensingCode {
-            unrolled: true,
+            unrolled: !c.adjoint,
             sums_hessian: false,
+            adjoint: c.adjoint,
             init,
             per_solve,
         };
@@ -77,6 +84,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
     CondensingCode {
         unrolled: false,
         sums_hessian: l.sums_hessian,
+        adjoint: false,
         init,
         per_solve: quote! {
             #start_code
@@ -95,6 +103,38 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
             }
         },
     }
+}
+
+/// Mode `qp` looped: the constant Hessian's lower triangle and the rows' non-zero
+/// coefficients as tables, and the loops that fill the QP from them (one literal per entry,
+/// not a statement).
+fn constant_tables(h: &[Vec<f64>], rows: &[(usize, usize, f64)]) -> TokenStream {
+    let nuc = h.len();
+    let lower: Vec<f64> = (0..nuc)
+        .flat_map(|a| (0..=a).map(move |b| h[a][b]))
+        .collect();
+    let count = lower.len();
+    let mut code = quote! {
+        const HESSIAN: [f64; #count] = [ #( #lower ),* ];
+        for a in 0..#nuc {
+            for b in 0..=a {
+                let v = T::constant(HESSIAN[a * (a + 1) / 2 + b]);
+                qp.h[a][b] = v;
+                qp.h[b][a] = v;
+            }
+        }
+    };
+    if !rows.is_empty() {
+        let count = rows.len();
+        let entries = rows.iter().map(|(r, c, v)| quote!((#r, #c, #v)));
+        code.extend(quote! {
+            const ROW_COEFFICIENTS: [(usize, usize, f64); #count] = [ #( #entries ),* ];
+            for (r, c, v) in ROW_COEFFICIENTS {
+                qp.a[r][c] = T::constant(v);
+            }
+        });
+    }
+    quote!({ #code })
 }
 
 /// The code storing a program's outputs: a block computing and storing the run-time ones,

@@ -16,6 +16,9 @@ pub(super) struct Costs {
     pub(super) stage: TokenStream,
     /// Their derivatives in the observed quantities, into `dy`.
     pub(super) stage_derivative: TokenStream,
+    /// The tracking terms' derivatives alone (the QP's smooth objective: its soft bounds
+    /// are slacks), into `dy`.
+    pub(super) tracking_derivative: TokenStream,
     /// The terminal terms (at the last stage), if any.
     pub(super) terminal: Option<TokenStream>,
     /// Their derivatives.
@@ -61,6 +64,7 @@ impl Costs {
         };
         let (mut stage, mut stage_derivative): (TokenStream, TokenStream) =
             layout.track.iter().map(term).unzip();
+        let tracking_derivative = stage_derivative.clone();
         let (terminal, terminal_derivative): (TokenStream, TokenStream) =
             layout.terminal.iter().map(term).unzip();
         let (mut before, mut per_horizon) = (TokenStream::new(), TokenStream::new());
@@ -170,6 +174,7 @@ impl Costs {
         Costs {
             stage,
             stage_derivative,
+            tracking_derivative,
             terminal: present(terminal),
             terminal_derivative: present(terminal_derivative),
             moves,

@@ -21,8 +21,20 @@ pub(super) struct KernelCode<'a> {
     pub(super) x: &'a Names,
     pub(super) costs: &'a Costs,
     pub(super) cond: &'a CondensingCode,
-    /// Mode `qp`'s constant factor is in the workspace.
-    pub(super) factor: bool,
+    /// Where mode `qp`'s constant factor comes from, if the workspace keeps one.
+    pub(super) factor: ConstantFactor,
+}
+
+/// Where mode `qp`'s constant factor of the Hessian comes from.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(super) enum ConstantFactor {
+    /// None kept: the Hessian changes, or it is not constant.
+    None,
+    /// Computed in the macro and emitted (the unrolled condensing's constants).
+    Emitted,
+    /// Computed when the controller is made, from the Hessian's emitted table (the looped
+    /// condensing): a factor of `N^2` literals is not emitted.
+    AtConstruction,
 }
 
 impl KernelCode<'_> {
@@ -52,10 +64,17 @@ impl KernelCode<'_> {
         let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
         let exact_penalty = self.exact_penalty();
         let shared_slacks = self.shared_slacks();
-        let factor = self.factor.then(|| {
+        let factor = match self.factor {
+            ConstantFactor::None => None,
+            ConstantFactor::Emitted => Some(quote!(Some(&self.factor))),
+            // A factorisation that failed (in a lower precision than the macro's check)
+            // leaves the solver to factorise, and report, each solve.
+            ConstantFactor::AtConstruction => Some(quote!(self.factored.then_some(&self.factor))),
+        }
+        .map(|body| {
             quote! {
                 fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, #n>> {
-                    Some(&self.factor)
+                    #body
                 }
             }
         });
@@ -279,7 +298,7 @@ impl KernelCode<'_> {
             fields.extend(quote!(offset: [T; #nrows],));
             defaults.extend(quote!(offset: [#zero; #nrows],));
         }
-        if !self.cond.unrolled {
+        if !self.cond.unrolled && !self.cond.adjoint {
             fields.extend(quote!(sens: [[T; #nuc]; #ns],));
             defaults.extend(quote!(sens: [[#zero; #nuc]; #ns],));
             if self.cond.sums_hessian {
@@ -294,12 +313,22 @@ impl KernelCode<'_> {
                 defaults.extend(quote!(curv: [[#zero; #pairs]; #ns],));
             }
         }
-        if self.factor {
-            let name = &x.name;
-            fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
-            defaults.extend(quote! {
-                factor: #private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
-            });
+        match self.factor {
+            ConstantFactor::None => {}
+            ConstantFactor::Emitted => {
+                let name = &x.name;
+                fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
+                defaults.extend(quote! {
+                    factor: #private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
+                });
+            }
+            ConstantFactor::AtConstruction => {
+                fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>, factored: bool,));
+                defaults.extend(quote! {
+                    factor: ::mpc_runtime::qp::QpFactor::zeros(),
+                    factored: false,
+                });
+            }
         }
         (fields, defaults)
     }
@@ -341,6 +370,9 @@ impl KernelCode<'_> {
                     qp.a[r][(j - 1) * #nu + #i] = -<T as ::mpc_runtime::Real>::ONE;
                 }
             });
+        }
+        if self.factor == ConstantFactor::AtConstruction {
+            init.extend(quote!(self.factored = self.factor.refactor(&qp.h).is_ok();));
         }
         quote! {
             fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>) {
@@ -503,7 +535,10 @@ impl KernelCode<'_> {
     fn condense(&self) -> TokenStream {
         let x = self.x;
         let (reference, moves_ty, n, m) = (&x.reference, x.moves(), x.n, x.m);
-        let code = &self.cond.per_solve;
+        let code = match self.cond.adjoint {
+            true => self.adjoint_condense(),
+            false => self.cond.per_solve.clone(),
+        };
         quote! {
             #[inline(always)]
             fn condense(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>, moves: &#moves_ty, reference: &#reference<T>) {
@@ -656,8 +691,53 @@ impl KernelCode<'_> {
     /// k's cost gradient), each stage's `B_k' lambda` added to the move it applies.
     fn gradient(&self) -> TokenStream {
         let at_stage = at_stage(self.model);
-        let (model, f, x) = (self.model, self.f, self.x);
+        let x = self.x;
         let (name, args, moves_ty) = (&x.name, x.arguments(), x.moves());
+        let np = x.np;
+        let stage_move = stage_move(self.layout);
+        let (forward, sweep) = self.backward_sweep(&self.costs.stage_derivative);
+        let (stage, moves) = (&self.costs.stage, &self.costs.moves);
+        let terminal = Costs::at_terminal(&self.costs.terminal, np);
+        let (prologue, before) = (pass_prologue(), &self.costs.before);
+        let nu = x.nu;
+        quote! {
+            fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
+                #prologue
+                #before
+                for k in 0..#np {
+                    #at_stage
+                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
+                    self.jac[k] = jac;
+                    let (obs, obs_jac) = #name::observe(&next, &moves[#stage_move], &p);
+                    #stage
+                    #terminal
+                    finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
+                    self.obs[k] = obs;
+                    self.obs_jac[k] = obs_jac;
+                    #forward
+                    self.xbar[k + 1] = next;
+                }
+                if !finite_model {
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+                }
+                #sweep
+                #moves
+                if !finite(&grad) {
+                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+                }
+                Ok((cost, ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))))
+            }
+        }
+    }
+
+    /// The adjoint's two halves over a linearisation's stored stages (`self.obs`,
+    /// `self.obs_jac`, `self.jac`, the penalties' gradients): what a forward pass must store
+    /// of the penalties, and the backward sweep into the flat `grad` (the moves' terms
+    /// included), the stage terms' derivatives in the observed quantities given by
+    /// `derivative` (into `dy`, at `obs`).
+    fn backward_sweep(&self, derivative: &TokenStream) -> (TokenStream, TokenStream) {
+        let (model, f, x) = (self.model, self.f, self.x);
+        let name = &x.name;
         let (ns, nu, np, nuc) = (x.ns, x.nu, x.np, x.nuc);
         let no = self.layout.observed.len();
         let stage_move = stage_move(self.layout);
@@ -730,73 +810,73 @@ impl KernelCode<'_> {
                 });
             }
         }
-        let costs = self.costs;
-        let (stage, stage_derivative, moves, moves_gradient) = (
-            &costs.stage,
-            &costs.stage_derivative,
-            &costs.moves,
-            &costs.moves_gradient,
-        );
-        let terminal = Costs::at_terminal(&costs.terminal, np);
-        let terminal_derivative = Costs::at_terminal(&costs.terminal_derivative, np);
-        let (prologue, before) = (pass_prologue(), &self.costs.before);
-        quote! {
-            fn value_and_gradient(&mut self, moves: &#moves_ty, #args) -> Result<(T, #moves_ty), ::mpc_runtime::mpc::SolveError> {
-                #prologue
-                #before
-                for k in 0..#np {
-                    #at_stage
-                    let (next, jac) = #name::linearize(&self.xbar[k], &moves[#stage_move], &p);
-                    self.jac[k] = jac;
-                    let (obs, obs_jac) = #name::observe(&next, &moves[#stage_move], &p);
-                    #stage
-                    #terminal
-                    finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs) & finite(&obs_jac);
-                    self.obs[k] = obs;
-                    self.obs_jac[k] = obs_jac;
-                    #forward
-                    self.xbar[k + 1] = next;
-                }
-                if !finite_model {
-                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-                }
-                let mut grad = [#zero; #nuc];
-                let mut lambda = [#zero; #ns];
-                for k in (0..#np).rev() {
-                    let obs = &self.obs[k];
-                    let mut dy = [#zero; #no];
-                    #stage_derivative
-                    #terminal_derivative
-                    let c: [[T; #ns]; #no] = [ #( #c_rows ),* ];
-                    for o in 0..#no {
-                        for i in 0..#ns {
-                            lambda[i] += dy[o] * c[o][i];
-                        }
+        let terminal_derivative = Costs::at_terminal(&self.costs.terminal_derivative, np);
+        let moves_gradient = &self.costs.moves_gradient;
+        let sweep = quote! {
+            let mut grad = [#zero; #nuc];
+            let mut lambda = [#zero; #ns];
+            for k in (0..#np).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [#zero; #no];
+                #derivative
+                #terminal_derivative
+                let c: [[T; #ns]; #no] = [ #( #c_rows ),* ];
+                for o in 0..#no {
+                    for i in 0..#ns {
+                        lambda[i] += dy[o] * c[o][i];
                     }
-                    #backward
-                    let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
-                    let m = #stage_move;
-                    for i in 0..#nu {
-                        for r in 0..#ns {
-                            grad[m * #nu + i] += b[r][i] * lambda[r];
-                        }
+                }
+                #backward
+                let b: [[T; #nu]; #ns] = [ #( #b_rows ),* ];
+                let m = #stage_move;
+                for i in 0..#nu {
+                    for r in 0..#ns {
+                        grad[m * #nu + i] += b[r][i] * lambda[r];
                     }
-                    let a: [[T; #ns]; #ns] = [ #( #a_rows ),* ];
-                    lambda = ::core::array::from_fn(|i| {
-                        let mut s = #zero;
-                        for r in 0..#ns {
-                            s += a[r][i] * lambda[r];
-                        }
-                        s
-                    });
                 }
-                #moves_gradient
-                #moves
-                if !finite(&grad) {
-                    return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
-                }
-                Ok((cost, ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * #nu + i]))))
+                let a: [[T; #ns]; #ns] = [ #( #a_rows ),* ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = #zero;
+                    for r in 0..#ns {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
             }
+            #moves_gradient
+        };
+        (forward, sweep)
+    }
+
+    /// Mode `qp` looped, per solve: the smooth objective's gradient at `ubar` (its tracking,
+    /// terminal, penalty and move terms; the soft bounds are the slacks') by the adjoint
+    /// over the linearisation just made (the driver subtracts `H ubar`), and each row's
+    /// offset `y(ubar) - a' ubar` from its observed value, against the constant Hessian and
+    /// coefficients already in the QP: `O(Np ns^2 + Nc nu rows)` operations and as much
+    /// code at every horizon, where condensing anew would take `O(Np ns^2 Nc nu)`.
+    fn adjoint_condense(&self) -> TokenStream {
+        let (layout, x) = (self.layout, self.x);
+        let (nu, nuc) = (x.nu, x.nuc);
+        let (_, sweep) = self.backward_sweep(&self.costs.tracking_derivative);
+        let mut offsets = TokenStream::new();
+        for (s, side) in layout.sides().enumerate() {
+            let (base, o) = (layout.side_base(s), side.observed);
+            let (first, last) = (side.first, side.last);
+            offsets.extend(quote! {
+                for k in #first..=#last {
+                    let r = #base + k - #first;
+                    let mut v = self.obs[k][#o];
+                    for c in 0..#nuc {
+                        v -= qp.a[r][c] * moves[c / #nu][c % #nu];
+                    }
+                    self.offset[r] = v;
+                }
+            });
+        }
+        quote! {
+            #sweep
+            qp.g[..#nuc].copy_from_slice(&grad);
+            #offsets
         }
     }
 

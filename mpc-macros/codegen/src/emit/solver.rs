@@ -9,7 +9,7 @@ use quote::quote;
 use super::condensing::condensing;
 use super::controller::{controller_methods, flat_impl};
 use super::costs::Costs;
-use super::kernels::KernelCode;
+use super::kernels::{ConstantFactor, KernelCode};
 use super::type_name;
 use crate::condense::{Condensed, Layout};
 use crate::model::Model;
@@ -94,7 +94,11 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
         x: &x,
         costs: &costs,
         cond: &cond,
-        factor: c.factor.is_some(),
+        factor: match (&c.factor, &c.condensing.row_coefficients) {
+            (Some(_), _) => ConstantFactor::Emitted,
+            (None, Some(_)) => ConstantFactor::AtConstruction,
+            (None, None) => ConstantFactor::None,
+        },
     };
     let (name, kernel_ty) = (&x.name, &x.kernels);
     let backend = if layout.slacks() > 0 {
