@@ -2743,6 +2743,28 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTracker::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTracker::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTracker::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(28usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: Some(48usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: Some(68usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>) {
             for k in 0..20usize {
                 let (v, r) = (8usize + 0usize + k, 0usize + k);
@@ -7200,6 +7222,28 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnrolled::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerUnrolled::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(28usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: Some(48usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: Some(68usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 82usize>) {
             qp.a[0][4] = T::constant(0.0);
             qp.a[0][5] = T::constant(0.0);

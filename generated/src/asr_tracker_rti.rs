@@ -2740,6 +2740,28 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerRti::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerRti::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerRti::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(28usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: Some(48usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: Some(68usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 88usize, 80usize>) {
             for k in 0..20usize {
                 let (v, r) = (8usize + 0usize + k, 0usize + k);
@@ -7127,6 +7149,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = AsrTrackerHard::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerHard::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 80usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 80usize>) {}
         fn check(
             state: &AsrTrackerHardState<T>,

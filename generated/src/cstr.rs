@@ -1770,6 +1770,48 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Cstr::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Cstr::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Cstr::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(40usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(60usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: Some(80usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: Some(100usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 80usize,
+                count: 20usize,
+                slack: Some(120usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 100usize,
+                count: 20usize,
+                slack: Some(140usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 120usize,
+                count: 20usize,
+                slack: Some(160usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 140usize,
+                count: 20usize,
+                slack: Some(180usize),
+            },
+        ];
         fn init(
             &mut self,
             qp: &mut ::mpc_runtime::qp::QpProblem<T, 200usize, 160usize>,

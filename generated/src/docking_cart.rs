@@ -407,6 +407,43 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = DockingCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCart::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 20usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 10usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 10usize,
+                slack: Some(17usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 21usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 22usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 23usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 24usize,
+                count: 16usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 27usize, 40usize>) {
             qp.h[0][0] = T::constant(5.430000000000005);
             qp.h[1][0] = T::constant(4.930500000000004);
@@ -2122,6 +2159,43 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = DockingCartLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCartLooped::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 20usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 10usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 10usize,
+                slack: Some(17usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 21usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 22usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 23usize,
+                count: 1usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 24usize,
+                count: 16usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 27usize, 40usize>) {
             {
                 const HESSIAN: [f64; 28usize] = [

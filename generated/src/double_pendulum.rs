@@ -4678,6 +4678,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = DoublePendulumFeedback::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DoublePendulumFeedback::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 100usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 50usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 50usize,
+                count: 50usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>) {}
         fn check(
             state: &DoublePendulumFeedbackState<T>,

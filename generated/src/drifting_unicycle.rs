@@ -537,6 +537,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DriftingUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DriftingUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DriftingUnicycle::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 15usize,
+                count: 15usize,
+                slack: Some(21usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 36usize, 30usize>) {
             qp.a[0][0] = T::constant(0.0);
             qp.a[0][2] = T::constant(0.0);

@@ -381,6 +381,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = FencedCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedCart::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 80usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 40usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 20usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 80usize>) {
             qp.h[0][0] = T::constant(5.430000000000005);
             qp.h[1][0] = T::constant(4.930500000000004);

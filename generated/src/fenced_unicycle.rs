@@ -494,6 +494,13 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = FencedUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycle::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 15usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
             qp.a[0][2] = T::constant(0.0);
             qp.a[0][3] = T::constant(0.0);
@@ -2435,6 +2442,13 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = FencedUnicycleSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqp::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 15usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
             qp.a[0][2] = T::constant(0.0);
             qp.a[0][3] = T::constant(0.0);
@@ -4387,6 +4401,13 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = FencedUnicycleSqpMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqpMultiple::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 15usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 15usize>) {
             qp.a[0][2] = T::constant(0.0);
             qp.a[0][3] = T::constant(0.0);

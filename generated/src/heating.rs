@@ -509,6 +509,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Heating::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Heating::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Heating::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 24usize,
+                slack: Some(6usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>) {
             qp.h[0][0] = T::constant(3.182525796282099);
             qp.h[1][0] = T::constant(1.1169502441981227);
@@ -2555,6 +2562,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = HeatingLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = HeatingLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = HeatingLooped::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 24usize,
+                slack: Some(6usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>) {
             {
                 const HESSIAN: [f64; 21usize] = [

@@ -27211,6 +27211,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 60usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 30usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 30usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 60usize>) {}
         fn check(
             state: &InvertedPendulumFeedbackState<T>,
@@ -29227,6 +29239,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback50::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 100usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 50usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 50usize,
+                count: 50usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 100usize>) {}
         fn check(
             state: &InvertedPendulumFeedback50State<T>,
@@ -31246,6 +31270,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback100::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 200usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 100usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 100usize,
+                count: 100usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>) {}
         fn check(
             state: &InvertedPendulumFeedback100State<T>,
@@ -33272,6 +33308,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 200usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 100usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 100usize,
+                count: 100usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 200usize>) {}
         fn check(
             state: &InvertedPendulumFeedbackSqp100State<T>,

@@ -410,6 +410,23 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpring::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: Some(3usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 15usize,
+                count: 15usize,
+                slack: Some(18usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 15usize,
+                slack: Some(33usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
             qp.h[0][0] = T::constant(0.2299894135427755);
             qp.h[1][0] = T::constant(0.062429584842613246);
@@ -1753,6 +1770,23 @@ const _: () = {
         const EXACT_PENALTY: &'static [(usize, usize)] = &[
             (3usize, 15usize),
             (18usize, 15usize),
+        ];
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: Some(3usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 15usize,
+                count: 15usize,
+                slack: Some(18usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 15usize,
+                slack: Some(33usize),
+            },
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
             qp.h[0][0] = T::constant(0.2299894135427755);
@@ -3100,6 +3134,23 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpringRegularised::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringRegularised::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringRegularised::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: Some(3usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 15usize,
+                count: 15usize,
+                slack: Some(18usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 15usize,
+                slack: Some(33usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 48usize, 45usize>) {
             qp.h[0][0] = T::constant(0.2299894135427755);
             qp.h[1][0] = T::constant(0.062429584842613246);
@@ -4454,6 +4505,23 @@ const _: () = {
             (0usize, 15usize, 3usize, true),
             (15usize, 15usize, 4usize, true),
             (30usize, 15usize, 5usize, false),
+        ];
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 15usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 15usize,
+                count: 15usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 15usize,
+                slack: Some(5usize),
+            },
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 45usize>) {
             qp.h[0][0] = T::constant(0.2299894135427755);

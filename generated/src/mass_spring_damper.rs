@@ -405,6 +405,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpringDamper::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringDamper::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringDamper::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 30usize,
+                slack: Some(4usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 30usize,
+                slack: Some(34usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 64usize, 60usize>) {
             qp.h[0][0] = T::constant(0.802037857634591);
             qp.h[1][0] = T::constant(0.48008281907086053);

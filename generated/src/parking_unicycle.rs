@@ -524,6 +524,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = ParkingUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycle::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 1usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 1usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 1usize,
+                count: 1usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 2usize,
+                count: 8usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 1usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
             qp.a[0][0] = T::constant(0.0);
             qp.a[0][1] = T::constant(0.1);
@@ -2533,6 +2555,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleLooped::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 1usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 1usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 1usize,
+                count: 1usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 2usize,
+                count: 8usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 1usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
             for k in 0..1usize {
                 let (v, r) = (6usize + 0usize + k, 0usize + k);
@@ -4140,6 +4184,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultiple::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 1usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 1usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 1usize,
+                count: 1usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 2usize,
+                count: 8usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 1usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
             qp.a[0][0] = T::constant(0.0);
             qp.a[0][1] = T::constant(0.1);
@@ -6331,6 +6397,28 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 1usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 1usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 1usize,
+                count: 1usize,
+                slack: Some(7usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 2usize,
+                count: 8usize,
+                slack: Some(8usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 10usize,
+                count: 1usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 16usize, 11usize>) {
             for k in 0..1usize {
                 let (v, r) = (6usize + 0usize + k, 0usize + k);

@@ -381,6 +381,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = PoweredCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCart::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 40usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 40usize>) {
             qp.h[0][0] = T::constant(4.011608159821508);
             qp.h[1][0] = T::constant(3.7176042129953064);
@@ -1842,6 +1854,18 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = PoweredCartSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSqp::OBJECTIVE_OPERATIONS;
         const HARD_ROWS: usize = 40usize;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: None,
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: None,
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 40usize>) {
             qp.h[0][0] = T::constant(4.011608159821508);
             qp.h[1][0] = T::constant(3.7176042129953064);
@@ -3314,6 +3338,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = PoweredCartSoft::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCartSoft::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSoft::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(5usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(25usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>) {
             qp.h[0][0] = T::constant(4.011608159821508);
             qp.h[1][0] = T::constant(3.7176042129953064);

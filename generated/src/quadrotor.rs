@@ -849,6 +849,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Quadrotor::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Quadrotor::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Quadrotor::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(26usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 46usize, 40usize>) {
             for k in 0..20usize {
                 let (v, r) = (6usize + 0usize + k, 0usize + k);

@@ -405,6 +405,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = SoftCircle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCircle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircle::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 12usize,
+                slack: Some(6usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>) {
             qp.h[0][0] = T::constant(1.4000000000000001);
             qp.h[1][0] = T::constant(0.0);
@@ -1657,6 +1664,13 @@ const _: () = {
         const SOFT_ROWS: usize = 12usize;
         const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[
             (0usize, 12usize, 6usize, true),
+        ];
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 12usize,
+                slack: None,
+            },
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 7usize, 12usize>) {
             qp.h[0][0] = T::constant(1.4000000000000001);
@@ -2919,6 +2933,13 @@ const _: () = {
         const GRADIENT_OPERATIONS: usize = SoftCircleExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircleExact::OBJECTIVE_OPERATIONS;
         const EXACT_PENALTY: &'static [(usize, usize)] = &[(6usize, 12usize)];
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 12usize,
+                slack: Some(6usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 18usize, 12usize>) {
             qp.h[0][0] = T::constant(1.4000000000000001);
             qp.h[1][0] = T::constant(0.0);

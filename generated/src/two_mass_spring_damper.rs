@@ -505,6 +505,28 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = TwoMassSpringDamper::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = TwoMassSpringDamper::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = TwoMassSpringDamper::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 30usize,
+                slack: Some(30usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 30usize,
+                count: 30usize,
+                slack: Some(60usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 60usize,
+                count: 30usize,
+                slack: Some(90usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 90usize,
+                count: 30usize,
+                slack: Some(120usize),
+            },
+        ];
         fn init(
             &mut self,
             qp: &mut ::mpc_runtime::qp::QpProblem<T, 150usize, 120usize>,

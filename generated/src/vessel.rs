@@ -1422,6 +1422,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 25usize,
+                slack: Some(6usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 25usize,
+                count: 25usize,
+                slack: Some(31usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 56usize, 50usize>) {
             for k in 0..25usize {
                 let (v, r) = (6usize + 0usize + k, 0usize + k);

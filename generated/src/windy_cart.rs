@@ -395,6 +395,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = WindyCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = WindyCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = WindyCart::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(5usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(25usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>) {
             qp.h[0][0] = T::constant(1.4313644399908647);
             qp.h[1][0] = T::constant(0.6687682790896649);
@@ -1857,6 +1869,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = WindyCartLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = WindyCartLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = WindyCartLooped::OBJECTIVE_OPERATIONS;
+        const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
+            ::mpc_runtime::qp::StageRun {
+                row: 0usize,
+                count: 20usize,
+                slack: Some(5usize),
+            },
+            ::mpc_runtime::qp::StageRun {
+                row: 20usize,
+                count: 20usize,
+                slack: Some(25usize),
+            },
+        ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>) {
             {
                 const HESSIAN: [f64; 15usize] = [

@@ -350,16 +350,22 @@ impl WarmStart {
     /// shifted whole would jump its block's length ahead of the stage the plan moved on.
     pub fn apply<U: Clone>(self, moves: &mut [U], blocks: &[usize]) {
         if self == WarmStart::Shift {
-            let mut first = 0;
-            for j in 0..moves.len() {
-                // The move whose block holds stage `first + 1` (the last past the horizon):
-                // at least `j`, so the copy reads no move it has overwritten.
-                let from = block_holding(blocks, first + 1).clamp(j, moves.len() - 1);
+            for (j, from) in shift_sources(blocks, moves.len()).enumerate() {
                 moves[j] = moves[from].clone();
-                first += blocks.get(j).copied().unwrap_or(1);
             }
         }
     }
+}
+
+/// Under [`WarmStart::Shift`], for each of `moves` moves in order, the previous plan's move
+/// it becomes: the one whose block holds the stage after its block's first (the last past
+/// the horizon), never one before it, so a copy in order reads no move it has overwritten.
+pub(crate) fn shift_sources(blocks: &[usize], moves: usize) -> impl Iterator<Item = usize> + '_ {
+    (0..moves).scan(0, move |first, j| {
+        let from = block_holding(blocks, *first + 1).clamp(j, moves - 1);
+        *first += blocks.get(j).copied().unwrap_or(1);
+        Some(from)
+    })
 }
 
 /// Where the states a one-QP solve linearises at come from.
@@ -797,5 +803,35 @@ mod tests {
         let mut kept = [0, 1, 2, 3];
         WarmStart::Previous.apply(&mut kept, &[1, 2, 4, 8]);
         assert_eq!(kept, [0, 1, 2, 3]);
+    }
+
+    /// The working set moves on with the plan: the moves' bounds as the moves (two inputs,
+    /// blocks `[1, 2, 4]`), each run's rows and own slacks by one stage with the last kept,
+    /// a run without slacks its rows only, a row outside every run unchanged.
+    #[test]
+    fn the_working_set_moves_on_with_the_plan() {
+        use crate::qp::{ActiveSet, Side, StageRun};
+        use Side::{Inactive as O, Lower as L, Upper as U};
+        // Variables: 3 moves of 2 inputs, then 3 slacks; rows: a soft run of 3 (its
+        // slacks 6..9), a hard run of 2, a row of its own.
+        let mut set = ActiveSet::<9, 6> {
+            bounds: [U, O, O, L, L, O, O, L, O],
+            rows: [O, U, L, L, O, U],
+        };
+        let runs = [
+            StageRun {
+                row: 0,
+                count: 3,
+                slack: Some(6),
+            },
+            StageRun {
+                row: 3,
+                count: 2,
+                slack: None,
+            },
+        ];
+        set.shift(2, &[1, 2, 4], &runs);
+        assert_eq!(set.bounds, [O, L, O, L, L, O, L, O, O]);
+        assert_eq!(set.rows, [U, L, L, O, O, U]);
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::mpc::SolveError;
 use crate::qp::{ActiveSet, DenseQpSolver, QpFactor, QpProblem, QpSolution, SoftQpSolver};
-use crate::qp::{SoftWarmStart, Start};
+use crate::qp::{SoftWarmStart, StageRun, Start};
 use crate::real::Real;
 
 /// The problem-specific half of a controller, emitted by `mpc!`: the model simulated and
@@ -46,6 +46,9 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// count)`: their Hessian entry is zero in the QP, and the driver solves their exact
     /// penalty (see the driver's `exact_penalty` module).
     const EXACT_PENALTY: &'static [(usize, usize)] = &[];
+    /// The rows of each bound on states and outputs, one per stage, and their slacks: the
+    /// working set moves on with them when the plan is shifted ([`crate::qp::ActiveSet::shift`]).
+    const STAGE_RUNS: &'static [StageRun] = &[];
     /// Whether the linearisations take their states from kept nodes (multiple shooting,
     /// [`Kernels::nodes`]) rather than from the simulation of the moves.
     const MULTIPLE_SHOOTING: bool = false;
@@ -197,6 +200,8 @@ pub trait QpBackend<T, const N: usize, const M: usize>: Default {
     fn restore_working_set(&mut self, set: &Self::WorkingSet);
     /// Forgets the working sets.
     fn forget(&mut self);
+    /// Moves the working sets on by a stage, as the plan is ([`crate::qp::ActiveSet::shift`]).
+    fn shift_working_set(&mut self, nu: usize, blocks: &[usize], runs: &[StageRun]);
 }
 
 /// The two solvers have the same methods under their own names.
@@ -227,6 +232,9 @@ macro_rules! qp_backend {
             }
             fn forget(&mut self) {
                 self.reset();
+            }
+            fn shift_working_set(&mut self, nu: usize, blocks: &[usize], runs: &[StageRun]) {
+                self.shift_warm_start(nu, blocks, runs);
             }
         }
     };

@@ -369,6 +369,13 @@ where
     fn keep_start(&mut self, warm_start: WarmStart) {
         self.start = self.moves;
         warm_start.apply(&mut self.start, K::BLOCKS);
+        // Where each stage has a move of its own the shifted problem is the last one moved
+        // on, and so, mostly, is its working set; a blocked plan is blocked again, its
+        // bounds' activity set by the blocks rather than moved on, and there the last
+        // working set as it was measured the better start.
+        if warm_start == WarmStart::Shift && K::BLOCKS.iter().all(|b| *b == 1) {
+            self.backend.shift_working_set(NU, K::BLOCKS, K::STAGE_RUNS);
+        }
     }
 }
 

@@ -8,7 +8,9 @@
 //! `H^-1 N_W = J1 R` and `N_W' H^-1 N_W = R'R`, which gives every step below in O(N^2).
 
 use super::factor::factorise_into;
-use super::problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
+use super::problem::{
+    ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, StageRun, Start,
+};
 use crate::real::Real;
 
 /// One working-set entry.
@@ -107,6 +109,12 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     /// the one it started a failed step with).
     pub fn restore_warm_start(&mut self, set: &ActiveSet<N, M>) {
         self.solution.active = *set;
+    }
+
+    /// Moves the working set `Start::Previous` starts from on by a stage
+    /// ([`ActiveSet::shift`]).
+    pub fn shift_warm_start(&mut self, nu: usize, blocks: &[usize], runs: &[StageRun]) {
+        self.solution.active.shift(nu, blocks, runs);
     }
 
     /// Forgets the previous working set, so `Start::Previous` starts cold.

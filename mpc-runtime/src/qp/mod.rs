@@ -30,7 +30,7 @@ mod soft_first;
 
 pub use dual_active_set::DenseQpSolver;
 pub use factor::QpFactor;
-pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, Start};
+pub use problem::{ActiveSet, QpProblem, QpSettings, QpSolution, QpStatus, Side, StageRun, Start};
 pub use soft_first::{SoftQpSolver, SoftWarmStart};
 
 /// An estimate of the arithmetic operations of one solve of `n` variables and `m` rows

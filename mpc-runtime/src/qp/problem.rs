@@ -218,6 +218,19 @@ pub enum Side {
     Upper,
 }
 
+/// The rows of one bound on a state or output, one per stage in order from `row`, and the
+/// variables of their slacks from `slack` (one per row; `None` for a hard bound or one slack
+/// for the horizon): what [`ActiveSet::shift`] moves on by a stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StageRun {
+    /// The first row.
+    pub row: usize,
+    /// The rows.
+    pub count: usize,
+    /// The first row's slack variable, the others' following it.
+    pub slack: Option<usize>,
+}
+
 /// A working set: the side held active for each bound and each row.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ActiveSet<const N: usize, const M: usize> {
@@ -254,6 +267,33 @@ impl<const N: usize, const M: usize> ActiveSet<N, M> {
             self.rows[c - N] = side
         }
     }
+    /// Moves the working set on by one stage, as [`crate::mpc::WarmStart::Shift`] moves the
+    /// plan: the bounds of the first `nu * blocks.len()` variables (the moves, `nu` each,
+    /// held `blocks[j]` stages) as the moves are shifted, and in each of `runs` (a bound's
+    /// rows, one per stage in order, and their own slacks) each row's side and its slack's
+    /// the next stage's, the last kept. A time-shifted problem's working set is mostly the
+    /// last one's moved on: a bound that binds over a range of stages binds one stage
+    /// earlier at the next step.
+    pub fn shift(&mut self, nu: usize, blocks: &[usize], runs: &[StageRun]) {
+        for (j, from) in crate::mpc::shift_sources(blocks, blocks.len()).enumerate() {
+            for i in 0..nu {
+                if from * nu + i < N {
+                    self.bounds[j * nu + i] = self.bounds[from * nu + i];
+                }
+            }
+        }
+        for run in runs {
+            for k in 0..run.count.saturating_sub(1) {
+                if run.row + k + 1 < M {
+                    self.rows[run.row + k] = self.rows[run.row + k + 1];
+                }
+                if let Some(s) = run.slack.filter(|s| s + k + 1 < N) {
+                    self.bounds[s + k] = self.bounds[s + k + 1];
+                }
+            }
+        }
+    }
+
     /// How many constraints are active.
     pub fn count(&self) -> usize {
         self.bounds

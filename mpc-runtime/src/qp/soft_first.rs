@@ -13,7 +13,7 @@
 //! convex, so either way the answer is the full problem's unique minimiser.
 
 use super::factor::QpFactor;
-use super::problem::{ActiveSet, QpProblem, QpSolution, QpStatus, Side, Start};
+use super::problem::{ActiveSet, QpProblem, QpSolution, QpStatus, Side, StageRun, Start};
 use super::{DenseQpSolver, operations};
 use crate::real::Real;
 
@@ -80,6 +80,12 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
             reduced: self.reduced.warm_start(),
             full: self.full.warm_start(),
         }
+    }
+
+    /// Moves both working sets on by a stage ([`ActiveSet::shift`]).
+    pub fn shift_warm_start(&mut self, nu: usize, blocks: &[usize], runs: &[StageRun]) {
+        self.reduced.shift_warm_start(nu, blocks, runs);
+        self.full.shift_warm_start(nu, blocks, runs);
     }
 
     /// Puts back working sets taken with [`SoftQpSolver::warm_start`].

@@ -64,6 +64,7 @@ impl KernelCode<'_> {
         let hard_rows = (hard_rows > 0).then(|| quote!(const HARD_ROWS: usize = #hard_rows;));
         let exact_penalty = self.exact_penalty();
         let shared_slacks = self.shared_slacks();
+        let stage_runs = self.stage_runs();
         let factor = match self.factor {
             ConstantFactor::None => None,
             ConstantFactor::Emitted => Some(quote!(Some(&self.factor))),
@@ -119,6 +120,7 @@ impl KernelCode<'_> {
                 #hard_rows
                 #exact_penalty
                 #shared_slacks
+                #stage_runs
 
                 #( #methods )*
                 #gauss_newton
@@ -230,6 +232,31 @@ impl KernelCode<'_> {
 
     /// Where a side has one slack for all its rows: the soft rows' count and, per soft side,
     /// its first row, its rows, its first slack variable and whether they share it.
+    /// The rows of each bound on states and outputs and their own slacks, for the working
+    /// set's shift.
+    fn stage_runs(&self) -> Option<TokenStream> {
+        let (layout, nuc) = (self.layout, self.x.nuc);
+        let soft = layout.soft.len();
+        let runs: Vec<TokenStream> = layout
+            .sides()
+            .enumerate()
+            .map(|(s, side)| {
+                let (row, count) = (layout.side_base(s), side.rows());
+                let slack = match s < soft && side.slacks() == count {
+                    true => {
+                        let v = nuc + layout.slack_base(s);
+                        quote!(Some(#v))
+                    }
+                    false => quote!(None),
+                };
+                quote!(::mpc_runtime::qp::StageRun { row: #row, count: #count, slack: #slack })
+            })
+            .collect();
+        (!runs.is_empty()).then(|| {
+            quote!(const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[ #( #runs ),* ];)
+        })
+    }
+
     fn shared_slacks(&self) -> Option<TokenStream> {
         let (layout, nuc) = (self.layout, self.x.nuc);
         if !layout.shares_slacks() {
