@@ -6,6 +6,17 @@ pub mod mpc_like;
 pub mod qp_cases;
 pub mod replay;
 
+/// The largest difference between an answer and the witness's, relative to the witness's
+/// largest entry (at least 1): the measure every agreement test holds to its tolerance.
+pub fn relative_gap(answer: &[f64], witness: &[f64]) -> f64 {
+    let scale = witness.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let gap = answer
+        .iter()
+        .zip(witness)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    gap / scale
+}
+
 /// The paper's ASR parameters as docs/paper.md reads them (`asr-models`' own, the one place
 /// test models and generated problems take them from), and the two layers' closed-loop
 /// solves posed to the witness.

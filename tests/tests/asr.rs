@@ -394,12 +394,7 @@ fn scenario_a_solves_are_the_witness_solves() {
             .flat_map(|m| m.to_array())
             .chain(t.step.slacks)
             .collect();
-        let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        let zgap = z
-            .iter()
-            .zip(&w.z)
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-            / scale;
+        let zgap = mpc_tests::relative_gap(&z, &w.z);
         assert!(zgap <= 1e-6, "period {k}: solution gap {zgap:e}");
         worst_z = worst_z.max(zgap);
         assert!(

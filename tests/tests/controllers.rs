@@ -133,12 +133,7 @@ pub(crate) fn agree<M: Model + Controller<f64>>(
         prop_assert_eq!(&w.status, &ReferenceStatus::Solved);
         let z = solve(*controller.borrow_mut(), &case)
             .map_err(|e| TestCaseError::fail(format!("{e}")))?;
-        let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        let gap = z
-            .iter()
-            .zip(&w.z)
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-            / scale;
+        let gap = mpc_tests::relative_gap(&z, &w.z);
         prop_assert!(
             gap <= 1e-6,
             "gap {gap:e}\n generated {z:?}\n witness   {:?}",

@@ -56,12 +56,7 @@ pub(crate) fn verdicts_agree<M: Model + Controller<f64>>(
         match (&w.status, mine) {
             (ReferenceStatus::Infeasible, Err(SolveError::Infeasible)) => t.infeasible += 1,
             (ReferenceStatus::Solved, Ok(z)) => {
-                let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-                let gap = z
-                    .iter()
-                    .zip(&w.z)
-                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-                    / scale;
+                let gap = mpc_tests::relative_gap(&z, &w.z);
                 prop_assert!(gap <= 1e-6, "gap {gap:e}");
                 t.worst = t.worst.max(gap);
                 t.hard_active += usize::from(w.active.hard > 0);

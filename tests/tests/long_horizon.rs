@@ -20,12 +20,7 @@ fn agree_on<C: Model + Controller<f64>>(c: &mut C, steps: &[StepData]) -> (f64, 
         solve_step(c, step, &mut z).unwrap_or_else(|e| panic!("{}: step {k}: {e}", d.name));
         let w = witness::<C>(step);
         assert_eq!(w.status, ReferenceStatus::Solved, "{}: step {k}", d.name);
-        let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        let gap = z
-            .iter()
-            .zip(&w.z)
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
-            / scale;
+        let gap = mpc_tests::relative_gap(&z, &w.z);
         assert!(gap <= 1e-6, "{}: step {k}: gap {gap:e}", d.name);
         worst = worst.max(gap);
         saturated += usize::from(z[..4].iter().any(|f| f.abs() >= 3.0 - 1e-9));

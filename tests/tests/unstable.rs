@@ -123,12 +123,8 @@ fn closed_loop_from<C: Model + Controller<f64>>(
                 report.iterations.push(outcome.iterations);
                 if kept.is_some() {
                     let w = witness::<C>(&case.data());
-                    let scale = w.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-                    let gap = z
-                        .iter()
-                        .zip(&w.z)
-                        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-                    report.worst_witness_gap = report.worst_witness_gap.max(gap / scale);
+                    let gap = mpc_tests::relative_gap(&z, &w.z);
+                    report.worst_witness_gap = report.worst_witness_gap.max(gap);
                 }
                 if outcome.status == Status::Converged {
                     let moves: Vec<Vec<f64>> = (0..d.control).map(|j| vec![z[j]]).collect();
