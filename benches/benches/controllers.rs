@@ -411,29 +411,15 @@ fn quadrotor_long(c: &mut Criterion) {
 fn tracker20(c: &mut Criterion) {
     use mpc_generated::asr_tracker_rti::AsrTrackerUnblocked;
     use mpc_tests::asr::{line_run, tracker_periods};
-    use mpc_tests::replay::{solve_step, warm_started};
+    use mpc_tests::replay::warm_started;
     let mut dense = Box::new(AsrTrackerUnblocked::new());
     let periods = warm_started(&mut *dense, &tracker_periods()).expect("the tracker solves");
     let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
     let line = warm_started(&mut *dense, &line).expect("the tracker solves");
-    let mut z = vec![0.0; AsrTrackerUnblocked::QP_VARIABLES];
     let mut g = c.benchmark_group("tracker20_step");
-    for (name, steps) in [("dense", &periods), ("dense_line", &line)] {
-        let mut k = 0;
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                k = (k + 1) % steps.len();
-                solve_step(&mut *dense, black_box(&steps[k]), &mut z).map(|o| o.objective)
-            })
-        });
-    }
-    let mut k = 0;
-    g.bench_function("generic_clarabel", |b| {
-        b.iter(|| {
-            k = (k + 1) % periods.len();
-            witness::<AsrTrackerUnblocked>(black_box(&periods[k])).z[0]
-        })
-    });
+    bench_generated::<AsrTrackerUnblocked>(&mut g, "dense", &periods);
+    bench_generated::<AsrTrackerUnblocked>(&mut g, "dense_line", &line);
+    bench_witness::<AsrTrackerUnblocked>(&mut g, "generic_clarabel", &periods);
     g.finish();
 }
 
