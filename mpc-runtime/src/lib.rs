@@ -6,6 +6,8 @@
 //! - [`qp`]: the embedded dense QP solver (a Goldfarb–Idnani dual active-set method).
 //! - [`mpc`]: what generated controllers share: `solve`'s statuses and errors, the problem
 //!   conventions, and the run-time problem description the generic path consumes.
+//! - [`stagewise`]: an unblocked horizon's linearisation stage by stage, condensed and
+//!   factorised from its stages in O(N^2) (a Riccati recursion) for the dense QP.
 //! - [`Scalar`]: the number types model equations run in (`f64`, `f32`, [`Dual`]).
 //! - `reference` (feature `reference`, needs `std`): the generic, runtime-sized witness path
 //!   through Clarabel that generated solvers are checked against.
@@ -23,6 +25,7 @@ mod psd;
 pub mod qp;
 mod real;
 mod scalar;
+pub mod stagewise;
 
 #[cfg(feature = "reference")]
 pub mod reference;

@@ -54,3 +54,75 @@ fn trackers_without_soft_limits_agree_with_the_witness_on_their_sequences() {
         }
     }
 }
+
+/// Random OCP QPs, 40 stages of 4 states and 2 inputs in a box (80 moves): the condensed QP
+/// from the stages, solved by the dense solver from the Riccati factor, from its own
+/// factorisation and warm along the sequence, agrees with Clarabel on the same QP.
+#[test]
+fn stagewise_ocp_qps_agree_with_the_dense_solver_and_clarabel() {
+    use mpc_runtime::qp::{DenseQpSolver, QpFactor, QpProblem, QpStatus, Start};
+    use mpc_runtime::reference::qp::{DenseQpData, solve as clarabel};
+    use mpc_runtime::stagewise::LqStages;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+    const NS: usize = 40;
+    const N: usize = 2 * NS;
+    let mut rng = StdRng::seed_from_u64(18);
+    let mut stages = Box::new(LqStages::<f64, 4, 2, NS>::default());
+    let mut qp = Box::new(QpProblem::<f64, N, 0>::unconstrained());
+    let mut factor = Box::new(QpFactor::<f64, N>::zeros());
+    let mut from_riccati = Box::new(DenseQpSolver::<f64, N, 0>::default());
+    let mut from_own = Box::new(DenseQpSolver::<f64, N, 0>::default());
+    let (mut worst, mut active) = (0.0f64, 0);
+    for case in 0..30 {
+        // A lightly damped oscillator pair, discretised roughly, drifting from case to case,
+        // some of it unstable; the first two states tracked, the inputs weighed lightly.
+        let drift = 0.02 * f64::from(case);
+        for k in 0..NS {
+            let w = 0.3 + 0.1 * rng.random::<f64>() + drift;
+            stages.a[k] = [
+                [1.0, 0.1, 0.0, 0.0],
+                [-w, 1.0 - 0.01, 0.05, 0.0],
+                [0.0, 0.0, 1.0, 0.1],
+                [0.05, 0.0, -w, 1.0 + 0.01],
+            ];
+            stages.b[k] = [[0.0, 0.0], [0.1, 0.0], [0.0, 0.0], [0.02, 0.1]];
+            stages.q[k] = [[0.0; 4]; 4];
+            stages.q[k][0][0] = 20.0;
+            stages.q[k][2][2] = 10.0 + 5.0 * rng.random::<f64>();
+            stages.s[k] = [[0.0; 2]; 4];
+            stages.s[k][1][0] = 0.05 * rng.random::<f64>();
+            stages.r[k] = [[0.02, 0.0], [0.0, 0.02]];
+            stages.qv[k] = core::array::from_fn(|_| 4.0 * rng.random::<f64>() - 2.0);
+            stages.rv[k] = [0.0, 0.0];
+        }
+        stages.condense(&mut qp.h, &mut qp.g);
+        qp.lb = [-1.0; N];
+        qp.ub = [1.0; N];
+        stages
+            .factor(&qp.h, &mut factor)
+            .expect("a convex horizon factorises");
+        let a = *from_riccati.solve_factored(&qp, &factor, Start::Previous);
+        let b = *from_own.solve(&qp, Start::Cold);
+        let w = clarabel(&DenseQpData::from(&*qp));
+        assert_eq!(a.status, QpStatus::Solved, "case {case}");
+        assert_eq!(b.status, QpStatus::Solved, "case {case}");
+        assert_eq!(w.status, ReferenceStatus::Solved, "case {case}");
+        let dense_gap = mpc_tests::relative_gap(&a.z, &b.z);
+        assert!(
+            dense_gap <= 1e-9,
+            "case {case}: {dense_gap:e} from the dense"
+        );
+        let gap = mpc_tests::relative_gap(&a.z, &w.z);
+        assert!(gap <= 1e-6, "case {case}: {gap:e} from Clarabel");
+        worst = worst.max(gap);
+        active += usize::from(a.y_bounds.iter().filter(|y| **y != 0.0).count() >= 2);
+    }
+    eprintln!(
+        "stage-wise OCP QPs: worst gap to Clarabel {worst:.1e}, {active} of 30 with bounds active"
+    );
+    assert!(
+        active >= 15,
+        "only {active} of 30 with two or more bounds active"
+    );
+}

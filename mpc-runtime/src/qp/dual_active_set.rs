@@ -33,6 +33,8 @@ pub struct DenseQpSolver<T, const N: usize, const M: usize> {
     pub settings: QpSettings<T>,
     /// `jc[k]` is column `k` of `J`.
     jc: [[T; N]; N],
+    /// Whether `J0`, in `jc` at the start of a solve, is upper triangular.
+    jc_triangular: bool,
     /// `r[i][j]`, upper triangular, the leading `q x q` block in use.
     r: [[T; N]; N],
     /// `1 / r[k][k]`: the triangular solves multiply by it, so that their recurrences wait
@@ -70,6 +72,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         Self {
             settings,
             jc: [[T::ZERO; N]; N],
+            jc_triangular: true,
             r: [[T::ZERO; N]; N],
             r_diag_inv: [T::ZERO; N],
             w: [Entry::default(); N],
@@ -135,7 +138,10 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             Err(status) => status,
             Ok(()) => match factorise_into(&qp.h, &mut self.jc) {
                 Err(status) => status,
-                Ok(()) => self.run(qp, warm.as_ref()),
+                Ok(()) => {
+                    self.jc_triangular = true;
+                    self.run(qp, warm.as_ref())
+                }
             },
         };
         self.finish(qp, status);
@@ -157,6 +163,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
             Err(status) => status,
             Ok(()) => {
                 self.jc = factor.l_inv;
+                self.jc_triangular = factor.triangular;
                 self.run(qp, warm.as_ref())
             }
         };
@@ -333,18 +340,17 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
     /// inequalities whose multiplier has the wrong sign dropped until the point is dual
     /// feasible (which is all the dual method needs to start from).
     fn initial_point(&mut self, qp: &QpProblem<T, N, M>, warm: Option<&ActiveSet<N, M>>) -> [T; N] {
-        // z = -H^-1 g = -J J' g, with J = L^-T still triangular (column k of J, row k of
-        // L^-1, is zero below entry k), so each product takes half the work.
+        // z = -H^-1 g = -J J' g, with J = L^-T: when L is lower triangular, column k of J
+        // (row k of L^-1) is zero below entry k, so each product takes half the work.
         let mut jg = [T::ZERO; N];
-        for (k, col) in self.jc.iter().enumerate() {
-            for i in 0..=k {
-                jg[k] += col[i] * qp.g[i];
-            }
-        }
         let mut z_unc = [T::ZERO; N];
         for (k, col) in self.jc.iter().enumerate() {
+            let end = if self.jc_triangular { k + 1 } else { N };
+            for i in 0..end {
+                jg[k] += col[i] * qp.g[i];
+            }
             let c = -jg[k];
-            for i in 0..=k {
+            for i in 0..end {
                 z_unc[i] += col[i] * c;
             }
         }

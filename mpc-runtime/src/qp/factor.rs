@@ -11,8 +11,11 @@ use crate::real::Real;
 /// [`DenseQpSolver::solve_factored`](super::DenseQpSolver::solve_factored).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QpFactor<T, const N: usize> {
-    /// Row `k` of `L^-1` (equivalently column `k` of `J0`), zero above the diagonal.
+    /// Row `k` of `L^-1` (equivalently column `k` of `J0`).
     pub(crate) l_inv: [[T; N]; N],
+    /// Whether `L` is lower triangular, so row `k` of `L^-1` is zero after entry `k` (a
+    /// factor by the Riccati recursion is block upper triangular in the moves instead).
+    pub(crate) triangular: bool,
 }
 
 impl<T: Real, const N: usize> QpFactor<T, N> {
@@ -22,9 +25,7 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
         if !h.iter().all(|row| all_finite(row)) {
             return Err(QpStatus::NonFinite);
         }
-        let mut factor = Self {
-            l_inv: [[T::ZERO; N]; N],
-        };
+        let mut factor = Self::zeros();
         factor.refactor(h)?;
         Ok(factor)
     }
@@ -33,6 +34,7 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
     pub fn zeros() -> Self {
         Self {
             l_inv: [[T::ZERO; N]; N],
+            triangular: true,
         }
     }
 
@@ -44,15 +46,28 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
         if !h.iter().all(|row| all_finite(row)) {
             return Err(QpStatus::NonFinite);
         }
+        self.triangular = true;
         factorise_into(h, &mut self.l_inv)
     }
 
     /// A factor computed elsewhere (by the code generator): row `k` of `L^-1` for each `k`.
     pub(crate) const fn from_rows_of_l_inv(l_inv: [[T; N]; N]) -> Self {
-        Self { l_inv }
+        Self {
+            l_inv,
+            triangular: true,
+        }
     }
 
-    /// Row `k` of `L^-1`, for each `k`.
+    /// The factor of the leading `K x K` block of `H`, when `H` is block diagonal there.
+    pub(crate) fn leading<const K: usize>(&self) -> QpFactor<T, K> {
+        QpFactor {
+            l_inv: core::array::from_fn(|i| core::array::from_fn(|j| self.l_inv[i][j])),
+            triangular: self.triangular,
+        }
+    }
+
+    /// Row `k` of `L^-1`, for each `k` (`J0 = L^-T`; `L` is lower triangular unless the
+    /// factor came from [`crate::stagewise::LqStages::factor`]).
     pub fn rows_of_l_inv(&self) -> &[[T; N]; N] {
         &self.l_inv
     }

@@ -25,7 +25,7 @@
 
 mod dual_active_set;
 pub(crate) mod factor;
-mod problem;
+pub(crate) mod problem;
 mod soft_first;
 
 pub use dual_active_set::DenseQpSolver;

@@ -129,14 +129,9 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
             _ => Start::Previous,
         };
         let reduced = match factor {
-            Some(f) => {
-                let leading = QpFactor::from_rows_of_l_inv(core::array::from_fn(|i| {
-                    core::array::from_fn(|j| f.l_inv[i][j])
-                }));
-                *self
-                    .reduced
-                    .solve_factored(&self.reduced_qp, &leading, reduced_start)
-            }
+            Some(f) => *self
+                .reduced
+                .solve_factored(&self.reduced_qp, &f.leading(), reduced_start),
             None => *self.reduced.solve(&self.reduced_qp, reduced_start),
         };
         let factored = factor.is_some();
