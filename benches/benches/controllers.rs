@@ -406,19 +406,27 @@ fn quadrotor_long(c: &mut Criterion) {
 }
 
 /// The ASR tracker unblocked (`control = 20`, 80 moves, mode `rti`, no soft state limits) on
-/// the recorded periods of A and B (`dense`, `generic_clarabel`) and on the line run
-/// (`dense_line`), each step from the start moves its own solve of the step before left.
+/// the recorded periods of A and B (`stagewise`, `dense`, `generic_clarabel`) and on the
+/// line run (`_line`): the stage-wise condensing (its default) and the dense one, each step
+/// from the start moves its own solve of the step before left.
 fn tracker20(c: &mut Criterion) {
-    use mpc_generated::asr_tracker_rti::AsrTrackerUnblocked;
+    use mpc_generated::asr_tracker_rti::{AsrTrackerUnblocked, AsrTrackerUnblockedDense};
     use mpc_tests::asr::{line_run, tracker_periods};
     use mpc_tests::replay::warm_started;
-    let mut dense = Box::new(AsrTrackerUnblocked::new());
-    let periods = warm_started(&mut *dense, &tracker_periods()).expect("the tracker solves");
+    let mut stagewise = Box::new(AsrTrackerUnblocked::new());
+    let mut dense = Box::new(AsrTrackerUnblockedDense::new());
+    let recorded = tracker_periods();
     let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
-    let line = warm_started(&mut *dense, &line).expect("the tracker solves");
+    let own = |c: &mut dyn FnMut(&[_]) -> Vec<_>| (c(&recorded), c(&line));
+    let (periods, line_steps) =
+        own(&mut |s| warm_started(&mut *stagewise, s).expect("the tracker solves"));
+    let (dense_periods, dense_line) =
+        own(&mut |s| warm_started(&mut *dense, s).expect("the tracker solves"));
     let mut g = c.benchmark_group("tracker20_step");
-    bench_generated::<AsrTrackerUnblocked>(&mut g, "dense", &periods);
-    bench_generated::<AsrTrackerUnblocked>(&mut g, "dense_line", &line);
+    bench_generated::<AsrTrackerUnblocked>(&mut g, "stagewise", &periods);
+    bench_generated::<AsrTrackerUnblocked>(&mut g, "stagewise_line", &line_steps);
+    bench_generated::<AsrTrackerUnblockedDense>(&mut g, "dense", &dense_periods);
+    bench_generated::<AsrTrackerUnblockedDense>(&mut g, "dense_line", &dense_line);
     bench_witness::<AsrTrackerUnblocked>(&mut g, "generic_clarabel", &periods);
     g.finish();
 }

@@ -8,15 +8,19 @@
 //! (mode `qp`, 30 free moves and 60 soft rows, set-points 1 m apart), and the dense QP alone,
 //! `qp_tracker` and `qp_tracker_factored` (the `qp_tracker` benchmark group's QPs), and the
 //! long-horizon issue's ASR trackers without soft state limits, `tracker_blocked` (`control =
-//! 2`) and `tracker_unblocked` (`control = 20`) on the recorded periods of A and B, and with
-//! `_line` on the line run (each from its own warm starts), and `hover_quadrotor_long` (the
+//! 2`) and `tracker_unblocked` (`control = 20`, the stage-wise condensing) on the recorded
+//! periods of A and B, and with `_line` on the line run (each from its own warm starts);
+//! `tracker_unblocked_dense` and `tracker_unblocked_dense_line` the unblocked tracker on the
+//! dense path, and `hover_quadrotor_long` (the
 //! hover quadrotor over 100 stages with 50 moves, between its start and its goal every 100
 //! periods, the hand-written plant in the loop). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
 //! the machine's timing noise.
 
 use mpc_generated::asr_tracker::*;
-use mpc_generated::asr_tracker_rti::{AsrTrackerBlocked, AsrTrackerUnblocked};
+use mpc_generated::asr_tracker_rti::{
+    AsrTrackerBlocked, AsrTrackerUnblocked, AsrTrackerUnblockedDense,
+};
 use mpc_generated::mass_spring_damper::*;
 use mpc_generated::obstacle_unicycle::*;
 use mpc_generated::unicycle::*;
@@ -275,6 +279,14 @@ fn main() {
         }
         "tracker_unblocked_line" => {
             tracker_sequence(&mut *Box::new(AsrTrackerUnblocked::new()), true, count)
+        }
+        "tracker_unblocked_dense" => tracker_sequence(
+            &mut *Box::new(AsrTrackerUnblockedDense::new()),
+            false,
+            count,
+        ),
+        "tracker_unblocked_dense_line" => {
+            tracker_sequence(&mut *Box::new(AsrTrackerUnblockedDense::new()), true, count)
         }
         "hover_quadrotor_long" => {
             // 100 stages, 50 moves: the hover quadrotor to its goal and back, the

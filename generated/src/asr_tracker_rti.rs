@@ -12959,9 +12959,9 @@ struct AsrTrackerUnblockedKernels<T> {
     jac: [[T; 29usize]; 20usize],
     obs: [[T; 3usize]; 20usize],
     obs_jac: [[T; 0usize]; 20usize],
-    sens: [[T; 80usize]; 5usize],
-    hsum: [[T; 80usize]; 80usize],
-    gsum: [T; 80usize],
+    factor: ::mpc_runtime::qp::QpFactor<T, 80usize>,
+    factored: bool,
+    stages: ::mpc_runtime::stagewise::LqStages<T, 5usize, 4usize, 20usize>,
 }
 #[allow(clippy::all, unused_variables, unused_mut)]
 const _: () = {
@@ -15558,9 +15558,9 @@ const _: () = {
                 jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
                 obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize],
                 obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 80usize]; 5usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 80usize]; 80usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+                factor: ::mpc_runtime::qp::QpFactor::zeros(),
+                factored: false,
+                stages: ::mpc_runtime::stagewise::LqStages::default(),
             }
         }
     }
@@ -15580,7 +15580,171 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnblocked::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerUnblocked::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnblocked::OBJECTIVE_OPERATIONS;
-        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>) {}
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>) {
+            for k in 0..19usize {
+                self.stages.a[k][0][0] = T::constant(1.0);
+                self.stages.q[k][0][0] = T::constant(200.0);
+                self.stages.a[k][0][1] = T::constant(0.0);
+                self.stages.q[k][0][1] = T::constant(0.0);
+                self.stages.q[k][0][2] = T::constant(0.0);
+                self.stages.q[k][0][3] = T::constant(0.0);
+                self.stages.q[k][0][4] = T::constant(0.0);
+                self.stages.s[k][0][0] = T::constant(0.0);
+                self.stages.s[k][0][1] = T::constant(0.0);
+                self.stages.s[k][0][2] = T::constant(0.0);
+                self.stages.s[k][0][3] = T::constant(0.0);
+                self.stages.a[k][1][0] = T::constant(0.0);
+                self.stages.q[k][1][0] = T::constant(0.0);
+                self.stages.a[k][1][1] = T::constant(1.0);
+                self.stages.q[k][1][1] = T::constant(200.0);
+                self.stages.q[k][1][2] = T::constant(0.0);
+                self.stages.q[k][1][3] = T::constant(0.0);
+                self.stages.q[k][1][4] = T::constant(0.0);
+                self.stages.s[k][1][0] = T::constant(0.0);
+                self.stages.s[k][1][1] = T::constant(0.0);
+                self.stages.s[k][1][2] = T::constant(0.0);
+                self.stages.s[k][1][3] = T::constant(0.0);
+                self.stages.a[k][2][0] = T::constant(0.0);
+                self.stages.q[k][2][0] = T::constant(0.0);
+                self.stages.a[k][2][1] = T::constant(0.0);
+                self.stages.q[k][2][1] = T::constant(0.0);
+                self.stages.a[k][2][2] = T::constant(1.0);
+                self.stages.q[k][2][2] = T::constant(20.0);
+                self.stages.a[k][2][3] = T::constant(0.0);
+                self.stages.q[k][2][3] = T::constant(0.0);
+                self.stages.q[k][2][4] = T::constant(0.0);
+                self.stages.s[k][2][0] = T::constant(0.0);
+                self.stages.s[k][2][1] = T::constant(0.0);
+                self.stages.s[k][2][2] = T::constant(0.0);
+                self.stages.s[k][2][3] = T::constant(0.0);
+                self.stages.a[k][3][0] = T::constant(0.0);
+                self.stages.q[k][3][0] = T::constant(0.0);
+                self.stages.a[k][3][1] = T::constant(0.0);
+                self.stages.q[k][3][1] = T::constant(0.0);
+                self.stages.a[k][3][2] = T::constant(0.0);
+                self.stages.q[k][3][2] = T::constant(0.0);
+                self.stages.q[k][3][3] = T::constant(0.0);
+                self.stages.a[k][3][4] = T::constant(0.0);
+                self.stages.q[k][3][4] = T::constant(0.0);
+                self.stages.s[k][3][0] = T::constant(0.0);
+                self.stages.s[k][3][1] = T::constant(0.0);
+                self.stages.s[k][3][2] = T::constant(0.0);
+                self.stages.s[k][3][3] = T::constant(0.0);
+                self.stages.qv[k][3] = T::constant(0.0);
+                self.stages.a[k][4][0] = T::constant(0.0);
+                self.stages.q[k][4][0] = T::constant(0.0);
+                self.stages.a[k][4][1] = T::constant(0.0);
+                self.stages.q[k][4][1] = T::constant(0.0);
+                self.stages.a[k][4][2] = T::constant(0.0);
+                self.stages.q[k][4][2] = T::constant(0.0);
+                self.stages.a[k][4][3] = T::constant(0.0);
+                self.stages.q[k][4][3] = T::constant(0.0);
+                self.stages.q[k][4][4] = T::constant(0.0);
+                self.stages.s[k][4][0] = T::constant(0.0);
+                self.stages.s[k][4][1] = T::constant(0.0);
+                self.stages.s[k][4][2] = T::constant(0.0);
+                self.stages.s[k][4][3] = T::constant(0.0);
+                self.stages.qv[k][4] = T::constant(0.0);
+                self.stages.r[k][0][0] = T::constant(0.02);
+                self.stages.r[k][0][1] = T::constant(0.0);
+                self.stages.r[k][0][2] = T::constant(0.0);
+                self.stages.r[k][0][3] = T::constant(0.0);
+                self.stages.r[k][1][0] = T::constant(0.0);
+                self.stages.r[k][1][1] = T::constant(0.02);
+                self.stages.r[k][1][2] = T::constant(0.0);
+                self.stages.r[k][1][3] = T::constant(0.0);
+                self.stages.r[k][2][0] = T::constant(0.0);
+                self.stages.r[k][2][1] = T::constant(0.0);
+                self.stages.r[k][2][2] = T::constant(0.02);
+                self.stages.r[k][2][3] = T::constant(0.0);
+                self.stages.r[k][3][0] = T::constant(0.0);
+                self.stages.r[k][3][1] = T::constant(0.0);
+                self.stages.r[k][3][2] = T::constant(0.0);
+                self.stages.r[k][3][3] = T::constant(0.02);
+            }
+            {
+                let k: usize = 19usize;
+                self.stages.a[k][0][0] = T::constant(1.0);
+                self.stages.q[k][0][0] = T::constant(200.0);
+                self.stages.a[k][0][1] = T::constant(0.0);
+                self.stages.q[k][0][1] = T::constant(0.0);
+                self.stages.q[k][0][2] = T::constant(0.0);
+                self.stages.q[k][0][3] = T::constant(0.0);
+                self.stages.q[k][0][4] = T::constant(0.0);
+                self.stages.s[k][0][0] = T::constant(0.0);
+                self.stages.s[k][0][1] = T::constant(0.0);
+                self.stages.s[k][0][2] = T::constant(0.0);
+                self.stages.s[k][0][3] = T::constant(0.0);
+                self.stages.a[k][1][0] = T::constant(0.0);
+                self.stages.q[k][1][0] = T::constant(0.0);
+                self.stages.a[k][1][1] = T::constant(1.0);
+                self.stages.q[k][1][1] = T::constant(200.0);
+                self.stages.q[k][1][2] = T::constant(0.0);
+                self.stages.q[k][1][3] = T::constant(0.0);
+                self.stages.q[k][1][4] = T::constant(0.0);
+                self.stages.s[k][1][0] = T::constant(0.0);
+                self.stages.s[k][1][1] = T::constant(0.0);
+                self.stages.s[k][1][2] = T::constant(0.0);
+                self.stages.s[k][1][3] = T::constant(0.0);
+                self.stages.a[k][2][0] = T::constant(0.0);
+                self.stages.q[k][2][0] = T::constant(0.0);
+                self.stages.a[k][2][1] = T::constant(0.0);
+                self.stages.q[k][2][1] = T::constant(0.0);
+                self.stages.a[k][2][2] = T::constant(1.0);
+                self.stages.q[k][2][2] = T::constant(20.0);
+                self.stages.a[k][2][3] = T::constant(0.0);
+                self.stages.q[k][2][3] = T::constant(0.0);
+                self.stages.q[k][2][4] = T::constant(0.0);
+                self.stages.s[k][2][0] = T::constant(0.0);
+                self.stages.s[k][2][1] = T::constant(0.0);
+                self.stages.s[k][2][2] = T::constant(0.0);
+                self.stages.s[k][2][3] = T::constant(0.0);
+                self.stages.a[k][3][0] = T::constant(0.0);
+                self.stages.q[k][3][0] = T::constant(0.0);
+                self.stages.a[k][3][1] = T::constant(0.0);
+                self.stages.q[k][3][1] = T::constant(0.0);
+                self.stages.a[k][3][2] = T::constant(0.0);
+                self.stages.q[k][3][2] = T::constant(0.0);
+                self.stages.q[k][3][3] = T::constant(0.0);
+                self.stages.a[k][3][4] = T::constant(0.0);
+                self.stages.q[k][3][4] = T::constant(0.0);
+                self.stages.s[k][3][0] = T::constant(0.0);
+                self.stages.s[k][3][1] = T::constant(0.0);
+                self.stages.s[k][3][2] = T::constant(0.0);
+                self.stages.s[k][3][3] = T::constant(0.0);
+                self.stages.qv[k][3] = T::constant(0.0);
+                self.stages.a[k][4][0] = T::constant(0.0);
+                self.stages.q[k][4][0] = T::constant(0.0);
+                self.stages.a[k][4][1] = T::constant(0.0);
+                self.stages.q[k][4][1] = T::constant(0.0);
+                self.stages.a[k][4][2] = T::constant(0.0);
+                self.stages.q[k][4][2] = T::constant(0.0);
+                self.stages.a[k][4][3] = T::constant(0.0);
+                self.stages.q[k][4][3] = T::constant(0.0);
+                self.stages.q[k][4][4] = T::constant(0.0);
+                self.stages.s[k][4][0] = T::constant(0.0);
+                self.stages.s[k][4][1] = T::constant(0.0);
+                self.stages.s[k][4][2] = T::constant(0.0);
+                self.stages.s[k][4][3] = T::constant(0.0);
+                self.stages.qv[k][4] = T::constant(0.0);
+                self.stages.r[k][0][0] = T::constant(0.02);
+                self.stages.r[k][0][1] = T::constant(0.0);
+                self.stages.r[k][0][2] = T::constant(0.0);
+                self.stages.r[k][0][3] = T::constant(0.0);
+                self.stages.r[k][1][0] = T::constant(0.0);
+                self.stages.r[k][1][1] = T::constant(0.02);
+                self.stages.r[k][1][2] = T::constant(0.0);
+                self.stages.r[k][1][3] = T::constant(0.0);
+                self.stages.r[k][2][0] = T::constant(0.0);
+                self.stages.r[k][2][1] = T::constant(0.0);
+                self.stages.r[k][2][2] = T::constant(0.02);
+                self.stages.r[k][2][3] = T::constant(0.0);
+                self.stages.r[k][3][0] = T::constant(0.0);
+                self.stages.r[k][3][1] = T::constant(0.0);
+                self.stages.r[k][3][2] = T::constant(0.0);
+                self.stages.r[k][3][3] = T::constant(0.02);
+            }
+        }
         fn check(
             state: &AsrTrackerUnblockedState<T>,
             reference: &AsrTrackerUnblockedReference<T>,
@@ -15675,6 +15839,3605 @@ const _: () = {
             qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
             moves: &[[T; 4usize]; 20usize],
             reference: &AsrTrackerUnblockedReference<T>,
+        ) {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            for k in 0..19usize {
+                let c82: T = self.jac[k][0];
+                let c83: T = self.jac[k][1];
+                let c84: T = self.jac[k][2];
+                let c85: T = self.jac[k][3];
+                let c86: T = self.jac[k][4];
+                let c87: T = self.jac[k][5];
+                let c88: T = self.jac[k][6];
+                let c89: T = self.jac[k][7];
+                let c90: T = self.jac[k][8];
+                let c91: T = self.jac[k][9];
+                let c92: T = self.jac[k][10];
+                let c93: T = self.jac[k][11];
+                let c94: T = self.jac[k][12];
+                let c95: T = self.jac[k][13];
+                let c96: T = self.jac[k][14];
+                let c97: T = self.jac[k][15];
+                let c98: T = self.jac[k][16];
+                let c99: T = self.jac[k][17];
+                let c100: T = self.jac[k][18];
+                let c101: T = self.jac[k][19];
+                let c102: T = self.jac[k][20];
+                let c103: T = self.jac[k][21];
+                let c104: T = self.jac[k][22];
+                let c105: T = self.jac[k][23];
+                let c106: T = self.jac[k][24];
+                let c107: T = self.jac[k][25];
+                let c108: T = self.jac[k][26];
+                let c109: T = self.jac[k][27];
+                let c110: T = self.jac[k][28];
+                let c127: T = (self.obs[k][0] - reference.track[k][0])
+                    * T::constant(200.0);
+                let c129: T = T::constant(200.0)
+                    * (self.obs[k][1] - reference.track[k][1]);
+                let c132: T = (self.obs[k][2] - reference.track[k][2])
+                    * T::constant(20.0);
+                let c135: T = T::constant(0.02) * (moves[k][0] - uref[0]);
+                let c137: T = T::constant(0.02) * (moves[k][1] - uref[1]);
+                let c139: T = T::constant(0.02) * (moves[k][2] - uref[2]);
+                let c141: T = T::constant(0.02) * (moves[k][3] - uref[3]);
+                self.stages.a[k][0][2] = c82;
+                self.stages.a[k][0][3] = c83;
+                self.stages.a[k][0][4] = c84;
+                self.stages.b[k][0][0] = c91;
+                self.stages.b[k][0][1] = c92;
+                self.stages.b[k][0][2] = c93;
+                self.stages.b[k][0][3] = c94;
+                self.stages.qv[k][0] = c127;
+                self.stages.a[k][1][2] = c85;
+                self.stages.a[k][1][3] = c86;
+                self.stages.a[k][1][4] = c87;
+                self.stages.b[k][1][0] = c95;
+                self.stages.b[k][1][1] = c96;
+                self.stages.b[k][1][2] = c97;
+                self.stages.b[k][1][3] = c98;
+                self.stages.qv[k][1] = c129;
+                self.stages.a[k][2][4] = c88;
+                self.stages.b[k][2][0] = c99;
+                self.stages.b[k][2][1] = c100;
+                self.stages.b[k][2][2] = c101;
+                self.stages.b[k][2][3] = c102;
+                self.stages.qv[k][2] = c132;
+                self.stages.a[k][3][3] = c89;
+                self.stages.b[k][3][0] = c103;
+                self.stages.b[k][3][1] = c104;
+                self.stages.b[k][3][2] = c105;
+                self.stages.b[k][3][3] = c106;
+                self.stages.a[k][4][4] = c90;
+                self.stages.b[k][4][0] = c107;
+                self.stages.b[k][4][1] = c108;
+                self.stages.b[k][4][2] = c109;
+                self.stages.b[k][4][3] = c110;
+                self.stages.rv[k][0] = c135;
+                self.stages.rv[k][1] = c137;
+                self.stages.rv[k][2] = c139;
+                self.stages.rv[k][3] = c141;
+            }
+            {
+                let k: usize = 19usize;
+                {
+                    let c82: T = self.jac[k][0];
+                    let c83: T = self.jac[k][1];
+                    let c84: T = self.jac[k][2];
+                    let c85: T = self.jac[k][3];
+                    let c86: T = self.jac[k][4];
+                    let c87: T = self.jac[k][5];
+                    let c88: T = self.jac[k][6];
+                    let c89: T = self.jac[k][7];
+                    let c90: T = self.jac[k][8];
+                    let c91: T = self.jac[k][9];
+                    let c92: T = self.jac[k][10];
+                    let c93: T = self.jac[k][11];
+                    let c94: T = self.jac[k][12];
+                    let c95: T = self.jac[k][13];
+                    let c96: T = self.jac[k][14];
+                    let c97: T = self.jac[k][15];
+                    let c98: T = self.jac[k][16];
+                    let c99: T = self.jac[k][17];
+                    let c100: T = self.jac[k][18];
+                    let c101: T = self.jac[k][19];
+                    let c102: T = self.jac[k][20];
+                    let c103: T = self.jac[k][21];
+                    let c104: T = self.jac[k][22];
+                    let c105: T = self.jac[k][23];
+                    let c106: T = self.jac[k][24];
+                    let c107: T = self.jac[k][25];
+                    let c108: T = self.jac[k][26];
+                    let c109: T = self.jac[k][27];
+                    let c110: T = self.jac[k][28];
+                    let c127: T = (self.obs[k][0] - reference.track[k][0])
+                        * T::constant(200.0);
+                    let c129: T = T::constant(200.0)
+                        * (self.obs[k][1] - reference.track[k][1]);
+                    let c132: T = (self.obs[k][2] - reference.track[k][2])
+                        * T::constant(20.0);
+                    let c135: T = T::constant(0.02) * (moves[k][0] - uref[0]);
+                    let c137: T = T::constant(0.02) * (moves[k][1] - uref[1]);
+                    let c139: T = T::constant(0.02) * (moves[k][2] - uref[2]);
+                    let c141: T = T::constant(0.02) * (moves[k][3] - uref[3]);
+                    self.stages.a[k][0][2] = c82;
+                    self.stages.a[k][0][3] = c83;
+                    self.stages.a[k][0][4] = c84;
+                    self.stages.b[k][0][0] = c91;
+                    self.stages.b[k][0][1] = c92;
+                    self.stages.b[k][0][2] = c93;
+                    self.stages.b[k][0][3] = c94;
+                    self.stages.qv[k][0] = c127;
+                    self.stages.a[k][1][2] = c85;
+                    self.stages.a[k][1][3] = c86;
+                    self.stages.a[k][1][4] = c87;
+                    self.stages.b[k][1][0] = c95;
+                    self.stages.b[k][1][1] = c96;
+                    self.stages.b[k][1][2] = c97;
+                    self.stages.b[k][1][3] = c98;
+                    self.stages.qv[k][1] = c129;
+                    self.stages.a[k][2][4] = c88;
+                    self.stages.b[k][2][0] = c99;
+                    self.stages.b[k][2][1] = c100;
+                    self.stages.b[k][2][2] = c101;
+                    self.stages.b[k][2][3] = c102;
+                    self.stages.qv[k][2] = c132;
+                    self.stages.a[k][3][3] = c89;
+                    self.stages.b[k][3][0] = c103;
+                    self.stages.b[k][3][1] = c104;
+                    self.stages.b[k][3][2] = c105;
+                    self.stages.b[k][3][3] = c106;
+                    self.stages.a[k][4][4] = c90;
+                    self.stages.b[k][4][0] = c107;
+                    self.stages.b[k][4][1] = c108;
+                    self.stages.b[k][4][2] = c109;
+                    self.stages.b[k][4][3] = c110;
+                    self.stages.rv[k][0] = c135;
+                    self.stages.rv[k][1] = c137;
+                    self.stages.rv[k][2] = c139;
+                    self.stages.rv[k][3] = c141;
+                }
+            }
+            self.stages.condense(&mut qp.h, &mut qp.g);
+            self.factored = self.stages.factor(&qp.h, &mut self.factor).is_ok();
+        }
+        #[inline(always)]
+        fn bounds(
+            &self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) {
+            let p = params.scalars();
+            let uprev = reference.previous_input.to_array();
+            let lo: [T; 4usize] = [
+                T::constant(-3.0),
+                T::constant(-3.0),
+                T::constant(-3.0),
+                T::constant(-3.0),
+            ];
+            let hi: [T; 4usize] = [
+                T::constant(3.0),
+                T::constant(3.0),
+                T::constant(3.0),
+                T::constant(3.0),
+            ];
+            for j in 0..20usize {
+                for i in 0..4usize {
+                    qp.lb[j * 4usize + i] = lo[i];
+                    qp.ub[j * 4usize + i] = hi[i];
+                }
+            }
+        }
+        fn increment_limits(params: &AsrTrackerUnblockedParams<T>) -> [(T, T); 4usize] {
+            let p = params.scalars();
+            let (lo, hi): ([T; 4usize], [T; 4usize]) = (
+                [
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                    -<T as ::mpc_runtime::Real>::INFINITY,
+                ],
+                [
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                    <T as ::mpc_runtime::Real>::INFINITY,
+                ],
+            );
+            ::core::array::from_fn(|i| (lo[i], hi[i]))
+        }
+        fn value_and_gradient(
+            &mut self,
+            moves: &[[T; 4usize]; 20usize],
+            state: &AsrTrackerUnblockedState<T>,
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> Result<(T, [[T; 4usize]; 20usize]), ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let (next, jac) = AsrTrackerUnblocked::linearize(
+                    &self.xbar[k],
+                    &moves[k.min(19)],
+                    &p,
+                );
+                self.jac[k] = jac;
+                let (obs, obs_jac) = AsrTrackerUnblocked::observe(
+                    &next,
+                    &moves[k.min(19)],
+                    &p,
+                );
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(10.0) * e * e;
+                finite_model = finite_model & finite(&next) & finite(&jac) & finite(&obs)
+                    & finite(&obs_jac);
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 80usize];
+            let mut lambda = [<T as ::mpc_runtime::Real>::ZERO; 5usize];
+            for k in (0..20usize).rev() {
+                let obs = &self.obs[k];
+                let mut dy = [<T as ::mpc_runtime::Real>::ZERO; 3usize];
+                dy[0usize]
+                    += T::constant(200.0) * (obs[0usize] - reference.track[k][0usize]);
+                dy[1usize]
+                    += T::constant(200.0) * (obs[1usize] - reference.track[k][1usize]);
+                dy[2usize]
+                    += T::constant(20.0) * (obs[2usize] - reference.track[k][2usize]);
+                let c: [[T; 5usize]; 3usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                    ],
+                ];
+                for o in 0..3usize {
+                    for i in 0..5usize {
+                        lambda[i] += dy[o] * c[o][i];
+                    }
+                }
+                let b: [[T; 4usize]; 5usize] = [
+                    [
+                        self.jac[k][9usize],
+                        self.jac[k][10usize],
+                        self.jac[k][11usize],
+                        self.jac[k][12usize],
+                    ],
+                    [
+                        self.jac[k][13usize],
+                        self.jac[k][14usize],
+                        self.jac[k][15usize],
+                        self.jac[k][16usize],
+                    ],
+                    [
+                        self.jac[k][17usize],
+                        self.jac[k][18usize],
+                        self.jac[k][19usize],
+                        self.jac[k][20usize],
+                    ],
+                    [
+                        self.jac[k][21usize],
+                        self.jac[k][22usize],
+                        self.jac[k][23usize],
+                        self.jac[k][24usize],
+                    ],
+                    [
+                        self.jac[k][25usize],
+                        self.jac[k][26usize],
+                        self.jac[k][27usize],
+                        self.jac[k][28usize],
+                    ],
+                ];
+                let m = k.min(19);
+                for i in 0..4usize {
+                    for r in 0..5usize {
+                        grad[m * 4usize + i] += b[r][i] * lambda[r];
+                    }
+                }
+                let a: [[T; 5usize]; 5usize] = [
+                    [
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][0usize],
+                        self.jac[k][1usize],
+                        self.jac[k][2usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        self.jac[k][3usize],
+                        self.jac[k][4usize],
+                        self.jac[k][5usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(1.0),
+                        T::constant(0.0),
+                        self.jac[k][6usize],
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][7usize],
+                        T::constant(0.0),
+                    ],
+                    [
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        T::constant(0.0),
+                        self.jac[k][8usize],
+                    ],
+                ];
+                lambda = ::core::array::from_fn(|i| {
+                    let mut s = <T as ::mpc_runtime::Real>::ZERO;
+                    for r in 0..5usize {
+                        s += a[r][i] * lambda[r];
+                    }
+                    s
+                });
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 4usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 4usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                grad[j * 4usize + 2usize]
+                    += T::constant(0.02) * (moves[j][2usize] - uref[2usize])
+                        + T::constant(0.0) * (moves[j][2usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 2usize]
+                        -= T::constant(0.0) * (moves[j][2usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                grad[j * 4usize + 3usize]
+                    += T::constant(0.02) * (moves[j][3usize] - uref[3usize])
+                        + T::constant(0.0) * (moves[j][3usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 3usize]
+                        -= T::constant(0.0) * (moves[j][3usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][2usize] - uref[2usize];
+                let d = moves[j][2usize]
+                    - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][3usize] - uref[3usize];
+                let d = moves[j][3usize]
+                    - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite(&grad) {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok((
+                cost,
+                ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                    grad[j * 4usize + i]
+                })),
+            ))
+        }
+        fn move_terms_gradient(
+            moves: &[[T; 4usize]; 20usize],
+            reference: &AsrTrackerUnblockedReference<T>,
+        ) -> [[T; 4usize]; 20usize] {
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut grad = [<T as ::mpc_runtime::Real>::ZERO; 80usize];
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                grad[j * 4usize + 0usize]
+                    += T::constant(0.02) * (moves[j][0usize] - uref[0usize])
+                        + T::constant(0.0) * (moves[j][0usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 0usize]
+                        -= T::constant(0.0) * (moves[j][0usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                grad[j * 4usize + 1usize]
+                    += T::constant(0.02) * (moves[j][1usize] - uref[1usize])
+                        + T::constant(0.0) * (moves[j][1usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 1usize]
+                        -= T::constant(0.0) * (moves[j][1usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                grad[j * 4usize + 2usize]
+                    += T::constant(0.02) * (moves[j][2usize] - uref[2usize])
+                        + T::constant(0.0) * (moves[j][2usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 2usize]
+                        -= T::constant(0.0) * (moves[j][2usize] - previous);
+                }
+            }
+            for j in 0..20usize {
+                let previous = if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                grad[j * 4usize + 3usize]
+                    += T::constant(0.02) * (moves[j][3usize] - uref[3usize])
+                        + T::constant(0.0) * (moves[j][3usize] - previous);
+                if j > 0 {
+                    grad[(j - 1) * 4usize + 3usize]
+                        -= T::constant(0.0) * (moves[j][3usize] - previous);
+                }
+            }
+            ::core::array::from_fn(|j| ::core::array::from_fn(|i| grad[j * 4usize + i]))
+        }
+        #[inline(always)]
+        fn predict(
+            moves: &[[T; 4usize]; 20usize],
+            state: &AsrTrackerUnblockedState<T>,
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> (T, T, [[T; 5usize]; 20usize]) {
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut violation = <T as ::mpc_runtime::Real>::ZERO;
+            let mut x = state.to_array();
+            let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
+            for k in 0..20usize {
+                x = AsrTrackerUnblocked::step(&x, &moves[k.min(19)], &p);
+                states[k] = x;
+                let obs = AsrTrackerUnblocked::observed(&x, &moves[k.min(19)], &p);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(10.0) * e * e;
+            }
+            for j in 0..20usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][2usize] - uref[2usize];
+                let d = moves[j][2usize]
+                    - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][3usize] - uref[3usize];
+                let d = moves[j][3usize]
+                    - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            (cost, violation, states)
+        }
+        fn factor(&self) -> Option<&::mpc_runtime::qp::QpFactor<T, 80usize>> {
+            self.factored.then_some(&self.factor)
+        }
+        fn states(&self) -> [[T; 5usize]; 20usize] {
+            ::core::array::from_fn(|k| self.xbar[k + 1])
+        }
+    }
+    impl AsrTrackerUnblocked {
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
+        pub fn new() -> Self {
+            Self::default()
+        }
+        /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
+        /// derivatives, condensing), counted in the macro (a penalty over an array for
+        /// one entry).
+        pub const GENERATED_OPERATIONS: usize = 141760usize;
+        /// Arithmetic operations of one adjoint gradient with the objective (the
+        /// backward sweep counted dense), as [`Self::GENERATED_OPERATIONS`].
+        pub const GRADIENT_OPERATIONS: usize = 53440usize;
+        /// Arithmetic operations of one objective, as [`Self::GENERATED_OPERATIONS`].
+        pub const OBJECTIVE_OPERATIONS: usize = 12800usize;
+        /// Whether the condensing code is unrolled over the stages (else a loop).
+        pub const UNROLLED: bool = false;
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for AsrTrackerUnblocked<T> {
+        fn default() -> Self {
+            Self {
+                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
+                    AsrTrackerUnblockedKernels::default(),
+                ),
+            }
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnblocked<T> {
+        /// Forgets the previous solution: the next solve starts cold, from zero moves.
+        pub fn reset(&mut self) {
+            self.solver.reset();
+        }
+        /// The moves of the last successful solve.
+        pub fn moves(&self) -> [AsrTrackerUnblockedInput<T>; 20usize] {
+            self.solver.moves().map(AsrTrackerUnblockedInput::from_array)
+        }
+        ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
+        pub fn start_moves(&self) -> [AsrTrackerUnblockedInput<T>; 20usize] {
+            self.solver.start_moves().map(AsrTrackerUnblockedInput::from_array)
+        }
+        ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
+        pub fn set_moves(&mut self, moves: &[AsrTrackerUnblockedInput<T>; 20usize]) {
+            self.solver.set_start(moves.map(|m| m.to_array()));
+        }
+        /// The QP of the last linearisation (the tests compare it with the witness's); after
+        /// an SQP step on a reused Hessian, that Hessian with the gradient where it ended.
+        pub fn qp(&self) -> &::mpc_runtime::qp::QpProblem<T, 80usize, 0usize> {
+            self.solver.qp()
+        }
+        /// The QP a solve would build at `moves`: the model linearised and condensed along
+        /// them, in the moves themselves (to inspect the local model; the SQP's last QP is
+        /// at the iterate before its answer when it stopped on the gradient alone).
+        /// Changes the linearisation, not the moves or the warm start.
+        pub fn qp_at(
+            &mut self,
+            state: &AsrTrackerUnblockedState<T>,
+            moves: &[[T; 4usize]; 20usize],
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> Result<
+            &::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
+            ::mpc_runtime::mpc::SolveError,
+        > {
+            self.solver.qp_at(moves, state, reference, params)
+        }
+        /// The objective of `moves` from `state`: the cost of the declared problem with
+        /// the model simulated, the soft bounds' slacks at their smallest (the
+        /// violations), and the penalties summed over their arrays' entries.
+        pub fn objective(
+            state: &AsrTrackerUnblockedState<T>,
+            moves: &[[T; 4usize]; 20usize],
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> T {
+            <AsrTrackerUnblockedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                4usize,
+                20usize,
+                80usize,
+                0usize,
+            >>::predict(moves, state, reference, params)
+                .0
+        }
+        /// The gradient of [`Self::objective`] in the moves (flat, move by move), exact
+        /// where the objective is differentiable (a soft bound exactly at its limit takes
+        /// the side without its slack), by the adjoint: one pass simulating `moves` with
+        /// the step's Jacobians (no Hessian, no condensing), one sweeping the cost's
+        /// gradient back. Overwrites the controller's linearisation (not its moves).
+        pub fn objective_gradient(
+            &mut self,
+            state: &AsrTrackerUnblockedState<T>,
+            moves: &[[T; 4usize]; 20usize],
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> Result<[T; 80usize], ::mpc_runtime::mpc::SolveError> {
+            <AsrTrackerUnblockedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                4usize,
+                20usize,
+                80usize,
+                0usize,
+            >>::check(state, reference, params)?;
+            let (_, grad) = <AsrTrackerUnblockedKernels<
+                T,
+            > as ::mpc_runtime::__private_0_1_0::Kernels<
+                T,
+                4usize,
+                20usize,
+                80usize,
+                0usize,
+            >>::value_and_gradient(
+                &mut self.solver.kernels,
+                moves,
+                state,
+                reference,
+                params,
+            )?;
+            let mut flat = [<T as ::mpc_runtime::Real>::ZERO; 80usize];
+            flat.copy_from_slice(grad.as_flattened());
+            Ok(flat)
+        }
+        /// The scaled KKT residual of the last answer's moves with its QP's multipliers
+        /// (the step's `kkt_residual` is that of the point the solve last linearised
+        /// at, which a one-QP solve does not move to): one linearisation and condensing
+        /// ([`Self::GENERATED_OPERATIONS`]). Changes the linearisation, not the moves or
+        /// the warm start.
+        pub fn answer_residual(
+            &mut self,
+            state: &AsrTrackerUnblockedState<T>,
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            self.solver.answer_residual(state, reference, params)
+        }
+        ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
+        pub fn solve(
+            &mut self,
+            state: &AsrTrackerUnblockedState<T>,
+            reference: &AsrTrackerUnblockedReference<T>,
+            params: &AsrTrackerUnblockedParams<T>,
+        ) -> Result<AsrTrackerUnblockedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            self.solver
+                .solve_once(
+                    ::mpc_runtime::mpc::WarmStart::Shift,
+                    state,
+                    reference,
+                    params,
+                )
+                .map(::mpc_runtime::__private_0_1_0::step)
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::mpc::Controller<T> for AsrTrackerUnblocked<T> {
+        fn solve_flat(
+            &mut self,
+            a: &::mpc_runtime::mpc::Arguments<'_, T>,
+            decision: &mut [T],
+        ) -> Result<::mpc_runtime::mpc::Outcome<T>, ::mpc_runtime::mpc::SolveError> {
+            let lengths = [
+                (a.state.len(), 5usize),
+                (a.track.len(), 60usize),
+                (a.input_reference.len(), 4usize),
+                (a.previous_input.len(), 4usize),
+                (a.params.len(), 4usize),
+                (decision.len(), 80usize),
+            ];
+            if lengths.iter().any(|(got, want)| got != want) {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let reference = AsrTrackerUnblockedReference {
+                track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
+                    a.track[k * 3usize + c]
+                })),
+                input: AsrTrackerUnblockedInput::from_array(
+                    ::core::array::from_fn(|i| a.input_reference[i]),
+                ),
+                previous_input: AsrTrackerUnblockedInput::from_array(
+                    ::core::array::from_fn(|i| a.previous_input[i]),
+                ),
+            };
+            let state = AsrTrackerUnblockedState::from_array(
+                ::core::array::from_fn(|i| a.state[i]),
+            );
+            let params = AsrTrackerUnblockedParams::from_scalars(
+                ::core::array::from_fn(|i| a.params[i]),
+            );
+            if !a.arrays.is_empty() {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            let step = self.solve(&state, &reference, &params)?;
+            for (j, m) in step.moves.iter().enumerate() {
+                for (i, v) in m.to_array().iter().enumerate() {
+                    decision[j * 4usize + i] = *v;
+                }
+            }
+            for (s, v) in step.slacks.iter().enumerate() {
+                decision[80usize + s] = *v;
+            }
+            Ok(::mpc_runtime::mpc::Outcome {
+                status: step.status,
+                iterations: step.iterations,
+                qp_iterations: step.qp_iterations,
+                kkt_residual: step.kkt_residual,
+                objective: step.objective,
+                step_length: step.step_length,
+            })
+        }
+        fn input_flat(
+            &self,
+            input: &mut [T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if input.len() != 4usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            input.copy_from_slice(self.solver.input());
+            Ok(())
+        }
+        fn set_moves_flat(
+            &mut self,
+            moves: &[T],
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            if moves.len() != 80usize {
+                return Err(::mpc_runtime::mpc::SolveError::Dimensions);
+            }
+            self.solver
+                .set_start(
+                    ::core::array::from_fn(|j| ::core::array::from_fn(|i| {
+                        moves[j * 4usize + i]
+                    })),
+                );
+            Ok(())
+        }
+        fn reset(&mut self) {
+            AsrTrackerUnblocked::reset(self)
+        }
+    }
+};
+
+/// The ASR's tracker: follows the local plan with the four thrusters.
+///
+///The controller's workspace: its QP (80 variables, 0 rows), the previous moves (its warm start) and the condensing arrays. Create it once; [`AsrTrackerUnblockedDense::solve`] allocates nothing.
+#[derive(Clone, Debug)]
+pub struct AsrTrackerUnblockedDense<T = f64> {
+    solver: ::mpc_runtime::__private_0_1_0::Solver<
+        T,
+        AsrTrackerUnblockedDenseKernels<T>,
+        ::mpc_runtime::qp::DenseQpSolver<T, 80usize, 0usize>,
+        4usize,
+        20usize,
+        80usize,
+        80usize,
+        0usize,
+    >,
+}
+///The states of [`AsrTrackerUnblockedDense`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AsrTrackerUnblockedDenseState<S = f64> {
+    ///State `x`.
+    pub x: S,
+    ///State `y`.
+    pub y: S,
+    ///State `theta`.
+    pub theta: S,
+    ///State `u`.
+    pub u: S,
+    ///State `r`.
+    pub r: S,
+}
+///The inputs of [`AsrTrackerUnblockedDense`], by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AsrTrackerUnblockedDenseInput<S = f64> {
+    ///Input `f1`.
+    pub f1: S,
+    ///Input `f2`.
+    pub f2: S,
+    ///Input `f3`.
+    pub f3: S,
+    ///Input `f4`.
+    pub f4: S,
+}
+///The run-time parameters of [`AsrTrackerUnblockedDense`], given at each solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AsrTrackerUnblockedDenseParams<S = f64> {
+    ///Run-time parameter `u_max`.
+    pub u_max: S,
+    ///Run-time parameter `r_max`.
+    pub r_max: S,
+    ///Run-time parameter `cx`.
+    pub cx: S,
+    ///Run-time parameter `cy`.
+    pub cy: S,
+}
+///What [`AsrTrackerUnblockedDense`] tracks at one solve. `track[k]` is the reference for stage `k + 1` (`k = 0..20`), over the columns `[x, y, theta]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AsrTrackerUnblockedDenseReference<S = f64> {
+    /// Row `k`: the reference for stage `k + 1`.
+    pub track: [[S; 3usize]; 20usize],
+    /// The input reference of the input weight.
+    pub input: AsrTrackerUnblockedDenseInput<S>,
+    /// The input applied before this step: the increments' starting point.
+    pub previous_input: AsrTrackerUnblockedDenseInput<S>,
+}
+///The answer of [`AsrTrackerUnblockedDense::solve`].
+pub type AsrTrackerUnblockedDenseStep<T = f64> = ::mpc_runtime::mpc::Step<
+    T,
+    AsrTrackerUnblockedDenseInput<T>,
+    [AsrTrackerUnblockedDenseState<T>; 20usize],
+    20usize,
+    0usize,
+>;
+///The kernels of [`AsrTrackerUnblockedDense`]'s problem and their workspace.
+#[derive(Clone, Debug)]
+struct AsrTrackerUnblockedDenseKernels<T> {
+    xbar: [[T; 5usize]; 21usize],
+    jac: [[T; 29usize]; 20usize],
+    obs: [[T; 3usize]; 20usize],
+    obs_jac: [[T; 0usize]; 20usize],
+    sens: [[T; 80usize]; 5usize],
+    hsum: [[T; 80usize]; 80usize],
+    gsum: [T; 80usize],
+}
+#[allow(clippy::all, unused_variables, unused_mut)]
+const _: () = {
+    impl<S: Copy> AsrTrackerUnblockedDenseState<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 5usize] {
+            [self.x, self.y, self.theta, self.u, self.r]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 5usize]) -> Self {
+            Self {
+                x: values[0usize],
+                y: values[1usize],
+                theta: values[2usize],
+                u: values[3usize],
+                r: values[4usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 5usize>
+    for AsrTrackerUnblockedDenseState<S> {
+        fn to_array(&self) -> [S; 5usize] {
+            AsrTrackerUnblockedDenseState::to_array(self)
+        }
+        fn from_array(values: [S; 5usize]) -> Self {
+            AsrTrackerUnblockedDenseState::from_array(values)
+        }
+    }
+    impl<S: Copy> AsrTrackerUnblockedDenseInput<S> {
+        /// The values in declaration order.
+        pub fn to_array(&self) -> [S; 4usize] {
+            [self.f1, self.f2, self.f3, self.f4]
+        }
+        /// The record of values in declaration order.
+        pub fn from_array(values: [S; 4usize]) -> Self {
+            Self {
+                f1: values[0usize],
+                f2: values[1usize],
+                f3: values[2usize],
+                f4: values[3usize],
+            }
+        }
+    }
+    impl<S: Copy> ::mpc_runtime::mpc::Record<S, 4usize>
+    for AsrTrackerUnblockedDenseInput<S> {
+        fn to_array(&self) -> [S; 4usize] {
+            AsrTrackerUnblockedDenseInput::to_array(self)
+        }
+        fn from_array(values: [S; 4usize]) -> Self {
+            AsrTrackerUnblockedDenseInput::from_array(values)
+        }
+    }
+    impl<S: Copy + Default> Default for AsrTrackerUnblockedDenseParams<S> {
+        fn default() -> Self {
+            Self {
+                u_max: S::default(),
+                r_max: S::default(),
+                cx: S::default(),
+                cy: S::default(),
+            }
+        }
+    }
+    impl<S: Copy> AsrTrackerUnblockedDenseParams<S> {
+        /// The scalar parameters in declaration order.
+        pub fn scalars(&self) -> [S; 4usize] {
+            [self.u_max, self.r_max, self.cx, self.cy]
+        }
+    }
+    impl<S: Copy + Default> AsrTrackerUnblockedDenseParams<S> {
+        /// Parameters with these scalars (in declaration order) and empty arrays.
+        pub fn from_scalars(values: [S; 4usize]) -> Self {
+            Self {
+                u_max: values[0usize],
+                r_max: values[1usize],
+                cx: values[2usize],
+                cy: values[3usize],
+            }
+        }
+    }
+    impl<S: ::mpc_runtime::Real> AsrTrackerUnblockedDenseParams<S> {
+        /// Whether every scalar and every entry in use is finite.
+        pub fn is_finite(&self) -> bool {
+            self.scalars().iter().all(|v| ::mpc_runtime::Real::is_finite(*v))
+        }
+    }
+    impl<S: Copy + Default> Default for AsrTrackerUnblockedDenseReference<S> {
+        fn default() -> Self {
+            Self {
+                track: [[S::default(); 3usize]; 20usize],
+                input: Default::default(),
+                previous_input: Default::default(),
+            }
+        }
+    }
+    impl<S: Copy + Default> AsrTrackerUnblockedDenseReference<S> {
+        ///The same reference row at every stage: the columns `[x, y, theta]` (the `track` quantities, then the `terminal` ones not among them).
+        pub fn constant(row: [S; 3usize]) -> Self {
+            Self {
+                track: [row; 20usize],
+                ..Default::default()
+            }
+        }
+    }
+    impl AsrTrackerUnblockedDense {
+        /// Number of states.
+        pub const STATES: usize = 5usize;
+        /// Number of inputs.
+        pub const INPUTS: usize = 4usize;
+        /// Number of scalar run-time parameters.
+        pub const PARAMS: usize = 4usize;
+        /// Number of run-time values given per stage (each `HORIZON` of them).
+        pub const STAGE_PARAMS: usize = 0usize;
+        /// Prediction horizon `Np`.
+        pub const HORIZON: usize = 20usize;
+        /// Control moves `Nc` (the last one held to `Np`).
+        pub const MOVES: usize = 20usize;
+        /// Columns of the reference window.
+        pub const REFERENCE: usize = 3usize;
+        /// Number of declared outputs.
+        pub const OUTPUTS: usize = 0usize;
+        /// Slack variables (one per soft bound, side and stage).
+        pub const SLACKS: usize = 0usize;
+        /// Variables of the condensed QP: the moves, then the slacks.
+        pub const QP_VARIABLES: usize = 80usize;
+        /// General rows of the condensed QP: the soft rows, then the increment rows.
+        pub const QP_ROWS: usize = 0usize;
+        ///The declared continuous dynamics: `x' = f(x, u, p)`.
+        pub fn dynamics<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> [S; 5usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = u[0];
+            let t6: S = u[1];
+            let t7: S = u[2];
+            let t8: S = u[3];
+            let t23: S = p[2] + t3 * ::mpc_runtime::Scalar::cos(t2);
+            let t26: S = p[3] + t3 * ::mpc_runtime::Scalar::sin(t2);
+            let t35: S = (t8 + (t7 + (t5 + t6))
+                - t3
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3)))
+                / S::constant(0.4212);
+            let t44: S = (S::constant(0.1) * (t7 + t8 - t5 - t6)
+                - t4
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4)))
+                / S::constant(0.0021);
+            [t23, t26, t4, t35, t44]
+        }
+        /// The discrete model over one sample: the declared dynamics, discretised.
+        pub fn step<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> [S; 5usize] {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = u[0];
+            let t6: S = u[1];
+            let t7: S = u[2];
+            let t8: S = u[3];
+            let t11: S = p[2];
+            let t12: S = p[3];
+            let t15: S = t8 + (t7 + (t5 + t6));
+            let t20: S = S::constant(0.1) * (t7 + t8 - t5 - t6);
+            let t35: S = (t15
+                - t3
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3)))
+                / S::constant(0.4212);
+            let t44: S = (t20
+                - t4
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4)))
+                / S::constant(0.0021);
+            let t51: S = t2 + t4 * S::constant(0.005);
+            let t53: S = t3 + t35 * S::constant(0.005);
+            let t55: S = t4 + t44 * S::constant(0.005);
+            let t67: S = (t15
+                - t53
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t53)))
+                / S::constant(0.4212);
+            let t73: S = (t20
+                - t55
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t55)))
+                / S::constant(0.0021);
+            let t79: S = t2 + S::constant(0.005) * t55;
+            let t81: S = t3 + S::constant(0.005) * t67;
+            let t83: S = t4 + S::constant(0.005) * t73;
+            let t95: S = (t15
+                - t81
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t81)))
+                / S::constant(0.4212);
+            let t101: S = (t20
+                - t83
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t83)))
+                / S::constant(0.0021);
+            let t108: S = t2 + t83 * S::constant(0.01);
+            let t110: S = t3 + t95 * S::constant(0.01);
+            let t112: S = t4 + t101 * S::constant(0.01);
+            let t150: S = t2
+                + S::constant(0.0016666666666666668)
+                    * (t112 + (t4 + S::constant(2.0) * (t55 + t83)));
+            let t156: S = t3
+                + S::constant(0.0016666666666666668)
+                    * ((t15
+                        - t110
+                            * (S::constant(4.818)
+                                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t110)))
+                        / S::constant(0.4212) + (t35 + S::constant(2.0) * (t67 + t95)));
+            let t162: S = t4
+                + S::constant(0.0016666666666666668)
+                    * ((t20
+                        - t112
+                            * (S::constant(0.1225)
+                                + S::constant(0.00032702)
+                                    * ::mpc_runtime::Scalar::abs(t112))) / S::constant(0.0021)
+                        + (t44 + S::constant(2.0) * (t73 + t101)));
+            let t174: S = (t15
+                - t156
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t156)))
+                / S::constant(0.4212);
+            let t180: S = (t20
+                - t162
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t162)))
+                / S::constant(0.0021);
+            let t186: S = t150 + S::constant(0.005) * t162;
+            let t188: S = t156 + S::constant(0.005) * t174;
+            let t190: S = t162 + S::constant(0.005) * t180;
+            let t202: S = (t15
+                - t188
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t188)))
+                / S::constant(0.4212);
+            let t208: S = (t20
+                - t190
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t190)))
+                / S::constant(0.0021);
+            let t214: S = t150 + S::constant(0.005) * t190;
+            let t216: S = t156 + S::constant(0.005) * t202;
+            let t218: S = t162 + S::constant(0.005) * t208;
+            let t230: S = (t15
+                - t216
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t216)))
+                / S::constant(0.4212);
+            let t236: S = (t20
+                - t218
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t218)))
+                / S::constant(0.0021);
+            let t242: S = t150 + S::constant(0.01) * t218;
+            let t244: S = t156 + S::constant(0.01) * t230;
+            let t246: S = t162 + S::constant(0.01) * t236;
+            let t282: S = t150
+                + S::constant(0.0016666666666666668)
+                    * (t246 + (t162 + S::constant(2.0) * (t190 + t218)));
+            let t288: S = t156
+                + S::constant(0.0016666666666666668)
+                    * ((t15
+                        - t244
+                            * (S::constant(4.818)
+                                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t244)))
+                        / S::constant(0.4212)
+                        + (t174 + S::constant(2.0) * (t202 + t230)));
+            let t294: S = t162
+                + S::constant(0.0016666666666666668)
+                    * ((t20
+                        - t246
+                            * (S::constant(0.1225)
+                                + S::constant(0.00032702)
+                                    * ::mpc_runtime::Scalar::abs(t246))) / S::constant(0.0021)
+                        + (t180 + S::constant(2.0) * (t208 + t236)));
+            let t306: S = (t15
+                - t288
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t288)))
+                / S::constant(0.4212);
+            let t312: S = (t20
+                - t294
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t294)))
+                / S::constant(0.0021);
+            let t318: S = t282 + S::constant(0.005) * t294;
+            let t320: S = t288 + S::constant(0.005) * t306;
+            let t322: S = t294 + S::constant(0.005) * t312;
+            let t334: S = (t15
+                - t320
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t320)))
+                / S::constant(0.4212);
+            let t340: S = (t20
+                - t322
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t322)))
+                / S::constant(0.0021);
+            let t346: S = t282 + S::constant(0.005) * t322;
+            let t348: S = t288 + S::constant(0.005) * t334;
+            let t350: S = t294 + S::constant(0.005) * t340;
+            let t362: S = (t15
+                - t348
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t348)))
+                / S::constant(0.4212);
+            let t368: S = (t20
+                - t350
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t350)))
+                / S::constant(0.0021);
+            let t374: S = t282 + S::constant(0.01) * t350;
+            let t376: S = t288 + S::constant(0.01) * t362;
+            let t378: S = t294 + S::constant(0.01) * t368;
+            let t414: S = t282
+                + S::constant(0.0016666666666666668)
+                    * (t378 + (t294 + S::constant(2.0) * (t322 + t350)));
+            let t420: S = t288
+                + S::constant(0.0016666666666666668)
+                    * ((t15
+                        - t376
+                            * (S::constant(4.818)
+                                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t376)))
+                        / S::constant(0.4212)
+                        + (t306 + S::constant(2.0) * (t334 + t362)));
+            let t426: S = t294
+                + S::constant(0.0016666666666666668)
+                    * ((t20
+                        - t378
+                            * (S::constant(0.1225)
+                                + S::constant(0.00032702)
+                                    * ::mpc_runtime::Scalar::abs(t378))) / S::constant(0.0021)
+                        + (t312 + S::constant(2.0) * (t340 + t368)));
+            let t438: S = (t15
+                - t420
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t420)))
+                / S::constant(0.4212);
+            let t444: S = (t20
+                - t426
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t426)))
+                / S::constant(0.0021);
+            let t450: S = t414 + S::constant(0.005) * t426;
+            let t452: S = t420 + S::constant(0.005) * t438;
+            let t454: S = t426 + S::constant(0.005) * t444;
+            let t466: S = (t15
+                - t452
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t452)))
+                / S::constant(0.4212);
+            let t472: S = (t20
+                - t454
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t454)))
+                / S::constant(0.0021);
+            let t478: S = t414 + S::constant(0.005) * t454;
+            let t480: S = t420 + S::constant(0.005) * t466;
+            let t482: S = t426 + S::constant(0.005) * t472;
+            let t494: S = (t15
+                - t480
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t480)))
+                / S::constant(0.4212);
+            let t500: S = (t20
+                - t482
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t482)))
+                / S::constant(0.0021);
+            let t506: S = t414 + S::constant(0.01) * t482;
+            let t508: S = t420 + S::constant(0.01) * t494;
+            let t510: S = t426 + S::constant(0.01) * t500;
+            let t546: S = t414
+                + S::constant(0.0016666666666666668)
+                    * (t510 + (t426 + S::constant(2.0) * (t454 + t482)));
+            let t552: S = t420
+                + S::constant(0.0016666666666666668)
+                    * ((t15
+                        - t508
+                            * (S::constant(4.818)
+                                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t508)))
+                        / S::constant(0.4212)
+                        + (t438 + S::constant(2.0) * (t466 + t494)));
+            let t558: S = t426
+                + S::constant(0.0016666666666666668)
+                    * ((t20
+                        - t510
+                            * (S::constant(0.1225)
+                                + S::constant(0.00032702)
+                                    * ::mpc_runtime::Scalar::abs(t510))) / S::constant(0.0021)
+                        + (t444 + S::constant(2.0) * (t472 + t500)));
+            let t570: S = (t15
+                - t552
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t552)))
+                / S::constant(0.4212);
+            let t576: S = (t20
+                - t558
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t558)))
+                / S::constant(0.0021);
+            let t582: S = t546 + S::constant(0.005) * t558;
+            let t584: S = t552 + S::constant(0.005) * t570;
+            let t586: S = t558 + S::constant(0.005) * t576;
+            let t598: S = (t15
+                - t584
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t584)))
+                / S::constant(0.4212);
+            let t604: S = (t20
+                - t586
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t586)))
+                / S::constant(0.0021);
+            let t610: S = t546 + S::constant(0.005) * t586;
+            let t612: S = t552 + S::constant(0.005) * t598;
+            let t614: S = t558 + S::constant(0.005) * t604;
+            let t626: S = (t15
+                - t612
+                    * (S::constant(4.818)
+                        + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t612)))
+                / S::constant(0.4212);
+            let t632: S = (t20
+                - t614
+                    * (S::constant(0.1225)
+                        + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t614)))
+                / S::constant(0.0021);
+            let t638: S = t546 + S::constant(0.01) * t614;
+            let t640: S = t552 + S::constant(0.01) * t626;
+            let t642: S = t558 + S::constant(0.01) * t632;
+            let t666: S = x[0]
+                + (t11 + t110 * ::mpc_runtime::Scalar::cos(t108)
+                    + (t11 + t3 * ::mpc_runtime::Scalar::cos(t2)
+                        + (t11 + t53 * ::mpc_runtime::Scalar::cos(t51)
+                            + (t11 + t81 * ::mpc_runtime::Scalar::cos(t79)))
+                            * S::constant(2.0))) * S::constant(0.0016666666666666668)
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t244 * ::mpc_runtime::Scalar::cos(t242)
+                        + (t11 + t156 * ::mpc_runtime::Scalar::cos(t150)
+                            + S::constant(2.0)
+                                * (t11 + t188 * ::mpc_runtime::Scalar::cos(t186)
+                                    + (t11 + t216 * ::mpc_runtime::Scalar::cos(t214)))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t376 * ::mpc_runtime::Scalar::cos(t374)
+                        + (t11 + t288 * ::mpc_runtime::Scalar::cos(t282)
+                            + S::constant(2.0)
+                                * (t11 + t320 * ::mpc_runtime::Scalar::cos(t318)
+                                    + (t11 + t348 * ::mpc_runtime::Scalar::cos(t346)))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t508 * ::mpc_runtime::Scalar::cos(t506)
+                        + (t11 + t420 * ::mpc_runtime::Scalar::cos(t414)
+                            + S::constant(2.0)
+                                * (t11 + t452 * ::mpc_runtime::Scalar::cos(t450)
+                                    + (t11 + t480 * ::mpc_runtime::Scalar::cos(t478)))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t640 * ::mpc_runtime::Scalar::cos(t638)
+                        + (t11 + t552 * ::mpc_runtime::Scalar::cos(t546)
+                            + S::constant(2.0)
+                                * (t11 + t584 * ::mpc_runtime::Scalar::cos(t582)
+                                    + (t11 + t612 * ::mpc_runtime::Scalar::cos(t610)))));
+            let t672: S = x[1]
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t110 * ::mpc_runtime::Scalar::sin(t108)
+                        + (t12 + t3 * ::mpc_runtime::Scalar::sin(t2)
+                            + S::constant(2.0)
+                                * (t12 + t53 * ::mpc_runtime::Scalar::sin(t51)
+                                    + (t12 + t81 * ::mpc_runtime::Scalar::sin(t79)))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t244 * ::mpc_runtime::Scalar::sin(t242)
+                        + (t12 + t156 * ::mpc_runtime::Scalar::sin(t150)
+                            + S::constant(2.0)
+                                * (t12 + t188 * ::mpc_runtime::Scalar::sin(t186)
+                                    + (t12 + t216 * ::mpc_runtime::Scalar::sin(t214)))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t376 * ::mpc_runtime::Scalar::sin(t374)
+                        + (t12 + t288 * ::mpc_runtime::Scalar::sin(t282)
+                            + S::constant(2.0)
+                                * (t12 + t320 * ::mpc_runtime::Scalar::sin(t318)
+                                    + (t12 + t348 * ::mpc_runtime::Scalar::sin(t346)))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t508 * ::mpc_runtime::Scalar::sin(t506)
+                        + (t12 + t420 * ::mpc_runtime::Scalar::sin(t414)
+                            + S::constant(2.0)
+                                * (t12 + t452 * ::mpc_runtime::Scalar::sin(t450)
+                                    + (t12 + t480 * ::mpc_runtime::Scalar::sin(t478)))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t640 * ::mpc_runtime::Scalar::sin(t638)
+                        + (t12 + t552 * ::mpc_runtime::Scalar::sin(t546)
+                            + S::constant(2.0)
+                                * (t12 + t584 * ::mpc_runtime::Scalar::sin(t582)
+                                    + (t12 + t612 * ::mpc_runtime::Scalar::sin(t610)))));
+            let t678: S = t546
+                + S::constant(0.0016666666666666668)
+                    * (t642 + (t558 + S::constant(2.0) * (t586 + t614)));
+            let t684: S = t552
+                + S::constant(0.0016666666666666668)
+                    * ((t15
+                        - t640
+                            * (S::constant(4.818)
+                                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t640)))
+                        / S::constant(0.4212)
+                        + (t570 + S::constant(2.0) * (t598 + t626)));
+            let t690: S = t558
+                + S::constant(0.0016666666666666668)
+                    * ((t20
+                        - t642
+                            * (S::constant(0.1225)
+                                + S::constant(0.00032702)
+                                    * ::mpc_runtime::Scalar::abs(t642))) / S::constant(0.0021)
+                        + (t576 + S::constant(2.0) * (t604 + t632)));
+            [t666, t672, t678, t684, t690]
+        }
+        /// The declared outputs at a state and the input that makes it.
+        #[inline]
+        pub fn outputs<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> [S; 0usize] {
+            []
+        }
+        ///The step and its Jacobian's 29 non-constant entries (of `d x+ / d x`, row-major, then `d x+ / d u`; the constant ones are folded into the condensing).
+        #[inline]
+        pub fn linearize<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> ([S; 5usize], [S; 29usize]) {
+            let t2: S = x[2];
+            let t3: S = x[3];
+            let t4: S = x[4];
+            let t5: S = u[0];
+            let t6: S = u[1];
+            let t7: S = u[2];
+            let t8: S = u[3];
+            let t11: S = p[2];
+            let t12: S = p[3];
+            let t15: S = t8 + (t7 + (t5 + t6));
+            let t20: S = S::constant(0.1) * (t7 + t8 - t5 - t6);
+            let t21: S = ::mpc_runtime::Scalar::cos(t2);
+            let t22: S = t3 * t21;
+            let t24: S = ::mpc_runtime::Scalar::sin(t2);
+            let t31: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t3);
+            let t35: S = (t15 - t3 * t31) / S::constant(0.4212);
+            let t40: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t4);
+            let t44: S = (t20 - t4 * t40) / S::constant(0.0021);
+            let t51: S = t2 + t4 * S::constant(0.005);
+            let t53: S = t3 + t35 * S::constant(0.005);
+            let t55: S = t4 + t44 * S::constant(0.005);
+            let t56: S = ::mpc_runtime::Scalar::cos(t51);
+            let t57: S = t53 * t56;
+            let t59: S = ::mpc_runtime::Scalar::sin(t51);
+            let t64: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t53);
+            let t67: S = (t15 - t53 * t64) / S::constant(0.4212);
+            let t70: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t55);
+            let t73: S = (t20 - t55 * t70) / S::constant(0.0021);
+            let t79: S = t2 + S::constant(0.005) * t55;
+            let t81: S = t3 + S::constant(0.005) * t67;
+            let t83: S = t4 + S::constant(0.005) * t73;
+            let t84: S = ::mpc_runtime::Scalar::cos(t79);
+            let t85: S = t81 * t84;
+            let t87: S = ::mpc_runtime::Scalar::sin(t79);
+            let t92: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t81);
+            let t95: S = (t15 - t81 * t92) / S::constant(0.4212);
+            let t98: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t83);
+            let t101: S = (t20 - t83 * t98) / S::constant(0.0021);
+            let t108: S = t2 + t83 * S::constant(0.01);
+            let t110: S = t3 + t95 * S::constant(0.01);
+            let t112: S = t4 + t101 * S::constant(0.01);
+            let t113: S = ::mpc_runtime::Scalar::cos(t108);
+            let t114: S = t110 * t113;
+            let t116: S = ::mpc_runtime::Scalar::sin(t108);
+            let t121: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t110);
+            let t127: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t112);
+            let t150: S = t2
+                + S::constant(0.0016666666666666668)
+                    * (t112 + (t4 + S::constant(2.0) * (t55 + t83)));
+            let t156: S = t3
+                + S::constant(0.0016666666666666668)
+                    * ((t15 - t110 * t121) / S::constant(0.4212)
+                        + (t35 + S::constant(2.0) * (t67 + t95)));
+            let t162: S = t4
+                + S::constant(0.0016666666666666668)
+                    * ((t20 - t112 * t127) / S::constant(0.0021)
+                        + (t44 + S::constant(2.0) * (t73 + t101)));
+            let t163: S = ::mpc_runtime::Scalar::cos(t150);
+            let t164: S = t156 * t163;
+            let t166: S = ::mpc_runtime::Scalar::sin(t150);
+            let t171: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t156);
+            let t174: S = (t15 - t156 * t171) / S::constant(0.4212);
+            let t177: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t162);
+            let t180: S = (t20 - t162 * t177) / S::constant(0.0021);
+            let t186: S = t150 + S::constant(0.005) * t162;
+            let t188: S = t156 + S::constant(0.005) * t174;
+            let t190: S = t162 + S::constant(0.005) * t180;
+            let t191: S = ::mpc_runtime::Scalar::cos(t186);
+            let t192: S = t188 * t191;
+            let t194: S = ::mpc_runtime::Scalar::sin(t186);
+            let t199: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t188);
+            let t202: S = (t15 - t188 * t199) / S::constant(0.4212);
+            let t205: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t190);
+            let t208: S = (t20 - t190 * t205) / S::constant(0.0021);
+            let t214: S = t150 + S::constant(0.005) * t190;
+            let t216: S = t156 + S::constant(0.005) * t202;
+            let t218: S = t162 + S::constant(0.005) * t208;
+            let t219: S = ::mpc_runtime::Scalar::cos(t214);
+            let t220: S = t216 * t219;
+            let t222: S = ::mpc_runtime::Scalar::sin(t214);
+            let t227: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t216);
+            let t230: S = (t15 - t216 * t227) / S::constant(0.4212);
+            let t233: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t218);
+            let t236: S = (t20 - t218 * t233) / S::constant(0.0021);
+            let t242: S = t150 + S::constant(0.01) * t218;
+            let t244: S = t156 + S::constant(0.01) * t230;
+            let t246: S = t162 + S::constant(0.01) * t236;
+            let t247: S = ::mpc_runtime::Scalar::cos(t242);
+            let t248: S = t244 * t247;
+            let t250: S = ::mpc_runtime::Scalar::sin(t242);
+            let t255: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t244);
+            let t261: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t246);
+            let t282: S = t150
+                + S::constant(0.0016666666666666668)
+                    * (t246 + (t162 + S::constant(2.0) * (t190 + t218)));
+            let t288: S = t156
+                + S::constant(0.0016666666666666668)
+                    * ((t15 - t244 * t255) / S::constant(0.4212)
+                        + (t174 + S::constant(2.0) * (t202 + t230)));
+            let t294: S = t162
+                + S::constant(0.0016666666666666668)
+                    * ((t20 - t246 * t261) / S::constant(0.0021)
+                        + (t180 + S::constant(2.0) * (t208 + t236)));
+            let t295: S = ::mpc_runtime::Scalar::cos(t282);
+            let t296: S = t288 * t295;
+            let t298: S = ::mpc_runtime::Scalar::sin(t282);
+            let t303: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t288);
+            let t306: S = (t15 - t288 * t303) / S::constant(0.4212);
+            let t309: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t294);
+            let t312: S = (t20 - t294 * t309) / S::constant(0.0021);
+            let t318: S = t282 + S::constant(0.005) * t294;
+            let t320: S = t288 + S::constant(0.005) * t306;
+            let t322: S = t294 + S::constant(0.005) * t312;
+            let t323: S = ::mpc_runtime::Scalar::cos(t318);
+            let t324: S = t320 * t323;
+            let t326: S = ::mpc_runtime::Scalar::sin(t318);
+            let t331: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t320);
+            let t334: S = (t15 - t320 * t331) / S::constant(0.4212);
+            let t337: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t322);
+            let t340: S = (t20 - t322 * t337) / S::constant(0.0021);
+            let t346: S = t282 + S::constant(0.005) * t322;
+            let t348: S = t288 + S::constant(0.005) * t334;
+            let t350: S = t294 + S::constant(0.005) * t340;
+            let t351: S = ::mpc_runtime::Scalar::cos(t346);
+            let t352: S = t348 * t351;
+            let t354: S = ::mpc_runtime::Scalar::sin(t346);
+            let t359: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t348);
+            let t362: S = (t15 - t348 * t359) / S::constant(0.4212);
+            let t365: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t350);
+            let t368: S = (t20 - t350 * t365) / S::constant(0.0021);
+            let t374: S = t282 + S::constant(0.01) * t350;
+            let t376: S = t288 + S::constant(0.01) * t362;
+            let t378: S = t294 + S::constant(0.01) * t368;
+            let t379: S = ::mpc_runtime::Scalar::cos(t374);
+            let t380: S = t376 * t379;
+            let t382: S = ::mpc_runtime::Scalar::sin(t374);
+            let t387: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t376);
+            let t393: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t378);
+            let t414: S = t282
+                + S::constant(0.0016666666666666668)
+                    * (t378 + (t294 + S::constant(2.0) * (t322 + t350)));
+            let t420: S = t288
+                + S::constant(0.0016666666666666668)
+                    * ((t15 - t376 * t387) / S::constant(0.4212)
+                        + (t306 + S::constant(2.0) * (t334 + t362)));
+            let t426: S = t294
+                + S::constant(0.0016666666666666668)
+                    * ((t20 - t378 * t393) / S::constant(0.0021)
+                        + (t312 + S::constant(2.0) * (t340 + t368)));
+            let t427: S = ::mpc_runtime::Scalar::cos(t414);
+            let t428: S = t420 * t427;
+            let t430: S = ::mpc_runtime::Scalar::sin(t414);
+            let t435: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t420);
+            let t438: S = (t15 - t420 * t435) / S::constant(0.4212);
+            let t441: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t426);
+            let t444: S = (t20 - t426 * t441) / S::constant(0.0021);
+            let t450: S = t414 + S::constant(0.005) * t426;
+            let t452: S = t420 + S::constant(0.005) * t438;
+            let t454: S = t426 + S::constant(0.005) * t444;
+            let t455: S = ::mpc_runtime::Scalar::cos(t450);
+            let t456: S = t452 * t455;
+            let t458: S = ::mpc_runtime::Scalar::sin(t450);
+            let t463: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t452);
+            let t466: S = (t15 - t452 * t463) / S::constant(0.4212);
+            let t469: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t454);
+            let t472: S = (t20 - t454 * t469) / S::constant(0.0021);
+            let t478: S = t414 + S::constant(0.005) * t454;
+            let t480: S = t420 + S::constant(0.005) * t466;
+            let t482: S = t426 + S::constant(0.005) * t472;
+            let t483: S = ::mpc_runtime::Scalar::cos(t478);
+            let t484: S = t480 * t483;
+            let t486: S = ::mpc_runtime::Scalar::sin(t478);
+            let t491: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t480);
+            let t494: S = (t15 - t480 * t491) / S::constant(0.4212);
+            let t497: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t482);
+            let t500: S = (t20 - t482 * t497) / S::constant(0.0021);
+            let t506: S = t414 + S::constant(0.01) * t482;
+            let t508: S = t420 + S::constant(0.01) * t494;
+            let t510: S = t426 + S::constant(0.01) * t500;
+            let t511: S = ::mpc_runtime::Scalar::cos(t506);
+            let t512: S = t508 * t511;
+            let t514: S = ::mpc_runtime::Scalar::sin(t506);
+            let t519: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t508);
+            let t525: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t510);
+            let t546: S = t414
+                + S::constant(0.0016666666666666668)
+                    * (t510 + (t426 + S::constant(2.0) * (t454 + t482)));
+            let t552: S = t420
+                + S::constant(0.0016666666666666668)
+                    * ((t15 - t508 * t519) / S::constant(0.4212)
+                        + (t438 + S::constant(2.0) * (t466 + t494)));
+            let t558: S = t426
+                + S::constant(0.0016666666666666668)
+                    * ((t20 - t510 * t525) / S::constant(0.0021)
+                        + (t444 + S::constant(2.0) * (t472 + t500)));
+            let t559: S = ::mpc_runtime::Scalar::cos(t546);
+            let t560: S = t552 * t559;
+            let t562: S = ::mpc_runtime::Scalar::sin(t546);
+            let t567: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t552);
+            let t570: S = (t15 - t552 * t567) / S::constant(0.4212);
+            let t573: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t558);
+            let t576: S = (t20 - t558 * t573) / S::constant(0.0021);
+            let t582: S = t546 + S::constant(0.005) * t558;
+            let t584: S = t552 + S::constant(0.005) * t570;
+            let t586: S = t558 + S::constant(0.005) * t576;
+            let t587: S = ::mpc_runtime::Scalar::cos(t582);
+            let t588: S = t584 * t587;
+            let t590: S = ::mpc_runtime::Scalar::sin(t582);
+            let t595: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t584);
+            let t598: S = (t15 - t584 * t595) / S::constant(0.4212);
+            let t601: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t586);
+            let t604: S = (t20 - t586 * t601) / S::constant(0.0021);
+            let t610: S = t546 + S::constant(0.005) * t586;
+            let t612: S = t552 + S::constant(0.005) * t598;
+            let t614: S = t558 + S::constant(0.005) * t604;
+            let t615: S = ::mpc_runtime::Scalar::cos(t610);
+            let t616: S = t612 * t615;
+            let t618: S = ::mpc_runtime::Scalar::sin(t610);
+            let t623: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t612);
+            let t626: S = (t15 - t612 * t623) / S::constant(0.4212);
+            let t629: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t614);
+            let t632: S = (t20 - t614 * t629) / S::constant(0.0021);
+            let t638: S = t546 + S::constant(0.01) * t614;
+            let t640: S = t552 + S::constant(0.01) * t626;
+            let t642: S = t558 + S::constant(0.01) * t632;
+            let t643: S = ::mpc_runtime::Scalar::cos(t638);
+            let t644: S = t640 * t643;
+            let t646: S = ::mpc_runtime::Scalar::sin(t638);
+            let t651: S = S::constant(4.818)
+                + S::constant(4.8276) * ::mpc_runtime::Scalar::abs(t640);
+            let t657: S = S::constant(0.1225)
+                + S::constant(0.00032702) * ::mpc_runtime::Scalar::abs(t642);
+            let t666: S = x[0]
+                + (t11 + t114
+                    + (t11 + t22 + (t11 + t57 + (t11 + t85)) * S::constant(2.0)))
+                    * S::constant(0.0016666666666666668)
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t248
+                        + (t11 + t164 + S::constant(2.0) * (t11 + t192 + (t11 + t220))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t380
+                        + (t11 + t296 + S::constant(2.0) * (t11 + t324 + (t11 + t352))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t512
+                        + (t11 + t428 + S::constant(2.0) * (t11 + t456 + (t11 + t484))))
+                + S::constant(0.0016666666666666668)
+                    * (t11 + t644
+                        + (t11 + t560 + S::constant(2.0) * (t11 + t588 + (t11 + t616))));
+            let t672: S = x[1]
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t110 * t116
+                        + (t12 + t3 * t24
+                            + S::constant(2.0) * (t12 + t53 * t59 + (t12 + t81 * t87))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t244 * t250
+                        + (t12 + t156 * t166
+                            + S::constant(2.0)
+                                * (t12 + t188 * t194 + (t12 + t216 * t222))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t376 * t382
+                        + (t12 + t288 * t298
+                            + S::constant(2.0)
+                                * (t12 + t320 * t326 + (t12 + t348 * t354))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t508 * t514
+                        + (t12 + t420 * t430
+                            + S::constant(2.0)
+                                * (t12 + t452 * t458 + (t12 + t480 * t486))))
+                + S::constant(0.0016666666666666668)
+                    * (t12 + t640 * t646
+                        + (t12 + t552 * t562
+                            + S::constant(2.0)
+                                * (t12 + t584 * t590 + (t12 + t612 * t618))));
+            let t678: S = t546
+                + S::constant(0.0016666666666666668)
+                    * (t642 + (t558 + S::constant(2.0) * (t586 + t614)));
+            let t684: S = t552
+                + S::constant(0.0016666666666666668)
+                    * ((t15 - t640 * t651) / S::constant(0.4212)
+                        + (t570 + S::constant(2.0) * (t598 + t626)));
+            let t690: S = t558
+                + S::constant(0.0016666666666666668)
+                    * ((t20 - t642 * t657) / S::constant(0.0021)
+                        + (t576 + S::constant(2.0) * (t604 + t632)));
+            let t697: S = -t59;
+            let t701: S = -t87;
+            let t705: S = -t116;
+            let t717: S = -t166;
+            let t723: S = -t194;
+            let t729: S = -t222;
+            let t735: S = -t250;
+            let t749: S = -t298;
+            let t755: S = -t326;
+            let t761: S = -t354;
+            let t767: S = -t382;
+            let t781: S = -t430;
+            let t787: S = -t458;
+            let t793: S = -t486;
+            let t799: S = -t514;
+            let t813: S = -t562;
+            let t819: S = -t590;
+            let t825: S = -t618;
+            let t831: S = -t646;
+            let t838: S = S::constant(0.0016666666666666668)
+                * (t110 * t705
+                    + (t3 * -t24 + S::constant(2.0) * (t53 * t697 + t81 * t701)))
+                + S::constant(0.0016666666666666668)
+                    * (t244 * t735
+                        + (t156 * t717 + S::constant(2.0) * (t188 * t723 + t216 * t729)))
+                + S::constant(0.0016666666666666668)
+                    * (t376 * t767
+                        + (t288 * t749 + S::constant(2.0) * (t320 * t755 + t348 * t761)))
+                + S::constant(0.0016666666666666668)
+                    * (t508 * t799
+                        + (t420 * t781 + S::constant(2.0) * (t452 * t787 + t480 * t793)))
+                + S::constant(0.0016666666666666668)
+                    * (t640 * t831
+                        + (t552 * t813
+                            + S::constant(2.0) * (t584 * t819 + t612 * t825)));
+            let t844: S = S::constant(0.0016666666666666668)
+                * (t114 + (t22 + S::constant(2.0) * (t57 + t85)))
+                + S::constant(0.0016666666666666668)
+                    * (t248 + (t164 + S::constant(2.0) * (t192 + t220)))
+                + S::constant(0.0016666666666666668)
+                    * (t380 + (t296 + S::constant(2.0) * (t324 + t352)))
+                + S::constant(0.0016666666666666668)
+                    * (t512 + (t428 + S::constant(2.0) * (t456 + t484)))
+                + S::constant(0.0016666666666666668)
+                    * (t644 + (t560 + S::constant(2.0) * (t588 + t616)));
+            let t851: S = -(t31
+                + t3
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t3)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            S::constant(1.0)
+                        } else {
+                            S::constant(-1.0)
+                        }))) / S::constant(0.4212);
+            let t855: S = S::constant(1.0) + S::constant(0.005) * t851;
+            let t865: S = -(t64 * t855
+                + t53
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t53)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t855
+                        } else {
+                            -t855
+                        }))) / S::constant(0.4212);
+            let t869: S = S::constant(1.0) + S::constant(0.005) * t865;
+            let t879: S = -(t92 * t869
+                + t81
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t81)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t869
+                        } else {
+                            -t869
+                        }))) / S::constant(0.4212);
+            let t883: S = S::constant(1.0) + S::constant(0.01) * t879;
+            let t909: S = S::constant(1.0)
+                + S::constant(0.0016666666666666668)
+                    * (-(t121 * t883
+                        + t110
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t110)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t883
+                                } else {
+                                    -t883
+                                }))) / S::constant(0.4212)
+                        + (t851 + S::constant(2.0) * (t865 + t879)));
+            let t919: S = -(t171 * t909
+                + t156
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t156)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t909
+                        } else {
+                            -t909
+                        }))) / S::constant(0.4212);
+            let t925: S = t909 + S::constant(0.005) * t919;
+            let t935: S = -(t199 * t925
+                + t188
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t188)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t925
+                        } else {
+                            -t925
+                        }))) / S::constant(0.4212);
+            let t941: S = t909 + S::constant(0.005) * t935;
+            let t951: S = -(t227 * t941
+                + t216
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t216)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t941
+                        } else {
+                            -t941
+                        }))) / S::constant(0.4212);
+            let t957: S = t909 + S::constant(0.01) * t951;
+            let t985: S = t909
+                + S::constant(0.0016666666666666668)
+                    * (-(t255 * t957
+                        + t244
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t244)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t957
+                                } else {
+                                    -t957
+                                }))) / S::constant(0.4212)
+                        + (t919 + S::constant(2.0) * (t935 + t951)));
+            let t995: S = -(t303 * t985
+                + t288
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t288)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t985
+                        } else {
+                            -t985
+                        }))) / S::constant(0.4212);
+            let t1001: S = t985 + S::constant(0.005) * t995;
+            let t1011: S = -(t331 * t1001
+                + t320
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t320)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1001
+                        } else {
+                            -t1001
+                        }))) / S::constant(0.4212);
+            let t1017: S = t985 + S::constant(0.005) * t1011;
+            let t1027: S = -(t359 * t1017
+                + t348
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t348)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1017
+                        } else {
+                            -t1017
+                        }))) / S::constant(0.4212);
+            let t1033: S = t985 + S::constant(0.01) * t1027;
+            let t1061: S = t985
+                + S::constant(0.0016666666666666668)
+                    * (-(t387 * t1033
+                        + t376
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t376)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1033
+                                } else {
+                                    -t1033
+                                }))) / S::constant(0.4212)
+                        + (t995 + S::constant(2.0) * (t1011 + t1027)));
+            let t1071: S = -(t435 * t1061
+                + t420
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t420)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1061
+                        } else {
+                            -t1061
+                        }))) / S::constant(0.4212);
+            let t1077: S = t1061 + S::constant(0.005) * t1071;
+            let t1087: S = -(t463 * t1077
+                + t452
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t452)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1077
+                        } else {
+                            -t1077
+                        }))) / S::constant(0.4212);
+            let t1093: S = t1061 + S::constant(0.005) * t1087;
+            let t1103: S = -(t491 * t1093
+                + t480
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t480)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1093
+                        } else {
+                            -t1093
+                        }))) / S::constant(0.4212);
+            let t1109: S = t1061 + S::constant(0.01) * t1103;
+            let t1137: S = t1061
+                + S::constant(0.0016666666666666668)
+                    * (-(t519 * t1109
+                        + t508
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t508)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1109
+                                } else {
+                                    -t1109
+                                }))) / S::constant(0.4212)
+                        + (t1071 + S::constant(2.0) * (t1087 + t1103)));
+            let t1147: S = -(t567 * t1137
+                + t552
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t552)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1137
+                        } else {
+                            -t1137
+                        }))) / S::constant(0.4212);
+            let t1153: S = t1137 + S::constant(0.005) * t1147;
+            let t1163: S = -(t595 * t1153
+                + t584
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t584)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1153
+                        } else {
+                            -t1153
+                        }))) / S::constant(0.4212);
+            let t1169: S = t1137 + S::constant(0.005) * t1163;
+            let t1179: S = -(t623 * t1169
+                + t612
+                    * (S::constant(4.8276)
+                        * (if ::mpc_runtime::Scalar::value(t612)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1169
+                        } else {
+                            -t1169
+                        }))) / S::constant(0.4212);
+            let t1185: S = t1137 + S::constant(0.01) * t1179;
+            let t1201: S = S::constant(0.0016666666666666668)
+                * (t113 * t883 + (t21 + S::constant(2.0) * (t56 * t855 + t84 * t869)))
+                + S::constant(0.0016666666666666668)
+                    * (t247 * t957
+                        + (t163 * t909 + S::constant(2.0) * (t191 * t925 + t219 * t941)))
+                + S::constant(0.0016666666666666668)
+                    * (t379 * t1033
+                        + (t295 * t985
+                            + S::constant(2.0) * (t323 * t1001 + t351 * t1017)))
+                + S::constant(0.0016666666666666668)
+                    * (t511 * t1109
+                        + (t427 * t1061
+                            + S::constant(2.0) * (t455 * t1077 + t483 * t1093)))
+                + S::constant(0.0016666666666666668)
+                    * (t643 * t1185
+                        + (t559 * t1137
+                            + S::constant(2.0) * (t587 * t1153 + t615 * t1169)));
+            let t1207: S = S::constant(0.0016666666666666668)
+                * (t116 * t883 + (t24 + S::constant(2.0) * (t59 * t855 + t87 * t869)))
+                + S::constant(0.0016666666666666668)
+                    * (t250 * t957
+                        + (t166 * t909 + S::constant(2.0) * (t194 * t925 + t222 * t941)))
+                + S::constant(0.0016666666666666668)
+                    * (t382 * t1033
+                        + (t298 * t985
+                            + S::constant(2.0) * (t326 * t1001 + t354 * t1017)))
+                + S::constant(0.0016666666666666668)
+                    * (t514 * t1109
+                        + (t430 * t1061
+                            + S::constant(2.0) * (t458 * t1077 + t486 * t1093)))
+                + S::constant(0.0016666666666666668)
+                    * (t646 * t1185
+                        + (t562 * t1137
+                            + S::constant(2.0) * (t590 * t1153 + t618 * t1169)));
+            let t1213: S = t1137
+                + S::constant(0.0016666666666666668)
+                    * (-(t651 * t1185
+                        + t640
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t640)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1185
+                                } else {
+                                    -t1185
+                                }))) / S::constant(0.4212)
+                        + (t1147 + S::constant(2.0) * (t1163 + t1179)));
+            let t1219: S = -(t40
+                + t4
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t4)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            S::constant(1.0)
+                        } else {
+                            S::constant(-1.0)
+                        }))) / S::constant(0.0021);
+            let t1221: S = S::constant(1.0) + S::constant(0.005) * t1219;
+            let t1233: S = -(t70 * t1221
+                + t55
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t55)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1221
+                        } else {
+                            -t1221
+                        }))) / S::constant(0.0021);
+            let t1236: S = S::constant(0.005) * t1221;
+            let t1238: S = S::constant(1.0) + S::constant(0.005) * t1233;
+            let t1250: S = -(t98 * t1238
+                + t83
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t83)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1238
+                        } else {
+                            -t1238
+                        }))) / S::constant(0.0021);
+            let t1253: S = S::constant(0.01) * t1238;
+            let t1255: S = S::constant(1.0) + S::constant(0.01) * t1250;
+            let t1280: S = S::constant(0.0016666666666666668)
+                * (t1255 + (S::constant(1.0) + S::constant(2.0) * (t1221 + t1238)));
+            let t1286: S = S::constant(1.0)
+                + S::constant(0.0016666666666666668)
+                    * (-(t127 * t1255
+                        + t112
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t112)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1255
+                                } else {
+                                    -t1255
+                                }))) / S::constant(0.0021)
+                        + (t1219 + S::constant(2.0) * (t1233 + t1250)));
+            let t1298: S = -(t177 * t1286
+                + t162
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t162)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1286
+                        } else {
+                            -t1286
+                        }))) / S::constant(0.0021);
+            let t1304: S = t1280 + S::constant(0.005) * t1286;
+            let t1306: S = t1286 + S::constant(0.005) * t1298;
+            let t1318: S = -(t205 * t1306
+                + t190
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t190)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1306
+                        } else {
+                            -t1306
+                        }))) / S::constant(0.0021);
+            let t1324: S = t1280 + S::constant(0.005) * t1306;
+            let t1326: S = t1286 + S::constant(0.005) * t1318;
+            let t1338: S = -(t233 * t1326
+                + t218
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t218)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1326
+                        } else {
+                            -t1326
+                        }))) / S::constant(0.0021);
+            let t1344: S = t1280 + S::constant(0.01) * t1326;
+            let t1346: S = t1286 + S::constant(0.01) * t1338;
+            let t1376: S = t1280
+                + S::constant(0.0016666666666666668)
+                    * (t1346 + (t1286 + S::constant(2.0) * (t1306 + t1326)));
+            let t1382: S = t1286
+                + S::constant(0.0016666666666666668)
+                    * (-(t261 * t1346
+                        + t246
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t246)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1346
+                                } else {
+                                    -t1346
+                                }))) / S::constant(0.0021)
+                        + (t1298 + S::constant(2.0) * (t1318 + t1338)));
+            let t1394: S = -(t309 * t1382
+                + t294
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t294)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1382
+                        } else {
+                            -t1382
+                        }))) / S::constant(0.0021);
+            let t1400: S = t1376 + S::constant(0.005) * t1382;
+            let t1402: S = t1382 + S::constant(0.005) * t1394;
+            let t1414: S = -(t337 * t1402
+                + t322
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t322)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1402
+                        } else {
+                            -t1402
+                        }))) / S::constant(0.0021);
+            let t1420: S = t1376 + S::constant(0.005) * t1402;
+            let t1422: S = t1382 + S::constant(0.005) * t1414;
+            let t1434: S = -(t365 * t1422
+                + t350
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t350)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1422
+                        } else {
+                            -t1422
+                        }))) / S::constant(0.0021);
+            let t1440: S = t1376 + S::constant(0.01) * t1422;
+            let t1442: S = t1382 + S::constant(0.01) * t1434;
+            let t1472: S = t1376
+                + S::constant(0.0016666666666666668)
+                    * (t1442 + (t1382 + S::constant(2.0) * (t1402 + t1422)));
+            let t1478: S = t1382
+                + S::constant(0.0016666666666666668)
+                    * (-(t393 * t1442
+                        + t378
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t378)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1442
+                                } else {
+                                    -t1442
+                                }))) / S::constant(0.0021)
+                        + (t1394 + S::constant(2.0) * (t1414 + t1434)));
+            let t1490: S = -(t441 * t1478
+                + t426
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t426)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1478
+                        } else {
+                            -t1478
+                        }))) / S::constant(0.0021);
+            let t1496: S = t1472 + S::constant(0.005) * t1478;
+            let t1498: S = t1478 + S::constant(0.005) * t1490;
+            let t1510: S = -(t469 * t1498
+                + t454
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t454)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1498
+                        } else {
+                            -t1498
+                        }))) / S::constant(0.0021);
+            let t1516: S = t1472 + S::constant(0.005) * t1498;
+            let t1518: S = t1478 + S::constant(0.005) * t1510;
+            let t1530: S = -(t497 * t1518
+                + t482
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t482)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1518
+                        } else {
+                            -t1518
+                        }))) / S::constant(0.0021);
+            let t1536: S = t1472 + S::constant(0.01) * t1518;
+            let t1538: S = t1478 + S::constant(0.01) * t1530;
+            let t1568: S = t1472
+                + S::constant(0.0016666666666666668)
+                    * (t1538 + (t1478 + S::constant(2.0) * (t1498 + t1518)));
+            let t1574: S = t1478
+                + S::constant(0.0016666666666666668)
+                    * (-(t525 * t1538
+                        + t510
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t510)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1538
+                                } else {
+                                    -t1538
+                                }))) / S::constant(0.0021)
+                        + (t1490 + S::constant(2.0) * (t1510 + t1530)));
+            let t1586: S = -(t573 * t1574
+                + t558
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t558)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1574
+                        } else {
+                            -t1574
+                        }))) / S::constant(0.0021);
+            let t1592: S = t1568 + S::constant(0.005) * t1574;
+            let t1594: S = t1574 + S::constant(0.005) * t1586;
+            let t1606: S = -(t601 * t1594
+                + t586
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t586)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1594
+                        } else {
+                            -t1594
+                        }))) / S::constant(0.0021);
+            let t1612: S = t1568 + S::constant(0.005) * t1594;
+            let t1614: S = t1574 + S::constant(0.005) * t1606;
+            let t1626: S = -(t629 * t1614
+                + t614
+                    * (S::constant(0.00032702)
+                        * (if ::mpc_runtime::Scalar::value(t614)
+                            >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                        {
+                            t1614
+                        } else {
+                            -t1614
+                        }))) / S::constant(0.0021);
+            let t1632: S = t1568 + S::constant(0.01) * t1614;
+            let t1634: S = t1574 + S::constant(0.01) * t1626;
+            let t1652: S = S::constant(0.0016666666666666668)
+                * (t110 * (t705 * t1253)
+                    + S::constant(2.0)
+                        * (t53 * (S::constant(0.005) * t697) + t81 * (t701 * t1236)))
+                + S::constant(0.0016666666666666668)
+                    * (t244 * (t735 * t1344)
+                        + (t156 * (t717 * t1280)
+                            + S::constant(2.0)
+                                * (t188 * (t723 * t1304) + t216 * (t729 * t1324))))
+                + S::constant(0.0016666666666666668)
+                    * (t376 * (t767 * t1440)
+                        + (t288 * (t749 * t1376)
+                            + S::constant(2.0)
+                                * (t320 * (t755 * t1400) + t348 * (t761 * t1420))))
+                + S::constant(0.0016666666666666668)
+                    * (t508 * (t799 * t1536)
+                        + (t420 * (t781 * t1472)
+                            + S::constant(2.0)
+                                * (t452 * (t787 * t1496) + t480 * (t793 * t1516))))
+                + S::constant(0.0016666666666666668)
+                    * (t640 * (t831 * t1632)
+                        + (t552 * (t813 * t1568)
+                            + S::constant(2.0)
+                                * (t584 * (t819 * t1592) + t612 * (t825 * t1612))));
+            let t1658: S = S::constant(0.0016666666666666668)
+                * (t110 * (t113 * t1253)
+                    + S::constant(2.0)
+                        * (t53 * (S::constant(0.005) * t56) + t81 * (t84 * t1236)))
+                + S::constant(0.0016666666666666668)
+                    * (t244 * (t247 * t1344)
+                        + (t156 * (t163 * t1280)
+                            + S::constant(2.0)
+                                * (t188 * (t191 * t1304) + t216 * (t219 * t1324))))
+                + S::constant(0.0016666666666666668)
+                    * (t376 * (t379 * t1440)
+                        + (t288 * (t295 * t1376)
+                            + S::constant(2.0)
+                                * (t320 * (t323 * t1400) + t348 * (t351 * t1420))))
+                + S::constant(0.0016666666666666668)
+                    * (t508 * (t511 * t1536)
+                        + (t420 * (t427 * t1472)
+                            + S::constant(2.0)
+                                * (t452 * (t455 * t1496) + t480 * (t483 * t1516))))
+                + S::constant(0.0016666666666666668)
+                    * (t640 * (t643 * t1632)
+                        + (t552 * (t559 * t1568)
+                            + S::constant(2.0)
+                                * (t584 * (t587 * t1592) + t612 * (t615 * t1612))));
+            let t1664: S = t1568
+                + S::constant(0.0016666666666666668)
+                    * (t1634 + (t1574 + S::constant(2.0) * (t1594 + t1614)));
+            let t1670: S = t1574
+                + S::constant(0.0016666666666666668)
+                    * (-(t657 * t1634
+                        + t642
+                            * (S::constant(0.00032702)
+                                * (if ::mpc_runtime::Scalar::value(t642)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1634
+                                } else {
+                                    -t1634
+                                }))) / S::constant(0.0021)
+                        + (t1586 + S::constant(2.0) * (t1606 + t1626)));
+            let t1676: S = t56 * S::constant(0.011870845204178538);
+            let t1677: S = t59 * S::constant(0.011870845204178538);
+            let t1685: S = (S::constant(1.0)
+                - (t64 * S::constant(0.011870845204178538)
+                    + t53
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t53)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                S::constant(0.011870845204178538)
+                            } else {
+                                S::constant(-0.011870845204178538)
+                            })))) / S::constant(0.4212);
+            let t1693: S = (S::constant(-0.1)
+                - (t70 * S::constant(-0.23809523809523814)
+                    + t55
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t55)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                S::constant(-0.23809523809523814)
+                            } else {
+                                S::constant(0.23809523809523814)
+                            })))) / S::constant(0.0021);
+            let t1698: S = S::constant(0.005) * t1685;
+            let t1699: S = S::constant(0.005) * t1693;
+            let t1701: S = t84 * t1698;
+            let t1705: S = t87 * t1698;
+            let t1715: S = (S::constant(1.0)
+                - (t92 * t1698
+                    + t81
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t81)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1698
+                            } else {
+                                -t1698
+                            })))) / S::constant(0.4212);
+            let t1723: S = (S::constant(-0.1)
+                - (t98 * t1699
+                    + t83
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t83)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1699
+                            } else {
+                                -t1699
+                            })))) / S::constant(0.0021);
+            let t1727: S = t1693 * S::constant(0.00005);
+            let t1728: S = S::constant(0.01) * t1715;
+            let t1729: S = S::constant(0.01) * t1723;
+            let t1731: S = t113 * t1728;
+            let t1735: S = t116 * t1728;
+            let t1765: S = S::constant(0.0016666666666666668)
+                * (t1729
+                    + S::constant(2.0) * (S::constant(-0.23809523809523814) + t1699));
+            let t1770: S = S::constant(0.0016666666666666668)
+                * ((S::constant(1.0)
+                    - (t121 * t1728
+                        + t110
+                            * (S::constant(4.8276)
+                                * (if ::mpc_runtime::Scalar::value(t110)
+                                    >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                {
+                                    t1728
+                                } else {
+                                    -t1728
+                                })))) / S::constant(0.4212)
+                    + (S::constant(2.3741690408357075)
+                        + S::constant(2.0) * (t1685 + t1715)));
+            let t1774: S = (S::constant(-0.1)
+                - (t127 * t1729
+                    + t112
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t112)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1729
+                            } else {
+                                -t1729
+                            })))) / S::constant(0.0021)
+                + (S::constant(-47.61904761904763) + S::constant(2.0) * (t1693 + t1723));
+            let t1775: S = S::constant(0.0016666666666666668) * t1774;
+            let t1777: S = t163 * t1770;
+            let t1781: S = t166 * t1770;
+            let t1791: S = (S::constant(1.0)
+                - (t171 * t1770
+                    + t156
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t156)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1770
+                            } else {
+                                -t1770
+                            })))) / S::constant(0.4212);
+            let t1799: S = (S::constant(-0.1)
+                - (t177 * t1775
+                    + t162
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t162)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1775
+                            } else {
+                                -t1775
+                            })))) / S::constant(0.0021);
+            let t1806: S = t1765 + t1774 * S::constant(0.000008333333333333334);
+            let t1808: S = t1770 + S::constant(0.005) * t1791;
+            let t1810: S = t1775 + S::constant(0.005) * t1799;
+            let t1812: S = t191 * t1808;
+            let t1816: S = t194 * t1808;
+            let t1826: S = (S::constant(1.0)
+                - (t199 * t1808
+                    + t188
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t188)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1808
+                            } else {
+                                -t1808
+                            })))) / S::constant(0.4212);
+            let t1834: S = (S::constant(-0.1)
+                - (t205 * t1810
+                    + t190
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t190)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1810
+                            } else {
+                                -t1810
+                            })))) / S::constant(0.0021);
+            let t1840: S = t1765 + S::constant(0.005) * t1810;
+            let t1842: S = t1770 + S::constant(0.005) * t1826;
+            let t1844: S = t1775 + S::constant(0.005) * t1834;
+            let t1846: S = t219 * t1842;
+            let t1850: S = t222 * t1842;
+            let t1860: S = (S::constant(1.0)
+                - (t227 * t1842
+                    + t216
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t216)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1842
+                            } else {
+                                -t1842
+                            })))) / S::constant(0.4212);
+            let t1868: S = (S::constant(-0.1)
+                - (t233 * t1844
+                    + t218
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t218)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1844
+                            } else {
+                                -t1844
+                            })))) / S::constant(0.0021);
+            let t1874: S = t1765 + S::constant(0.01) * t1844;
+            let t1876: S = t1770 + S::constant(0.01) * t1860;
+            let t1878: S = t1775 + S::constant(0.01) * t1868;
+            let t1880: S = t247 * t1876;
+            let t1884: S = t250 * t1876;
+            let t1920: S = t1765
+                + S::constant(0.0016666666666666668)
+                    * (t1878 + (t1775 + S::constant(2.0) * (t1810 + t1844)));
+            let t1926: S = t1770
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(1.0)
+                        - (t255 * t1876
+                            + t244
+                                * (S::constant(4.8276)
+                                    * (if ::mpc_runtime::Scalar::value(t244)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t1876
+                                    } else {
+                                        -t1876
+                                    })))) / S::constant(0.4212)
+                        + (t1791 + S::constant(2.0) * (t1826 + t1860)));
+            let t1932: S = t1775
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(-0.1)
+                        - (t261 * t1878
+                            + t246
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t246)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t1878
+                                    } else {
+                                        -t1878
+                                    })))) / S::constant(0.0021)
+                        + (t1799 + S::constant(2.0) * (t1834 + t1868)));
+            let t1934: S = t295 * t1926;
+            let t1938: S = t298 * t1926;
+            let t1948: S = (S::constant(1.0)
+                - (t303 * t1926
+                    + t288
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t288)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1926
+                            } else {
+                                -t1926
+                            })))) / S::constant(0.4212);
+            let t1956: S = (S::constant(-0.1)
+                - (t309 * t1932
+                    + t294
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t294)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1932
+                            } else {
+                                -t1932
+                            })))) / S::constant(0.0021);
+            let t1962: S = t1920 + S::constant(0.005) * t1932;
+            let t1964: S = t1926 + S::constant(0.005) * t1948;
+            let t1966: S = t1932 + S::constant(0.005) * t1956;
+            let t1968: S = t323 * t1964;
+            let t1972: S = t326 * t1964;
+            let t1982: S = (S::constant(1.0)
+                - (t331 * t1964
+                    + t320
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t320)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1964
+                            } else {
+                                -t1964
+                            })))) / S::constant(0.4212);
+            let t1990: S = (S::constant(-0.1)
+                - (t337 * t1966
+                    + t322
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t322)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1966
+                            } else {
+                                -t1966
+                            })))) / S::constant(0.0021);
+            let t1996: S = t1920 + S::constant(0.005) * t1966;
+            let t1998: S = t1926 + S::constant(0.005) * t1982;
+            let t2000: S = t1932 + S::constant(0.005) * t1990;
+            let t2002: S = t351 * t1998;
+            let t2006: S = t354 * t1998;
+            let t2016: S = (S::constant(1.0)
+                - (t359 * t1998
+                    + t348
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t348)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t1998
+                            } else {
+                                -t1998
+                            })))) / S::constant(0.4212);
+            let t2024: S = (S::constant(-0.1)
+                - (t365 * t2000
+                    + t350
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t350)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2000
+                            } else {
+                                -t2000
+                            })))) / S::constant(0.0021);
+            let t2030: S = t1920 + S::constant(0.01) * t2000;
+            let t2032: S = t1926 + S::constant(0.01) * t2016;
+            let t2034: S = t1932 + S::constant(0.01) * t2024;
+            let t2036: S = t379 * t2032;
+            let t2040: S = t382 * t2032;
+            let t2076: S = t1920
+                + S::constant(0.0016666666666666668)
+                    * (t2034 + (t1932 + S::constant(2.0) * (t1966 + t2000)));
+            let t2082: S = t1926
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(1.0)
+                        - (t387 * t2032
+                            + t376
+                                * (S::constant(4.8276)
+                                    * (if ::mpc_runtime::Scalar::value(t376)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2032
+                                    } else {
+                                        -t2032
+                                    })))) / S::constant(0.4212)
+                        + (t1948 + S::constant(2.0) * (t1982 + t2016)));
+            let t2088: S = t1932
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(-0.1)
+                        - (t393 * t2034
+                            + t378
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t378)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2034
+                                    } else {
+                                        -t2034
+                                    })))) / S::constant(0.0021)
+                        + (t1956 + S::constant(2.0) * (t1990 + t2024)));
+            let t2090: S = t427 * t2082;
+            let t2094: S = t430 * t2082;
+            let t2104: S = (S::constant(1.0)
+                - (t435 * t2082
+                    + t420
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t420)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2082
+                            } else {
+                                -t2082
+                            })))) / S::constant(0.4212);
+            let t2112: S = (S::constant(-0.1)
+                - (t441 * t2088
+                    + t426
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t426)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2088
+                            } else {
+                                -t2088
+                            })))) / S::constant(0.0021);
+            let t2118: S = t2076 + S::constant(0.005) * t2088;
+            let t2120: S = t2082 + S::constant(0.005) * t2104;
+            let t2122: S = t2088 + S::constant(0.005) * t2112;
+            let t2124: S = t455 * t2120;
+            let t2128: S = t458 * t2120;
+            let t2138: S = (S::constant(1.0)
+                - (t463 * t2120
+                    + t452
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t452)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2120
+                            } else {
+                                -t2120
+                            })))) / S::constant(0.4212);
+            let t2146: S = (S::constant(-0.1)
+                - (t469 * t2122
+                    + t454
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t454)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2122
+                            } else {
+                                -t2122
+                            })))) / S::constant(0.0021);
+            let t2152: S = t2076 + S::constant(0.005) * t2122;
+            let t2154: S = t2082 + S::constant(0.005) * t2138;
+            let t2156: S = t2088 + S::constant(0.005) * t2146;
+            let t2158: S = t483 * t2154;
+            let t2162: S = t486 * t2154;
+            let t2172: S = (S::constant(1.0)
+                - (t491 * t2154
+                    + t480
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t480)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2154
+                            } else {
+                                -t2154
+                            })))) / S::constant(0.4212);
+            let t2180: S = (S::constant(-0.1)
+                - (t497 * t2156
+                    + t482
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t482)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2156
+                            } else {
+                                -t2156
+                            })))) / S::constant(0.0021);
+            let t2186: S = t2076 + S::constant(0.01) * t2156;
+            let t2188: S = t2082 + S::constant(0.01) * t2172;
+            let t2190: S = t2088 + S::constant(0.01) * t2180;
+            let t2192: S = t511 * t2188;
+            let t2196: S = t514 * t2188;
+            let t2232: S = t2076
+                + S::constant(0.0016666666666666668)
+                    * (t2190 + (t2088 + S::constant(2.0) * (t2122 + t2156)));
+            let t2238: S = t2082
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(1.0)
+                        - (t519 * t2188
+                            + t508
+                                * (S::constant(4.8276)
+                                    * (if ::mpc_runtime::Scalar::value(t508)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2188
+                                    } else {
+                                        -t2188
+                                    })))) / S::constant(0.4212)
+                        + (t2104 + S::constant(2.0) * (t2138 + t2172)));
+            let t2244: S = t2088
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(-0.1)
+                        - (t525 * t2190
+                            + t510
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t510)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2190
+                                    } else {
+                                        -t2190
+                                    })))) / S::constant(0.0021)
+                        + (t2112 + S::constant(2.0) * (t2146 + t2180)));
+            let t2246: S = t559 * t2238;
+            let t2250: S = t562 * t2238;
+            let t2260: S = (S::constant(1.0)
+                - (t567 * t2238
+                    + t552
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t552)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2238
+                            } else {
+                                -t2238
+                            })))) / S::constant(0.4212);
+            let t2268: S = (S::constant(-0.1)
+                - (t573 * t2244
+                    + t558
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t558)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2244
+                            } else {
+                                -t2244
+                            })))) / S::constant(0.0021);
+            let t2274: S = t2232 + S::constant(0.005) * t2244;
+            let t2276: S = t2238 + S::constant(0.005) * t2260;
+            let t2278: S = t2244 + S::constant(0.005) * t2268;
+            let t2280: S = t587 * t2276;
+            let t2284: S = t590 * t2276;
+            let t2294: S = (S::constant(1.0)
+                - (t595 * t2276
+                    + t584
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t584)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2276
+                            } else {
+                                -t2276
+                            })))) / S::constant(0.4212);
+            let t2302: S = (S::constant(-0.1)
+                - (t601 * t2278
+                    + t586
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t586)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2278
+                            } else {
+                                -t2278
+                            })))) / S::constant(0.0021);
+            let t2308: S = t2232 + S::constant(0.005) * t2278;
+            let t2310: S = t2238 + S::constant(0.005) * t2294;
+            let t2312: S = t2244 + S::constant(0.005) * t2302;
+            let t2314: S = t615 * t2310;
+            let t2318: S = t618 * t2310;
+            let t2328: S = (S::constant(1.0)
+                - (t623 * t2310
+                    + t612
+                        * (S::constant(4.8276)
+                            * (if ::mpc_runtime::Scalar::value(t612)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2310
+                            } else {
+                                -t2310
+                            })))) / S::constant(0.4212);
+            let t2336: S = (S::constant(-0.1)
+                - (t629 * t2312
+                    + t614
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t614)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2312
+                            } else {
+                                -t2312
+                            })))) / S::constant(0.0021);
+            let t2342: S = t2232 + S::constant(0.01) * t2312;
+            let t2344: S = t2238 + S::constant(0.01) * t2328;
+            let t2346: S = t2244 + S::constant(0.01) * t2336;
+            let t2348: S = t643 * t2344;
+            let t2352: S = t646 * t2344;
+            let t2376: S = S::constant(0.0016666666666666668)
+                * (t1731 + t110 * (t705 * t1727)
+                    + S::constant(2.0)
+                        * (t1676
+                            + (t1701
+                                + t81 * (t701 * S::constant(-0.0011904761904761908)))))
+                + S::constant(0.0016666666666666668)
+                    * (t1880 + t244 * (t735 * t1874)
+                        + (t1777 + t156 * (t717 * t1765)
+                            + S::constant(2.0)
+                                * (t1812 + t188 * (t723 * t1806)
+                                    + (t1846 + t216 * (t729 * t1840)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2036 + t376 * (t767 * t2030)
+                        + (t1934 + t288 * (t749 * t1920)
+                            + S::constant(2.0)
+                                * (t1968 + t320 * (t755 * t1962)
+                                    + (t2002 + t348 * (t761 * t1996)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2192 + t508 * (t799 * t2186)
+                        + (t2090 + t420 * (t781 * t2076)
+                            + S::constant(2.0)
+                                * (t2124 + t452 * (t787 * t2118)
+                                    + (t2158 + t480 * (t793 * t2152)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2348 + t640 * (t831 * t2342)
+                        + (t2246 + t552 * (t813 * t2232)
+                            + S::constant(2.0)
+                                * (t2280 + t584 * (t819 * t2274)
+                                    + (t2314 + t612 * (t825 * t2308)))));
+            let t2382: S = S::constant(0.0016666666666666668)
+                * (t1735 + t110 * (t113 * t1727)
+                    + S::constant(2.0)
+                        * (t1677
+                            + (t1705
+                                + t81 * (t84 * S::constant(-0.0011904761904761908)))))
+                + S::constant(0.0016666666666666668)
+                    * (t1884 + t244 * (t247 * t1874)
+                        + (t1781 + t156 * (t163 * t1765)
+                            + S::constant(2.0)
+                                * (t1816 + t188 * (t191 * t1806)
+                                    + (t1850 + t216 * (t219 * t1840)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2040 + t376 * (t379 * t2030)
+                        + (t1938 + t288 * (t295 * t1920)
+                            + S::constant(2.0)
+                                * (t1972 + t320 * (t323 * t1962)
+                                    + (t2006 + t348 * (t351 * t1996)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2196 + t508 * (t511 * t2186)
+                        + (t2094 + t420 * (t427 * t2076)
+                            + S::constant(2.0)
+                                * (t2128 + t452 * (t455 * t2118)
+                                    + (t2162 + t480 * (t483 * t2152)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2352 + t640 * (t643 * t2342)
+                        + (t2250 + t552 * (t559 * t2232)
+                            + S::constant(2.0)
+                                * (t2284 + t584 * (t587 * t2274)
+                                    + (t2318 + t612 * (t615 * t2308)))));
+            let t2388: S = t2232
+                + S::constant(0.0016666666666666668)
+                    * (t2346 + (t2244 + S::constant(2.0) * (t2278 + t2312)));
+            let t2394: S = t2238
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(1.0)
+                        - (t651 * t2344
+                            + t640
+                                * (S::constant(4.8276)
+                                    * (if ::mpc_runtime::Scalar::value(t640)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2344
+                                    } else {
+                                        -t2344
+                                    })))) / S::constant(0.4212)
+                        + (t2260 + S::constant(2.0) * (t2294 + t2328)));
+            let t2400: S = t2244
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(-0.1)
+                        - (t657 * t2346
+                            + t642
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t642)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2346
+                                    } else {
+                                        -t2346
+                                    })))) / S::constant(0.0021)
+                        + (t2268 + S::constant(2.0) * (t2302 + t2336)));
+            let t2408: S = (S::constant(0.1)
+                - (t70 * S::constant(0.23809523809523814)
+                    + t55
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t55)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                S::constant(0.23809523809523814)
+                            } else {
+                                S::constant(-0.23809523809523814)
+                            })))) / S::constant(0.0021);
+            let t2410: S = S::constant(0.005) * t2408;
+            let t2424: S = (S::constant(0.1)
+                - (t98 * t2410
+                    + t83
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t83)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2410
+                            } else {
+                                -t2410
+                            })))) / S::constant(0.0021);
+            let t2427: S = S::constant(0.00005) * t2408;
+            let t2428: S = S::constant(0.01) * t2424;
+            let t2454: S = S::constant(0.0016666666666666668)
+                * (t2428
+                    + S::constant(2.0) * (S::constant(0.23809523809523814) + t2410));
+            let t2458: S = (S::constant(0.1)
+                - (t127 * t2428
+                    + t112
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t112)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2428
+                            } else {
+                                -t2428
+                            })))) / S::constant(0.0021)
+                + (S::constant(47.61904761904763) + S::constant(2.0) * (t2408 + t2424));
+            let t2459: S = S::constant(0.0016666666666666668) * t2458;
+            let t2473: S = (S::constant(0.1)
+                - (t177 * t2459
+                    + t162
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t162)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2459
+                            } else {
+                                -t2459
+                            })))) / S::constant(0.0021);
+            let t2479: S = t2454 + S::constant(0.000008333333333333334) * t2458;
+            let t2481: S = t2459 + S::constant(0.005) * t2473;
+            let t2495: S = (S::constant(0.1)
+                - (t205 * t2481
+                    + t190
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t190)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2481
+                            } else {
+                                -t2481
+                            })))) / S::constant(0.0021);
+            let t2501: S = t2454 + S::constant(0.005) * t2481;
+            let t2503: S = t2459 + S::constant(0.005) * t2495;
+            let t2517: S = (S::constant(0.1)
+                - (t233 * t2503
+                    + t218
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t218)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2503
+                            } else {
+                                -t2503
+                            })))) / S::constant(0.0021);
+            let t2523: S = t2454 + S::constant(0.01) * t2503;
+            let t2525: S = t2459 + S::constant(0.01) * t2517;
+            let t2557: S = t2454
+                + S::constant(0.0016666666666666668)
+                    * (t2525 + (t2459 + S::constant(2.0) * (t2481 + t2503)));
+            let t2563: S = t2459
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(0.1)
+                        - (t261 * t2525
+                            + t246
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t246)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2525
+                                    } else {
+                                        -t2525
+                                    })))) / S::constant(0.0021)
+                        + (t2473 + S::constant(2.0) * (t2495 + t2517)));
+            let t2577: S = (S::constant(0.1)
+                - (t309 * t2563
+                    + t294
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t294)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2563
+                            } else {
+                                -t2563
+                            })))) / S::constant(0.0021);
+            let t2583: S = t2557 + S::constant(0.005) * t2563;
+            let t2585: S = t2563 + S::constant(0.005) * t2577;
+            let t2599: S = (S::constant(0.1)
+                - (t337 * t2585
+                    + t322
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t322)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2585
+                            } else {
+                                -t2585
+                            })))) / S::constant(0.0021);
+            let t2605: S = t2557 + S::constant(0.005) * t2585;
+            let t2607: S = t2563 + S::constant(0.005) * t2599;
+            let t2621: S = (S::constant(0.1)
+                - (t365 * t2607
+                    + t350
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t350)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2607
+                            } else {
+                                -t2607
+                            })))) / S::constant(0.0021);
+            let t2627: S = t2557 + S::constant(0.01) * t2607;
+            let t2629: S = t2563 + S::constant(0.01) * t2621;
+            let t2661: S = t2557
+                + S::constant(0.0016666666666666668)
+                    * (t2629 + (t2563 + S::constant(2.0) * (t2585 + t2607)));
+            let t2667: S = t2563
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(0.1)
+                        - (t393 * t2629
+                            + t378
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t378)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2629
+                                    } else {
+                                        -t2629
+                                    })))) / S::constant(0.0021)
+                        + (t2577 + S::constant(2.0) * (t2599 + t2621)));
+            let t2681: S = (S::constant(0.1)
+                - (t441 * t2667
+                    + t426
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t426)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2667
+                            } else {
+                                -t2667
+                            })))) / S::constant(0.0021);
+            let t2687: S = t2661 + S::constant(0.005) * t2667;
+            let t2689: S = t2667 + S::constant(0.005) * t2681;
+            let t2703: S = (S::constant(0.1)
+                - (t469 * t2689
+                    + t454
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t454)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2689
+                            } else {
+                                -t2689
+                            })))) / S::constant(0.0021);
+            let t2709: S = t2661 + S::constant(0.005) * t2689;
+            let t2711: S = t2667 + S::constant(0.005) * t2703;
+            let t2725: S = (S::constant(0.1)
+                - (t497 * t2711
+                    + t482
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t482)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2711
+                            } else {
+                                -t2711
+                            })))) / S::constant(0.0021);
+            let t2731: S = t2661 + S::constant(0.01) * t2711;
+            let t2733: S = t2667 + S::constant(0.01) * t2725;
+            let t2765: S = t2661
+                + S::constant(0.0016666666666666668)
+                    * (t2733 + (t2667 + S::constant(2.0) * (t2689 + t2711)));
+            let t2771: S = t2667
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(0.1)
+                        - (t525 * t2733
+                            + t510
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t510)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2733
+                                    } else {
+                                        -t2733
+                                    })))) / S::constant(0.0021)
+                        + (t2681 + S::constant(2.0) * (t2703 + t2725)));
+            let t2785: S = (S::constant(0.1)
+                - (t573 * t2771
+                    + t558
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t558)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2771
+                            } else {
+                                -t2771
+                            })))) / S::constant(0.0021);
+            let t2791: S = t2765 + S::constant(0.005) * t2771;
+            let t2793: S = t2771 + S::constant(0.005) * t2785;
+            let t2807: S = (S::constant(0.1)
+                - (t601 * t2793
+                    + t586
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t586)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2793
+                            } else {
+                                -t2793
+                            })))) / S::constant(0.0021);
+            let t2813: S = t2765 + S::constant(0.005) * t2793;
+            let t2815: S = t2771 + S::constant(0.005) * t2807;
+            let t2829: S = (S::constant(0.1)
+                - (t629 * t2815
+                    + t614
+                        * (S::constant(0.00032702)
+                            * (if ::mpc_runtime::Scalar::value(t614)
+                                >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                            {
+                                t2815
+                            } else {
+                                -t2815
+                            })))) / S::constant(0.0021);
+            let t2835: S = t2765 + S::constant(0.01) * t2815;
+            let t2837: S = t2771 + S::constant(0.01) * t2829;
+            let t2857: S = S::constant(0.0016666666666666668)
+                * (t1731 + t110 * (t705 * t2427)
+                    + S::constant(2.0)
+                        * (t1676
+                            + (t1701
+                                + t81 * (t701 * S::constant(0.0011904761904761908)))))
+                + S::constant(0.0016666666666666668)
+                    * (t1880 + t244 * (t735 * t2523)
+                        + (t1777 + t156 * (t717 * t2454)
+                            + S::constant(2.0)
+                                * (t1812 + t188 * (t723 * t2479)
+                                    + (t1846 + t216 * (t729 * t2501)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2036 + t376 * (t767 * t2627)
+                        + (t1934 + t288 * (t749 * t2557)
+                            + S::constant(2.0)
+                                * (t1968 + t320 * (t755 * t2583)
+                                    + (t2002 + t348 * (t761 * t2605)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2192 + t508 * (t799 * t2731)
+                        + (t2090 + t420 * (t781 * t2661)
+                            + S::constant(2.0)
+                                * (t2124 + t452 * (t787 * t2687)
+                                    + (t2158 + t480 * (t793 * t2709)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2348 + t640 * (t831 * t2835)
+                        + (t2246 + t552 * (t813 * t2765)
+                            + S::constant(2.0)
+                                * (t2280 + t584 * (t819 * t2791)
+                                    + (t2314 + t612 * (t825 * t2813)))));
+            let t2863: S = S::constant(0.0016666666666666668)
+                * (t1735 + t110 * (t113 * t2427)
+                    + S::constant(2.0)
+                        * (t1677
+                            + (t1705
+                                + t81 * (t84 * S::constant(0.0011904761904761908)))))
+                + S::constant(0.0016666666666666668)
+                    * (t1884 + t244 * (t247 * t2523)
+                        + (t1781 + t156 * (t163 * t2454)
+                            + S::constant(2.0)
+                                * (t1816 + t188 * (t191 * t2479)
+                                    + (t1850 + t216 * (t219 * t2501)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2040 + t376 * (t379 * t2627)
+                        + (t1938 + t288 * (t295 * t2557)
+                            + S::constant(2.0)
+                                * (t1972 + t320 * (t323 * t2583)
+                                    + (t2006 + t348 * (t351 * t2605)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2196 + t508 * (t511 * t2731)
+                        + (t2094 + t420 * (t427 * t2661)
+                            + S::constant(2.0)
+                                * (t2128 + t452 * (t455 * t2687)
+                                    + (t2162 + t480 * (t483 * t2709)))))
+                + S::constant(0.0016666666666666668)
+                    * (t2352 + t640 * (t643 * t2835)
+                        + (t2250 + t552 * (t559 * t2765)
+                            + S::constant(2.0)
+                                * (t2284 + t584 * (t587 * t2791)
+                                    + (t2318 + t612 * (t615 * t2813)))));
+            let t2869: S = t2765
+                + S::constant(0.0016666666666666668)
+                    * (t2837 + (t2771 + S::constant(2.0) * (t2793 + t2815)));
+            let t2875: S = t2771
+                + S::constant(0.0016666666666666668)
+                    * ((S::constant(0.1)
+                        - (t657 * t2837
+                            + t642
+                                * (S::constant(0.00032702)
+                                    * (if ::mpc_runtime::Scalar::value(t642)
+                                        >= ::mpc_runtime::Scalar::value(S::constant(0.0))
+                                    {
+                                        t2837
+                                    } else {
+                                        -t2837
+                                    })))) / S::constant(0.0021)
+                        + (t2785 + S::constant(2.0) * (t2807 + t2829)));
+            (
+                [t666, t672, t678, t684, t690],
+                [
+                    t838,
+                    t1201,
+                    t1652,
+                    t844,
+                    t1207,
+                    t1658,
+                    t1664,
+                    t1213,
+                    t1670,
+                    t2376,
+                    t2376,
+                    t2857,
+                    t2857,
+                    t2382,
+                    t2382,
+                    t2863,
+                    t2863,
+                    t2388,
+                    t2388,
+                    t2869,
+                    t2869,
+                    t2394,
+                    t2394,
+                    t2394,
+                    t2394,
+                    t2400,
+                    t2400,
+                    t2875,
+                    t2875,
+                ],
+            )
+        }
+        ///The 3 observed quantities (tracked or bounded states and outputs) and the 0 non-constant entries of their Jacobian in the states, then in the inputs.
+        #[inline]
+        pub fn observe<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> ([S; 3usize], [S; 0usize]) {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            ([t0, t1, t2], [])
+        }
+        /// The observed quantities alone (what the objective needs).
+        #[inline]
+        pub fn observed<S: ::mpc_runtime::Scalar>(
+            x: &[S; 5usize],
+            u: &[S; 4usize],
+            p: &[S; 4usize],
+        ) -> [S; 3usize] {
+            let t0: S = x[0];
+            let t1: S = x[1];
+            let t2: S = x[2];
+            [t0, t1, t2]
+        }
+    }
+    impl<T> ::mpc_runtime::mpc::Model for AsrTrackerUnblockedDense<T> {
+        const DESCRIPTION: ::mpc_runtime::mpc::Description = ::mpc_runtime::mpc::Description {
+            name: "AsrTrackerUnblockedDense",
+            states: &["x", "y", "theta", "u", "r"],
+            inputs: &["f1", "f2", "f3", "f4"],
+            params: &["u_max", "r_max", "cx", "cy"],
+            stage_params: &[],
+            outputs: &[],
+            prediction: 20usize,
+            control: 20usize,
+            blocks: &[
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+                1usize, 1usize,
+            ],
+            reference: &[
+                ::mpc_runtime::mpc::Quantity::State(0usize),
+                ::mpc_runtime::mpc::Quantity::State(1usize),
+                ::mpc_runtime::mpc::Quantity::State(2usize),
+            ],
+            track: &[
+                (
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    ::mpc_runtime::mpc::Quantity::State(0usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    ::mpc_runtime::mpc::Quantity::State(1usize),
+                    100f64,
+                ),
+                (
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    ::mpc_runtime::mpc::Quantity::State(2usize),
+                    10f64,
+                ),
+            ],
+            terminal: &[],
+            terminal_lqr: None,
+            feedback: None,
+            zero_order_hold: None,
+            input_weight: &[0.01f64, 0.01f64, 0.01f64, 0.01f64],
+            input_per_stage: false,
+            input_rate_weight: &[0f64, 0f64, 0f64, 0f64],
+            input_rate_between_moves: false,
+            bounds: &[
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(0usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(1usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(2usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+                ::mpc_runtime::mpc::Bound {
+                    quantity: ::mpc_runtime::mpc::Quantity::Input(3usize),
+                    lower: ::mpc_runtime::mpc::Limit::Constant(-3f64),
+                    upper: ::mpc_runtime::mpc::Limit::Constant(3f64),
+                    soft: None,
+                    stages: ::mpc_runtime::mpc::Stages {
+                        first: 1usize,
+                        last: 20usize,
+                    },
+                },
+            ],
+            penalties: &[],
+            arrays: &[],
+            mode: ::mpc_runtime::mpc::Mode::Rti {
+                warm_start: ::mpc_runtime::mpc::WarmStart::Shift,
+                shooting: ::mpc_runtime::mpc::Shooting::Single,
+            },
+        };
+        fn step_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            next: &mut [S],
+        ) {
+            let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            next.copy_from_slice(&AsrTrackerUnblockedDense::step(&x, &u, &p));
+        }
+        fn outputs_into<S: ::mpc_runtime::Scalar>(
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            y: &mut [S],
+        ) {
+            let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            y.copy_from_slice(&AsrTrackerUnblockedDense::outputs(&x, &u, &p));
+        }
+        fn penalty<S: ::mpc_runtime::Scalar>(
+            j: usize,
+            x: &[S],
+            u: &[S],
+            p: &[S],
+            entry: &[S],
+        ) -> S {
+            let x: [S; 5usize] = ::core::array::from_fn(|i| x[i]);
+            let u: [S; 4usize] = ::core::array::from_fn(|i| u[i]);
+            let p: [S; 4usize] = ::core::array::from_fn(|i| p[i]);
+            panic!("{} has no penalty {j}", "AsrTrackerUnblockedDense")
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
+    for AsrTrackerUnblockedDenseKernels<T> {
+        fn default() -> Self {
+            Self {
+                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
+                jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
+                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 20usize],
+                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+                sens: [[<T as ::mpc_runtime::Real>::ZERO; 80usize]; 5usize],
+                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 80usize]; 80usize],
+                gsum: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+            }
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 20usize, 80usize, 0usize>
+    for AsrTrackerUnblockedDenseKernels<T> {
+        type State = AsrTrackerUnblockedDenseState<T>;
+        type Reference = AsrTrackerUnblockedDenseReference<T>;
+        type Params = AsrTrackerUnblockedDenseParams<T>;
+        type States = [[T; 5usize]; 20usize];
+        const BLOCKS: &'static [usize] = &[
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize, 1usize,
+            1usize, 1usize,
+        ];
+        const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnblockedDense::GENERATED_OPERATIONS;
+        const GRADIENT_OPERATIONS: usize = AsrTrackerUnblockedDense::GRADIENT_OPERATIONS;
+        const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnblockedDense::OBJECTIVE_OPERATIONS;
+        fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>) {}
+        fn check(
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
+        ) -> Result<(), ::mpc_runtime::mpc::SolveError> {
+            use ::mpc_runtime::mpc::{Argument, SolveError};
+            let finite = |v: &[T]| v.iter().all(|x| ::mpc_runtime::Real::is_finite(*x));
+            if !finite(&state.to_array()) {
+                return Err(SolveError::NonFinite(Argument::State));
+            }
+            if !reference.track.iter().all(|r| finite(r))
+                || !finite(&reference.input.to_array())
+            {
+                return Err(SolveError::NonFinite(Argument::Reference));
+            }
+            if !finite(&reference.previous_input.to_array()) {
+                return Err(SolveError::NonFinite(Argument::PreviousInput));
+            }
+            if !params.is_finite() {
+                return Err(SolveError::NonFinite(Argument::Params));
+            }
+            Ok(())
+        }
+        #[inline(always)]
+        fn linearize(
+            &mut self,
+            moves: &[[T; 4usize]; 20usize],
+            _at_nodes: bool,
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
+        ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
+            let finite = |v: &[T]| {
+                v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
+            };
+            let p = params.scalars();
+            let uref = reference.input.to_array();
+            let uprev = reference.previous_input.to_array();
+            let mut cost = <T as ::mpc_runtime::Real>::ZERO;
+            let mut finite_model = true;
+            self.xbar[0] = state.to_array();
+            for k in 0..20usize {
+                let u = moves[k.min(19)];
+                let (next, jac) = AsrTrackerUnblockedDense::linearize(
+                    &self.xbar[k],
+                    &u,
+                    &p,
+                );
+                finite_model = finite_model & finite(&jac);
+                self.jac[k] = jac;
+                let (obs, obs_jac) = AsrTrackerUnblockedDense::observe(&next, &u, &p);
+                finite_model = finite_model & finite(&next) & finite(&obs)
+                    & finite(&obs_jac);
+                let e = obs[0usize] - reference.track[k][0usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[1usize] - reference.track[k][1usize];
+                cost += T::constant(100.0) * e * e;
+                let e = obs[2usize] - reference.track[k][2usize];
+                cost += T::constant(10.0) * e * e;
+                self.obs[k] = obs;
+                self.obs_jac[k] = obs_jac;
+                self.xbar[k + 1] = next;
+            }
+            for j in 0..20usize {
+                let e = moves[j][0usize] - uref[0usize];
+                let d = moves[j][0usize]
+                    - if j == 0 { uprev[0usize] } else { moves[j - 1][0usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][1usize] - uref[1usize];
+                let d = moves[j][1usize]
+                    - if j == 0 { uprev[1usize] } else { moves[j - 1][1usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][2usize] - uref[2usize];
+                let d = moves[j][2usize]
+                    - if j == 0 { uprev[2usize] } else { moves[j - 1][2usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            for j in 0..20usize {
+                let e = moves[j][3usize] - uref[3usize];
+                let d = moves[j][3usize]
+                    - if j == 0 { uprev[3usize] } else { moves[j - 1][3usize] };
+                cost += T::constant(0.01) * e * e + T::constant(0.0) * d * d;
+            }
+            if !finite_model {
+                return Err(::mpc_runtime::mpc::SolveError::ModelNonFinite);
+            }
+            Ok(cost)
+        }
+        #[inline(always)]
+        fn condense(
+            &mut self,
+            qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
+            moves: &[[T; 4usize]; 20usize],
+            reference: &AsrTrackerUnblockedDenseReference<T>,
         ) {
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
@@ -42174,8 +45937,8 @@ const _: () = {
         fn bounds(
             &self,
             qp: &mut ::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) {
             let p = params.scalars();
             let uprev = reference.previous_input.to_array();
@@ -42198,7 +45961,9 @@ const _: () = {
                 }
             }
         }
-        fn increment_limits(params: &AsrTrackerUnblockedParams<T>) -> [(T, T); 4usize] {
+        fn increment_limits(
+            params: &AsrTrackerUnblockedDenseParams<T>,
+        ) -> [(T, T); 4usize] {
             let p = params.scalars();
             let (lo, hi): ([T; 4usize], [T; 4usize]) = (
                 [
@@ -42219,9 +45984,9 @@ const _: () = {
         fn value_and_gradient(
             &mut self,
             moves: &[[T; 4usize]; 20usize],
-            state: &AsrTrackerUnblockedState<T>,
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> Result<(T, [[T; 4usize]; 20usize]), ::mpc_runtime::mpc::SolveError> {
             let finite = |v: &[T]| {
                 v.iter().fold(true, |ok, x| ok & ::mpc_runtime::Real::is_finite(*x))
@@ -42233,13 +45998,13 @@ const _: () = {
             let mut finite_model = true;
             self.xbar[0] = state.to_array();
             for k in 0..20usize {
-                let (next, jac) = AsrTrackerUnblocked::linearize(
+                let (next, jac) = AsrTrackerUnblockedDense::linearize(
                     &self.xbar[k],
                     &moves[k.min(19)],
                     &p,
                 );
                 self.jac[k] = jac;
-                let (obs, obs_jac) = AsrTrackerUnblocked::observe(
+                let (obs, obs_jac) = AsrTrackerUnblockedDense::observe(
                     &next,
                     &moves[k.min(19)],
                     &p,
@@ -42457,7 +46222,7 @@ const _: () = {
         }
         fn move_terms_gradient(
             moves: &[[T; 4usize]; 20usize],
-            reference: &AsrTrackerUnblockedReference<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
         ) -> [[T; 4usize]; 20usize] {
             let uref = reference.input.to_array();
             let uprev = reference.previous_input.to_array();
@@ -42507,9 +46272,9 @@ const _: () = {
         #[inline(always)]
         fn predict(
             moves: &[[T; 4usize]; 20usize],
-            state: &AsrTrackerUnblockedState<T>,
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> (T, T, [[T; 5usize]; 20usize]) {
             let p = params.scalars();
             let uref = reference.input.to_array();
@@ -42519,9 +46284,9 @@ const _: () = {
             let mut x = state.to_array();
             let mut states = [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize];
             for k in 0..20usize {
-                x = AsrTrackerUnblocked::step(&x, &moves[k.min(19)], &p);
+                x = AsrTrackerUnblockedDense::step(&x, &moves[k.min(19)], &p);
                 states[k] = x;
-                let obs = AsrTrackerUnblocked::observed(&x, &moves[k.min(19)], &p);
+                let obs = AsrTrackerUnblockedDense::observed(&x, &moves[k.min(19)], &p);
                 let e = obs[0usize] - reference.track[k][0usize];
                 cost += T::constant(100.0) * e * e;
                 let e = obs[1usize] - reference.track[k][1usize];
@@ -42559,7 +46324,7 @@ const _: () = {
             ::core::array::from_fn(|k| self.xbar[k + 1])
         }
     }
-    impl AsrTrackerUnblocked {
+    impl AsrTrackerUnblockedDense {
         /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
         pub fn new() -> Self {
             Self::default()
@@ -42577,30 +46342,33 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for AsrTrackerUnblocked<T> {
+    for AsrTrackerUnblockedDense<T> {
         fn default() -> Self {
             Self {
                 solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    AsrTrackerUnblockedKernels::default(),
+                    AsrTrackerUnblockedDenseKernels::default(),
                 ),
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnblocked<T> {
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnblockedDense<T> {
         /// Forgets the previous solution: the next solve starts cold, from zero moves.
         pub fn reset(&mut self) {
             self.solver.reset();
         }
         /// The moves of the last successful solve.
-        pub fn moves(&self) -> [AsrTrackerUnblockedInput<T>; 20usize] {
-            self.solver.moves().map(AsrTrackerUnblockedInput::from_array)
+        pub fn moves(&self) -> [AsrTrackerUnblockedDenseInput<T>; 20usize] {
+            self.solver.moves().map(AsrTrackerUnblockedDenseInput::from_array)
         }
         ///The moves the next solve starts from: the last answer's moves moved on by one stage (and blocked again), or exactly what [`Self::set_moves`] set since.
-        pub fn start_moves(&self) -> [AsrTrackerUnblockedInput<T>; 20usize] {
-            self.solver.start_moves().map(AsrTrackerUnblockedInput::from_array)
+        pub fn start_moves(&self) -> [AsrTrackerUnblockedDenseInput<T>; 20usize] {
+            self.solver.start_moves().map(AsrTrackerUnblockedDenseInput::from_array)
         }
         ///Sets exactly the moves the next solve starts from (its nominal moves: the linearisation point, or the SQP's first iterate).
-        pub fn set_moves(&mut self, moves: &[AsrTrackerUnblockedInput<T>; 20usize]) {
+        pub fn set_moves(
+            &mut self,
+            moves: &[AsrTrackerUnblockedDenseInput<T>; 20usize],
+        ) {
             self.solver.set_start(moves.map(|m| m.to_array()));
         }
         /// The QP of the last linearisation (the tests compare it with the witness's); after
@@ -42614,10 +46382,10 @@ const _: () = {
         /// Changes the linearisation, not the moves or the warm start.
         pub fn qp_at(
             &mut self,
-            state: &AsrTrackerUnblockedState<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
             moves: &[[T; 4usize]; 20usize],
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> Result<
             &::mpc_runtime::qp::QpProblem<T, 80usize, 0usize>,
             ::mpc_runtime::mpc::SolveError,
@@ -42628,12 +46396,12 @@ const _: () = {
         /// the model simulated, the soft bounds' slacks at their smallest (the
         /// violations), and the penalties summed over their arrays' entries.
         pub fn objective(
-            state: &AsrTrackerUnblockedState<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
             moves: &[[T; 4usize]; 20usize],
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> T {
-            <AsrTrackerUnblockedKernels<
+            <AsrTrackerUnblockedDenseKernels<
                 T,
             > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
@@ -42651,12 +46419,12 @@ const _: () = {
         /// gradient back. Overwrites the controller's linearisation (not its moves).
         pub fn objective_gradient(
             &mut self,
-            state: &AsrTrackerUnblockedState<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
             moves: &[[T; 4usize]; 20usize],
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> Result<[T; 80usize], ::mpc_runtime::mpc::SolveError> {
-            <AsrTrackerUnblockedKernels<
+            <AsrTrackerUnblockedDenseKernels<
                 T,
             > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
@@ -42665,7 +46433,7 @@ const _: () = {
                 80usize,
                 0usize,
             >>::check(state, reference, params)?;
-            let (_, grad) = <AsrTrackerUnblockedKernels<
+            let (_, grad) = <AsrTrackerUnblockedDenseKernels<
                 T,
             > as ::mpc_runtime::__private_0_1_0::Kernels<
                 T,
@@ -42691,19 +46459,19 @@ const _: () = {
         /// the warm start.
         pub fn answer_residual(
             &mut self,
-            state: &AsrTrackerUnblockedState<T>,
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
         ) -> Result<T, ::mpc_runtime::mpc::SolveError> {
             self.solver.answer_residual(state, reference, params)
         }
         ///Solves one step: linearises the model along the trajectory simulated under the previous plan moved on by one stage, condenses and solves one QP, and takes its answer: one real-time iteration (status `OneIteration`, the residual the linearisation point's; [`Self::answer_residual`] measures the answer's). The condensing is looped over the stages; each QP starts warm from the previous working set. Allocates nothing and never panics: an unusable argument or outcome is an `Err`, and leaves the controller as it was.
         pub fn solve(
             &mut self,
-            state: &AsrTrackerUnblockedState<T>,
-            reference: &AsrTrackerUnblockedReference<T>,
-            params: &AsrTrackerUnblockedParams<T>,
-        ) -> Result<AsrTrackerUnblockedStep<T>, ::mpc_runtime::mpc::SolveError> {
+            state: &AsrTrackerUnblockedDenseState<T>,
+            reference: &AsrTrackerUnblockedDenseReference<T>,
+            params: &AsrTrackerUnblockedDenseParams<T>,
+        ) -> Result<AsrTrackerUnblockedDenseStep<T>, ::mpc_runtime::mpc::SolveError> {
             self.solver
                 .solve_once(
                     ::mpc_runtime::mpc::WarmStart::Shift,
@@ -42716,7 +46484,7 @@ const _: () = {
     }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
-    > ::mpc_runtime::mpc::Controller<T> for AsrTrackerUnblocked<T> {
+    > ::mpc_runtime::mpc::Controller<T> for AsrTrackerUnblockedDense<T> {
         fn solve_flat(
             &mut self,
             a: &::mpc_runtime::mpc::Arguments<'_, T>,
@@ -42733,21 +46501,21 @@ const _: () = {
             if lengths.iter().any(|(got, want)| got != want) {
                 return Err(::mpc_runtime::mpc::SolveError::Dimensions);
             }
-            let reference = AsrTrackerUnblockedReference {
+            let reference = AsrTrackerUnblockedDenseReference {
                 track: ::core::array::from_fn(|k| ::core::array::from_fn(|c| {
                     a.track[k * 3usize + c]
                 })),
-                input: AsrTrackerUnblockedInput::from_array(
+                input: AsrTrackerUnblockedDenseInput::from_array(
                     ::core::array::from_fn(|i| a.input_reference[i]),
                 ),
-                previous_input: AsrTrackerUnblockedInput::from_array(
+                previous_input: AsrTrackerUnblockedDenseInput::from_array(
                     ::core::array::from_fn(|i| a.previous_input[i]),
                 ),
             };
-            let state = AsrTrackerUnblockedState::from_array(
+            let state = AsrTrackerUnblockedDenseState::from_array(
                 ::core::array::from_fn(|i| a.state[i]),
             );
-            let params = AsrTrackerUnblockedParams::from_scalars(
+            let params = AsrTrackerUnblockedDenseParams::from_scalars(
                 ::core::array::from_fn(|i| a.params[i]),
             );
             if !a.arrays.is_empty() {
@@ -42797,7 +46565,7 @@ const _: () = {
             Ok(())
         }
         fn reset(&mut self) {
-            AsrTrackerUnblocked::reset(self)
+            AsrTrackerUnblockedDense::reset(self)
         }
     }
 };

@@ -55,6 +55,35 @@ fn trackers_without_soft_limits_agree_with_the_witness_on_their_sequences() {
     }
 }
 
+/// The unblocked tracker's stage-wise condensing (its default at 80 moves) against its dense
+/// condensing at the same linearisation point: every step of both sequences, from the
+/// stage-wise controller's own start moves, solved by both.
+#[test]
+fn the_stagewise_tracker_agrees_with_the_dense_one_step_by_step() {
+    use mpc_generated::asr_tracker_rti::AsrTrackerUnblockedDense;
+    let mut stagewise = Box::new(AsrTrackerUnblocked::new());
+    let mut dense = Box::new(AsrTrackerUnblockedDense::new());
+    let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
+    let d = <AsrTrackerUnblocked as Model>::DESCRIPTION;
+    let mut a = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+    let mut b = a.clone();
+    for (name, steps) in [
+        ("periods of A and B", tracker_periods()),
+        ("line run", line),
+    ] {
+        let own = warm_started(&mut *stagewise, &steps).expect("the tracker solves");
+        let mut worst = 0.0f64;
+        for (k, step) in own.iter().enumerate() {
+            solve_step(&mut *stagewise, step, &mut a).expect("the stage-wise tracker solves");
+            solve_step(&mut *dense, step, &mut b).expect("the dense tracker solves");
+            let gap = mpc_tests::relative_gap(&a, &b);
+            assert!(gap <= 1e-6, "{name}: step {k}: gap {gap:e}");
+            worst = worst.max(gap);
+        }
+        eprintln!("stage-wise against dense, {name}: worst gap {worst:.1e}");
+    }
+}
+
 /// Random OCP QPs, 40 stages of 4 states and 2 inputs in a box (80 moves): the condensed QP
 /// from the stages, solved by the dense solver from the Riccati factor, from its own
 /// factorisation and warm along the sequence, agrees with Clarabel on the same QP.

@@ -114,9 +114,23 @@ fn full_specification_parses() {
                 kinds.push("unroll");
             }
             Section::Feedback { .. } => panic!("the tracker declares no feedback"),
+            Section::Condensing(..) => panic!("the tracker leaves the condensing to its size"),
         }
     }
     assert_eq!(kinds.iter().filter(|k| **k == "let").count(), 2);
+}
+
+/// `condensing stagewise;` and `condensing dense;` parse into their choice.
+#[test]
+fn condensing_parses() {
+    for choice in ["stagewise", "dense"] {
+        let word = syn::Ident::new(choice, proc_macro2::Span::call_site());
+        let spec = parse(quote!(controller C { condensing #word; })).expect("parses");
+        let Section::Condensing(_, c) = &spec.sections[0] else {
+            panic!("not a condensing section: {:?}", spec.sections[0]);
+        };
+        assert_eq!(c, choice);
+    }
 }
 
 /// `feedback lqr(point);` parses into its law and operating point, `feedback lqr;` without.

@@ -344,14 +344,25 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         // (row k of L^-1) is zero below entry k, so each product takes half the work.
         let mut jg = [T::ZERO; N];
         let mut z_unc = [T::ZERO; N];
-        for (k, col) in self.jc.iter().enumerate() {
-            let end = if self.jc_triangular { k + 1 } else { N };
-            for i in 0..end {
-                jg[k] += col[i] * qp.g[i];
+        if self.jc_triangular {
+            for (k, col) in self.jc.iter().enumerate() {
+                for i in 0..=k {
+                    jg[k] += col[i] * qp.g[i];
+                }
             }
-            let c = -jg[k];
-            for i in 0..end {
-                z_unc[i] += col[i] * c;
+            for (k, col) in self.jc.iter().enumerate() {
+                let c = -jg[k];
+                for i in 0..=k {
+                    z_unc[i] += col[i] * c;
+                }
+            }
+        } else {
+            for (k, col) in self.jc.iter().enumerate() {
+                jg[k] = super::problem::dot(col, &qp.g);
+                let c = -jg[k];
+                for (z, x) in z_unc.iter_mut().zip(col) {
+                    *z += *x * c;
+                }
             }
         }
         self.z = z_unc;

@@ -44,8 +44,8 @@ pub struct LqStages<T, const NX: usize, const NU: usize, const NS: usize> {
     pub qv: [[T; NX]; NS],
     /// `r_k`: its gradient in `u_k`.
     pub rv: [[T; NU]; NS],
-    /// The feedback `F_k = Huu_k^-1 Hux_k` of the eliminated move.
-    gain: [[[T; NX]; NU]; NS],
+    /// The feedback `-F_k`, `F_k = Huu_k^-1 Hux_k`, of the eliminated move.
+    neg_gain: [[[T; NX]; NU]; NS],
     /// `A_k - B_k F_k`.
     closed: [[[T; NX]; NX]; NS],
     /// `L_k^-1`, `L_k L_k' = Huu_k`.
@@ -64,7 +64,7 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> Default
             r: [[[T::ZERO; NU]; NU]; NS],
             qv: [[T::ZERO; NX]; NS],
             rv: [[T::ZERO; NU]; NS],
-            gain: [[[T::ZERO; NX]; NU]; NS],
+            neg_gain: [[[T::ZERO; NX]; NU]; NS],
             closed: [[[T::ZERO; NX]; NX]; NS],
             root_inv: [[[T::ZERO; NU]; NU]; NS],
         }
@@ -160,15 +160,18 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> LqStages<T, NX,
             let root_inv = cholesky_inverse(&huu, T::EPSILON).ok_or(QpStatus::NotConvex)?;
             let hux = mul(&gt, &self.a[k]);
             let scaled = mul(&root_inv, &hux);
-            let gain = mul_tn(&root_inv, &scaled);
+            let mut neg_gain = mul_tn(&root_inv, &scaled);
+            for x in neg_gain.iter_mut().flatten() {
+                *x = -*x;
+            }
             let mut closed = self.a[k];
-            sub(&mut closed, &mul(&self.b[k], &gain));
+            add(&mut closed, &mul(&self.b[k], &neg_gain));
             if k > 0 {
                 // Hux' F = (L^-1 Hux)' (L^-1 Hux), symmetric as computed.
                 w = mul_tn(&self.a[k], &mul(&m, &self.a[k]));
                 sub(&mut w, &mul_tn(&scaled, &scaled));
             }
-            self.gain[k] = gain;
+            self.neg_gain[k] = neg_gain;
             self.closed[k] = closed;
             self.root_inv[k] = root_inv;
         }
@@ -181,20 +184,18 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> LqStages<T, NX,
     /// state that move leaves, `y_s = -F_s xi_s`, `xi_s+1 = (A_s - B_s F_s) xi_s`.
     fn inverse_rows<const N: usize>(&self, rows: &mut [[T; N]; N]) {
         for t in 0..NS {
-            // Column `a` of `y` is row `t NU + a`'s block at the current stage.
+            // Column `a` of `y` is row `t NU + a`'s block at the current stage; the rows
+            // are zero before stage `t` and after the moves, and written in between.
             let mut y = transpose(&self.root_inv[t]);
             for a in 0..NU {
-                rows[t * NU + a] = [T::ZERO; N];
+                let row = &mut rows[t * NU + a];
+                row[..t * NU].fill(T::ZERO);
+                row[Self::MOVES..].fill(T::ZERO);
             }
             write_rows(rows, t, t, &y);
             let mut xi = mul(&self.b[t], &y);
             for s in t + 1..NS {
-                y = mul(&self.gain[s], &xi);
-                for row in y.iter_mut() {
-                    for x in row.iter_mut() {
-                        *x = -*x;
-                    }
-                }
+                y = mul(&self.neg_gain[s], &xi);
                 write_rows(rows, t, s, &y);
                 if s + 1 < NS {
                     xi = mul(&self.closed[s], &xi);
@@ -204,7 +205,6 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> LqStages<T, NX,
     }
 }
 
-/// Writes block `(i, j)` of the moves' Hessian and its transpose.
 fn write_block<T: Real, const N: usize, const NU: usize>(
     h: &mut [[T; N]; N],
     i: usize,

@@ -59,6 +59,12 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
          constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; }",
     ),
     (
+        "asr_tracker_rti",
+        "AsrTrackerUnblockedDense",
+        "horizon { prediction = 20, control = 20 } \
+         constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; } condensing dense;",
+    ),
+    (
         "economic_unicycle",
         "EconomicUnicycleLooped",
         "unroll never;",

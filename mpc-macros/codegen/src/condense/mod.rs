@@ -32,6 +32,9 @@ pub use stage::{Condenser, Running, SoftRow, StageInputs, lower_index};
 
 mod functions;
 mod program;
+mod stagewise;
+
+pub use stagewise::{STAGEWISE_THRESHOLD, StagePlace, Stagewise};
 
 use crate::linalg::Matrix;
 use crate::model::{Mode, Model};
@@ -99,7 +102,10 @@ impl Condensed {
         let (ns, nuc, no) = (layout.ns, layout.nuc, layout.observed.len());
         let size = layout.np * (ns * ns * nuc + nuc * nuc * no.max(1));
         let unroll = model.unroll.unwrap_or(size <= UNROLL_THRESHOLD);
-        let condensing = Condensing::new(&layout, &functions, qp_mode, unroll);
+        let condensing = match stagewise(model, &layout)? {
+            true => Condensing::stagewise(&layout, &functions),
+            false => Condensing::new(&layout, &functions, qp_mode, unroll),
+        };
         // Every constant Hessian is checked here; the looped condensing's factor is
         // computed again when the controller is made, not emitted.
         let factor = match &condensing.hessian {
@@ -151,6 +157,25 @@ impl OperationCounts {
                 + 8 * nuc,
             objective: np * (step + observed + penalties_ops(|pf| pf.value()) + 3 * nobs) + 6 * nuc,
         }
+    }
+}
+
+/// Whether the condensing is stage-wise: as `condensing` says (a compile error at it when
+/// the path does not apply, naming what it needs), else where it applies from
+/// [`STAGEWISE_THRESHOLD`] moves.
+fn stagewise(model: &Model, layout: &Layout) -> syn::Result<bool> {
+    let unsupported = stagewise::unsupported(model, layout);
+    match (model.condensing, unsupported) {
+        (Some((false, _)), _) => Ok(false),
+        (Some((true, _)), None) => Ok(true),
+        (Some((true, span)), Some(needs)) => Err(syn::Error::new(
+            span,
+            format!(
+                "`condensing stagewise` needs {needs}: use `condensing dense;` (the dense \
+                 condensing covers every problem)"
+            ),
+        )),
+        (None, unsupported) => Ok(unsupported.is_none() && layout.nuc >= STAGEWISE_THRESHOLD),
     }
 }
 

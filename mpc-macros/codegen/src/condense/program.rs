@@ -57,6 +57,8 @@ pub enum Source {
     Defect(Stage, usize),
     /// The running drift of the defects, by state (multiple shooting).
     Drift(usize),
+    /// The loop's stage's own move, by input (the stage-wise condensing, unblocked).
+    StageMove(usize),
     /// The state a stage starts from, by state (`feedback`: its applied input's row).
     Start(Stage, usize),
 }
@@ -96,6 +98,8 @@ pub enum Place {
     Curvature(usize, usize),
     /// The loop's running drift of the defects.
     Drift(usize),
+    /// An entry of the loop's stage in the stage-wise linearisation.
+    Stagewise(super::stagewise::StagePlace),
 }
 
 /// A graph output and where it is stored.
@@ -170,6 +174,8 @@ pub struct Condensing {
     /// taken by the adjoint of the linearisation and the rows' offsets from its observed
     /// values (see the emitted `condense`).
     pub adjoint: bool,
+    /// The stage-wise condensing, in place of the others.
+    pub stagewise: Option<super::stagewise::Stagewise>,
 }
 
 /// Constant row coefficients, `(row, move variable, value)`.
@@ -206,6 +212,20 @@ impl Condensing {
             hessian,
             row_coefficients,
             adjoint,
+            stagewise: None,
+        }
+    }
+
+    /// The stage-wise condensing of `layout` (which [`super::stagewise::unsupported`]
+    /// accepts).
+    pub fn stagewise(layout: &Layout, f: &ModelFunctions) -> Condensing {
+        Condensing {
+            unrolled: None,
+            looped: None,
+            hessian: None,
+            row_coefficients: None,
+            adjoint: false,
+            stagewise: Some(super::stagewise::Stagewise::new(layout, f)),
         }
     }
 
@@ -218,6 +238,9 @@ impl Condensing {
     /// The arithmetic operations of one condensing at run time.
     pub fn operations(&self, layout: &Layout) -> usize {
         let np = layout.np;
+        if let Some(s) = &self.stagewise {
+            return s.operations(layout);
+        }
         match (&self.looped, &self.unrolled) {
             (Some(l), _) => {
                 l.start.operations() + l.stage.operations() * (np - 1) + l.last.operations()
@@ -306,19 +329,19 @@ fn holds(guard: StageGuard, k: usize) -> bool {
 }
 
 /// A condensing graph being built, and where its placeholders come from.
-struct Builder<'a> {
-    c: Condenser<'a>,
+pub(super) struct Builder<'a> {
+    pub(super) c: Condenser<'a>,
     sources: Vec<Source>,
 }
 
 impl<'a> Builder<'a> {
-    fn new(layout: &'a Layout) -> Self {
+    pub(super) fn new(layout: &'a Layout) -> Self {
         let c = Condenser::new(layout);
         let sources = (0..layout.nuc).map(Source::Ubar).collect();
         Builder { c, sources }
     }
 
-    fn program(self, stores: Vec<Store>) -> Program {
+    pub(super) fn program(self, stores: Vec<Store>) -> Program {
         Program {
             graph: self.c.graph,
             sources: self.sources,
@@ -326,7 +349,7 @@ impl<'a> Builder<'a> {
         }
     }
 
-    fn input(&mut self, s: Source) -> Id {
+    pub(super) fn input(&mut self, s: Source) -> Id {
         self.sources.push(s);
         self.c.graph.input()
     }
@@ -345,7 +368,7 @@ impl<'a> Builder<'a> {
         self.c.start(&uref, &uprev)
     }
 
-    fn stage_inputs(
+    pub(super) fn stage_inputs(
         &mut self,
         f: &ModelFunctions,
         stage: Stage,

@@ -6,7 +6,7 @@ use proc_macro2::TokenStream;
 use quote::{ToTokens, format_ident, quote};
 
 use super::code::{constant, guarded, index, straight_line};
-use crate::condense::{Condensing, Layout, Place, Program, Row, Source, Stage};
+use crate::condense::{Condensing, Layout, Place, Program, Row, Source, Stage, StagePlace};
 
 /// The condensing code.
 pub struct CondensingCode {
@@ -17,6 +17,9 @@ pub struct CondensingCode {
     /// No condensing per solve: the kernels take the linear term by the adjoint
     /// ([`Condensing::adjoint`]).
     pub adjoint: bool,
+    /// The stage-wise condensing: the stages' linearisation into the workspace's
+    /// `LqStages`, which condenses and factorises ([`Condensing::stagewise`]).
+    pub stagewise: bool,
     /// The stores of constants, run once when the workspace is made.
     pub init: TokenStream,
     /// The code of each condensing.
@@ -44,11 +47,24 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
     if let (Some(h), Some(rows)) = (&c.hessian, &c.row_coefficients) {
         init.extend(constant_tables(h, rows));
     }
+    if let Some(s) = &c.stagewise {
+        let (per_solve, constants) = stagewise(layout, &s.stage, &s.last);
+        init.extend(constants);
+        return CondensingCode {
+            unrolled: false,
+            sums_hessian: false,
+            adjoint: false,
+            stagewise: true,
+            init,
+            per_solve,
+        };
+    }
     let Some(l) = &c.looped else {
         return CondensingCode {
             unrolled: !c.adjoint,
             sums_hessian: false,
             adjoint: c.adjoint,
+            stagewise: false,
             init,
             per_solve,
         };
@@ -85,6 +101,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
         unrolled: false,
         sums_hessian: l.sums_hessian,
         adjoint: false,
+        stagewise: false,
         init,
         per_solve: quote! {
             #start_code
@@ -103,6 +120,33 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
             }
         },
     }
+}
+
+/// The stage-wise condensing: each stage's linearisation stored by its loop's body, then
+/// the runtime condenses the horizon into the QP and factorises its Hessian (a factor that
+/// fails leaves the solver to factorise, and report, the solve); and the stores of the
+/// stages' constant entries, made once when the workspace is.
+fn stagewise(layout: &Layout, stage: &Program, last: &Program) -> (TokenStream, TokenStream) {
+    let ((stage, stage_constants), (last, last_constants)) =
+        (stores(layout, stage), stores(layout, last));
+    let last_k = layout.np - 1;
+    let per_solve = quote! {
+        for k in 0..#last_k #stage
+        {
+            let k: usize = #last_k;
+            #last
+        }
+        self.stages.condense(&mut qp.h, &mut qp.g);
+        self.factored = self.stages.factor(&qp.h, &mut self.factor).is_ok();
+    };
+    let constants = quote! {
+        for k in 0..#last_k { #stage_constants }
+        {
+            let k: usize = #last_k;
+            #last_constants
+        }
+    };
+    (per_solve, constants)
 }
 
 /// Mode `qp` looped: the constant Hessian's lower triangle and the rows' non-zero
@@ -210,6 +254,19 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
             let i = index(i);
             quote!(self.drift[#i] = #v;)
         }
+        Place::Stagewise(p) => {
+            let (field, at) = match p {
+                StagePlace::A(i, j) => ("a", vec![i, j]),
+                StagePlace::B(i, j) => ("b", vec![i, j]),
+                StagePlace::Q(i, j) => ("q", vec![i, j]),
+                StagePlace::S(i, j) => ("s", vec![i, j]),
+                StagePlace::R(i, j) => ("r", vec![i, j]),
+                StagePlace::Qv(i) => ("qv", vec![i]),
+                StagePlace::Rv(i) => ("rv", vec![i]),
+            };
+            let (field, at) = (format_ident!("{}", field), at.into_iter().map(index));
+            quote!(self.stages.#field[k] #( [#at] )* = #v;)
+        }
     }
 }
 
@@ -313,6 +370,10 @@ fn source(layout: &Layout, s: Source) -> TokenStream {
         Source::Start(s, i) => {
             let i = index(i);
             quote!(self.xbar[#s][#i])
+        }
+        Source::StageMove(i) => {
+            let i = index(i);
+            quote!(moves[k][#i])
         }
     }
 }

@@ -35,6 +35,8 @@ pub(super) enum ConstantFactor {
     /// Computed when the controller is made, from the Hessian's emitted table (the looped
     /// condensing): a factor of `N^2` literals is not emitted.
     AtConstruction,
+    /// Computed with each condensing (the stage-wise one, by its Riccati recursion).
+    PerSolve,
 }
 
 impl KernelCode<'_> {
@@ -70,7 +72,9 @@ impl KernelCode<'_> {
             ConstantFactor::Emitted => Some(quote!(Some(&self.factor))),
             // A factorisation that failed (in a lower precision than the macro's check)
             // leaves the solver to factorise, and report, each solve.
-            ConstantFactor::AtConstruction => Some(quote!(self.factored.then_some(&self.factor))),
+            ConstantFactor::AtConstruction | ConstantFactor::PerSolve => {
+                Some(quote!(self.factored.then_some(&self.factor)))
+            }
         }
         .map(|body| {
             quote! {
@@ -325,7 +329,7 @@ impl KernelCode<'_> {
             fields.extend(quote!(offset: [T; #nrows],));
             defaults.extend(quote!(offset: [#zero; #nrows],));
         }
-        if !self.cond.unrolled && !self.cond.adjoint {
+        if !self.cond.unrolled && !self.cond.adjoint && !self.cond.stagewise {
             fields.extend(quote!(sens: [[T; #nuc]; #ns],));
             defaults.extend(quote!(sens: [[#zero; #nuc]; #ns],));
             if self.cond.sums_hessian {
@@ -349,13 +353,18 @@ impl KernelCode<'_> {
                     factor: #private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
                 });
             }
-            ConstantFactor::AtConstruction => {
+            ConstantFactor::AtConstruction | ConstantFactor::PerSolve => {
                 fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>, factored: bool,));
                 defaults.extend(quote! {
                     factor: ::mpc_runtime::qp::QpFactor::zeros(),
                     factored: false,
                 });
             }
+        }
+        if self.cond.stagewise {
+            let nu = x.nu;
+            fields.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages<T, #ns, #nu, #np>,));
+            defaults.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages::default(),));
         }
         (fields, defaults)
     }

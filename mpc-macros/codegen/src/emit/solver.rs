@@ -95,6 +95,7 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
         costs: &costs,
         cond: &cond,
         factor: match (&c.factor, &c.condensing.row_coefficients) {
+            _ if cond.stagewise => ConstantFactor::PerSolve,
             (Some(_), _) => ConstantFactor::Emitted,
             (None, Some(_)) => ConstantFactor::AtConstruction,
             (None, None) => ConstantFactor::None,

@@ -204,6 +204,9 @@ pub struct Model {
     pub mode_span: Span,
     /// `unroll always` (`Some(true)`), `unroll never` (`Some(false)`), or by size (`None`).
     pub unroll: Option<bool>,
+    /// `condensing stagewise` (`Some(true)`), `condensing dense` (`Some(false)`), or by size
+    /// where the stage-wise path applies (`None`); the span of the choice.
+    pub condensing: Option<(bool, proc_macro2::Span)>,
     /// Compile-time parameters, for name resolution.
     params: Vec<(Ident, f64)>,
 }
@@ -246,6 +249,7 @@ impl Model {
         let mut solver: Option<(Ident, Ident, Vec<Setting>)> = None;
         let mut feedback: Option<(Ident, Ident, Vec<Setting>)> = None;
         let mut unroll: Option<Ident> = None;
+        let mut condensing: Option<Ident> = None;
         let mut seen: Vec<Ident> = Vec::new();
         for section in spec.sections {
             if !check::section_once(section_keyword(&section), &mut seen, &mut errors) {
@@ -277,6 +281,7 @@ impl Model {
                     options,
                 } => solver = Some((keyword, mode, options)),
                 Section::Unroll(_, choice) => unroll = Some(choice),
+                Section::Condensing(_, choice) => condensing = Some(choice),
                 Section::Feedback {
                     keyword,
                     law,
@@ -328,6 +333,7 @@ impl Model {
             mode: Mode::Qp,
             mode_span: name_span,
             unroll: None,
+            condensing: None,
             params: params
                 .iter()
                 .map(|p| (p.name.clone(), p.value.value))
@@ -387,6 +393,19 @@ impl Model {
                 other => errors.push(
                     choice.span(),
                     format!("unknown `unroll {other}`: use `unroll always;` or `unroll never;`"),
+                ),
+            }
+        }
+        if let Some(choice) = condensing {
+            match choice.to_string().as_str() {
+                "stagewise" => model.condensing = Some((true, choice.span())),
+                "dense" => model.condensing = Some((false, choice.span())),
+                other => errors.push(
+                    choice.span(),
+                    format!(
+                        "unknown `condensing {other}`: use `condensing stagewise;` or \
+                         `condensing dense;`"
+                    ),
                 ),
             }
         }
@@ -511,7 +530,8 @@ fn section_keyword(s: &Section) -> &Ident {
         | Section::Horizon(k, _)
         | Section::Cost(k, _, _)
         | Section::Constraints(k, _)
-        | Section::Unroll(k, _) => k,
+        | Section::Unroll(k, _)
+        | Section::Condensing(k, _) => k,
         Section::Dynamics { keyword, .. }
         | Section::Discretize { keyword, .. }
         | Section::Feedback { keyword, .. }

@@ -23,6 +23,7 @@
 //!             | "feedback" "lqr" [ "(" Ident "=" number { "," Ident "=" number } ")" ] ";"
 //!                           (a pre-stabilising feedback u = K (x - x*) + v, at a point)
 //!             | "unroll" ( "always" | "never" ) ";"   (default: by the instance's size)
+//!             | "condensing" ( "stagewise" | "dense" ) ";"   (default: by size, where it can)
 //! runtime     = Ident [ "[" int "]" "{" names "}" ] [ scope ]
 //!                           (a value, an array of records, or `per stage` a value per stage)
 //! option      = Ident "=" number | "hessian" "=" ( "exact" | "gauss_newton" )   (sqp only)
@@ -279,6 +280,8 @@ pub enum Section {
     Constraints(Ident, Vec<Constraint>),
     /// `unroll always;` or `unroll never;`: forces the condensing code's form.
     Unroll(Ident, Ident),
+    /// `condensing stagewise;` or `condensing dense;`: forces the condensing's method.
+    Condensing(Ident, Ident),
     /// `feedback lqr(point);`: a pre-stabilising feedback, linearised at an operating point.
     Feedback {
         /// `feedback`.
@@ -300,8 +303,8 @@ pub enum Section {
 }
 
 const SECTIONS: &str = "`states`, `inputs`, `params`, `runtime`, `outputs`, `let`, `dynamics`, \
-                        `discretize`, `horizon`, `cost`, `constraints`, `feedback`, `solver` or \
-                        `unroll`";
+                        `discretize`, `horizon`, `cost`, `constraints`, `feedback`, `solver`, \
+                        `unroll` or `condensing`";
 
 impl Parse for Spec {
     fn parse(input: ParseStream) -> syn::Result<Self> {
@@ -449,6 +452,11 @@ fn parse_section(input: ParseStream) -> syn::Result<Section> {
             let choice: Ident = input.parse()?;
             input.parse::<Token![;]>()?;
             Section::Unroll(keyword, choice)
+        }
+        "condensing" => {
+            let choice: Ident = input.parse()?;
+            input.parse::<Token![;]>()?;
+            Section::Condensing(keyword, choice)
         }
         "feedback" => {
             let law: Ident = input.parse()?;
