@@ -216,7 +216,7 @@ impl Condensing {
         }
     }
 
-    /// The stage-wise condensing of `layout` (which [`super::stagewise::unsupported`]
+    /// The stage-wise condensing of `layout` (which `stagewise::unsupported`
     /// accepts).
     pub fn stagewise(layout: &Layout, f: &ModelFunctions) -> Condensing {
         Condensing {

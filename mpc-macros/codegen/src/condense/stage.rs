@@ -62,6 +62,41 @@ pub struct SoftRow {
     pub offset: Id,
 }
 
+/// Adds the tracking (and, at the last stage, terminal) terms to a Hessian (packed lower
+/// triangle) and gradient in some variables, `rows[o]` observed quantity `o`'s coefficients
+/// in them: the entry `w e_a e_b` of a weight matrix, with `e = G (U - ubar) + ybar - r`,
+/// adds `2w G_a'G_b` to `H` and `2w G_a'(ybar_b - r_b)` to the gradient (at `ubar`); summed
+/// over the matrix's entries, `2 G'WG` and `2 G'W(ybar - r)`.
+pub fn add_tracking(
+    g: &mut Graph,
+    l: &Layout,
+    input: &StageInputs,
+    rows: &[Vec<Id>],
+    h: &mut [Id],
+    grad: &mut [Id],
+) {
+    let terminal = if input.terminal { &l.terminal[..] } else { &[] };
+    for t in l.track.iter().chain(terminal) {
+        if t.weight == 0.0 {
+            continue;
+        }
+        let (left, right) = (&rows[t.left.observed], &rows[t.right.observed]);
+        let d = g.sub(
+            input.observed[t.right.observed],
+            input.reference[t.right.column],
+        );
+        for p in 0..left.len() {
+            let wp = g.scale(2.0 * t.weight, left[p]);
+            let gp = g.mul(wp, d);
+            grad[p] = g.add(grad[p], gp);
+            for q in 0..=p {
+                let hpq = g.mul(wp, right[q]);
+                h[lower_index(p, q)] = g.add(h[lower_index(p, q)], hpq);
+            }
+        }
+    }
+}
+
 /// Builds condensing graphs for one layout.
 pub struct Condenser<'a> {
     /// The layout.
@@ -245,31 +280,9 @@ impl<'a> Condenser<'a> {
             coeffs.push(row);
             offsets.push(offset);
         }
-        // Tracking: the entry w e_a e_b of a weight matrix, with e = G (U - ubar) + ybar - r,
-        // adds 2w G_a'G_b to H and 2w G_a'(ybar_b - r_b) to the gradient (at ubar); summed
-        // over the matrix's entries, 2 G'WG and 2 G'W(ybar - r).
         let mut h = run.h.clone();
         let mut grad = run.g.clone();
-        let terminal = if input.terminal { &l.terminal[..] } else { &[] };
-        for t in l.track.iter().chain(terminal) {
-            if t.weight == 0.0 {
-                continue;
-            }
-            let (left, right) = (&coeffs[t.left.observed], &coeffs[t.right.observed]);
-            let d = g.sub(
-                input.observed[t.right.observed],
-                input.reference[t.right.column],
-            );
-            for p in 0..nuc {
-                let wp = g.scale(2.0 * t.weight, left[p]);
-                let gp = g.mul(wp, d);
-                grad[p] = g.add(grad[p], gp);
-                for q in 0..=p {
-                    let hpq = g.mul(wp, right[q]);
-                    h[lower_index(p, q)] = g.add(h[lower_index(p, q)], hpq);
-                }
-            }
-        }
+        add_tracking(g, l, input, &coeffs, &mut h, &mut grad);
         // Penalties, by generalised Gauss-Newton: with G = d z_args / d U (the rows of S
         // for the states, of E_m for the inputs), P = [Hess phi]_+ and the gradient q, phi
         // adds G'PG to H and G'q to the gradient.

@@ -14,6 +14,7 @@ use crate::model::{Mode, Model};
 use crate::symbolic::Id;
 
 use super::program::{Builder, Place, Program, Source, Stage, Store};
+use super::stage::add_tracking;
 use super::{Layout, ModelFunctions, StageInputs, lower_index};
 
 /// The moves from which the stage-wise condensing is the default where it applies: the
@@ -142,8 +143,8 @@ fn body(layout: &Layout, f: &ModelFunctions, terminal: bool) -> Program {
 
 /// The Hessian (packed lower triangle) and gradient in `z = [x_k+1; u_k]` of stage `k`'s
 /// terms at the nominal point, as the condensing's [`super::Condenser::stage`] takes them:
-/// tracking `2 G'WG` and `2 G'W(ybar - r)` with `G = [C D]`, penalties `P` and `q`, and
-/// the input weights `2 r` and `2 r (ubar - uref)`.
+/// tracking ([`add_tracking`]) with `G = [C D]`, penalties `P` and `q`, and the input
+/// weights `2 r` and `2 r (ubar - uref)`.
 fn stage_model(
     g: &mut Builder<'_>,
     input: &StageInputs,
@@ -157,32 +158,15 @@ fn stage_model(
     let zero = graph.constant(0.0);
     let mut h = vec![zero; nz * (nz + 1) / 2];
     let mut grad = vec![zero; nz];
-    let row = |o: usize| -> Vec<Id> {
-        (0..ns)
-            .map(|i| input.observed_dz[o * ns + i])
-            .chain((0..nu).map(|j| input.observed_dz[no * ns + o * nu + j]))
-            .collect()
-    };
-    let terminal = if input.terminal { &l.terminal[..] } else { &[] };
-    for t in l.track.iter().chain(terminal) {
-        if t.weight == 0.0 {
-            continue;
-        }
-        let (left, right) = (row(t.left.observed), row(t.right.observed));
-        let d = graph.sub(
-            input.observed[t.right.observed],
-            input.reference[t.right.column],
-        );
-        for p in 0..nz {
-            let wp = graph.scale(2.0 * t.weight, left[p]);
-            let gp = graph.mul(wp, d);
-            grad[p] = graph.add(grad[p], gp);
-            for q in 0..=p {
-                let hpq = graph.mul(wp, right[q]);
-                h[lower_index(p, q)] = graph.add(h[lower_index(p, q)], hpq);
-            }
-        }
-    }
+    let rows: Vec<Vec<Id>> = (0..no)
+        .map(|o| {
+            (0..ns)
+                .map(|i| input.observed_dz[o * ns + i])
+                .chain((0..nu).map(|j| input.observed_dz[no * ns + o * nu + j]))
+                .collect()
+        })
+        .collect();
+    add_tracking(graph, l, input, &rows, &mut h, &mut grad);
     for (args, hess, q) in &input.penalties {
         for (i, zi) in args.iter().enumerate() {
             grad[*zi] = graph.add(grad[*zi], q[i]);
