@@ -55,32 +55,101 @@ fn trackers_without_soft_limits_agree_with_the_witness_on_their_sequences() {
     }
 }
 
-/// The unblocked tracker's stage-wise condensing (its default at 80 moves) against its dense
-/// condensing at the same linearisation point: every step of both sequences, from the
-/// stage-wise controller's own start moves, solved by both.
+/// Every step of `steps` (from `a`'s own start moves) solved by `a` and by `b` at the same
+/// linearisation point, within 1e-6 of each other; returns the worst gap.
+fn paths_agree<A, B>(a: &mut A, b: &mut B, steps: &[StepData]) -> f64
+where
+    A: Model + Controller<f64>,
+    B: Model + Controller<f64>,
+{
+    let d = A::DESCRIPTION;
+    let mut za = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+    let mut zb = za.clone();
+    let own = warm_started(a, steps).expect("the tracker solves");
+    let mut worst = 0.0f64;
+    for (k, step) in own.iter().enumerate() {
+        solve_step(a, step, &mut za).expect("the stage-wise tracker solves");
+        solve_step(b, step, &mut zb).expect("the dense tracker solves");
+        let gap = mpc_tests::relative_gap(&za, &zb);
+        assert!(gap <= 1e-6, "{}: step {k}: gap {gap:e}", d.name);
+        worst = worst.max(gap);
+    }
+    worst
+}
+
+/// The unblocked trackers' stage-wise condensing (their default at 80 moves) against their
+/// dense condensing at the same linearisation point, on every step of both sequences: the
+/// tracker without its soft state limits, and with them (80 soft rows and their slacks).
 #[test]
-fn the_stagewise_tracker_agrees_with_the_dense_one_step_by_step() {
-    use mpc_generated::asr_tracker_rti::AsrTrackerUnblockedDense;
-    let mut stagewise = Box::new(AsrTrackerUnblocked::new());
-    let mut dense = Box::new(AsrTrackerUnblockedDense::new());
+fn the_stagewise_trackers_agree_with_the_dense_ones_step_by_step() {
+    use mpc_generated::asr_tracker_rti::{
+        AsrTrackerSoft20, AsrTrackerSoft20Dense, AsrTrackerUnblockedDense,
+    };
     let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
-    let d = <AsrTrackerUnblocked as Model>::DESCRIPTION;
-    let mut a = vec![0.0; d.inputs.len() * d.control + d.slacks()];
-    let mut b = a.clone();
     for (name, steps) in [
         ("periods of A and B", tracker_periods()),
         ("line run", line),
     ] {
-        let own = warm_started(&mut *stagewise, &steps).expect("the tracker solves");
-        let mut worst = 0.0f64;
-        for (k, step) in own.iter().enumerate() {
-            solve_step(&mut *stagewise, step, &mut a).expect("the stage-wise tracker solves");
-            solve_step(&mut *dense, step, &mut b).expect("the dense tracker solves");
-            let gap = mpc_tests::relative_gap(&a, &b);
-            assert!(gap <= 1e-6, "{name}: step {k}: gap {gap:e}");
-            worst = worst.max(gap);
+        let gap = paths_agree(
+            &mut *Box::new(AsrTrackerUnblocked::new()),
+            &mut *Box::new(AsrTrackerUnblockedDense::new()),
+            &steps,
+        );
+        eprintln!("stage-wise against dense, without soft limits, {name}: worst gap {gap:.1e}");
+        let gap = paths_agree(
+            &mut *Box::new(AsrTrackerSoft20::new()),
+            &mut *Box::new(AsrTrackerSoft20Dense::new()),
+            &steps,
+        );
+        eprintln!("stage-wise against dense, with soft limits, {name}: worst gap {gap:.1e}");
+    }
+}
+
+/// The steps of `steps` whose answer by `c` differs (by more than 1e-6 relative) from the
+/// tracker's without state limits at the same start: where the limits bind.
+fn binding<C: Model + Controller<f64>>(c: &mut C, steps: &[StepData]) -> usize {
+    let d = C::DESCRIPTION;
+    let mut free = Box::new(AsrTrackerUnblocked::new());
+    let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+    let mut zf = vec![0.0; 80];
+    steps
+        .iter()
+        .filter(|step| {
+            solve_step(c, step, &mut z).expect("the tracker solves");
+            solve_step(&mut *free, step, &mut zf).expect("the free tracker solves");
+            mpc_tests::relative_gap(&z[..80], &zf) > 1e-6
+        })
+        .count()
+}
+
+/// The stage-wise path with bounds on states: the unblocked tracker with its soft state
+/// limits (`AsrTrackerSoft20`) and with them hard (`AsrTrackerHard20`) against the witness on
+/// every step of both sequences, from their own warm starts; on the line run the limits
+/// bind.
+#[test]
+fn stagewise_trackers_with_state_bounds_agree_with_the_witness() {
+    use mpc_generated::asr_tracker_rti::{AsrTrackerHard20, AsrTrackerSoft20};
+    let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
+    for (name, steps) in [
+        ("periods of A and B", tracker_periods()),
+        ("line run", line),
+    ] {
+        let mut soft = Box::new(AsrTrackerSoft20::new());
+        let own = warm_started(&mut *soft, &steps).expect("the soft tracker solves");
+        let (gap, _) = agree_on(&mut *soft, &own);
+        let bind = binding(&mut *soft, &own);
+        eprintln!("AsrTrackerSoft20, {name}: worst gap {gap:.1e}, limits binding in {bind}");
+        let mut hard = Box::new(AsrTrackerHard20::new());
+        let own = warm_started(&mut *hard, &steps).expect("the hard tracker solves");
+        let (gap, _) = agree_on(&mut *hard, &own);
+        let bind_hard = binding(&mut *hard, &own);
+        eprintln!("AsrTrackerHard20, {name}: worst gap {gap:.1e}, limits binding in {bind_hard}");
+        if name == "line run" {
+            assert!(
+                bind >= 30 && bind_hard >= 30,
+                "the limits bind: {bind}, {bind_hard}"
+            );
         }
-        eprintln!("stage-wise against dense, {name}: worst gap {worst:.1e}");
     }
 }
 

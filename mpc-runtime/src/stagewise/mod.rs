@@ -110,6 +110,25 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> LqStages<T, NX,
         }
     }
 
+    /// The coefficients in the moves of a row on stage `k`'s quantity `y = c' x_k+1 + d'
+    /// u_k` (a bound on a state or an output, linearised): `c' A_k .. A_j+1 B_j` for move
+    /// `j < k`, `c' B_k + d'` for move `k`, zero after it, written into `row`'s leading `NU
+    /// NS` entries (the slacks' after them are left as they are).
+    pub fn row_into<const N: usize>(&self, k: usize, c: &[T; NX], d: &[T; NU], row: &mut [T; N]) {
+        const { assert!(NU * NS <= N && NS >= 1) };
+        row[(k + 1) * NU..Self::MOVES].fill(T::ZERO);
+        let mut carried = *c;
+        for j in (0..=k).rev() {
+            let coefficients = mul_tv(&self.b[j], &carried);
+            for (i, x) in coefficients.iter().enumerate() {
+                row[j * NU + i] = *x + if j == k { d[i] } else { T::ZERO };
+            }
+            if j > 0 {
+                carried = mul_tv(&self.a[j], &carried);
+            }
+        }
+    }
+
     /// The factor of the QP's Hessian `h`, whose leading `NU NS` block is this horizon's
     /// condensed Hessian ([`LqStages::condense`]): that block's by the Riccati recursion,
     /// the rest by its own factorisation when it is diagonal and uncoupled (the slacks), by a

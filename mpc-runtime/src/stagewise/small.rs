@@ -5,6 +5,7 @@
 use crate::real::Real;
 
 /// `a b`.
+#[inline(always)]
 pub(super) fn mul<T: Real, const R: usize, const K: usize, const C: usize>(
     a: &[[T; K]; R],
     b: &[[T; C]; K],
@@ -21,6 +22,7 @@ pub(super) fn mul<T: Real, const R: usize, const K: usize, const C: usize>(
 }
 
 /// `a' b`.
+#[inline(always)]
 pub(super) fn mul_tn<T: Real, const K: usize, const R: usize, const C: usize>(
     a: &[[T; R]; K],
     b: &[[T; C]; K],
@@ -37,6 +39,7 @@ pub(super) fn mul_tn<T: Real, const K: usize, const R: usize, const C: usize>(
 }
 
 /// `a' v`.
+#[inline(always)]
 pub(super) fn mul_tv<T: Real, const K: usize, const R: usize>(
     a: &[[T; R]; K],
     v: &[T; K],
@@ -51,6 +54,7 @@ pub(super) fn mul_tv<T: Real, const K: usize, const R: usize>(
 }
 
 /// `a + b`, in place in `a`.
+#[inline(always)]
 pub(super) fn add<T: Real, const R: usize, const C: usize>(a: &mut [[T; C]; R], b: &[[T; C]; R]) {
     for (ar, br) in a.iter_mut().zip(b) {
         for (x, y) in ar.iter_mut().zip(br) {
@@ -60,6 +64,7 @@ pub(super) fn add<T: Real, const R: usize, const C: usize>(a: &mut [[T; C]; R], 
 }
 
 /// `a - b`, in place in `a`.
+#[inline(always)]
 pub(super) fn sub<T: Real, const R: usize, const C: usize>(a: &mut [[T; C]; R], b: &[[T; C]; R]) {
     for (ar, br) in a.iter_mut().zip(b) {
         for (x, y) in ar.iter_mut().zip(br) {
@@ -69,6 +74,7 @@ pub(super) fn sub<T: Real, const R: usize, const C: usize>(a: &mut [[T; C]; R], 
 }
 
 /// `a'`.
+#[inline(always)]
 pub(super) fn transpose<T: Real, const R: usize, const C: usize>(a: &[[T; C]; R]) -> [[T; R]; C] {
     let mut out = [[T::ZERO; R]; C];
     for (i, ar) in a.iter().enumerate() {

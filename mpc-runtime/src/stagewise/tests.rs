@@ -60,10 +60,8 @@ fn random_stages(seed: u64, rho: f64) -> LqStages<f64, NX, NU, NS> {
     st
 }
 
-/// The state sensitivities `d x_k+1 / d u_j` by simulation, then the cost's Hessian and
-/// gradient in the moves summed term by term.
-fn brute_force(st: &LqStages<f64, NX, NU, NS>) -> ([[f64; MOVES]; MOVES], [f64; MOVES]) {
-    // sens[k][x][c]: d x_k+1[x] / d move variable c.
+/// `sens[k][x][c]`: `d x_k+1[x] / d` move variable `c`, by simulation.
+fn sensitivities(st: &LqStages<f64, NX, NU, NS>) -> [[[f64; MOVES]; NX]; NS] {
     let mut sens = [[[0.0; MOVES]; NX]; NS];
     for k in 0..NS {
         for x in 0..NX {
@@ -78,6 +76,13 @@ fn brute_force(st: &LqStages<f64, NX, NU, NS>) -> ([[f64; MOVES]; MOVES], [f64; 
             }
         }
     }
+    sens
+}
+
+/// The cost's Hessian and gradient in the moves summed term by term over the simulated
+/// sensitivities.
+fn brute_force(st: &LqStages<f64, NX, NU, NS>) -> ([[f64; MOVES]; MOVES], [f64; MOVES]) {
+    let sens = sensitivities(st);
     // d [x_k+1; u_k] / d move c.
     let column = |k: usize, i: usize, c: usize| {
         if i < NX {
@@ -141,6 +146,34 @@ fn the_condensing_is_the_cost_substituted() {
                 assert!(e <= 1e-12 * scale, "h[{c}][{d}] off by {e:e}, seed {seed}");
             }
         }
+    }
+}
+
+#[test]
+fn a_rows_coefficients_are_its_quantitys_sensitivities() {
+    let st = random_stages(7, 0.1);
+    let sens = sensitivities(&st);
+    let mut r = Numbers(11);
+    for k in 0..NS {
+        let c: [f64; NX] = core::array::from_fn(|_| r.next());
+        let d: [f64; NU] = core::array::from_fn(|_| r.next());
+        let mut row = [7.0; N];
+        st.row_into(k, &c, &d, &mut row);
+        for m in 0..MOVES {
+            let mut want: f64 = (0..NX).map(|x| c[x] * sens[k][x][m]).sum();
+            if m / NU == k {
+                want += d[m % NU];
+            }
+            assert!(
+                (row[m] - want).abs() <= 1e-12,
+                "stage {k}, move variable {m}"
+            );
+        }
+        assert_eq!(
+            row[MOVES..],
+            [7.0; N - MOVES],
+            "the slacks' entries are left"
+        );
     }
 }
 

@@ -60,6 +60,23 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
     ),
     (
         "asr_tracker_rti",
+        "AsrTrackerSoft20",
+        "horizon { prediction = 20, control = 20 }",
+    ),
+    (
+        "asr_tracker_rti",
+        "AsrTrackerSoft20Dense",
+        "horizon { prediction = 20, control = 20 } condensing dense;",
+    ),
+    (
+        "asr_tracker_rti",
+        "AsrTrackerHard20",
+        "horizon { prediction = 20, control = 20 } \
+         constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; -u_max <= u <= u_max hard; \
+         -r_max <= r <= r_max hard; }",
+    ),
+    (
+        "asr_tracker_rti",
         "AsrTrackerUnblockedDense",
         "horizon { prediction = 20, control = 20 } \
          constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; } condensing dense;",

@@ -6,9 +6,11 @@
 //!
 //! It covers what the recursion's structure holds: every stage its own move, one QP per
 //! step (`ltv`, `rti`) in single shooting with the Gauss-Newton Hessian, tracking and
-//! terminal terms, penalties, input weights the same at every stage, bounds on the inputs.
-//! What couples stages otherwise (held moves, increment weights and bounds, bounds on
-//! states and outputs as rows with their slacks, a feedback) is the dense path's.
+//! terminal terms, penalties, input weights the same at every stage, bounds on the inputs,
+//! and bounds on states and outputs, hard or soft (their rows' coefficients from the stages
+//! too, each row's slack on the Hessian's diagonal beside the Riccati factor). What couples
+//! the stages otherwise (held moves, increment weights and bounds, a feedback) and the
+//! exact penalty of `soft(w, l2 = 0)` are the dense path's.
 
 use crate::model::{Mode, Model};
 use crate::symbolic::Id;
@@ -43,6 +45,12 @@ pub enum StagePlace {
     Qv(usize),
     /// `r_k[i]`.
     Rv(usize),
+    /// Observed quantity `o`'s Jacobian in `x_k+1`, entry `i` (for the rows of bounds).
+    RowC(usize, usize),
+    /// Its Jacobian in `u_k`, entry `j`.
+    RowD(usize, usize),
+    /// Its value at the nominal point.
+    RowY(usize),
 }
 
 /// The loop's bodies: stages `0 .. Np - 1`, and the last with the terminal terms.
@@ -92,8 +100,9 @@ pub fn unsupported(model: &Model, layout: &Layout) -> Option<&'static str> {
             "no `input_rate` weights or `rate(..)` bounds (they couple the moves)",
         ),
         (
-            layout.predicted_rows() > 0,
-            "no bounds on states or outputs (their rows couple the stages)",
+            layout.soft.iter().any(|side| side.l2 == 0.0),
+            "soft bounds with an l2 weight (`soft(w, l2 = 0)`, the exact penalty, is the dense \
+             path's)",
         ),
         (
             weights.iter().any(|w| *w != weights[0]),
@@ -137,6 +146,19 @@ fn body(layout: &Layout, f: &ModelFunctions, terminal: bool) -> Program {
             put(lower(ns + i, ns + j), StagePlace::R(i, j));
         }
         put(grad[ns + i], StagePlace::Rv(i));
+    }
+    let no = layout.observed.len();
+    for o in (0..no).filter(|_| layout.predicted_rows() > 0) {
+        for i in 0..ns {
+            put(input.observed_dz[o * ns + i], StagePlace::RowC(o, i));
+        }
+        for j in 0..nu {
+            put(
+                input.observed_dz[no * ns + o * nu + j],
+                StagePlace::RowD(o, j),
+            );
+        }
+        put(input.observed[o], StagePlace::RowY(o));
     }
     g.program(stores)
 }

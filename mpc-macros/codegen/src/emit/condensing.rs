@@ -130,6 +130,7 @@ fn stagewise(layout: &Layout, stage: &Program, last: &Program) -> (TokenStream, 
     let ((stage, stage_constants), (last, last_constants)) =
         (stores(layout, stage), stores(layout, last));
     let last_k = layout.np - 1;
+    let rows = stagewise_rows(layout);
     let per_solve = quote! {
         for k in 0..#last_k #stage
         {
@@ -138,6 +139,7 @@ fn stagewise(layout: &Layout, stage: &Program, last: &Program) -> (TokenStream, 
         }
         self.stages.condense(&mut qp.h, &mut qp.g);
         self.factored = self.stages.factor(&qp.h, &mut self.factor).is_ok();
+        #rows
     };
     let constants = quote! {
         for k in 0..#last_k { #stage_constants }
@@ -147,6 +149,32 @@ fn stagewise(layout: &Layout, stage: &Program, last: &Program) -> (TokenStream, 
         }
     };
     (per_solve, constants)
+}
+
+/// The stage-wise condensing's rows of the bounds on states and outputs: per side and stage
+/// it holds at, the coefficients from the stages and the offset `ybar - a' ubar`.
+fn stagewise_rows(layout: &Layout) -> TokenStream {
+    let nuc = layout.nuc;
+    let sides = layout.sides().enumerate().map(|(s, side)| {
+        let (base, first, last, o) = (
+            index(layout.side_base(s)),
+            index(side.first),
+            index(side.last),
+            index(side.observed),
+        );
+        quote! {
+            for k in #first..=#last {
+                let r = #base + k - #first;
+                self.stages.row_into(k, &self.row_c[k][#o], &self.row_d[k][#o], &mut qp.a[r]);
+                let mut offset = self.row_y[k][#o];
+                for (a, u) in qp.a[r][..#nuc].iter().zip(moves.as_flattened()) {
+                    offset -= *a * *u;
+                }
+                self.offset[r] = offset;
+            }
+        }
+    });
+    quote!(#( #sides )*)
 }
 
 /// Mode `qp` looped: the constant Hessian's lower triangle and the rows' non-zero
@@ -263,9 +291,17 @@ fn store(place: Place, v: &TokenStream) -> TokenStream {
                 StagePlace::R(i, j) => ("r", vec![i, j]),
                 StagePlace::Qv(i) => ("qv", vec![i]),
                 StagePlace::Rv(i) => ("rv", vec![i]),
+                StagePlace::RowC(o, i) => ("row_c", vec![o, i]),
+                StagePlace::RowD(o, j) => ("row_d", vec![o, j]),
+                StagePlace::RowY(o) => ("row_y", vec![o]),
             };
-            let (field, at) = (format_ident!("{}", field), at.into_iter().map(index));
-            quote!(self.stages.#field[k] #( [#at] )* = #v;)
+            let at = at.into_iter().map(index);
+            let owner = match p {
+                StagePlace::RowC(..) | StagePlace::RowD(..) | StagePlace::RowY(..) => quote!(self),
+                _ => quote!(self.stages),
+            };
+            let field = format_ident!("{}", field);
+            quote!(#owner.#field[k] #( [#at] )* = #v;)
         }
     }
 }

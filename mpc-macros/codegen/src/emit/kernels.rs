@@ -365,6 +365,18 @@ impl KernelCode<'_> {
             let nu = x.nu;
             fields.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages<T, #ns, #nu, #np>,));
             defaults.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages::default(),));
+            if nrows > 0 {
+                fields.extend(quote! {
+                    row_c: [[[T; #ns]; #no]; #np],
+                    row_d: [[[T; #nu]; #no]; #np],
+                    row_y: [[T; #no]; #np],
+                });
+                defaults.extend(quote! {
+                    row_c: [[[#zero; #ns]; #no]; #np],
+                    row_d: [[[#zero; #nu]; #no]; #np],
+                    row_y: [[#zero; #no]; #np],
+                });
+            }
         }
         (fields, defaults)
     }

@@ -9,7 +9,7 @@ mpc_macros::mpc! {
             track [angle] weight 1.0;
             input weight 0.1;
         }
-        constraints { -2 <= torque <= 2; -3 <= rate <= 3 soft(10); }
+        constraints { -2 <= torque <= 2; -3 <= rate <= 3 soft(10, l2 = 0); }
         solver rti;
         condensing stagewise;
     }
