@@ -123,12 +123,15 @@ fn binding<C: Model + Controller<f64>>(c: &mut C, steps: &[StepData]) -> usize {
 }
 
 /// The stage-wise path with bounds on states: the unblocked tracker with its soft state
-/// limits (`AsrTrackerSoft20`) and with them hard (`AsrTrackerHard20`) against the witness on
-/// every step of both sequences, from their own warm starts; on the line run the limits
-/// bind.
+/// limits (`AsrTrackerSoft20`), with the limits weighed lightly enough to give and each of
+/// the speed's sides one slack over the horizon (`AsrTrackerPerHorizon20`), and with the
+/// limits hard (`AsrTrackerHard20`), against the witness on every step of both sequences,
+/// from their own warm starts; on the line run the limits bind, and the light ones give.
 #[test]
 fn stagewise_trackers_with_state_bounds_agree_with_the_witness() {
-    use mpc_generated::asr_tracker_rti::{AsrTrackerHard20, AsrTrackerSoft20};
+    use mpc_generated::asr_tracker_rti::{
+        AsrTrackerHard20, AsrTrackerPerHorizon20, AsrTrackerSoft20,
+    };
     let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
     for (name, steps) in [
         ("periods of A and B", tracker_periods()),
@@ -144,11 +147,29 @@ fn stagewise_trackers_with_state_bounds_agree_with_the_witness() {
         let (gap, _) = agree_on(&mut *hard, &own);
         let bind_hard = binding(&mut *hard, &own);
         eprintln!("AsrTrackerHard20, {name}: worst gap {gap:.1e}, limits binding in {bind_hard}");
+        let mut shared = Box::new(AsrTrackerPerHorizon20::new());
+        let own = warm_started(&mut *shared, &steps).expect("the per-horizon tracker solves");
+        let (gap, _) = agree_on(&mut *shared, &own);
+        let bind_shared = binding(&mut *shared, &own);
+        let d = <AsrTrackerPerHorizon20 as Model>::DESCRIPTION;
+        let mut z = vec![0.0; d.inputs.len() * d.control + d.slacks()];
+        let giving = own
+            .iter()
+            .filter(|step| {
+                solve_step(&mut *shared, step, &mut z).expect("the per-horizon tracker solves");
+                z[80..].iter().any(|s| *s > 1e-9)
+            })
+            .count();
+        eprintln!(
+            "AsrTrackerPerHorizon20, {name}: worst gap {gap:.1e}, limits binding in \
+             {bind_shared}, a slack above zero in {giving}"
+        );
         if name == "line run" {
             assert!(
                 bind >= 30 && bind_hard >= 30,
                 "the limits bind: {bind}, {bind_hard}"
             );
+            assert!(giving >= 30, "the light limits give in only {giving} steps");
         }
     }
 }

@@ -70,6 +70,13 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
     ),
     (
         "asr_tracker_rti",
+        "AsrTrackerPerHorizon20",
+        "horizon { prediction = 20, control = 20 } \
+         constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; -u_max <= u <= u_max soft(0.5, per_horizon); \
+         -r_max <= r <= r_max soft(0.5); }",
+    ),
+    (
+        "asr_tracker_rti",
         "AsrTrackerHard20",
         "horizon { prediction = 20, control = 20 } \
          constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; -u_max <= u <= u_max hard; \
