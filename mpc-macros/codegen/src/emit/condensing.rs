@@ -78,9 +78,8 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
         let (code, constants) = stores(layout, p);
         quote!({ #code #constants })
     };
-    let (stage, last) = (body(&l.stage), body(&l.last));
+    let stages = over_stages(np, &body(&l.stage), &body(&l.last));
     let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
-    let last_k = np - 1;
     let copy_h = l.sums_hessian.then(|| {
         quote! {
             for a in 0..#nuc {
@@ -109,11 +108,7 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
             self.sens = [[#zero; #nuc]; #ns];
             #reset_curv
             #reset_drift
-            for k in 0..#last_k #stage
-            {
-                let k: usize = #last_k;
-                #last
-            }
+            #stages
             #copy_h
             for a in 0..#nuc {
                 qp.g[a] = self.gsum[a];
@@ -129,26 +124,30 @@ pub fn condensing(layout: &Layout, c: &Condensing) -> CondensingCode {
 fn stagewise(layout: &Layout, stage: &Program, last: &Program) -> (TokenStream, TokenStream) {
     let ((stage, stage_constants), (last, last_constants)) =
         (stores(layout, stage), stores(layout, last));
-    let last_k = layout.np - 1;
+    let np = layout.np;
     let rows = stagewise_rows(layout);
+    let stages = over_stages(np, &stage, &last);
     let per_solve = quote! {
+        #stages
+        self.stages.condense(&mut qp.h, &mut qp.g);
+        self.factored = self.stages.factor(&qp.h, &mut self.factor).is_ok();
+        #rows
+    };
+    let constants = over_stages(np, &quote!({ #stage_constants }), &last_constants);
+    (per_solve, constants)
+}
+
+/// `stage` (a block) for stages `0 .. np - 1`, then `last` for the last stage, each with its
+/// `k`.
+fn over_stages(np: usize, stage: &TokenStream, last: &TokenStream) -> TokenStream {
+    let last_k = np - 1;
+    quote! {
         for k in 0..#last_k #stage
         {
             let k: usize = #last_k;
             #last
         }
-        self.stages.condense(&mut qp.h, &mut qp.g);
-        self.factored = self.stages.factor(&qp.h, &mut self.factor).is_ok();
-        #rows
-    };
-    let constants = quote! {
-        for k in 0..#last_k { #stage_constants }
-        {
-            let k: usize = #last_k;
-            #last_constants
-        }
-    };
-    (per_solve, constants)
+    }
 }
 
 /// The stage-wise condensing's rows of the bounds on states and outputs: per side and stage
