@@ -11,8 +11,8 @@
 //! 2`) and `tracker_unblocked` (`control = 20`, the stage-wise condensing) on the recorded
 //! periods of A and B, and with `_line` on the line run (each from its own warm starts);
 //! `tracker_unblocked_dense` and `tracker_unblocked_dense_line` the unblocked tracker on the
-//! dense path, `tracker_soft20` and `tracker_soft20_dense` (with `_line`) the unblocked
-//! tracker with its two soft state limits on either path, and `hover_quadrotor_long` (the
+//! dense path, `tracker_soft20` (with `_line`) the unblocked tracker with its two soft state
+//! limits, and `hover_quadrotor_long` (the
 //! hover quadrotor over 100 stages with 50 moves, between its start and its goal every 100
 //! periods, the hand-written plant in the loop). The difference
 //! between two counts divided by the difference in steps is the cost of one step, free of
@@ -20,8 +20,7 @@
 
 use mpc_generated::asr_tracker::*;
 use mpc_generated::asr_tracker_rti::{
-    AsrTrackerBlocked, AsrTrackerSoft20, AsrTrackerSoft20Dense, AsrTrackerUnblocked,
-    AsrTrackerUnblockedDense,
+    AsrTrackerBlocked, AsrTrackerSoft20, AsrTrackerUnblocked, AsrTrackerUnblockedDense,
 };
 use mpc_generated::mass_spring_damper::*;
 use mpc_generated::obstacle_unicycle::*;
@@ -293,12 +292,6 @@ fn main() {
         "tracker_soft20" => tracker_sequence(&mut *Box::new(AsrTrackerSoft20::new()), false, count),
         "tracker_soft20_line" => {
             tracker_sequence(&mut *Box::new(AsrTrackerSoft20::new()), true, count)
-        }
-        "tracker_soft20_dense" => {
-            tracker_sequence(&mut *Box::new(AsrTrackerSoft20Dense::new()), false, count)
-        }
-        "tracker_soft20_dense_line" => {
-            tracker_sequence(&mut *Box::new(AsrTrackerSoft20Dense::new()), true, count)
         }
         "hover_quadrotor_long" => {
             // 100 stages, 50 moves: the hover quadrotor to its goal and back, the

@@ -77,14 +77,13 @@ where
     worst
 }
 
-/// The unblocked trackers' stage-wise condensing (their default at 80 moves) against their
-/// dense condensing at the same linearisation point, on every step of both sequences: the
-/// tracker without its soft state limits, and with them (80 soft rows and their slacks).
+/// The unblocked tracker's stage-wise condensing (its default at 80 moves) against its
+/// dense condensing at the same linearisation point, on every step of both sequences. (The
+/// stage-wise path with bounds on states is checked against the witness on every step, in
+/// `stagewise_trackers_with_state_bounds_agree_with_the_witness`.)
 #[test]
-fn the_stagewise_trackers_agree_with_the_dense_ones_step_by_step() {
-    use mpc_generated::asr_tracker_rti::{
-        AsrTrackerSoft20, AsrTrackerSoft20Dense, AsrTrackerUnblockedDense,
-    };
+fn the_stagewise_tracker_agrees_with_the_dense_one_step_by_step() {
+    use mpc_generated::asr_tracker_rti::AsrTrackerUnblockedDense;
     let line = line_run(&mut *Box::new(AsrTrackerUnblocked::new()), 300).expect("the loop runs");
     for (name, steps) in [
         ("periods of A and B", tracker_periods()),
@@ -95,13 +94,7 @@ fn the_stagewise_trackers_agree_with_the_dense_ones_step_by_step() {
             &mut *Box::new(AsrTrackerUnblockedDense::new()),
             &steps,
         );
-        eprintln!("stage-wise against dense, without soft limits, {name}: worst gap {gap:.1e}");
-        let gap = paths_agree(
-            &mut *Box::new(AsrTrackerSoft20::new()),
-            &mut *Box::new(AsrTrackerSoft20Dense::new()),
-            &steps,
-        );
-        eprintln!("stage-wise against dense, with soft limits, {name}: worst gap {gap:.1e}");
+        eprintln!("stage-wise against dense, {name}: worst gap {gap:.1e}");
     }
 }
 

@@ -65,11 +65,6 @@ pub const VARIANTS: &[(&str, &str, &str)] = &[
     ),
     (
         "asr_tracker_rti",
-        "AsrTrackerSoft20Dense",
-        "horizon { prediction = 20, control = 20 } condensing dense;",
-    ),
-    (
-        "asr_tracker_rti",
         "AsrTrackerPerHorizon20",
         "horizon { prediction = 20, control = 20 } \
          constraints { -3.0 <= f1, f2, f3, f4 <= 3.0; -u_max <= u <= u_max soft(0.5, per_horizon); \
