@@ -143,20 +143,30 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
         if !finite {
             return Err(QpStatus::NonFinite);
         }
-        let mut infeasible = false;
-        for c in 0..N + M {
-            let (lo, hi) = self.sides(c);
-            if lo.is_nan() || hi.is_nan() || lo == T::INFINITY || hi == -T::INFINITY {
-                return Err(QpStatus::NonFinite);
-            }
-            infeasible |= lo > hi;
-        }
-        if infeasible {
+        let (bad, infeasible) = bound_verdicts(&self.lb, &self.ub);
+        let (bad_rows, infeasible_rows) = bound_verdicts(&self.lba, &self.uba);
+        if bad | bad_rows {
+            Err(QpStatus::NonFinite)
+        } else if infeasible | infeasible_rows {
             Err(QpStatus::Infeasible)
         } else {
             Ok(())
         }
     }
+}
+
+/// Whether any pair of bounds is unusable (a NaN, a lower bound of `+inf`, an upper bound of
+/// `-inf`), and whether any lower bound is above its upper bound: verdicts and-ed and or-ed
+/// over the pairs, as [`all_finite`] does, rather than a branch per bound.
+#[inline]
+fn bound_verdicts<T: Real>(lower: &[T], upper: &[T]) -> (bool, bool) {
+    lower
+        .iter()
+        .zip(upper)
+        .fold((false, false), |(bad, infeasible), (lo, hi)| {
+            let unusable = lo.is_nan() | hi.is_nan() | (*lo == T::INFINITY) | (*hi == -T::INFINITY);
+            (bad | unusable, infeasible | (*lo > *hi))
+        })
 }
 
 /// Whether every value is finite, without a branch per value: the verdicts are and-ed,
