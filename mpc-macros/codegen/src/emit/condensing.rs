@@ -6,7 +6,9 @@ use proc_macro2::TokenStream;
 use quote::{ToTokens, format_ident, quote};
 
 use super::code::{constant, guarded, index, straight_line};
-use crate::condense::{Condensing, Layout, Place, Program, Row, Source, Stage, StagePlace};
+use crate::condense::{
+    Condensing, Layout, Place, Program, Row, SoftSide, Source, Stage, StagePlace,
+};
 
 /// The condensing code.
 pub struct CondensingCode {
@@ -151,16 +153,32 @@ fn over_stages(np: usize, stage: &TokenStream, last: &TokenStream) -> TokenStrea
 }
 
 /// The stage-wise condensing's rows of the bounds on states and outputs: per side and stage
-/// it holds at, the coefficients from the stages and the offset `ybar - a' ubar`.
+/// it holds at, the coefficients from the stages and the offset `ybar - a' ubar`. A side whose
+/// quantity and stages an earlier side's are (the other side of the same bound) has the same
+/// rows: they are copied from it rather than computed again.
 fn stagewise_rows(layout: &Layout) -> TokenStream {
     let nuc = layout.nuc;
-    let sides = layout.sides().enumerate().map(|(s, side)| {
+    let sides: Vec<_> = layout.sides().collect();
+    let rows = sides.iter().enumerate().map(|(s, side)| {
         let (base, first, last, o) = (
             index(layout.side_base(s)),
             index(side.first),
             index(side.last),
             index(side.observed),
         );
+        let same =
+            |e: &&SoftSide| (e.observed, e.first, e.last) == (side.observed, side.first, side.last);
+        if let Some(earlier) = sides[..s].iter().position(same) {
+            let from = index(layout.side_base(earlier));
+            return quote! {
+                for k in #first..=#last {
+                    let (r, from) = (#base + k - #first, #from + k - #first);
+                    let (done, rest) = qp.a.split_at_mut(r);
+                    rest[0][..#nuc].copy_from_slice(&done[from][..#nuc]);
+                    self.offset[r] = self.offset[from];
+                }
+            };
+        }
         quote! {
             for k in #first..=#last {
                 let r = #base + k - #first;
@@ -173,7 +191,7 @@ fn stagewise_rows(layout: &Layout) -> TokenStream {
             }
         }
     });
-    quote!(#( #sides )*)
+    quote!(#( #rows )*)
 }
 
 /// Mode `qp` looped: the constant Hessian's lower triangle and the rows' non-zero
