@@ -534,19 +534,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for AsrReplannerKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 2usize, 2usize, 0usize>
@@ -559,6 +546,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrReplanner::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrReplanner::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrReplanner::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+        };
         const EXACT_HESSIAN: bool = true;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 2usize, 0usize>) {}
         fn check(
@@ -1444,9 +1439,11 @@ const _: () = {
         }
     }
     impl AsrReplanner {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1461,12 +1458,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrReplanner<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    AsrReplannerKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrReplanner<T> {

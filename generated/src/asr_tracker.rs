@@ -2716,21 +2716,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "AsrTracker")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for AsrTrackerKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 88usize, 82usize>
@@ -2743,6 +2728,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTracker::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTracker::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTracker::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 5usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -4230,9 +4225,11 @@ const _: () = {
         }
     }
     impl AsrTracker {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -4247,12 +4244,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for AsrTracker<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    AsrTrackerKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTracker<T> {
@@ -7198,18 +7209,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "AsrTrackerUnrolled")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for AsrTrackerUnrolledKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 2usize, 88usize, 82usize>
@@ -7222,6 +7221,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = AsrTrackerUnrolled::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = AsrTrackerUnrolled::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = AsrTrackerUnrolled::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 29usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -11089,9 +11095,11 @@ const _: () = {
         }
     }
     impl AsrTrackerUnrolled {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -11107,12 +11115,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for AsrTrackerUnrolled<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    AsrTrackerUnrolledKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> AsrTrackerUnrolled<T> {

@@ -593,19 +593,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "Cartpole")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for CartpoleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -618,6 +605,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Cartpole::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Cartpole::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Cartpole::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &CartpoleState<T>,
@@ -1660,9 +1656,11 @@ const _: () = {
         }
     }
     impl Cartpole {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1677,12 +1675,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Cartpole<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    CartpoleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Cartpole<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Cartpole<T> {

@@ -1740,20 +1740,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "Cstr")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for CstrKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 24usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 160usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 40usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 40usize]; 40usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 20usize, 200usize, 160usize>
@@ -1770,6 +1756,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Cstr::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Cstr::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Cstr::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 24usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 160usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 40usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 40usize]; 40usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -9258,9 +9254,11 @@ const _: () = {
         }
     }
     impl Cstr {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -9275,12 +9273,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Cstr<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    CstrKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Cstr<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Cstr<T> {

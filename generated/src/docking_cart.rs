@@ -376,22 +376,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "DockingCart")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for DockingCartKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &DockingCart::FACTOR,
-                    DockingCart::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 7usize, 27usize, 40usize>
@@ -406,6 +390,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DockingCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DockingCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCart::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const HARD_ROWS: usize = 20usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -788,6 +780,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &DockingCart::FACTOR,
+                DockingCart::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &DockingCartState<T>,
@@ -1467,9 +1464,11 @@ const _: () = {
         }
     }
     impl DockingCart {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1536,12 +1535,26 @@ const _: () = {
         const SLACK_FACTOR: &[(usize, f64)] = &[(10usize, 1f64), (10usize, 1f64)];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DockingCart<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    DockingCartKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DockingCart<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DockingCart<T> {
@@ -2130,20 +2143,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "DockingCartLooped")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for DockingCartLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 7usize, 27usize, 40usize>
@@ -2158,6 +2157,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DockingCartLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DockingCartLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DockingCartLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         const HARD_ROWS: usize = 20usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -2933,9 +2941,11 @@ const _: () = {
         }
     }
     impl DockingCartLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2951,12 +2961,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for DockingCartLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    DockingCartLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DockingCartLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DockingCartLooped<T> {

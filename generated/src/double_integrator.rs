@@ -337,21 +337,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "DoubleIntegrator")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for DoubleIntegratorKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &DoubleIntegrator::FACTOR,
-                    DoubleIntegrator::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 4usize, 4usize, 0usize>
@@ -364,6 +349,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DoubleIntegrator::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DoubleIntegrator::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DoubleIntegrator::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 4usize, 0usize>) {
             qp.h[0][0] = T::constant(9.732500000000009);
             qp.h[1][0] = T::constant(8.918000000000008);
@@ -381,6 +373,11 @@ const _: () = {
             qp.h[3][2] = T::constant(52.649000000000015);
             qp.h[2][3] = T::constant(52.649000000000015);
             qp.h[3][3] = T::constant(408.38699999999994);
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &DoubleIntegrator::FACTOR,
+                DoubleIntegrator::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &DoubleIntegratorState<T>,
@@ -815,9 +812,11 @@ const _: () = {
         }
     }
     impl DoubleIntegrator {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -852,12 +851,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for DoubleIntegrator<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    DoubleIntegratorKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoubleIntegrator<T> {

@@ -1447,20 +1447,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "DoublePendulum")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for DoublePendulumKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 6usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -1473,6 +1459,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DoublePendulum::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DoublePendulum::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DoublePendulum::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 6usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &DoublePendulumState<T>,
@@ -2503,9 +2498,11 @@ const _: () = {
         }
     }
     impl DoublePendulum {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2520,12 +2517,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for DoublePendulum<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    DoublePendulumKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoublePendulum<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoublePendulum<T> {
@@ -4650,21 +4661,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "DoublePendulumFeedback")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for DoublePendulumFeedbackKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 42usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 100usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 6usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 100usize>
@@ -4677,6 +4673,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = DoublePendulumFeedback::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = DoublePendulumFeedback::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = DoublePendulumFeedback::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 42usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 100usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 6usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         const HARD_ROWS: usize = 100usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -5902,9 +5908,11 @@ const _: () = {
         }
     }
     impl DoublePendulumFeedback {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -5932,12 +5940,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for DoublePendulumFeedback<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    DoublePendulumFeedbackKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoublePendulumFeedback<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> DoublePendulumFeedback<T> {

@@ -634,22 +634,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for EconomicUnicycleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
@@ -662,6 +646,17 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
         fn check(
             state: &EconomicUnicycleState<T>,
@@ -2166,9 +2161,11 @@ const _: () = {
         }
     }
     impl EconomicUnicycle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2184,12 +2181,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for EconomicUnicycle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    EconomicUnicycleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycle<T> {
@@ -3045,25 +3056,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for EconomicUnicycleLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
@@ -3076,6 +3068,20 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
         fn check(
             state: &EconomicUnicycleLoopedState<T>,
@@ -4190,9 +4196,11 @@ const _: () = {
         }
     }
     impl EconomicUnicycleLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -4208,12 +4216,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for EconomicUnicycleLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    EconomicUnicycleLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleLooped<T> {
@@ -5141,22 +5163,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for EconomicUnicycleSqpKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
@@ -5169,6 +5175,17 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleSqp::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+        };
         const EXACT_HESSIAN: bool = true;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
         fn check(
@@ -7362,9 +7379,11 @@ const _: () = {
         }
     }
     impl EconomicUnicycleSqp {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -7380,12 +7399,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for EconomicUnicycleSqp<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    EconomicUnicycleSqpKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleSqp<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleSqp<T> {
@@ -8244,24 +8277,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for EconomicUnicycleMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
@@ -8274,6 +8289,19 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
         fn check(
             state: &EconomicUnicycleMultipleState<T>,
@@ -9909,9 +9937,11 @@ const _: () = {
         }
     }
     impl EconomicUnicycleMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -9927,12 +9957,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for EconomicUnicycleMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    EconomicUnicycleMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> EconomicUnicycleMultiple<T> {
@@ -10834,28 +10878,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for EconomicUnicycleMultipleLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 0usize>
@@ -10868,6 +10890,23 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = EconomicUnicycleMultipleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = EconomicUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_h: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            pen2_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 0usize>) {}
         fn check(
             state: &EconomicUnicycleMultipleLoopedState<T>,
@@ -12073,9 +12112,11 @@ const _: () = {
         }
     }
     impl EconomicUnicycleMultipleLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -12091,12 +12132,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for EconomicUnicycleMultipleLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    EconomicUnicycleMultipleLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > EconomicUnicycleMultipleLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<

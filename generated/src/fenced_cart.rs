@@ -352,22 +352,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "FencedCart")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for FencedCartKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &FencedCart::FACTOR,
-                    FencedCart::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 80usize>
@@ -380,6 +364,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedCart::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 80usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const HARD_ROWS: usize = 80usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -829,6 +821,11 @@ const _: () = {
             qp.a[79][2] = T::constant(0.1);
             qp.a[79][3] = T::constant(0.1);
             qp.a[79][4] = T::constant(1.6000000000000003);
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &FencedCart::FACTOR,
+                FencedCart::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &FencedCartState<T>,
@@ -1453,9 +1450,11 @@ const _: () = {
         }
     }
     impl FencedCart {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1498,12 +1497,26 @@ const _: () = {
         const SLACK_FACTOR: &[(usize, f64)] = &[];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for FencedCart<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    FencedCartKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedCart<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedCart<T> {

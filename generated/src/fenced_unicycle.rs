@@ -469,18 +469,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "FencedUnicycle")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for FencedUnicycleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
@@ -493,6 +481,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
+        };
         const HARD_ROWS: usize = 15usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -1706,9 +1701,11 @@ const _: () = {
         }
     }
     impl FencedUnicycle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1723,12 +1720,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for FencedUnicycle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    FencedUnicycleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycle<T> {
@@ -2417,18 +2428,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "FencedUnicycleSqp")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for FencedUnicycleSqpKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
@@ -2441,6 +2440,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycleSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycleSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqp::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
+        };
         const HARD_ROWS: usize = 15usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -3654,9 +3660,11 @@ const _: () = {
         }
     }
     impl FencedUnicycleSqp {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3672,12 +3680,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for FencedUnicycleSqp<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    FencedUnicycleSqpKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqp<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqp<T> {
@@ -4374,20 +4396,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "FencedUnicycleSqpMultiple")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for FencedUnicycleSqpMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 15usize>
@@ -4400,6 +4408,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = FencedUnicycleSqpMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = FencedUnicycleSqpMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = FencedUnicycleSqpMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 15usize],
+        };
         const HARD_ROWS: usize = 15usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -5748,9 +5765,11 @@ const _: () = {
         }
     }
     impl FencedUnicycleSqpMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -5766,12 +5785,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for FencedUnicycleSqpMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    FencedUnicycleSqpMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqpMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> FencedUnicycleSqpMultiple<T> {

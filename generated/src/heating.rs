@@ -478,23 +478,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for HeatingKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 25usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &Heating::FACTOR,
-                    Heating::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 6usize, 30usize, 24usize>
@@ -509,6 +492,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Heating::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Heating::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Heating::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 25usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -704,6 +697,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &Heating::FACTOR,
+                Heating::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &HeatingState<T>,
@@ -1782,9 +1780,11 @@ const _: () = {
         }
     }
     impl Heating {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1838,12 +1838,26 @@ const _: () = {
         const SLACK_FACTOR: &[(usize, f64)] = &[(24usize, 1.5811388300841895f64)];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Heating<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    HeatingKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Heating<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Heating<T> {
@@ -2532,22 +2546,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for HeatingLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 25usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
-                pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 6usize, 30usize, 24usize>
@@ -2562,6 +2560,17 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = HeatingLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = HeatingLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = HeatingLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 25usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 24usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 1usize]; 24usize],
+            pen1_g: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 24usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 24usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -3254,9 +3263,11 @@ const _: () = {
         }
     }
     impl HeatingLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3271,12 +3282,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for HeatingLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    HeatingLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HeatingLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HeatingLooped<T> {

@@ -642,19 +642,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "HoverQuadrotor")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for HoverQuadrotorKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 5usize, 20usize, 0usize>
@@ -667,6 +654,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = HoverQuadrotor::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = HoverQuadrotor::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = HoverQuadrotor::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 0usize>) {
             {
                 const HESSIAN: [f64; 210usize] = [
@@ -2349,9 +2344,11 @@ const _: () = {
         }
     }
     impl HoverQuadrotor {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2366,12 +2363,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for HoverQuadrotor<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    HoverQuadrotorKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor<T> {
@@ -3225,19 +3236,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "HoverQuadrotor100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for HoverQuadrotor100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 5usize, 20usize, 0usize>
@@ -3250,6 +3248,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = HoverQuadrotor100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = HoverQuadrotor100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = HoverQuadrotor100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 0usize>) {
             {
                 const HESSIAN: [f64; 210usize] = [
@@ -4932,9 +4938,11 @@ const _: () = {
         }
     }
     impl HoverQuadrotor100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -4950,12 +4958,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for HoverQuadrotor100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    HoverQuadrotor100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor100<T> {
@@ -5818,19 +5840,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "HoverQuadrotor100x50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for HoverQuadrotor100x50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 4usize, 50usize, 200usize, 0usize>
@@ -5850,6 +5859,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = HoverQuadrotor100x50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = HoverQuadrotor100x50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = HoverQuadrotor100x50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 200usize, 0usize>) {
             {
                 const HESSIAN: [f64; 20100usize] = [
@@ -27422,9 +27439,11 @@ const _: () = {
         }
     }
     impl HoverQuadrotor100x50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -27440,12 +27459,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for HoverQuadrotor100x50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    HoverQuadrotor100x50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor100x50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> HoverQuadrotor100x50<T> {

@@ -608,20 +608,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulum")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -634,6 +620,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulum::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulum::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulum::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumState<T>,
@@ -1379,9 +1374,11 @@ const _: () = {
         }
     }
     impl InvertedPendulum {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1397,12 +1394,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulum<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum<T> {
@@ -2229,20 +2240,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumPrevious")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumPreviousKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -2255,6 +2252,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumPrevious::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumPrevious::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumPrevious::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumPreviousState<T>,
@@ -3006,9 +3012,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumPrevious {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3024,12 +3032,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumPrevious<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumPreviousKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumPrevious<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumPrevious<T> {
@@ -3861,20 +3883,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumUnblocked")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumUnblockedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 30usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 30usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 30usize, 30usize, 0usize>
@@ -3892,6 +3900,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumUnblocked::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumUnblocked::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumUnblocked::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 30usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 30usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumUnblockedState<T>,
@@ -9063,9 +9080,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumUnblocked {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -9081,12 +9100,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumUnblocked<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumUnblockedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumUnblocked<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumUnblocked<T> {
@@ -9914,20 +9947,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulum50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulum50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -9940,6 +9959,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulum50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulum50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulum50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulum50State<T>,
@@ -10685,9 +10713,11 @@ const _: () = {
         }
     }
     impl InvertedPendulum50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -10703,12 +10733,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulum50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulum50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum50<T> {
@@ -11533,20 +11577,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulum100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulum100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -11559,6 +11589,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulum100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulum100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulum100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulum100State<T>,
@@ -12304,9 +12343,11 @@ const _: () = {
         }
     }
     impl InvertedPendulum100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -12322,12 +12363,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulum100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulum100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulum100<T> {
@@ -13155,20 +13210,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqp")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqpKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -13181,6 +13222,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqp::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqpState<T>,
@@ -13926,9 +13976,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqp {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -13944,12 +13996,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqp<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqpKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp<T> {
@@ -14783,20 +14849,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqp50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqp50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -14809,6 +14861,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqp50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqp50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqp50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqp50State<T>,
@@ -15560,9 +15621,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqp50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -15578,12 +15641,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqp50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqp50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp50<T> {
@@ -16417,20 +16494,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqp100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqp100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -16443,6 +16506,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqp100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqp100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqp100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqp100State<T>,
@@ -17194,9 +17266,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqp100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -17212,12 +17286,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqp100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqp100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqp100<T> {
@@ -18051,23 +18139,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumMultiple")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -18080,6 +18151,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumMultipleState<T>,
@@ -18929,9 +19012,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -18947,12 +19032,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple<T> {
@@ -19825,23 +19924,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumMultiple50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumMultiple50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -19854,6 +19936,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumMultiple50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumMultiple50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumMultiple50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumMultiple50State<T>,
@@ -20703,9 +20797,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumMultiple50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -20721,12 +20817,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumMultiple50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumMultiple50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple50<T> {
@@ -21602,23 +21712,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumMultiple100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumMultiple100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -21631,6 +21724,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumMultiple100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumMultiple100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumMultiple100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumMultiple100State<T>,
@@ -22484,9 +22589,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumMultiple100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -22502,12 +22609,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumMultiple100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumMultiple100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumMultiple100<T> {
@@ -23383,23 +23504,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumMultipleGrowing50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumMultipleGrowing50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -23412,6 +23516,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumMultipleGrowing50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumMultipleGrowing50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumMultipleGrowing50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumMultipleGrowing50State<T>,
@@ -24355,9 +24471,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumMultipleGrowing50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -24373,12 +24491,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumMultipleGrowing50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumMultipleGrowing50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumMultipleGrowing50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<
@@ -25263,20 +25397,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqpGrowing50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqpGrowing50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -25289,6 +25409,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqpGrowing50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqpGrowing50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqpGrowing50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqpGrowing50State<T>,
@@ -26126,9 +26255,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqpGrowing50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -26144,12 +26275,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqpGrowing50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqpGrowing50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumSqpGrowing50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<
@@ -27183,21 +27330,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumFeedback")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumFeedbackKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 60usize>
@@ -27210,6 +27342,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 60usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         const HARD_ROWS: usize = 60usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -28156,9 +28298,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumFeedback {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -28184,12 +28328,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumFeedback<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumFeedbackKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback<T> {
@@ -29211,21 +29369,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumFeedback50")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumFeedback50Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 50usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 100usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 100usize>
@@ -29238,6 +29381,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback50::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback50::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback50::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 51usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 50usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 50usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 50usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 100usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         const HARD_ROWS: usize = 100usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -30184,9 +30337,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumFeedback50 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -30212,12 +30367,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumFeedback50<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumFeedback50Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback50<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback50<T> {
@@ -31242,21 +31411,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumFeedback100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumFeedback100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 200usize>
@@ -31269,6 +31423,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedback100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedback100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedback100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         const HARD_ROWS: usize = 200usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -32219,9 +32383,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumFeedback100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -32247,12 +32413,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumFeedback100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumFeedback100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumFeedback100<T> {
@@ -33280,21 +33460,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumFeedbackSqp100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumFeedbackSqp100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 200usize>
@@ -33307,6 +33472,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumFeedbackSqp100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 20usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 200usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         const HARD_ROWS: usize = 200usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -34265,9 +34440,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumFeedbackSqp100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -34293,12 +34470,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumFeedbackSqp100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumFeedbackSqp100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumFeedbackSqp100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<
@@ -35147,20 +35340,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSwingUp")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSwingUpKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 30usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 30usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 30usize, 30usize, 0usize>
@@ -35178,6 +35357,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSwingUp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSwingUp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSwingUp::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 30usize]; 30usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 30usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSwingUpState<T>,
@@ -40349,9 +40537,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSwingUp {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -40367,12 +40557,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSwingUp<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSwingUpKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSwingUp<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSwingUp<T> {
@@ -41209,23 +41413,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqpMultiple")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqpMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -41238,6 +41425,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqpMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqpMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqpMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqpMultipleState<T>,
@@ -42091,9 +42290,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqpMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -42109,12 +42310,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqpMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqpMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqpMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> InvertedPendulumSqpMultiple<T> {
@@ -42997,23 +43212,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "InvertedPendulumSqpMultiple100")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for InvertedPendulumSqpMultiple100Kernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 0usize>
@@ -43026,6 +43224,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = InvertedPendulumSqpMultiple100::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = InvertedPendulumSqpMultiple100::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = InvertedPendulumSqpMultiple100::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 101usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 12usize]; 100usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 100usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 100usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 4usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 4usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 5usize]; 5usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 5usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 5usize, 0usize>) {}
         fn check(
             state: &InvertedPendulumSqpMultiple100State<T>,
@@ -43887,9 +44097,11 @@ const _: () = {
         }
     }
     impl InvertedPendulumSqpMultiple100 {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -43905,12 +44117,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for InvertedPendulumSqpMultiple100<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    InvertedPendulumSqpMultiple100Kernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > InvertedPendulumSqpMultiple100<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<

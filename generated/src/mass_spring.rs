@@ -382,22 +382,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "MassSpring")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for MassSpringKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &MassSpring::FACTOR,
-                    MassSpring::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
@@ -410,6 +394,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpring::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpring::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpring::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -593,6 +585,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &MassSpring::FACTOR,
+                MassSpring::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &MassSpringState<T>,
@@ -1111,9 +1108,11 @@ const _: () = {
         }
     }
     impl MassSpring {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1140,12 +1139,26 @@ const _: () = {
         ];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpring<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    MassSpringKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpring<T> {
@@ -1739,22 +1752,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "MassSpringExact")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for MassSpringExactKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &MassSpringExact::FACTOR,
-                    MassSpringExact::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
@@ -1767,6 +1764,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpringExact::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringExact::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const EXACT_PENALTY: &'static [(usize, usize)] = &[
             (3usize, 15usize),
             (18usize, 15usize),
@@ -1954,6 +1959,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &MassSpringExact::FACTOR,
+                MassSpringExact::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &MassSpringExactState<T>,
@@ -2476,9 +2486,11 @@ const _: () = {
         }
     }
     impl MassSpringExact {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2505,12 +2517,26 @@ const _: () = {
         ];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for MassSpringExact<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    MassSpringExactKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringExact<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringExact<T> {
@@ -3106,22 +3132,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "MassSpringRegularised")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for MassSpringRegularisedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &MassSpringRegularised::FACTOR,
-                    MassSpringRegularised::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 48usize, 45usize>
@@ -3134,6 +3144,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpringRegularised::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringRegularised::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringRegularised::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -3317,6 +3335,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &MassSpringRegularised::FACTOR,
+                MassSpringRegularised::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &MassSpringRegularisedState<T>,
@@ -3841,9 +3864,11 @@ const _: () = {
         }
     }
     impl MassSpringRegularised {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3871,12 +3896,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for MassSpringRegularised<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    MassSpringRegularisedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringRegularised<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringRegularised<T> {
@@ -4472,22 +4511,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "MassSpringPerHorizon")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for MassSpringPerHorizonKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &MassSpringPerHorizon::FACTOR,
-                    MassSpringPerHorizon::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 3usize, 20usize, 45usize>
@@ -4500,6 +4523,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = MassSpringPerHorizon::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = MassSpringPerHorizon::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = MassSpringPerHorizon::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 45usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         const SOFT_ROWS: usize = 45usize;
         const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[
             (0usize, 15usize, 3usize, true),
@@ -4689,6 +4720,11 @@ const _: () = {
                 qp.lb[v] = <T as ::mpc_runtime::Real>::ZERO;
                 qp.a[r][v] = T::constant(-1.0);
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &MassSpringPerHorizon::FACTOR,
+                MassSpringPerHorizon::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &MassSpringPerHorizonState<T>,
@@ -5227,9 +5263,11 @@ const _: () = {
         }
     }
     impl MassSpringPerHorizon {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -5257,12 +5295,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for MassSpringPerHorizon<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    MassSpringPerHorizonKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringPerHorizon<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> MassSpringPerHorizon<T> {

@@ -612,19 +612,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ObstacleUnicycleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
@@ -637,6 +624,14 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ObstacleUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
         fn check(
             state: &ObstacleUnicycleState<T>,
@@ -2050,9 +2045,11 @@ const _: () = {
         }
     }
     impl ObstacleUnicycle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2068,12 +2065,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ObstacleUnicycle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ObstacleUnicycleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycle<T> {
@@ -2925,21 +2936,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ObstacleUnicycleMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
@@ -2952,6 +2948,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ObstacleUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
         fn check(
             state: &ObstacleUnicycleMultipleState<T>,
@@ -4489,9 +4495,11 @@ const _: () = {
         }
     }
     impl ObstacleUnicycleMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -4507,12 +4515,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ObstacleUnicycleMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ObstacleUnicycleMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleMultiple<T> {
@@ -5483,23 +5505,6 @@ const _: () = {
             }
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ObstacleUnicycleExactKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
-                pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-                curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
@@ -5512,6 +5517,18 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ObstacleUnicycleExact::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ObstacleUnicycleExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ObstacleUnicycleExact::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 16usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 15usize],
+            pen0_h: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            pen0_g: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+            curv: [[<T as ::mpc_runtime::Real>::ZERO; 21usize]; 3usize],
+        };
         const EXACT_HESSIAN: bool = true;
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
         fn check(
@@ -6726,9 +6743,11 @@ const _: () = {
         }
     }
     impl ObstacleUnicycleExact {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -6744,12 +6763,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ObstacleUnicycleExact<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ObstacleUnicycleExactKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ObstacleUnicycleExact<T> {

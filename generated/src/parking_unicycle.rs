@@ -499,18 +499,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "ParkingUnicycle")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ParkingUnicycleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
@@ -523,6 +511,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+        };
         const HARD_ROWS: usize = 1usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -1784,9 +1779,11 @@ const _: () = {
         }
     }
     impl ParkingUnicycle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1801,12 +1798,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for ParkingUnicycle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ParkingUnicycleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycle<T> {
@@ -2527,21 +2538,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "ParkingUnicycleLooped")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ParkingUnicycleLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
@@ -2554,6 +2550,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        };
         const HARD_ROWS: usize = 1usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -3414,9 +3420,11 @@ const _: () = {
         }
     }
     impl ParkingUnicycleLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3432,12 +3440,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ParkingUnicycleLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ParkingUnicycleLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycleLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycleLooped<T> {
@@ -4157,20 +4179,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "ParkingUnicycleMultiple")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ParkingUnicycleMultipleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
@@ -4183,6 +4191,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultiple::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultiple::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultiple::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+        };
         const HARD_ROWS: usize = 1usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -5576,9 +5593,11 @@ const _: () = {
         }
     }
     impl ParkingUnicycleMultiple {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -5594,12 +5613,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ParkingUnicycleMultiple<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ParkingUnicycleMultipleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycleMultiple<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> ParkingUnicycleMultiple<T> {
@@ -6366,24 +6399,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "ParkingUnicycleMultipleLooped")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for ParkingUnicycleMultipleLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                nodes: None,
-                defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 16usize, 11usize>
@@ -6396,6 +6411,19 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = ParkingUnicycleMultipleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = ParkingUnicycleMultipleLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            nodes: None,
+            defect: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            drift: [<T as ::mpc_runtime::Real>::ZERO; 3usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 11usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        };
         const HARD_ROWS: usize = 1usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -7351,9 +7379,11 @@ const _: () = {
         }
     }
     impl ParkingUnicycleMultipleLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -7369,12 +7399,28 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for ParkingUnicycleMultipleLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    ParkingUnicycleMultipleLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<
+        T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
+    > ParkingUnicycleMultipleLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<

@@ -356,18 +356,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "PoweredCart")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for PoweredCartKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 40usize>
@@ -380,6 +368,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = PoweredCart::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCart::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCart::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+        };
         const HARD_ROWS: usize = 40usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -1231,9 +1226,11 @@ const _: () = {
         }
     }
     impl PoweredCart {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1248,12 +1245,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCart<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    PoweredCartKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCart<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCart<T> {
@@ -1829,18 +1840,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "PoweredCartSqp")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for PoweredCartSqpKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 5usize, 40usize>
@@ -1853,6 +1852,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = PoweredCartSqp::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCartSqp::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSqp::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+        };
         const HARD_ROWS: usize = 40usize;
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -2708,9 +2714,11 @@ const _: () = {
         }
     }
     impl PoweredCartSqp {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2725,12 +2733,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCartSqp<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    PoweredCartSqpKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCartSqp<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCartSqp<T> {
@@ -3314,18 +3336,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "PoweredCartSoft")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for PoweredCartSoftKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 5usize, 45usize, 40usize>
@@ -3338,6 +3348,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = PoweredCartSoft::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = PoweredCartSoft::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = PoweredCartSoft::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 21usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 20usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 20usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 40usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -4232,9 +4249,11 @@ const _: () = {
         }
     }
     impl PoweredCartSoft {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -4249,12 +4268,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for PoweredCartSoft<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    PoweredCartSoftKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCartSoft<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> PoweredCartSoft<T> {

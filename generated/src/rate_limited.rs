@@ -381,21 +381,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "RateLimited")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for RateLimitedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                factor: ::mpc_runtime::__private_0_1_0::block_factor(
-                    &RateLimited::FACTOR,
-                    RateLimited::SLACK_FACTOR,
-                ),
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
@@ -408,6 +393,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = RateLimited::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = RateLimited::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = RateLimited::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
             qp.h[0][0] = T::constant(1.182184704265502);
             qp.h[1][0] = T::constant(0.1811768896754973);
@@ -483,6 +475,11 @@ const _: () = {
                 qp.a[r][j * 2usize + 1usize] = <T as ::mpc_runtime::Real>::ONE;
                 qp.a[r][(j - 1) * 2usize + 1usize] = -<T as ::mpc_runtime::Real>::ONE;
             }
+            ::mpc_runtime::__private_0_1_0::block_factor(
+                &mut self.factor,
+                &RateLimited::FACTOR,
+                RateLimited::SLACK_FACTOR,
+            );
         }
         fn check(
             state: &RateLimitedState<T>,
@@ -1009,9 +1006,11 @@ const _: () = {
         }
     }
     impl RateLimited {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1102,12 +1101,26 @@ const _: () = {
         const SLACK_FACTOR: &[(usize, f64)] = &[];
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for RateLimited<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    RateLimitedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> RateLimited<T> {

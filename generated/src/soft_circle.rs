@@ -381,18 +381,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "SoftCircle")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for SoftCircleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 18usize, 12usize>
@@ -405,6 +393,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = SoftCircle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCircle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -1011,9 +1006,11 @@ const _: () = {
         }
     }
     impl SoftCircle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1028,12 +1025,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    SoftCircleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircle<T> {
@@ -1637,18 +1648,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "SoftCirclePerHorizon")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for SoftCirclePerHorizonKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 7usize, 12usize>
@@ -1661,6 +1660,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = SoftCirclePerHorizon::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCirclePerHorizon::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCirclePerHorizon::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
+        };
         const SOFT_ROWS: usize = 12usize;
         const SOFT_SIDES: &'static [(usize, usize, usize, bool)] = &[
             (0usize, 12usize, 6usize, true),
@@ -2283,9 +2289,11 @@ const _: () = {
         }
     }
     impl SoftCirclePerHorizon {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2301,12 +2309,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for SoftCirclePerHorizon<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    SoftCirclePerHorizonKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCirclePerHorizon<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCirclePerHorizon<T> {
@@ -2908,18 +2930,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "SoftCircleExact")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for SoftCircleExactKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 18usize, 12usize>
@@ -2932,6 +2942,13 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = SoftCircleExact::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = SoftCircleExact::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = SoftCircleExact::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 13usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 12usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 12usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 12usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 12usize],
+        };
         const EXACT_PENALTY: &'static [(usize, usize)] = &[(6usize, 12usize)];
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
@@ -3543,9 +3560,11 @@ const _: () = {
         }
     }
     impl SoftCircleExact {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3560,12 +3579,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for SoftCircleExact<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    SoftCircleExactKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircleExact<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> SoftCircleExact<T> {

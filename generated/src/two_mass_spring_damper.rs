@@ -474,20 +474,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "TwoMassSpringDamper")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for TwoMassSpringDamperKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 120usize],
-                factor: ::mpc_runtime::qp::QpFactor::zeros(),
-                factored: false,
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 1usize, 30usize, 150usize, 120usize>
@@ -505,6 +491,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = TwoMassSpringDamper::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = TwoMassSpringDamper::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = TwoMassSpringDamper::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 31usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 4usize]; 30usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 30usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 120usize],
+            factor: ::mpc_runtime::qp::QpFactor::zeros(),
+            factored: false,
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -3474,9 +3469,11 @@ const _: () = {
         }
     }
     impl TwoMassSpringDamper {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3492,12 +3489,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for TwoMassSpringDamper<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    TwoMassSpringDamperKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> TwoMassSpringDamper<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> TwoMassSpringDamper<T> {

@@ -465,16 +465,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "Unicycle")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
@@ -487,6 +477,12 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Unicycle::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Unicycle::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Unicycle::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
         fn check(
             state: &UnicycleState<T>,
@@ -1680,9 +1676,11 @@ const _: () = {
         }
     }
     impl Unicycle {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -1697,12 +1695,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Unicycle<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    UnicycleKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Unicycle<T> {
@@ -2387,20 +2399,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "UnicycleLooped")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for UnicycleLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 6usize, 0usize>
@@ -2413,6 +2411,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = UnicycleLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 6usize, 0usize>) {}
         fn check(
             state: &UnicycleLoopedState<T>,
@@ -3139,9 +3146,11 @@ const _: () = {
         }
     }
     impl UnicycleLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -3156,12 +3165,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    UnicycleLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleLooped<T> {
@@ -3863,17 +3886,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "UnicycleBlocked")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for UnicycleBlockedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
@@ -3886,6 +3898,12 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = UnicycleBlocked::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleBlocked::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleBlocked::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
             for j in 1..4usize {
                 let r = 0usize + (j - 1) * 2usize + 0usize;
@@ -5395,9 +5413,11 @@ const _: () = {
         }
     }
     impl UnicycleBlocked {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -5412,12 +5432,26 @@ const _: () = {
         pub const UNROLLED: bool = true;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for UnicycleBlocked<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    UnicycleBlockedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlocked<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlocked<T> {
@@ -6124,20 +6158,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "UnicycleBlockedLooped")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
-    for UnicycleBlockedLoopedKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 4usize, 8usize, 6usize>
@@ -6150,6 +6170,15 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = UnicycleBlockedLooped::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = UnicycleBlockedLooped::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = UnicycleBlockedLooped::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 16usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 15usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 15usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 2usize]; 15usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 3usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 8usize]; 8usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 8usize],
+        };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 8usize, 6usize>) {
             for j in 1..4usize {
                 let r = 0usize + (j - 1) * 2usize + 0usize;
@@ -7170,9 +7199,11 @@ const _: () = {
         }
     }
     impl UnicycleBlockedLooped {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -7188,12 +7219,26 @@ const _: () = {
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default
     for UnicycleBlockedLooped<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    UnicycleBlockedLoopedKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlockedLooped<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> UnicycleBlockedLooped<T> {

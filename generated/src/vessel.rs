@@ -1396,20 +1396,6 @@ const _: () = {
             panic!("{} has no penalty {j}", "Vessel")
         }
     }
-    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for VesselKernels<T> {
-        fn default() -> Self {
-            Self {
-                xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
-                jac: [[<T as ::mpc_runtime::Real>::ZERO; 32usize]; 25usize],
-                obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 25usize],
-                obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 25usize],
-                offset: [<T as ::mpc_runtime::Real>::ZERO; 50usize],
-                sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
-                gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
-            }
-        }
-    }
     impl<
         T: ::mpc_runtime::Real + ::mpc_runtime::Scalar,
     > ::mpc_runtime::__private_0_1_0::Kernels<T, 2usize, 3usize, 56usize, 50usize>
@@ -1422,6 +1408,16 @@ const _: () = {
         const LINEARIZATION_OPERATIONS: usize = Vessel::GENERATED_OPERATIONS;
         const GRADIENT_OPERATIONS: usize = Vessel::GRADIENT_OPERATIONS;
         const OBJECTIVE_OPERATIONS: usize = Vessel::OBJECTIVE_OPERATIONS;
+        const BLANK: Self = Self {
+            xbar: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 26usize],
+            jac: [[<T as ::mpc_runtime::Real>::ZERO; 32usize]; 25usize],
+            obs: [[<T as ::mpc_runtime::Real>::ZERO; 3usize]; 25usize],
+            obs_jac: [[<T as ::mpc_runtime::Real>::ZERO; 0usize]; 25usize],
+            offset: [<T as ::mpc_runtime::Real>::ZERO; 50usize],
+            sens: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            hsum: [[<T as ::mpc_runtime::Real>::ZERO; 6usize]; 6usize],
+            gsum: [<T as ::mpc_runtime::Real>::ZERO; 6usize],
+        };
         const STAGE_RUNS: &'static [::mpc_runtime::qp::StageRun] = &[
             ::mpc_runtime::qp::StageRun {
                 row: 0usize,
@@ -2411,9 +2407,11 @@ const _: () = {
         }
     }
     impl Vessel {
-        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-        pub fn new() -> Self {
-            Self::default()
+        /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+        /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+        /// initialise a `static`.
+        pub const fn new() -> Self {
+            Self::BLANK
         }
         /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty
         /// derivatives, condensing), counted in the macro (a penalty over an array for
@@ -2428,12 +2426,26 @@ const _: () = {
         pub const UNROLLED: bool = false;
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for Vessel<T> {
+        /// [`Self::BLANK`]: the controller's first solve prepares it.
         fn default() -> Self {
-            Self {
-                solver: ::mpc_runtime::__private_0_1_0::Solver::new(
-                    VesselKernels::default(),
-                ),
-            }
+            Self::BLANK
+        }
+    }
+    impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {
+        /// The controller with its workspace all zero (all its bits), not yet prepared:
+        /// what `new()` and `Default` return. Being a constant, it is built where the
+        /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+        /// then takes no space in the binary) or, in an optimised build, a `Box`
+        /// (`Box::new(Name::new())`), not first on the stack.
+        pub const BLANK: Self = Self {
+            solver: ::mpc_runtime::__private_0_1_0::Solver::BLANK,
+        };
+        /// Prepares the controller in place: the QP's constant entries and any constant
+        /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+        /// first; call this to take that work out of the first solve. Does nothing on a
+        /// prepared controller.
+        pub fn prepare(&mut self) {
+            self.solver.prepare();
         }
     }
     impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Vessel<T> {

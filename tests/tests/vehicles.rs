@@ -209,6 +209,47 @@ fn the_long_hover_quadrotor_agrees_with_the_witness() {
     assert!(t.input_active > 0, "{t:?}");
 }
 
+/// A controller too large for a small thread's stack (`HoverQuadrotor100x50`, 1.3 MB) is
+/// built where it is kept: in a `static` from `new()` (a `const fn`) and prepared there, and
+/// (in an optimised build) in a `Box` that its first solve prepares, each on a thread whose
+/// stack is a fifth of the controller; each runs the closed loop exactly as one held and
+/// prepared on a large thread's stack does.
+#[test]
+fn a_large_controller_is_built_and_prepared_where_it_is_kept() {
+    use mpc_generated::hover_quadrotor::HoverQuadrotor100x50;
+    use mpc_vehicles::hover_quadrotor::{GOAL, HOVER, START, plant};
+    use std::sync::Mutex;
+    const STACK: usize = 256 * 1024;
+    assert!(size_of::<HoverQuadrotor100x50>() >= 5 * STACK);
+    fn run(c: &mut HoverQuadrotor100x50) -> Trajectory {
+        let goal = |_| (GOAL.to_vec(), vec![HOVER; 4]);
+        mpc_vehicles::closed_loop_between(c, &plant, &[], &START, &[HOVER; 4], 6, &goal)
+            .expect("the loop runs")
+    }
+    let on_thread = |stack: usize, f: fn() -> Trajectory| {
+        let thread = std::thread::Builder::new().stack_size(stack).spawn(f);
+        thread.expect("a thread").join().expect("the loop runs")
+    };
+    let on_stack = on_thread(16 * size_of::<HoverQuadrotor100x50>(), || {
+        let mut c = HoverQuadrotor100x50::new();
+        c.prepare();
+        run(&mut c)
+    });
+    static SHARED: Mutex<HoverQuadrotor100x50> = Mutex::new(HoverQuadrotor100x50::new());
+    let in_static = on_thread(STACK, || {
+        let mut c = SHARED.lock().expect("not poisoned");
+        c.prepare();
+        run(&mut c)
+    });
+    assert_eq!(in_static, on_stack);
+    if cfg!(not(debug_assertions)) {
+        let boxed = on_thread(STACK, || run(&mut Box::new(HoverQuadrotor100x50::new())));
+        assert_eq!(boxed, on_stack);
+    }
+    let moved = on_stack.states.last().expect("states")[2] - START[2];
+    assert!(moved.abs() > 1e-3, "{on_stack:?}");
+}
+
 /// The largest input magnitude of a run, per input.
 fn largest(t: &Trajectory) -> Vec<f64> {
     let n = t.inputs[0].len();

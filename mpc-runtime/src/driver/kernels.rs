@@ -56,8 +56,13 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
     /// indefinite, rather than a Gauss-Newton one, which is not.
     const EXACT_HESSIAN: bool = false;
 
+    /// The workspace with every entry zero (all its bits zero), which [`Kernels::init`]
+    /// prepares: a constant, so that a controller can be built where it is kept.
+    const BLANK: Self;
+
     /// Sets what never changes in the QP (slack weights and bounds, increment rows, the
-    /// constant parts of the condensing).
+    /// constant parts of the condensing) and in the kernels (a constant factor), on
+    /// [`Kernels::BLANK`] and a QP without bounds.
     fn init(&mut self, qp: &mut QpProblem<T, N, M>);
 
     /// `Err(NonFinite(..))` for a non-finite argument.
@@ -183,7 +188,12 @@ pub trait Kernels<T: Real, const NU: usize, const NC: usize, const N: usize, con
 
 /// A dense QP solver as the driver uses it: solve from the previous working set (with a
 /// factor of the Hessian, when one is given), count, keep and put back the working set.
-pub trait QpBackend<T, const N: usize, const M: usize>: Default {
+pub trait QpBackend<T, const N: usize, const M: usize> {
+    /// The solver with every entry zero (all its bits zero), not usable before
+    /// [`QpBackend::prepare`]: a constant, so that a controller can be built where it is kept.
+    const BLANK: Self;
+    /// Makes [`QpBackend::BLANK`] usable, in place: its settings for its size.
+    fn prepare(&mut self);
     /// The working sets a failed step puts back.
     type WorkingSet: Copy;
     /// Solves `qp` from the previous working set.
@@ -211,6 +221,10 @@ macro_rules! qp_backend {
             for $solver
         {
             type WorkingSet = $set;
+            const BLANK: Self = <$solver>::BLANK;
+            fn prepare(&mut self) {
+                <$solver>::prepare(self);
+            }
             fn solve_qp(
                 &mut self,
                 qp: &QpProblem<T, N, M>,

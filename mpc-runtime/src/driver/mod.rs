@@ -58,6 +58,8 @@ pub struct Solver<
     z: [T; N],
     y_bounds: [T; N],
     y_rows: [T; M],
+    /// Whether [`Solver::prepare`] has set the QP's constant entries.
+    prepared: bool,
 }
 
 impl<T, K, Q, const NU: usize, const NC: usize, const NUC: usize, const N: usize, const M: usize>
@@ -69,15 +71,17 @@ where
 {
     const SIZES: () = assert!(NUC == NU * NC && NUC <= N && NC >= 1);
 
-    /// The solver of `kernels`' problem, its constant QP entries set.
-    pub fn new(mut kernels: K) -> Self {
+    /// The solver of the kernels' problem with every entry zero, not yet prepared: a
+    /// constant, so that a controller is built where it is kept (a `static`, or a `Box` in an
+    /// optimised build) without its workspace passing through the stack, and, all its bits
+    /// zero, such a `static` takes no space in the binary. Its first solve prepares it
+    /// ([`Solver::prepare`]).
+    pub const BLANK: Self = {
         let () = Self::SIZES;
-        let mut qp = QpProblem::unconstrained();
-        kernels.init(&mut qp);
         Self {
-            kernels,
-            qp,
-            backend: Q::default(),
+            kernels: K::BLANK,
+            qp: QpProblem::BLANK,
+            backend: Q::BLANK,
             moves: [[T::ZERO; NU]; NC],
             input: [T::ZERO; NU],
             start: [[T::ZERO; NU]; NC],
@@ -85,11 +89,34 @@ where
             z: [T::ZERO; N],
             y_bounds: [T::ZERO; N],
             y_rows: [T::ZERO; M],
+            prepared: false,
+        }
+    };
+
+    /// Prepares a [`Solver::BLANK`] in place: the QP's bounds absent, then its constant
+    /// entries and any constant factor ([`Kernels::init`]), the QP solver's settings. Does
+    /// nothing once done; each solve (and [`Solver::qp_at`], [`Solver::answer_residual`]) calls
+    /// it first, so calling it is only to take that work out of the first solve.
+    #[inline]
+    pub fn prepare(&mut self) {
+        if !self.prepared {
+            self.prepare_now();
         }
     }
 
+    /// [`Solver::prepare`]'s work, out of line: once in a controller's life, it stays out of
+    /// the linearisation's code.
+    #[cold]
+    #[inline(never)]
+    fn prepare_now(&mut self) {
+        self.qp.remove_bounds();
+        self.kernels.init(&mut self.qp);
+        self.backend.prepare();
+        self.prepared = true;
+    }
+
     /// The QP of the last linearisation; after an SQP step on a reused Hessian, that
-    /// Hessian with the gradient where it ended.
+    /// Hessian with the gradient where it ended (before the first solve, all zero).
     pub fn qp(&self) -> &QpProblem<T, N, M> {
         &self.qp
     }
@@ -151,6 +178,7 @@ where
         params: &K::Params,
     ) -> Result<&QpProblem<T, N, M>, SolveError> {
         K::check(state, reference, params)?;
+        self.prepare();
         self.ubar = *moves;
         self.linearize_at(true, state, reference, params)?;
         Ok(&self.qp)
@@ -331,6 +359,7 @@ where
         params: &K::Params,
     ) -> Result<T, SolveError> {
         K::check(state, reference, params)?;
+        self.prepare();
         self.ubar = self.moves;
         self.linearize_at(false, state, reference, params)?;
         Ok(self.kkt_residual(&self.nominal_point(), reference))
@@ -345,6 +374,7 @@ where
         params: &K::Params,
     ) -> Result<(Run<T>, Q::WorkingSet), SolveError> {
         K::check(state, reference, params)?;
+        self.prepare();
         self.ubar = self.start;
         let set = self.backend.working_set();
         match self.linearize_at(true, state, reference, params) {

@@ -22,16 +22,6 @@ struct Valley<const EXACT: bool> {
 }
 
 impl<const EXACT: bool> Valley<EXACT> {
-    fn new() -> Self {
-        Valley {
-            at: [0.0; 2],
-            gauss_newton: false,
-            fallbacks: 0,
-            first_max: 2.0,
-            finite_below: f64::INFINITY,
-        }
-    }
-
     fn value(a: f64, u: [f64; 2]) -> f64 {
         (a - u[0]).powi(2) + 100.0 * (u[1] - u[0] * u[0]).powi(2)
     }
@@ -58,6 +48,13 @@ impl<const EXACT: bool> Kernels<f64, 1, 2, 2, 0> for Valley<EXACT> {
     const GRADIENT_OPERATIONS: usize = 7;
     const OBJECTIVE_OPERATIONS: usize = 5;
     const EXACT_HESSIAN: bool = EXACT;
+    const BLANK: Self = Valley {
+        at: [0.0; 2],
+        gauss_newton: false,
+        fallbacks: 0,
+        first_max: 2.0,
+        finite_below: f64::INFINITY,
+    };
 
     fn init(&mut self, _: &mut QpProblem<f64, 2, 0>) {}
 
@@ -160,7 +157,7 @@ fn near(m: &Moves, u: [f64; 2], tol: f64) -> bool {
 #[test]
 fn sqp_converges_to_the_minimum_of_the_valley() {
     for a in [1.0, -0.5, 0.7] {
-        let mut s = GaussNewton::new(Valley::new());
+        let mut s = GaussNewton::BLANK;
         s.set_start(START);
         let r = s
             .solve_sqp::<0>(&SQP, &0.0, &a, &())
@@ -180,9 +177,8 @@ fn sqp_converges_to_the_minimum_of_the_valley() {
 
 #[test]
 fn the_minimum_on_an_active_bound_is_found() {
-    let mut valley = Valley::new();
-    valley.first_max = 0.5;
-    let mut s = GaussNewton::new(valley);
+    let mut s = GaussNewton::BLANK;
+    s.kernels.first_max = 0.5;
     s.set_start(START);
     let r = s
         .solve_sqp::<0>(&SQP, &0.0, &1.0, &())
@@ -194,7 +190,7 @@ fn the_minimum_on_an_active_bound_is_found() {
 
 #[test]
 fn the_stopping_test_holds_at_the_optimum_and_the_cap_says_so() {
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     s.set_start([[1.0], [1.0]]);
     let r = s.solve_sqp::<0>(&SQP, &0.0, &1.0, &()).expect("solves");
     assert_eq!((r.status, r.iterations), (Status::Converged, 1));
@@ -209,7 +205,7 @@ fn the_stopping_test_holds_at_the_optimum_and_the_cap_says_so() {
 
 #[test]
 fn an_indefinite_exact_hessian_falls_back_to_gauss_newton() {
-    let mut s = Exact::new(Valley::new());
+    let mut s = Exact::BLANK;
     // At (0, 1) the exact Hessian is diag(-398, 200): condensed again without curvature.
     let h = s
         .qp_at(&[[0.0], [1.0]], &0.0, &1.0, &())
@@ -241,7 +237,7 @@ fn next_solve(s: &mut GaussNewton) -> (Moves, Moves, Moves, f64, usize) {
 
 #[test]
 fn errors_leave_the_solver_as_it_was() {
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     s.set_start(START);
     s.solve_sqp::<0>(&SQP, &0.0, &0.5, &()).expect("solves");
     s.set_start(START);
@@ -267,7 +263,7 @@ fn errors_leave_the_solver_as_it_was() {
 
 #[test]
 fn one_qp_takes_the_newton_step_of_the_warm_start() {
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     let start = [0.5, 0.0];
     s.set_start([[start[0]], [start[1]]]);
     let r = s
@@ -301,7 +297,7 @@ fn one_qp_takes_the_newton_step_of_the_warm_start() {
 
 #[test]
 fn the_answers_residual_is_measured_on_request() {
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     s.set_start([[0.5], [0.0]]);
     let r = s
         .solve_once::<0>(WarmStart::Previous, &0.0, &1.0, &())
@@ -341,7 +337,7 @@ fn the_answers_residual_is_measured_on_request() {
 
 #[test]
 fn a_linear_models_one_qp_is_its_answer() {
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     let r = s.solve_exact::<0>(&0.0, &1.0, &()).expect("solves");
     assert_eq!((r.status, r.iterations), (Status::Converged, 1));
 }
@@ -351,7 +347,7 @@ fn small_gradients_are_no_excuse_to_stop_early() {
     // Near a = 1e-3 every gradient is of order 1e-3 or less: an absolute test at 1e-10
     // stops where the first move is off by about 5e-11.
     let a = 1e-3;
-    let mut s = GaussNewton::new(Valley::new());
+    let mut s = GaussNewton::BLANK;
     s.set_start([[0.0], [0.0]]);
     let r = s.solve_sqp::<0>(&SQP, &0.0, &a, &()).expect("solves");
     assert_eq!(r.status, Status::Converged);
@@ -364,7 +360,7 @@ fn a_tolerance_below_rounding_stalls_and_says_so() {
     // rounding leaves a residual of about 2e-13: 1e-12 is met, 1e-14 is not, and the QP's
     // steps vanish to it.
     let solve = |tol: f64| {
-        let mut s = GaussNewton::new(Valley::new());
+        let mut s = GaussNewton::BLANK;
         s.set_start([[0.0], [0.0]]);
         let set = SqpSettings { tol, ..SQP };
         s.solve_sqp::<0>(&set, &0.0, &10.0, &()).expect("solves")

@@ -67,28 +67,52 @@ impl<T: Real, const N: usize, const M: usize> Default for DenseQpSolver<T, N, M>
 }
 
 impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
+    /// All zero bits, the settings too (a cap of no iterations): a constant, so that a
+    /// controller can be built in a `static` or a `Box` without passing through the stack, and
+    /// its all-zero image costs no space in the binary. Not a usable solver until
+    /// [`DenseQpSolver::prepare`] sets its settings.
+    pub(crate) const BLANK: Self = Self {
+        settings: QpSettings {
+            max_iter: 0,
+            primal_tol: T::ZERO,
+            coarse_tol: T::ZERO,
+            dependency_tol: T::ZERO,
+            infeasibility_tol: T::ZERO,
+        },
+        jc: [[T::ZERO; N]; N],
+        jc_triangular: false,
+        r: [[T::ZERO; N]; N],
+        r_diag_inv: [T::ZERO; N],
+        w: [Entry {
+            c: 0,
+            side: Side::Inactive,
+            equality: false,
+        }; N],
+        u: [T::ZERO; N],
+        q: 0,
+        z: [T::ZERO; N],
+        d: [T::ZERO; N],
+        step: [T::ZERO; N],
+        rd: [T::ZERO; N],
+        iterations: 0,
+        member: ActiveSet::EMPTY,
+        passed: ActiveSet::EMPTY,
+        passed_any: false,
+        solution: QpSolution::empty(QpStatus::Solved),
+        operations: 0,
+    };
+
     /// A solver with the given settings.
     pub fn new(settings: QpSettings<T>) -> Self {
         Self {
             settings,
-            jc: [[T::ZERO; N]; N],
-            jc_triangular: true,
-            r: [[T::ZERO; N]; N],
-            r_diag_inv: [T::ZERO; N],
-            w: [Entry::default(); N],
-            u: [T::ZERO; N],
-            q: 0,
-            z: [T::ZERO; N],
-            d: [T::ZERO; N],
-            step: [T::ZERO; N],
-            rd: [T::ZERO; N],
-            iterations: 0,
-            member: ActiveSet::default(),
-            passed: ActiveSet::default(),
-            passed_any: false,
-            solution: QpSolution::empty(QpStatus::Solved),
-            operations: 0,
+            ..Self::BLANK
         }
+    }
+
+    /// Makes a [`DenseQpSolver::BLANK`] usable, in place: the settings for its size.
+    pub(crate) fn prepare(&mut self) {
+        self.settings = QpSettings::for_size(N, M);
     }
 
     /// The result of the last solve.
@@ -367,8 +391,8 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
         }
         self.z = z_unc;
         self.q = 0;
-        self.member = ActiveSet::default();
-        self.passed = ActiveSet::default();
+        self.member = ActiveSet::EMPTY;
+        self.passed = ActiveSet::EMPTY;
         self.passed_any = false;
         for c in 0..N + M {
             let (lo, hi) = qp.sides(c);
@@ -677,7 +701,7 @@ impl<T: Real, const N: usize, const M: usize> DenseQpSolver<T, N, M> {
 
     fn clear_passed(&mut self) {
         if self.passed_any {
-            self.passed = ActiveSet::default();
+            self.passed = ActiveSet::EMPTY;
             self.passed_any = false;
         }
     }

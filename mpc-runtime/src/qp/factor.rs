@@ -30,11 +30,12 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
         Ok(factor)
     }
 
-    /// A factor of zeros, to be set by [`QpFactor::refactor`].
-    pub fn zeros() -> Self {
+    /// A factor of zeros, to be set by [`QpFactor::refactor`]; all zero bits, so that a
+    /// controller holding one can be a constant (not taken as triangular until set).
+    pub const fn zeros() -> Self {
         Self {
             l_inv: [[T::ZERO; N]; N],
-            triangular: true,
+            triangular: false,
         }
     }
 
@@ -48,14 +49,6 @@ impl<T: Real, const N: usize> QpFactor<T, N> {
         }
         self.triangular = true;
         factorise_into(h, &mut self.l_inv)
-    }
-
-    /// A factor computed elsewhere (by the code generator): row `k` of `L^-1` for each `k`.
-    pub(crate) const fn from_rows_of_l_inv(l_inv: [[T; N]; N]) -> Self {
-        Self {
-            l_inv,
-            triangular: true,
-        }
     }
 
     /// The factor of the leading `K x K` block of `H`, when `H` is block diagonal there.
@@ -150,14 +143,18 @@ pub(crate) fn factorise_into<T: Real, const N: usize>(
     Ok(())
 }
 
-/// A factor the code generator computed for a block-diagonal `H` (unchecked): `L^-1`'s
-/// leading `K x K` block `block`, then its diagonal in runs of equal values, `(count,
-/// value)`, filling the rest.
+/// Sets `factor` to one the code generator computed for a block-diagonal `H` (unchecked),
+/// in place: `L^-1`'s leading `K x K` block `block`, then its diagonal in runs of equal
+/// values, `(count, value)`, filling the rest.
 pub fn block_factor<T: Real, const N: usize, const K: usize>(
+    factor: &mut QpFactor<T, N>,
     block: &[[f64; K]; K],
     diagonal: &[(usize, f64)],
-) -> QpFactor<T, N> {
-    let mut l_inv = [[T::ZERO; N]; N];
+) {
+    let l_inv = &mut factor.l_inv;
+    for row in l_inv.iter_mut() {
+        row.fill(T::ZERO);
+    }
     for (row, given) in l_inv.iter_mut().zip(block) {
         for (x, v) in row.iter_mut().zip(given) {
             *x = T::from_f64(*v);
@@ -172,5 +169,5 @@ pub fn block_factor<T: Real, const N: usize, const K: usize>(
             i += 1;
         }
     }
-    QpFactor::from_rows_of_l_inv(l_inv)
+    factor.triangular = true;
 }

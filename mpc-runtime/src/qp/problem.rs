@@ -32,17 +32,32 @@ impl<T: Real, const N: usize, const M: usize> Default for QpProblem<T, N, M> {
 }
 
 impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
+    /// All data zero, the bounds too (every one an equality at zero): a constant, so that a
+    /// controller holding a QP can be built where it is kept (a `static`, a `Box`) rather
+    /// than on the stack. [`QpProblem::remove_bounds`] makes it [`QpProblem::unconstrained`].
+    pub const BLANK: Self = Self {
+        h: [[T::ZERO; N]; N],
+        g: [T::ZERO; N],
+        lb: [T::ZERO; N],
+        ub: [T::ZERO; N],
+        a: [[T::ZERO; N]; M],
+        lba: [T::ZERO; M],
+        uba: [T::ZERO; M],
+    };
+
     /// All data zero, every bound absent: fill in what the problem has.
     pub fn unconstrained() -> Self {
-        Self {
-            h: [[T::ZERO; N]; N],
-            g: [T::ZERO; N],
-            lb: [-T::INFINITY; N],
-            ub: [T::INFINITY; N],
-            a: [[T::ZERO; N]; M],
-            lba: [-T::INFINITY; M],
-            uba: [T::INFINITY; M],
-        }
+        let mut qp = Self::BLANK;
+        qp.remove_bounds();
+        qp
+    }
+
+    /// Makes every bound absent (`-INFINITY` below, `INFINITY` above), in place.
+    pub fn remove_bounds(&mut self) {
+        self.lb = [-T::INFINITY; N];
+        self.ub = [T::INFINITY; N];
+        self.lba = [-T::INFINITY; M];
+        self.uba = [T::INFINITY; M];
     }
 
     /// The two sides of constraint `c` (bounds first, then rows).
@@ -252,14 +267,17 @@ pub struct ActiveSet<const N: usize, const M: usize> {
 
 impl<const N: usize, const M: usize> Default for ActiveSet<N, M> {
     fn default() -> Self {
-        Self {
-            bounds: [Side::Inactive; N],
-            rows: [Side::Inactive; M],
-        }
+        Self::EMPTY
     }
 }
 
 impl<const N: usize, const M: usize> ActiveSet<N, M> {
+    /// No constraint active.
+    pub const EMPTY: Self = Self {
+        bounds: [Side::Inactive; N],
+        rows: [Side::Inactive; M],
+    };
+
     /// The side of constraint `c` (bounds first, then rows).
     #[inline]
     pub fn get(&self, c: usize) -> Side {
@@ -385,13 +403,13 @@ pub struct QpSolution<T, const N: usize, const M: usize> {
 }
 
 impl<T: Real, const N: usize, const M: usize> QpSolution<T, N, M> {
-    pub(crate) fn empty(status: QpStatus) -> Self {
+    pub(crate) const fn empty(status: QpStatus) -> Self {
         Self {
             status,
             z: [T::ZERO; N],
             y_bounds: [T::ZERO; N],
             y_rows: [T::ZERO; M],
-            active: ActiveSet::default(),
+            active: ActiveSet::EMPTY,
             objective: T::ZERO,
             iterations: 0,
             max_row_violation: T::ZERO,

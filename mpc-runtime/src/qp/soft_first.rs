@@ -40,18 +40,30 @@ pub struct SoftWarmStart<const N: usize, const K: usize, const M: usize> {
 
 impl<T: Real, const N: usize, const K: usize, const M: usize> Default for SoftQpSolver<T, N, K, M> {
     fn default() -> Self {
-        Self {
-            reduced_qp: QpProblem::unconstrained(),
-            reduced: DenseQpSolver::default(),
-            full: DenseQpSolver::default(),
-            solution: QpSolution::empty(QpStatus::Solved),
-            operations: 0,
-            without_slacks: false,
-        }
+        let mut solver = Self::BLANK;
+        solver.prepare();
+        solver
     }
 }
 
 impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N, K, M> {
+    /// All zero bits, as [`DenseQpSolver::BLANK`]; [`SoftQpSolver::prepare`] makes it usable.
+    pub(crate) const BLANK: Self = Self {
+        reduced_qp: QpProblem::BLANK,
+        reduced: DenseQpSolver::BLANK,
+        full: DenseQpSolver::BLANK,
+        solution: QpSolution::empty(QpStatus::Solved),
+        operations: 0,
+        without_slacks: false,
+    };
+
+    /// Makes a [`SoftQpSolver::BLANK`] usable, in place (the reduced QP is written whole by
+    /// each solve).
+    pub(crate) fn prepare(&mut self) {
+        self.reduced.prepare();
+        self.full.prepare();
+    }
+
     /// The result of the last solve.
     pub fn solution(&self) -> &QpSolution<T, N, M> {
         &self.solution
@@ -196,7 +208,7 @@ impl<T: Real, const N: usize, const K: usize, const M: usize> SoftQpSolver<T, N,
         qp.add_rows_transpose_times(&reduced.y_rows, &mut cost);
         let mut y_bounds = [T::ZERO; N];
         y_bounds[..K].copy_from_slice(&reduced.y_bounds);
-        let mut active = ActiveSet::default();
+        let mut active = ActiveSet::EMPTY;
         active.bounds[..K].copy_from_slice(&reduced.active.bounds);
         active.rows = reduced.active.rows;
         let tol = T::from_f64(1e-9);

@@ -56,23 +56,27 @@ impl<T: Real, const NX: usize, const NU: usize, const NS: usize> Default
     for LqStages<T, NX, NU, NS>
 {
     fn default() -> Self {
-        Self {
-            a: [[[T::ZERO; NX]; NX]; NS],
-            b: [[[T::ZERO; NU]; NX]; NS],
-            q: [[[T::ZERO; NX]; NX]; NS],
-            s: [[[T::ZERO; NU]; NX]; NS],
-            r: [[[T::ZERO; NU]; NU]; NS],
-            qv: [[T::ZERO; NX]; NS],
-            rv: [[T::ZERO; NU]; NS],
-            neg_gain: [[[T::ZERO; NX]; NU]; NS],
-            closed: [[[T::ZERO; NX]; NX]; NS],
-            root_inv: [[[T::ZERO; NU]; NU]; NS],
-        }
+        Self::BLANK
     }
 }
 
 impl<T: Real, const NX: usize, const NU: usize, const NS: usize> LqStages<T, NX, NU, NS> {
     const MOVES: usize = NU * NS;
+
+    /// Every stage zero: a constant, so that a controller holding the stages can be built
+    /// where it is kept rather than on the stack.
+    pub const BLANK: Self = Self {
+        a: [[[T::ZERO; NX]; NX]; NS],
+        b: [[[T::ZERO; NU]; NX]; NS],
+        q: [[[T::ZERO; NX]; NX]; NS],
+        s: [[[T::ZERO; NU]; NX]; NS],
+        r: [[[T::ZERO; NU]; NU]; NS],
+        qv: [[T::ZERO; NX]; NS],
+        rv: [[T::ZERO; NU]; NS],
+        neg_gain: [[[T::ZERO; NX]; NU]; NS],
+        closed: [[[T::ZERO; NX]; NX]; NS],
+        root_inv: [[[T::ZERO; NU]; NU]; NS],
+    };
 
     /// Writes the condensed Hessian of the moves into `h`'s leading `NU NS` block (both
     /// triangles) and the gradient at the nominal moves into `g`'s leading entries. Block

@@ -54,7 +54,7 @@ impl KernelCode<'_> {
         let (name, kernels, kernels_trait) = (&x.name, &x.kernels, &x.kernels_trait);
         let (state, reference, params) = (&x.state, &x.reference, &x.params);
         let (ns, np, n) = (x.ns, x.np, x.n);
-        let (fields, defaults) = self.workspace();
+        let (fields, blank) = self.workspace();
         let blocks = self.model.blocks.iter();
         let doc = format!("The kernels of [`{name}`]'s problem and their workspace.");
         let exact = self.layout.exact_hessian.then(|| {
@@ -105,12 +105,6 @@ impl KernelCode<'_> {
             }
         };
         let impls = quote! {
-            impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #kernels<T> {
-                fn default() -> Self {
-                    Self { #defaults }
-                }
-            }
-
             impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #kernels_trait for #kernels<T> {
                 type State = #state<T>;
                 type Reference = #reference<T>;
@@ -120,6 +114,7 @@ impl KernelCode<'_> {
                 const LINEARIZATION_OPERATIONS: usize = #name::GENERATED_OPERATIONS;
                 const GRADIENT_OPERATIONS: usize = #name::GRADIENT_OPERATIONS;
                 const OBJECTIVE_OPERATIONS: usize = #name::OBJECTIVE_OPERATIONS;
+                const BLANK: Self = Self { #blank };
                 #exact
                 #hard_rows
                 #exact_penalty
@@ -284,7 +279,6 @@ impl KernelCode<'_> {
 
     /// The workspace's fields and their zero values.
     fn workspace(&self) -> (TokenStream, TokenStream) {
-        let private = super::private();
         let (layout, f, x) = (self.layout, self.f, self.x);
         let zero = quote!(<T as ::mpc_runtime::Real>::ZERO);
         let (ns, np, nuc, n) = (x.ns, x.np, x.nuc, x.n);
@@ -300,7 +294,7 @@ impl KernelCode<'_> {
             obs: [[T; #no]; #np],
             obs_jac: [[T; #noj]; #np],
         };
-        let mut defaults = quote! {
+        let mut blank = quote! {
             xbar: [[#zero; #ns]; #np1],
             jac: [[#zero; #nj]; #np],
             obs: [[#zero; #no]; #np],
@@ -311,51 +305,48 @@ impl KernelCode<'_> {
             let (na, nh) = (pf.args.len(), pf.hessian_entries());
             if pf.constant_hessian.is_none() {
                 fields.extend(quote!(#fh: [[T; #nh]; #np],));
-                defaults.extend(quote!(#fh: [[#zero; #nh]; #np],));
+                blank.extend(quote!(#fh: [[#zero; #nh]; #np],));
             }
             fields.extend(quote!(#fg: [[T; #na]; #np],));
-            defaults.extend(quote!(#fg: [[#zero; #na]; #np],));
+            blank.extend(quote!(#fg: [[#zero; #na]; #np],));
         }
         if layout.multiple_shooting {
             fields.extend(quote!(nodes: Option<[[T; #ns]; #np]>, defect: [[T; #ns]; #np],));
-            defaults.extend(quote!(nodes: None, defect: [[#zero; #ns]; #np],));
+            blank.extend(quote!(nodes: None, defect: [[#zero; #ns]; #np],));
             if !self.cond.unrolled {
                 fields.extend(quote!(drift: [T; #ns],));
-                defaults.extend(quote!(drift: [#zero; #ns],));
+                blank.extend(quote!(drift: [#zero; #ns],));
             }
         }
         let nrows = layout.predicted_rows();
         if nrows > 0 {
             fields.extend(quote!(offset: [T; #nrows],));
-            defaults.extend(quote!(offset: [#zero; #nrows],));
+            blank.extend(quote!(offset: [#zero; #nrows],));
         }
         if !self.cond.unrolled && !self.cond.adjoint && !self.cond.stagewise {
             fields.extend(quote!(sens: [[T; #nuc]; #ns],));
-            defaults.extend(quote!(sens: [[#zero; #nuc]; #ns],));
+            blank.extend(quote!(sens: [[#zero; #nuc]; #ns],));
             if self.cond.sums_hessian {
                 fields.extend(quote!(hsum: [[T; #nuc]; #nuc],));
-                defaults.extend(quote!(hsum: [[#zero; #nuc]; #nuc],));
+                blank.extend(quote!(hsum: [[#zero; #nuc]; #nuc],));
             }
             fields.extend(quote!(gsum: [T; #nuc],));
-            defaults.extend(quote!(gsum: [#zero; #nuc],));
+            blank.extend(quote!(gsum: [#zero; #nuc],));
             if layout.exact_hessian {
                 let pairs = layout.move_pairs();
                 fields.extend(quote!(curv: [[T; #pairs]; #ns],));
-                defaults.extend(quote!(curv: [[#zero; #pairs]; #ns],));
+                blank.extend(quote!(curv: [[#zero; #pairs]; #ns],));
             }
         }
         match self.factor {
             ConstantFactor::None => {}
             ConstantFactor::Emitted => {
-                let name = &x.name;
                 fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>,));
-                defaults.extend(quote! {
-                    factor: #private::block_factor(&#name::FACTOR, #name::SLACK_FACTOR),
-                });
+                blank.extend(quote!(factor: ::mpc_runtime::qp::QpFactor::zeros(),));
             }
             ConstantFactor::AtConstruction | ConstantFactor::PerSolve => {
                 fields.extend(quote!(factor: ::mpc_runtime::qp::QpFactor<T, #n>, factored: bool,));
-                defaults.extend(quote! {
+                blank.extend(quote! {
                     factor: ::mpc_runtime::qp::QpFactor::zeros(),
                     factored: false,
                 });
@@ -364,21 +355,21 @@ impl KernelCode<'_> {
         if self.cond.stagewise {
             let nu = x.nu;
             fields.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages<T, #ns, #nu, #np>,));
-            defaults.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages::default(),));
+            blank.extend(quote!(stages: ::mpc_runtime::stagewise::LqStages::BLANK,));
             if nrows > 0 {
                 fields.extend(quote! {
                     row_c: [[[T; #ns]; #no]; #np],
                     row_d: [[[T; #nu]; #no]; #np],
                     row_y: [[T; #no]; #np],
                 });
-                defaults.extend(quote! {
+                blank.extend(quote! {
                     row_c: [[[#zero; #ns]; #no]; #np],
                     row_d: [[[#zero; #nu]; #no]; #np],
                     row_y: [[#zero; #no]; #np],
                 });
             }
         }
-        (fields, defaults)
+        (fields, blank)
     }
 
     /// What never changes in the QP: the slacks' weights and bounds, the rows' slack and
@@ -419,8 +410,17 @@ impl KernelCode<'_> {
                 }
             });
         }
-        if self.factor == ConstantFactor::AtConstruction {
-            init.extend(quote!(self.factored = self.factor.refactor(&qp.h).is_ok();));
+        match self.factor {
+            ConstantFactor::AtConstruction => {
+                init.extend(quote!(self.factored = self.factor.refactor(&qp.h).is_ok();));
+            }
+            ConstantFactor::Emitted => {
+                let (name, private) = (&x.name, super::private());
+                init.extend(quote! {
+                    #private::block_factor(&mut self.factor, &#name::FACTOR, #name::SLACK_FACTOR);
+                });
+            }
+            ConstantFactor::None | ConstantFactor::PerSolve => {}
         }
         quote! {
             fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, #n, #m>) {

@@ -122,8 +122,26 @@ pub fn solver(model: &Model, c: &Condensed) -> Solver {
         #constants
 
         impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> Default for #name<T> {
+            /// [`Self::BLANK`]: the controller's first solve prepares it.
             fn default() -> Self {
-                Self { solver: #private::Solver::new(#kernel_ty::default()) }
+                Self::BLANK
+            }
+        }
+
+        impl<T: ::mpc_runtime::Real + ::mpc_runtime::Scalar> #name<T> {
+            /// The controller with its workspace all zero (all its bits), not yet prepared:
+            /// what `new()` and `Default` return. Being a constant, it is built where the
+            /// controller is kept, however large: a `static` (`Mutex::new(Name::BLANK)`, which
+            /// then takes no space in the binary) or, in an optimised build, a `Box`
+            /// (`Box::new(Name::new())`), not first on the stack.
+            pub const BLANK: Self = Self { solver: #private::Solver::BLANK };
+
+            /// Prepares the controller in place: the QP's constant entries and any constant
+            /// factor of its Hessian, the QP solver's settings. A solve prepares the controller
+            /// first; call this to take that work out of the first solve. Does nothing on a
+            /// prepared controller.
+            pub fn prepare(&mut self) {
+                self.solver.prepare();
             }
         }
 
@@ -175,9 +193,11 @@ fn controller_constants(model: &Model, c: &Condensed) -> TokenStream {
     });
     quote! {
         impl #name {
-            /// A controller in `f64` (`Default` gives any precision, e.g. `f32`).
-            pub fn new() -> Self {
-                Self::default()
+            /// A controller in `f64` (`Default` gives any precision, e.g. `f32`): [`Self::BLANK`],
+            /// which its first solve prepares ([`Self::prepare`]). A `const fn`, so that it can
+            /// initialise a `static`.
+            pub const fn new() -> Self {
+                Self::BLANK
             }
 
             /// Arithmetic operations of one linearisation (simulation, Jacobians, penalty

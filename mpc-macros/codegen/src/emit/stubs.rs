@@ -82,6 +82,14 @@ pub fn stubs(spec: &Spec) -> TokenStream {
                 #absent
             }
 
+            /// The controller not yet prepared.
+            pub const BLANK: Self = Self { _scalar: ::core::marker::PhantomData };
+
+            /// Prepares the controller in place.
+            pub fn prepare(&mut self) {
+                #absent
+            }
+
             /// Forgets the previous solution.
             pub fn reset(&mut self) {
                 #absent
