@@ -423,7 +423,7 @@ const _: () = {
         };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 0usize>) {
             {
-                const HESSIAN: [f64; 210usize] = [
+                static HESSIAN: [f64; 210usize] = [
                     851.7807998997547f64,
                     673.3092547991392f64,
                     532.2703876802415f64,

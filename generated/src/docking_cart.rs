@@ -2206,7 +2206,7 @@ const _: () = {
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 27usize, 40usize>) {
             {
-                const HESSIAN: [f64; 28usize] = [
+                static HESSIAN: [f64; 28usize] = [
                     5.430000000000005f64,
                     4.930500000000004f64,
                     4.669500000000005f64,
@@ -2243,7 +2243,7 @@ const _: () = {
                         qp.h[b][a] = v;
                     }
                 }
-                const ROW_COEFFICIENTS: [(usize, usize, f64); 186usize] = [
+                static ROW_COEFFICIENTS: [(usize, usize, f64); 186usize] = [
                     (0usize, 0usize, 0.1f64),
                     (10usize, 0usize, 0.1f64),
                     (1usize, 0usize, 0.1f64),
@@ -2431,7 +2431,7 @@ const _: () = {
                     (39usize, 5usize, 0.24000000000000005f64),
                     (39usize, 6usize, 0.08000000000000002f64),
                 ];
-                for (r, c, v) in ROW_COEFFICIENTS {
+                for &(r, c, v) in ROW_COEFFICIENTS.iter() {
                     qp.a[r][c] = T::constant(v);
                 }
             }

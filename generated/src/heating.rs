@@ -2580,7 +2580,7 @@ const _: () = {
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 30usize, 24usize>) {
             {
-                const HESSIAN: [f64; 21usize] = [
+                static HESSIAN: [f64; 21usize] = [
                     3.182525796282099f64,
                     1.1169502441981227f64,
                     3.168344690205662f64,
@@ -2610,7 +2610,7 @@ const _: () = {
                         qp.h[b][a] = v;
                     }
                 }
-                const ROW_COEFFICIENTS: [(usize, usize, f64); 113usize] = [
+                static ROW_COEFFICIENTS: [(usize, usize, f64); 113usize] = [
                     (0usize, 0usize, 0.2727768570241351f64),
                     (1usize, 0usize, 0.22786007412052764f64),
                     (1usize, 1usize, 0.2727768570241351f64),
@@ -2725,7 +2725,7 @@ const _: () = {
                     (23usize, 4usize, 0.7216834810654286f64),
                     (23usize, 5usize, 1.3860082072445237f64),
                 ];
-                for (r, c, v) in ROW_COEFFICIENTS {
+                for &(r, c, v) in ROW_COEFFICIENTS.iter() {
                     qp.a[r][c] = T::constant(v);
                 }
             }

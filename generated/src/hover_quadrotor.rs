@@ -664,7 +664,7 @@ const _: () = {
         };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 0usize>) {
             {
-                const HESSIAN: [f64; 210usize] = [
+                static HESSIAN: [f64; 210usize] = [
                     830.4544533074887f64,
                     0.8928562500000007f64,
                     830.4544533074887f64,
@@ -3258,7 +3258,7 @@ const _: () = {
         };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 20usize, 0usize>) {
             {
-                const HESSIAN: [f64; 210usize] = [
+                static HESSIAN: [f64; 210usize] = [
                     16281272.843383789f64,
                     83.8364962500001f64,
                     16281272.843383789f64,
@@ -5869,7 +5869,7 @@ const _: () = {
         };
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 200usize, 0usize>) {
             {
-                const HESSIAN: [f64; 20100usize] = [
+                static HESSIAN: [f64; 20100usize] = [
                     16281272.843383789f64,
                     83.8364962500001f64,
                     16281272.843383789f64,

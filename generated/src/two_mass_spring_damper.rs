@@ -527,7 +527,7 @@ const _: () = {
             qp: &mut ::mpc_runtime::qp::QpProblem<T, 150usize, 120usize>,
         ) {
             {
-                const HESSIAN: [f64; 465usize] = [
+                static HESSIAN: [f64; 465usize] = [
                     0.5670981708594275f64,
                     0.23201120376177187f64,
                     0.5381911468348034f64,
@@ -1001,7 +1001,7 @@ const _: () = {
                         qp.h[b][a] = v;
                     }
                 }
-                const ROW_COEFFICIENTS: [(usize, usize, f64); 1860usize] = [
+                static ROW_COEFFICIENTS: [(usize, usize, f64); 1860usize] = [
                     (0usize, 0usize, 0.04889436666666667f64),
                     (30usize, 0usize, 0.04889436666666667f64),
                     (60usize, 0usize, 0.0005303416666666667f64),
@@ -2863,7 +2863,7 @@ const _: () = {
                     (119usize, 28usize, 0.0017012717937821666f64),
                     (119usize, 29usize, 0.0005303416666666667f64),
                 ];
-                for (r, c, v) in ROW_COEFFICIENTS {
+                for &(r, c, v) in ROW_COEFFICIENTS.iter() {
                     qp.a[r][c] = T::constant(v);
                 }
             }

@@ -1891,7 +1891,7 @@ const _: () = {
         ];
         fn init(&mut self, qp: &mut ::mpc_runtime::qp::QpProblem<T, 45usize, 40usize>) {
             {
-                const HESSIAN: [f64; 15usize] = [
+                static HESSIAN: [f64; 15usize] = [
                     1.4313644399908647f64,
                     0.6687682790896649f64,
                     1.312276231971686f64,
@@ -1915,7 +1915,7 @@ const _: () = {
                         qp.h[b][a] = v;
                     }
                 }
-                const ROW_COEFFICIENTS: [(usize, usize, f64); 180usize] = [
+                static ROW_COEFFICIENTS: [(usize, usize, f64); 180usize] = [
                     (0usize, 0usize, 0.04938017578125f64),
                     (20usize, 0usize, 0.04938017578125f64),
                     (1usize, 0usize, 0.04816097490115643f64),
@@ -2097,7 +2097,7 @@ const _: () = {
                     (39usize, 3usize, 0.0331005217469427f64),
                     (39usize, 4usize, 0.6593599061463367f64),
                 ];
-                for (r, c, v) in ROW_COEFFICIENTS {
+                for &(r, c, v) in ROW_COEFFICIENTS.iter() {
                     qp.a[r][c] = T::constant(v);
                 }
             }

@@ -204,7 +204,7 @@ fn constant_tables(h: &[Vec<f64>], rows: &[(usize, usize, f64)]) -> TokenStream 
         .collect();
     let count = lower.len();
     let mut code = quote! {
-        const HESSIAN: [f64; #count] = [ #( #lower ),* ];
+        static HESSIAN: [f64; #count] = [ #( #lower ),* ];
         for a in 0..#nuc {
             for b in 0..=a {
                 let v = T::constant(HESSIAN[a * (a + 1) / 2 + b]);
@@ -217,8 +217,8 @@ fn constant_tables(h: &[Vec<f64>], rows: &[(usize, usize, f64)]) -> TokenStream 
         let count = rows.len();
         let entries = rows.iter().map(|(r, c, v)| quote!((#r, #c, #v)));
         code.extend(quote! {
-            const ROW_COEFFICIENTS: [(usize, usize, f64); #count] = [ #( #entries ),* ];
-            for (r, c, v) in ROW_COEFFICIENTS {
+            static ROW_COEFFICIENTS: [(usize, usize, f64); #count] = [ #( #entries ),* ];
+            for &(r, c, v) in ROW_COEFFICIENTS.iter() {
                 qp.a[r][c] = T::constant(v);
             }
         });
