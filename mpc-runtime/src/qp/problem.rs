@@ -54,10 +54,10 @@ impl<T: Real, const N: usize, const M: usize> QpProblem<T, N, M> {
 
     /// Makes every bound absent (`-INFINITY` below, `INFINITY` above), in place.
     pub fn remove_bounds(&mut self) {
-        self.lb = [-T::INFINITY; N];
-        self.ub = [T::INFINITY; N];
-        self.lba = [-T::INFINITY; M];
-        self.uba = [T::INFINITY; M];
+        self.lb.fill(-T::INFINITY);
+        self.ub.fill(T::INFINITY);
+        self.lba.fill(-T::INFINITY);
+        self.uba.fill(T::INFINITY);
     }
 
     /// The two sides of constraint `c` (bounds first, then rows).

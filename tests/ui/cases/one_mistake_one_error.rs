@@ -14,8 +14,14 @@ mpc_macros::mpc! {
     }
 }
 
+static SHARED: std::sync::Mutex<Cart> = std::sync::Mutex::new(Cart::new());
+
 fn main() {
     let mut controller = Cart::new();
+    if let Ok(mut kept) = SHARED.lock() {
+        kept.prepare();
+    }
+    let _blank: Cart<f32> = Cart::BLANK;
     let state = CartState { p: 0.0, v: 0.0 };
     let reference = CartReference::constant([1.0]);
     let mut params = CartParams::from_scalars([2.0]);

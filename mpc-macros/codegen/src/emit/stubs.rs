@@ -60,9 +60,9 @@ pub fn stubs(spec: &Spec) -> TokenStream {
             #dimensions
             #feedback
 
-            /// A controller in `f64`.
-            pub fn new() -> Self {
-                #absent
+            /// A controller in `f64` (a `const fn`, as the controller's is).
+            pub const fn new() -> Self {
+                Self { _scalar: ::core::marker::PhantomData }
             }
 
             /// The discrete model over one sample.
